@@ -1,0 +1,228 @@
+//! The uniform x-y-t grid and its flat bit-grid occupancy.
+
+use crate::error::{finite, positive, Error, Result};
+
+/// Bytes of search state per node: one byte for the parent move and closed flag, eight for g.
+pub const SEARCH_BYTES_PER_NODE: u64 = 9;
+
+/// Default for [`Grid::new`]'s memory limit: 1 GiB.
+pub const DEFAULT_MAX_MEMORY_BYTES: u64 = 1 << 30;
+
+/// Node indices are `u32` inside the search, so no grid may hold more nodes than this.
+const MAX_NODES: u64 = u32::MAX as u64;
+
+/// One uniformly discretized axis. Nodes sit at both ends of `[min, max]`; the step is the
+/// requested resolution rounded down so that a whole number of steps spans the range exactly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Axis {
+    pub min: f64,
+    pub step: f64,
+    pub count: usize,
+}
+
+impl Axis {
+    pub fn new(field: &'static str, min: f64, max: f64, resolution: f64) -> Result<Axis> {
+        finite(field, min)?;
+        finite(field, max)?;
+        if max <= min {
+            return Err(Error::invalid(field, format!("range is empty or inverted: min {min} >= max {max}")));
+        }
+        positive(field, resolution)?;
+        // The small slack keeps 40 m at 1 m resolution at 40 steps despite rounding.
+        let intervals = ((max - min) / resolution - 1e-9).ceil().max(1.0);
+        if intervals >= MAX_NODES as f64 {
+            return Err(Error::invalid(
+                field,
+                format!("resolution {resolution} over a range of {} gives {intervals} steps; use a coarser resolution", max - min),
+            ));
+        }
+        let intervals = intervals as usize;
+        Ok(Axis { min, step: (max - min) / intervals as f64, count: intervals + 1 })
+    }
+
+    pub fn coord(&self, index: usize) -> f64 {
+        self.min + index as f64 * self.step
+    }
+
+    pub fn max(&self) -> f64 {
+        self.coord(self.count - 1)
+    }
+
+    /// The index of the node nearest to `value`, or `None` when `value` lies outside the axis.
+    pub fn nearest(&self, value: f64) -> Option<usize> {
+        let tolerance = 1e-9 * self.step;
+        if !(value >= self.min - tolerance && value <= self.max() + tolerance) {
+            return None;
+        }
+        let index = ((value - self.min) / self.step).round().max(0.0) as usize;
+        Some(index.min(self.count - 1))
+    }
+}
+
+/// The discretized box `[x_min, x_max] × [y_min, y_max] × [0, horizon]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    pub x: Axis,
+    pub y: Axis,
+    pub t: Axis,
+}
+
+impl Grid {
+    /// Builds the grid and rejects it when occupancy and search state together would need more
+    /// than `max_memory_bytes`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        x_min: f64,
+        x_max: f64,
+        y_min: f64,
+        y_max: f64,
+        horizon: f64,
+        dx: f64,
+        dy: f64,
+        dt: f64,
+        max_memory_bytes: u64,
+    ) -> Result<Grid> {
+        positive("horizon", horizon)?;
+        let grid = Grid {
+            x: Axis::new("x", x_min, x_max, dx)?,
+            y: Axis::new("y", y_min, y_max, dy)?,
+            t: Axis::new("t", 0.0, horizon, dt)?,
+        };
+        let nodes = grid.x.count as u64 * grid.y.count as u64 * grid.t.count as u64;
+        let bytes = grid.memory_bytes();
+        if nodes > MAX_NODES || bytes > max_memory_bytes {
+            return Err(Error::GridTooLarge { nodes, bytes, limit: max_memory_bytes });
+        }
+        Ok(grid)
+    }
+
+    pub fn nodes(&self) -> usize {
+        self.x.count * self.y.count * self.t.count
+    }
+
+    /// Bytes that rasterization and search allocate for this grid (without the OPEN heap, which
+    /// grows with the search frontier only).
+    pub fn memory_bytes(&self) -> u64 {
+        let rows = self.y.count as u64 * self.t.count as u64;
+        let nodes = self.x.count as u64 * rows;
+        rows * words_per_row(self.x.count) as u64 * 8 + nodes * SEARCH_BYTES_PER_NODE
+    }
+
+    /// Flat node index, time-major so that a time layer is contiguous.
+    #[inline]
+    pub fn node_index(&self, i: usize, j: usize, k: usize) -> usize {
+        (k * self.y.count + j) * self.x.count + i
+    }
+}
+
+fn words_per_row(nx: usize) -> usize {
+    nx.div_ceil(64)
+}
+
+/// One bit per node. Rows (fixed y and t) start on a word boundary so that rasterization fills a
+/// row interval with a few word operations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Occupancy {
+    grid: Grid,
+    swept_reach: Option<f64>,
+    words_per_row: usize,
+    bits: Vec<u64>,
+}
+
+impl Occupancy {
+    /// An all-free occupancy. `swept_reach` is the longest move (metres per time step) for which
+    /// a path through free nodes is collision-free between the time layers too; `None` when the
+    /// occupancy only holds at the layer instants.
+    pub fn empty(grid: Grid, swept_reach: Option<f64>) -> Occupancy {
+        let words_per_row = words_per_row(grid.x.count);
+        let bits = vec![0u64; words_per_row * grid.y.count * grid.t.count];
+        Occupancy { grid, swept_reach, words_per_row, bits }
+    }
+
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    pub fn swept_reach(&self) -> Option<f64> {
+        self.swept_reach
+    }
+
+    #[inline]
+    pub fn is_occupied(&self, i: usize, j: usize, k: usize) -> bool {
+        let row = (k * self.grid.y.count + j) * self.words_per_row;
+        self.bits[row + i / 64] >> (i % 64) & 1 == 1
+    }
+
+    /// Marks nodes `first..=last` of row `(j, k)` occupied.
+    pub fn fill_row(&mut self, j: usize, k: usize, first: usize, last: usize) {
+        debug_assert!(first <= last && last < self.grid.x.count);
+        let row = (k * self.grid.y.count + j) * self.words_per_row;
+        let (first_word, last_word) = (first / 64, last / 64);
+        for word in first_word..=last_word {
+            let lo = if word == first_word { first % 64 } else { 0 };
+            let hi = if word == last_word { last % 64 } else { 63 };
+            let mask = (u64::MAX >> (63 - hi)) & (u64::MAX << lo);
+            self.bits[row + word] |= mask;
+        }
+    }
+
+    pub fn count_occupied(&self) -> u64 {
+        self.bits.iter().map(|w| u64::from(w.count_ones())).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_grid() -> Grid {
+        Grid::new(0.0, 40.0, 0.0, 10.0, 40.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap()
+    }
+
+    #[test]
+    fn paper_grid_has_nodes_at_both_ends() {
+        let grid = paper_grid();
+        assert_eq!((grid.x.count, grid.y.count, grid.t.count), (41, 11, 41));
+        assert_eq!(grid.x.max(), 40.0);
+        assert_eq!(grid.t.step, 1.0);
+    }
+
+    #[test]
+    fn resolution_is_rounded_down_to_span_the_range() {
+        let axis = Axis::new("x", 0.0, 10.0, 3.0).unwrap();
+        assert_eq!(axis.count, 5);
+        assert!((axis.step - 2.5).abs() < 1e-12);
+        assert_eq!(axis.nearest(3.7), Some(1));
+        assert_eq!(axis.nearest(10.0), Some(4));
+        assert_eq!(axis.nearest(10.1), None);
+        assert_eq!(axis.nearest(f64::NAN), None);
+    }
+
+    #[test]
+    fn bad_axes_are_rejected() {
+        assert!(matches!(Axis::new("x", 1.0, 1.0, 0.1), Err(Error::InvalidInput { field: "x", .. })));
+        assert!(matches!(Axis::new("x", 0.0, 1.0, 0.0), Err(Error::InvalidInput { .. })));
+        assert!(matches!(Axis::new("x", f64::NAN, 1.0, 0.1), Err(Error::InvalidInput { .. })));
+        assert!(matches!(Axis::new("x", 0.0, 1.0, 1e-12), Err(Error::InvalidInput { .. })));
+    }
+
+    #[test]
+    fn memory_limit_is_enforced_before_allocation() {
+        let err = Grid::new(0.0, 400.0, 0.0, 100.0, 400.0, 0.01, 0.01, 0.01, DEFAULT_MAX_MEMORY_BYTES);
+        assert!(matches!(err, Err(Error::GridTooLarge { .. })));
+        let big = Grid::new(0.0, 400.0, 0.0, 100.0, 400.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        assert!(big.memory_bytes() < 160 << 20);
+    }
+
+    #[test]
+    fn fill_row_sets_exactly_the_interval() {
+        let grid = Grid::new(0.0, 199.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        let mut occupancy = Occupancy::empty(grid, None);
+        occupancy.fill_row(1, 1, 60, 130);
+        for i in 0..grid.x.count {
+            assert_eq!(occupancy.is_occupied(i, 1, 1), (60..=130).contains(&i), "node {i}");
+            assert!(!occupancy.is_occupied(i, 0, 1));
+        }
+        assert_eq!(occupancy.count_occupied(), 71);
+    }
+}

@@ -1,0 +1,16 @@
+//! Stage 1 of fsto: swept-circle occupancy of an x-y-t grid and the 3D A* over it.
+//!
+//! The modules here know nothing of Python; `bindings` (behind the `python` feature) wraps them.
+
+pub mod error;
+pub mod grid;
+pub mod raster;
+pub mod search;
+
+#[cfg(feature = "python")]
+mod bindings;
+
+pub use error::{Error, Result};
+pub use grid::{Axis, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
+pub use raster::{rasterize, Ego, Mode, Obstacles};
+pub use search::{search, MoveSet, Outcome, SearchParams, Status};

@@ -1,0 +1,401 @@
+//! The 3D A* of the paper's Algorithm 1 over the x-y-t grid.
+//!
+//! Every move advances exactly one time layer, so time strictly increases, and the goal is any
+//! node of the last layer. The cost of a path is the length in metres of its moves plus
+//! `goal_weight` times the distance from its last node to the goal position:
+//!
+//! `J = sum |p_{k+1} - p_k| + goal_weight * |p_end - goal|`.
+//!
+//! The heuristic of a node `s` at layer `k`, with `r` layers left, is
+//!
+//! `h(s) = min(1, w) |goal - s| + max(0, w - 1) dist(goal, B(s))`
+//!
+//! where `B(s)` is the box of positions reachable from `s` in `r` moves (the move set's per-axis
+//! extremes times `r`, clipped to the map). By the triangle inequality any completion costs at
+//! least `h(s)`, so `h` is admissible; `B` shrinks along every move, so `h` is also consistent, and
+//! the first last-layer node taken from OPEN ends an optimal path (at the last layer `h` equals the
+//! terminal term exactly). Ties in `f` go to the deeper node, which keeps the search narrow on
+//! open maps.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::time::{Duration, Instant};
+
+use crate::error::{finite, Error, Result};
+use crate::grid::{Grid, Occupancy};
+
+/// Moves as node steps `(di, dj)`; each also advances one time layer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MoveSet {
+    steps: Vec<(i32, i32)>,
+}
+
+/// Move indices share a byte with the closed flag in the search state.
+const MAX_MOVES: usize = 126;
+/// Longest allowed step along an axis, in nodes.
+const MAX_STEP: i32 = 1024;
+
+impl MoveSet {
+    pub fn new(steps: Vec<(i32, i32)>) -> Result<MoveSet> {
+        if steps.is_empty() || steps.len() > MAX_MOVES {
+            return Err(Error::invalid("moves", format!("needs 1 to {MAX_MOVES} moves, got {}", steps.len())));
+        }
+        for (index, &(di, dj)) in steps.iter().enumerate() {
+            if di.abs() > MAX_STEP || dj.abs() > MAX_STEP {
+                return Err(Error::invalid("moves", format!("move {index} ({di}, {dj}) is longer than {MAX_STEP} nodes")));
+            }
+            if steps[..index].contains(&(di, dj)) {
+                return Err(Error::invalid("moves", format!("move ({di}, {dj}) is listed twice")));
+            }
+        }
+        Ok(MoveSet { steps })
+    }
+
+    /// The paper's four forward moves: (1,-1), (1,1), (1,0) and waiting (0,0).
+    pub fn forward() -> MoveSet {
+        MoveSet { steps: vec![(1, -1), (1, 1), (1, 0), (0, 0)] }
+    }
+
+    /// The eight neighbours and waiting, for maps where the AGV may go anywhere.
+    pub fn omni() -> MoveSet {
+        let mut steps: Vec<(i32, i32)> = (-1..=1).flat_map(|di| (-1..=1).map(move |dj| (di, dj))).collect();
+        steps.retain(|&step| step != (0, 0));
+        steps.push((0, 0));
+        MoveSet { steps }
+    }
+
+    pub fn steps(&self) -> &[(i32, i32)] {
+        &self.steps
+    }
+
+    fn lengths(&self, grid: &Grid) -> Vec<f64> {
+        self.steps
+            .iter()
+            .map(|&(di, dj)| (di as f64 * grid.x.step).hypot(dj as f64 * grid.y.step))
+            .collect()
+    }
+
+    /// The longest move in metres on `grid`: what swept rasterization must cover.
+    pub fn reach(&self, grid: &Grid) -> f64 {
+        self.lengths(grid).into_iter().fold(0.0, f64::max)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchParams {
+    /// Weight of the terminal distance to the goal against path length.
+    pub goal_weight: f64,
+    /// Stop with [`Status::ExpansionLimit`] after this many expansions.
+    pub max_expansions: Option<u64>,
+}
+
+impl Default for SearchParams {
+    fn default() -> Self {
+        SearchParams { goal_weight: 10.0, max_expansions: None }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    Found,
+    /// OPEN ran empty: every path is blocked before the last layer.
+    NoPath,
+    ExpansionLimit,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    pub status: Status,
+    /// Node indices `(i, j, k)` of the path, one per layer from 0; empty unless found.
+    pub path: Vec<[usize; 3]>,
+    /// `J` of the path; infinite unless found.
+    pub cost: f64,
+    pub expanded: u64,
+    /// The latest layer any expanded node reached; without a path, the search got stuck between
+    /// this layer and the next.
+    pub deepest_layer: usize,
+    pub elapsed: Duration,
+}
+
+/// Search state per node: 0 when unreached, else the move that reached it plus one (or
+/// `START`), with `CLOSED` set once expanded.
+const CLOSED: u8 = 0x80;
+const START: u8 = 0x7f;
+
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    f: f64,
+    layer: u32,
+    node: u32,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Entry {
+    /// The max-heap pops the smallest `f`, then the deepest layer, then the smallest node.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.f.total_cmp(&self.f).then(self.layer.cmp(&other.layer)).then(other.node.cmp(&self.node))
+    }
+}
+
+struct Heuristic {
+    goal: (f64, f64),
+    near: f64,
+    far: f64,
+    lowest: (f64, f64),
+    highest: (f64, f64),
+    x_range: (f64, f64),
+    y_range: (f64, f64),
+    last_layer: usize,
+}
+
+impl Heuristic {
+    fn new(grid: &Grid, moves: &MoveSet, goal: (f64, f64), weight: f64) -> Heuristic {
+        let extreme = |pick: fn(&(i32, i32)) -> i32, step: f64| {
+            let values = moves.steps.iter().map(pick);
+            (values.clone().min().unwrap_or(0) as f64 * step, values.max().unwrap_or(0) as f64 * step)
+        };
+        let (x_lo, x_hi) = extreme(|s| s.0, grid.x.step);
+        let (y_lo, y_hi) = extreme(|s| s.1, grid.y.step);
+        Heuristic {
+            goal,
+            near: weight.min(1.0),
+            far: (weight - 1.0).max(0.0),
+            lowest: (x_lo, y_lo),
+            highest: (x_hi, y_hi),
+            x_range: (grid.x.min, grid.x.max()),
+            y_range: (grid.y.min, grid.y.max()),
+            last_layer: grid.t.count - 1,
+        }
+    }
+
+    #[inline]
+    fn at(&self, x: f64, y: f64, layer: usize) -> f64 {
+        let (gx, gy) = self.goal;
+        let direct = (gx - x).hypot(gy - y);
+        if self.far == 0.0 {
+            return self.near * direct;
+        }
+        let left = (self.last_layer - layer) as f64;
+        let gap = |g: f64, p: f64, lo: f64, hi: f64, (min, max): (f64, f64)| {
+            let (a, b) = ((p + left * lo).max(min), (p + left * hi).min(max));
+            (a - g).max(g - b).max(0.0)
+        };
+        let ex = gap(gx, x, self.lowest.0, self.highest.0, self.x_range);
+        let ey = gap(gy, y, self.lowest.1, self.highest.1, self.y_range);
+        self.near * direct + self.far * ex.hypot(ey)
+    }
+}
+
+/// Runs the 3D A* from the node nearest to `start` at t = 0.
+pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Result<Outcome> {
+    let began = Instant::now();
+    let grid = occupancy.grid();
+    if let Some(reach) = occupancy.swept_reach() {
+        let longest = moves.reach(grid);
+        if longest > reach * (1.0 + 1e-12) {
+            return Err(Error::invalid(
+                "moves",
+                format!("the longest move is {longest} m but the occupancy was swept for moves up to {reach} m; rasterize with the same move set"),
+            ));
+        }
+    }
+    let weight = finite("goal_weight", params.goal_weight)?;
+    if weight < 0.0 {
+        return Err(Error::invalid("goal_weight", format!("must be >= 0, got {weight}")));
+    }
+    for (field, (x, y)) in [("start", start), ("goal", goal)] {
+        finite(field, x)?;
+        finite(field, y)?;
+    }
+    let (Some(i0), Some(j0)) = (grid.x.nearest(start.0), grid.y.nearest(start.1)) else {
+        return Err(Error::invalid(
+            "start",
+            format!(
+                "({}, {}) lies outside the grid x in [{}, {}], y in [{}, {}]",
+                start.0,
+                start.1,
+                grid.x.min,
+                grid.x.max(),
+                grid.y.min,
+                grid.y.max()
+            ),
+        ));
+    };
+    if occupancy.is_occupied(i0, j0, 0) {
+        return Err(Error::StartBlocked { x: grid.x.coord(i0), y: grid.y.coord(j0) });
+    }
+
+    let (nx, ny, nt) = (grid.x.count, grid.y.count, grid.t.count);
+    let layer_size = nx * ny;
+    let lengths = moves.lengths(grid);
+    let heuristic = Heuristic::new(grid, moves, goal, weight);
+    let mut state = vec![0u8; grid.nodes()];
+    let mut g = vec![0f64; grid.nodes()];
+    let mut open = BinaryHeap::new();
+    let start_node = grid.node_index(i0, j0, 0);
+    state[start_node] = START;
+    open.push(Entry { f: heuristic.at(grid.x.coord(i0), grid.y.coord(j0), 0), layer: 0, node: start_node as u32 });
+
+    let mut expanded = 0u64;
+    let mut deepest_layer = 0usize;
+    let finish = |status, path, cost, expanded, deepest_layer| Outcome { status, path, cost, expanded, deepest_layer, elapsed: began.elapsed() };
+    while let Some(Entry { f, layer, node }) = open.pop() {
+        let node = node as usize;
+        if state[node] & CLOSED != 0 {
+            continue;
+        }
+        if params.max_expansions.is_some_and(|limit| expanded >= limit) {
+            return Ok(finish(Status::ExpansionLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer));
+        }
+        state[node] |= CLOSED;
+        expanded += 1;
+        let k = layer as usize;
+        deepest_layer = deepest_layer.max(k);
+        let (j, i) = ((node - k * layer_size) / nx, (node - k * layer_size) % nx);
+        if k == nt - 1 {
+            let path = backtrack(&state, grid, moves, [i, j, k]);
+            return Ok(finish(Status::Found, path, f, expanded, deepest_layer));
+        }
+        for (m, &(di, dj)) in moves.steps.iter().enumerate() {
+            let (Some(ni), Some(nj)) = (step(i, di, nx), step(j, dj, ny)) else { continue };
+            if occupancy.is_occupied(ni, nj, k + 1) {
+                continue;
+            }
+            let next = grid.node_index(ni, nj, k + 1);
+            let reached = state[next];
+            if reached & CLOSED != 0 {
+                continue;
+            }
+            let cost = g[node] + lengths[m];
+            if reached == 0 || cost < g[next] {
+                g[next] = cost;
+                state[next] = m as u8 + 1;
+                let f = cost + heuristic.at(grid.x.coord(ni), grid.y.coord(nj), k + 1);
+                open.push(Entry { f, layer: layer + 1, node: next as u32 });
+            }
+        }
+    }
+    Ok(finish(Status::NoPath, Vec::new(), f64::INFINITY, expanded, deepest_layer))
+}
+
+#[inline]
+fn step(index: usize, delta: i32, count: usize) -> Option<usize> {
+    let moved = index as i64 + delta as i64;
+    (0..count as i64).contains(&moved).then_some(moved as usize)
+}
+
+fn backtrack(state: &[u8], grid: &Grid, moves: &MoveSet, end: [usize; 3]) -> Vec<[usize; 3]> {
+    let mut path = vec![end];
+    let [mut i, mut j, mut k] = end;
+    loop {
+        let code = state[grid.node_index(i, j, k)] & !CLOSED;
+        if code == START {
+            break;
+        }
+        let (di, dj) = moves.steps[code as usize - 1];
+        i = (i as i64 - di as i64) as usize;
+        j = (j as i64 - dj as i64) as usize;
+        k -= 1;
+        path.push([i, j, k]);
+    }
+    path.reverse();
+    path
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::DEFAULT_MAX_MEMORY_BYTES;
+    use crate::raster::{rasterize, Ego, Mode, Obstacles};
+
+    fn paper_grid() -> Grid {
+        Grid::new(0.0, 40.0, 0.0, 10.0, 40.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap()
+    }
+
+    #[test]
+    fn open_map_goes_straight_to_the_goal() {
+        let grid = paper_grid();
+        let occupancy = Occupancy::empty(grid, Some(2f64.sqrt()));
+        let outcome = search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
+        assert_eq!(outcome.status, Status::Found);
+        assert_eq!(outcome.path.len(), 41);
+        assert!(outcome.path.iter().enumerate().all(|(k, node)| *node == [k, 5, k]));
+        assert!((outcome.cost - 40.0).abs() < 1e-9);
+        assert_eq!(outcome.expanded, 41, "a perfect heuristic expands the path only");
+    }
+
+    #[test]
+    fn wall_reports_the_layer_where_the_search_got_stuck() {
+        // A static disc of radius 50 centred at (60, 5) walls off x >= 10 at y = 5.
+        let grid = paper_grid();
+        let obstacles = Obstacles::new(vec![0.0], vec![60.0], vec![5.0], vec![50.0]).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 0.0, Mode::Point).unwrap();
+        let outcome = search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
+        assert_eq!(outcome.status, Status::Found, "waiting before the wall reaches the last layer");
+        // Best end: (10, 4) or (10, 6), one diagonal and nine straight moves, 30.02 m short.
+        let end = outcome.path.last().unwrap();
+        assert!(end[0] == 10 && (end[1] == 4 || end[1] == 6), "end {end:?}");
+        let expected = 2f64.sqrt() + 9.0 + 10.0 * 30f64.hypot(1.0);
+        assert!((outcome.cost - expected).abs() < 1e-9, "cost {}", outcome.cost);
+        let no_waiting = MoveSet::new(vec![(1, 0)]).unwrap();
+        let outcome = search(&occupancy, &no_waiting, (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
+        assert_eq!(outcome.status, Status::NoPath);
+        assert!(outcome.path.is_empty());
+        assert!(outcome.cost.is_infinite());
+        assert_eq!(outcome.deepest_layer, 9, "x = 9 is the last free node at y = 5");
+    }
+
+    #[test]
+    fn detour_around_a_static_obstacle() {
+        let grid = paper_grid();
+        let obstacles = Obstacles::new(vec![0.0], vec![20.0], vec![5.0], vec![1.0]).unwrap();
+        let moves = MoveSet::omni();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept).unwrap();
+        let outcome = search(&occupancy, &moves, (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
+        assert_eq!(outcome.status, Status::Found);
+        for node in &outcome.path {
+            assert!(!occupancy.is_occupied(node[0], node[1], node[2]));
+        }
+        assert!(outcome.path.iter().any(|node| node[1] != 5), "the path leaves y = 5");
+        assert_eq!(outcome.path.last().unwrap()[0], 40);
+    }
+
+    #[test]
+    fn expansion_limit_stops_the_search() {
+        let occupancy = Occupancy::empty(paper_grid(), None);
+        let params = SearchParams { max_expansions: Some(5), ..SearchParams::default() };
+        let outcome = search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &params).unwrap();
+        assert_eq!(outcome.status, Status::ExpansionLimit);
+        assert_eq!(outcome.expanded, 5);
+    }
+
+    #[test]
+    fn bad_input_is_rejected() {
+        let grid = paper_grid();
+        let occupancy = Occupancy::empty(grid, Some(1.0));
+        let params = SearchParams::default();
+        let forward = MoveSet::forward();
+        assert!(matches!(search(&occupancy, &forward, (0.0, 5.0), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "moves", .. })));
+        let straight = MoveSet::new(vec![(1, 0), (0, 0)]).unwrap();
+        assert!(matches!(search(&occupancy, &straight, (-1.0, 5.0), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "start", .. })));
+        assert!(matches!(search(&occupancy, &straight, (0.0, f64::NAN), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "start", .. })));
+        assert!(matches!(search(&occupancy, &straight, (0.0, 5.0), (f64::INFINITY, 5.0), &params), Err(Error::InvalidInput { field: "goal", .. })));
+        let bad_weight = SearchParams { goal_weight: -1.0, ..params };
+        assert!(search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &bad_weight).is_err());
+        assert!(MoveSet::new(vec![]).is_err());
+        assert!(MoveSet::new(vec![(1, 0), (1, 0)]).is_err());
+        let obstacles = Obstacles::new(vec![0.0], vec![0.0], vec![5.0], vec![1.0]).unwrap();
+        let blocked = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept).unwrap();
+        assert!(matches!(search(&blocked, &straight, (0.0, 5.0), (40.0, 5.0), &params), Err(Error::StartBlocked { .. })));
+    }
+}
