@@ -1,0 +1,370 @@
+//! Thin PyO3 wrappers of the Stage 1 core: inputs are copied into owned buffers, the work runs
+//! with the GIL released, and every error (panics included) becomes an `fsto.errors` exception.
+
+use std::panic::{self, AssertUnwindSafe};
+
+use numpy::ndarray::{Array2, Array3};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyType;
+
+use crate::error::Error;
+use crate::grid::{Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
+use crate::raster::{self, Ego, Mode, Obstacles};
+use crate::search::{MoveSet, SearchParams, Status};
+
+fn raise(py: Python<'_>, class: &str, message: String) -> PyErr {
+    let class = py.import("fsto.errors").and_then(|module| module.getattr(class)).and_then(|c| Ok(c.cast_into::<PyType>()?));
+    match class {
+        Ok(class) => PyErr::from_type(class, message),
+        Err(err) => err,
+    }
+}
+
+fn core_error(py: Python<'_>, err: Error) -> PyErr {
+    let class = match err {
+        Error::InvalidInput { .. } => "InvalidInputError",
+        Error::GridTooLarge { .. } => "GridTooLargeError",
+        Error::StartBlocked { .. } => "StartBlockedError",
+    };
+    raise(py, class, err.to_string())
+}
+
+/// Runs core work without the GIL; a panic becomes `FstoError` instead of crossing into Python.
+fn detached<T: Send>(py: Python<'_>, work: impl FnOnce() -> crate::Result<T> + Send) -> PyResult<T> {
+    match py.detach(|| panic::catch_unwind(AssertUnwindSafe(work))) {
+        Ok(Ok(value)) => Ok(value),
+        Ok(Err(err)) => Err(core_error(py, err)),
+        Err(payload) => {
+            let reason = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(raise(py, "FstoError", format!("internal error in the Stage 1 core ({reason}); please report it with the inputs")))
+        }
+    }
+}
+
+/// Copies any array-like of numbers (any dtype, any strides) into an owned row-major buffer.
+fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, AllowTypeChange>, ndim: usize) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let shape = array.shape().to_vec();
+    if shape.len() != ndim {
+        return Err(core_error(py, Error::invalid(field, format!("must be a {ndim}-D array, got shape {shape:?}"))));
+    }
+    Ok((array.as_array().iter().copied().collect(), shape))
+}
+
+/// The x-y-t grid: nodes at both ends of every range, steps no coarser than the resolution given.
+#[pyclass(name = "Grid", module = "fsto._core", frozen, eq)]
+#[derive(Clone, PartialEq)]
+pub struct PyGrid {
+    inner: Grid,
+}
+
+#[pymethods]
+impl PyGrid {
+    #[new]
+    #[pyo3(signature = (x_min, x_max, y_min, y_max, horizon, dx, dy, dt, *, max_memory_bytes = DEFAULT_MAX_MEMORY_BYTES))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(py: Python<'_>, x_min: f64, x_max: f64, y_min: f64, y_max: f64, horizon: f64, dx: f64, dy: f64, dt: f64, max_memory_bytes: u64) -> PyResult<Self> {
+        Grid::new(x_min, x_max, y_min, y_max, horizon, dx, dy, dt, max_memory_bytes)
+            .map(|inner| PyGrid { inner })
+            .map_err(|err| core_error(py, err))
+    }
+
+    #[getter]
+    fn nx(&self) -> usize {
+        self.inner.x.count
+    }
+    #[getter]
+    fn ny(&self) -> usize {
+        self.inner.y.count
+    }
+    #[getter]
+    fn nt(&self) -> usize {
+        self.inner.t.count
+    }
+    #[getter]
+    fn dx(&self) -> f64 {
+        self.inner.x.step
+    }
+    #[getter]
+    fn dy(&self) -> f64 {
+        self.inner.y.step
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.t.step
+    }
+    #[getter]
+    fn x_min(&self) -> f64 {
+        self.inner.x.min
+    }
+    #[getter]
+    fn x_max(&self) -> f64 {
+        self.inner.x.max()
+    }
+    #[getter]
+    fn y_min(&self) -> f64 {
+        self.inner.y.min
+    }
+    #[getter]
+    fn y_max(&self) -> f64 {
+        self.inner.y.max()
+    }
+    #[getter]
+    fn horizon(&self) -> f64 {
+        self.inner.t.max()
+    }
+    #[getter]
+    fn nodes(&self) -> usize {
+        self.inner.nodes()
+    }
+    /// Bytes that rasterization and search allocate for this grid.
+    #[getter]
+    fn memory_bytes(&self) -> u64 {
+        self.inner.memory_bytes()
+    }
+    fn xs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let axis = self.inner.x;
+        PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
+    }
+    fn ys<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let axis = self.inner.y;
+        PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
+    }
+    fn ts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let axis = self.inner.t;
+        PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
+    }
+    fn __repr__(&self) -> String {
+        let g = &self.inner;
+        format!(
+            "Grid(x=[{}, {}] step {} ({} nodes), y=[{}, {}] step {} ({} nodes), t=[0, {}] step {} ({} nodes))",
+            g.x.min, g.x.max(), g.x.step, g.x.count, g.y.min, g.y.max(), g.y.step, g.y.count, g.t.max(), g.t.step, g.t.count
+        )
+    }
+}
+
+/// Moves as node steps (di, dj); every move also advances one time layer.
+#[pyclass(name = "MoveSet", module = "fsto._core", frozen, eq)]
+#[derive(Clone, PartialEq)]
+pub struct PyMoveSet {
+    inner: MoveSet,
+}
+
+#[pymethods]
+impl PyMoveSet {
+    #[new]
+    fn new(py: Python<'_>, steps: Vec<(i32, i32)>) -> PyResult<Self> {
+        MoveSet::new(steps).map(|inner| PyMoveSet { inner }).map_err(|err| core_error(py, err))
+    }
+    /// The paper's forward moves (1,-1), (1,1), (1,0) and waiting (0,0).
+    #[staticmethod]
+    fn forward() -> Self {
+        PyMoveSet { inner: MoveSet::forward() }
+    }
+    /// The eight neighbours and waiting.
+    #[staticmethod]
+    fn omni() -> Self {
+        PyMoveSet { inner: MoveSet::omni() }
+    }
+    #[getter]
+    fn steps(&self) -> Vec<(i32, i32)> {
+        self.inner.steps().to_vec()
+    }
+    /// The longest move on `grid`, in metres.
+    fn reach(&self, grid: &PyGrid) -> f64 {
+        self.inner.reach(&grid.inner)
+    }
+    fn __repr__(&self) -> String {
+        format!("MoveSet({:?})", self.inner.steps())
+    }
+}
+
+/// One bit per node of a grid: set where the ego would touch an obstacle.
+#[pyclass(name = "Occupancy", module = "fsto._core", frozen)]
+pub struct PyOccupancy {
+    inner: Occupancy,
+}
+
+#[pymethods]
+impl PyOccupancy {
+    #[getter]
+    fn grid(&self) -> PyGrid {
+        PyGrid { inner: *self.inner.grid() }
+    }
+    /// The longest move (m per step) for which free paths are safe between layers; None in point mode.
+    #[getter]
+    fn swept_reach(&self) -> Option<f64> {
+        self.inner.swept_reach()
+    }
+    fn is_occupied(&self, py: Python<'_>, i: usize, j: usize, k: usize) -> PyResult<bool> {
+        let grid = self.inner.grid();
+        if i >= grid.x.count || j >= grid.y.count || k >= grid.t.count {
+            return Err(core_error(
+                py,
+                Error::invalid("node", format!("({i}, {j}, {k}) is outside the grid of {} x {} x {} nodes", grid.x.count, grid.y.count, grid.t.count)),
+            ));
+        }
+        Ok(self.inner.is_occupied(i, j, k))
+    }
+    fn count_occupied(&self) -> u64 {
+        self.inner.count_occupied()
+    }
+    /// The occupancy as a boolean array indexed [k, j, i] (time, y, x).
+    fn to_numpy<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<bool>> {
+        let grid = self.inner.grid();
+        let (nx, ny, nt) = (grid.x.count, grid.y.count, grid.t.count);
+        Array3::from_shape_fn((nt, ny, nx), |(k, j, i)| self.inner.is_occupied(i, j, k)).into_pyarray(py)
+    }
+    fn __repr__(&self) -> String {
+        let grid = self.inner.grid();
+        let reach = self.inner.swept_reach().map_or("None".to_string(), |r| r.to_string());
+        format!("Occupancy({} of {} nodes occupied, swept_reach={reach})", self.inner.count_occupied(), grid.nodes())
+    }
+}
+
+/// Rasterizes obstacle circles, sampled at shared times and linear between samples, into a grid.
+#[pyfunction]
+#[pyo3(signature = (grid, times, obstacle_x, obstacle_y, radii, *, ego_radius, ego_offset = 0.0, moves, mode = "swept"))]
+#[allow(clippy::too_many_arguments)]
+fn rasterize(
+    py: Python<'_>,
+    grid: &PyGrid,
+    times: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    obstacle_x: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    obstacle_y: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    radii: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    ego_radius: f64,
+    ego_offset: f64,
+    moves: &PyMoveSet,
+    mode: &str,
+) -> PyResult<PyOccupancy> {
+    let mode = match mode {
+        "swept" => Mode::Swept,
+        "point" => Mode::Point,
+        other => return Err(core_error(py, Error::invalid("mode", format!("must be 'swept' or 'point', got {other:?}")))),
+    };
+    let (times, _) = owned(py, "times", &times, 1)?;
+    let (x, x_shape) = owned(py, "obstacle_x", &obstacle_x, 2)?;
+    let (y, y_shape) = owned(py, "obstacle_y", &obstacle_y, 2)?;
+    let (radii, _) = owned(py, "radii", &radii, 1)?;
+    if x_shape != y_shape || x_shape.first() != Some(&radii.len()) {
+        return Err(core_error(
+            py,
+            Error::invalid("obstacle_x", format!("obstacle_x {x_shape:?} and obstacle_y {y_shape:?} must both have shape (len(radii), len(times)) = ({}, {})", radii.len(), times.len())),
+        ));
+    }
+    let grid = grid.inner;
+    let reach = moves.inner.reach(&grid);
+    detached(py, move || {
+        let obstacles = Obstacles::new(times, x, y, radii)?;
+        let ego = Ego::new(ego_radius, ego_offset)?;
+        raster::rasterize(&grid, &obstacles, ego, reach, mode)
+    })
+    .map(|inner| PyOccupancy { inner })
+}
+
+#[pyclass(name = "SearchStatus", module = "fsto._core", frozen, eq, eq_int)]
+#[derive(Clone, Copy, PartialEq)]
+pub enum PySearchStatus {
+    #[pyo3(name = "FOUND")]
+    Found,
+    #[pyo3(name = "NO_PATH")]
+    NoPath,
+    #[pyo3(name = "EXPANSION_LIMIT")]
+    ExpansionLimit,
+}
+
+/// The outcome of one 3D A* search.
+#[pyclass(name = "SearchResult", module = "fsto._core", frozen, get_all)]
+pub struct PySearchResult {
+    status: PySearchStatus,
+    /// Node times, x and y of the path (empty unless found).
+    t: Py<PyArray1<f64>>,
+    x: Py<PyArray1<f64>>,
+    y: Py<PyArray1<f64>>,
+    /// Node indices (i, j, k) of the path, shape (n, 3).
+    nodes: Py<PyArray2<i64>>,
+    cost: f64,
+    expanded: u64,
+    deepest_layer: usize,
+    time_s: f64,
+}
+
+#[pymethods]
+impl PySearchResult {
+    #[getter]
+    fn found(&self) -> bool {
+        self.status == PySearchStatus::Found
+    }
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let status = match self.status {
+            PySearchStatus::Found => "FOUND",
+            PySearchStatus::NoPath => "NO_PATH",
+            PySearchStatus::ExpansionLimit => "EXPANSION_LIMIT",
+        };
+        format!(
+            "SearchResult(status={status}, nodes={}, cost={}, expanded={}, deepest_layer={}, time_s={:.6})",
+            self.t.bind(py).len(),
+            self.cost,
+            self.expanded,
+            self.deepest_layer,
+            self.time_s
+        )
+    }
+}
+
+/// Runs the 3D A* from the node nearest to `start` at t = 0 to any node of the last layer.
+#[pyfunction]
+#[pyo3(signature = (occupancy, moves, start, goal, *, goal_weight = SearchParams::default().goal_weight, max_expansions = None))]
+fn search(
+    py: Python<'_>,
+    occupancy: &Bound<'_, PyOccupancy>,
+    moves: &PyMoveSet,
+    start: (f64, f64),
+    goal: (f64, f64),
+    goal_weight: f64,
+    max_expansions: Option<u64>,
+) -> PyResult<PySearchResult> {
+    let occupancy = &occupancy.get().inner;
+    let moves = moves.inner.clone();
+    let params = SearchParams { goal_weight, max_expansions };
+    let outcome = detached(py, || crate::search::search(occupancy, &moves, start, goal, &params))?;
+    let grid = occupancy.grid();
+    let path = &outcome.path;
+    let coords = |f: &dyn Fn(&[usize; 3]) -> f64| PyArray1::from_iter(py, path.iter().map(f)).unbind();
+    let nodes = Array2::from_shape_fn((path.len(), 3), |(n, axis)| path[n][axis] as i64).into_pyarray(py).unbind();
+    Ok(PySearchResult {
+        status: match outcome.status {
+            Status::Found => PySearchStatus::Found,
+            Status::NoPath => PySearchStatus::NoPath,
+            Status::ExpansionLimit => PySearchStatus::ExpansionLimit,
+        },
+        t: coords(&|n| grid.t.coord(n[2])),
+        x: coords(&|n| grid.x.coord(n[0])),
+        y: coords(&|n| grid.y.coord(n[1])),
+        nodes,
+        cost: outcome.cost,
+        expanded: outcome.expanded,
+        deepest_layer: outcome.deepest_layer,
+        time_s: outcome.elapsed.as_secs_f64(),
+    })
+}
+
+#[pymodule]
+#[pyo3(name = "_core")]
+fn core_module(module: &Bound<'_, PyModule>) -> PyResult<()> {
+    module.add("DEFAULT_MAX_MEMORY_BYTES", DEFAULT_MAX_MEMORY_BYTES)?;
+    module.add("DEFAULT_GOAL_WEIGHT", SearchParams::default().goal_weight)?;
+    module.add_class::<PyGrid>()?;
+    module.add_class::<PyMoveSet>()?;
+    module.add_class::<PyOccupancy>()?;
+    module.add_class::<PySearchStatus>()?;
+    module.add_class::<PySearchResult>()?;
+    module.add_function(wrap_pyfunction!(rasterize, module)?)?;
+    module.add_function(wrap_pyfunction!(search, module)?)?;
+    Ok(())
+}

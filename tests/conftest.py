@@ -1,0 +1,11 @@
+import sys
+from pathlib import Path
+
+from hypothesis import settings
+
+# The oracle and case helpers sit beside the tests.
+sys.path.insert(0, str(Path(__file__).parent))
+
+settings.register_profile("ci", max_examples=200, deadline=None, print_blob=True)
+settings.register_profile("long", max_examples=5000, deadline=None, print_blob=True)
+settings.load_profile("ci")

@@ -1,0 +1,63 @@
+"""The Rust Stage 1 agrees with the pure-Python reference on random cases."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+
+import fsto
+import reference
+from stage1_cases import MOVE_SETS, Case, cases
+
+
+def reference_occupancy(case: Case) -> np.ndarray:
+    grid = case.ref_grid()
+    reach = max(math.hypot(di * grid.x.step, dj * grid.y.step) for di, dj in MOVE_SETS[case.moves])
+    return reference.rasterize(
+        grid, case.times, case.obstacle_x, case.obstacle_y, case.radii, case.ego_radius, case.ego_offset, reach, case.mode
+    )
+
+
+@given(cases())
+def test_occupancy_matches_reference(case: Case) -> None:
+    occupancy = case.rasterize()
+    expected = reference_occupancy(case)
+    actual = occupancy.to_numpy()
+    assert actual.shape == expected.shape
+    mismatch = np.argwhere(actual != expected)
+    assert mismatch.size == 0, f"{len(mismatch)} nodes differ, first (k, j, i) = {mismatch[0].tolist()}"
+    assert occupancy.count_occupied() == int(expected.sum())
+
+
+@given(cases())
+def test_search_cost_matches_reference(case: Case) -> None:
+    occupancy = case.rasterize()
+    i0, j0 = case.start_node
+    if occupancy.is_occupied(i0, j0, 0):
+        with pytest.raises(fsto.StartBlockedError, match="occupied"):
+            fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight)
+        return
+    result = fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight)
+    occupied = occupancy.to_numpy()
+    for informed in (True, False):
+        expected = reference.search(
+            case.ref_grid(), occupied, MOVE_SETS[case.moves], case.start(), case.goal, case.goal_weight, informed
+        )
+        assert result.found == expected.found
+        if expected.found:
+            assert result.cost == pytest.approx(expected.cost, rel=1e-9, abs=1e-9)
+        else:
+            assert result.status == fsto.SearchStatus.NO_PATH
+            assert result.deepest_layer == expected.deepest_layer
+    if result.found:
+        nodes = result.nodes
+        assert nodes[:, 2].tolist() == list(range(occupied.shape[0])), "one node per layer, time increasing"
+        assert not occupied[nodes[:, 2], nodes[:, 1], nodes[:, 0]].any(), "the path only uses free nodes"
+        steps = {tuple(step) for step in np.diff(nodes[:, :2], axis=0).tolist()}
+        assert steps <= set(MOVE_SETS[case.moves]), "the path only uses allowed moves"
+        grid = case.grid()
+        length = np.hypot(np.diff(result.x), np.diff(result.y)).sum()
+        terminal = math.hypot(result.x[-1] - case.goal[0], result.y[-1] - case.goal[1])
+        assert result.cost == pytest.approx(length + case.goal_weight * terminal, rel=1e-9, abs=1e-9)
+        assert result.t[-1] == pytest.approx(grid.horizon)
