@@ -165,16 +165,17 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
                 let end = (t_k + 0.5 * dt).min(horizon);
                 let growth = reach / dt;
                 let mut push = |t: f64| breakpoints.push((obstacles.locate(t), growth * (t - t_k).abs()));
+                let times = &obstacles.times;
+                let inside = |lo: f64, hi: f64| {
+                    let first = times.partition_point(|&s| s <= lo);
+                    &times[first..times.partition_point(|&s| s < hi).max(first)]
+                };
                 push(start);
-                for &s in obstacles.times.iter().filter(|&&s| s > start && s < t_k) {
-                    push(s);
-                }
+                inside(start, t_k).iter().for_each(|&s| push(s));
                 if t_k > start {
                     push(t_k);
                 }
-                for &s in obstacles.times.iter().filter(|&&s| s > t_k && s < end) {
-                    push(s);
-                }
+                inside(t_k, end).iter().for_each(|&s| push(s));
                 if end > t_k {
                     push(end);
                 }

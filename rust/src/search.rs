@@ -181,7 +181,8 @@ impl Heuristic {
     #[inline]
     fn at(&self, x: f64, y: f64, layer: usize) -> f64 {
         let (gx, gy) = self.goal;
-        let direct = (gx - x).hypot(gy - y);
+        // sqrt of the sum rather than hypot: the values are small and hypot is several times slower.
+        let direct = ((gx - x) * (gx - x) + (gy - y) * (gy - y)).sqrt();
         if self.far == 0.0 {
             return self.near * direct;
         }
@@ -192,7 +193,7 @@ impl Heuristic {
         };
         let ex = gap(gx, x, self.lowest.0, self.highest.0, self.x_range);
         let ey = gap(gy, y, self.lowest.1, self.highest.1, self.y_range);
-        self.near * direct + self.far * ex.hypot(ey)
+        self.near * direct + self.far * (ex * ex + ey * ey).sqrt()
     }
 }
 
