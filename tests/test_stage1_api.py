@@ -167,3 +167,9 @@ def test_stub_matches_the_compiled_module() -> None:
         [sys.executable, "-m", "mypy.stubtest", "fsto._core"], capture_output=True, text=True, check=False
     )
     assert run.returncode == 0, run.stdout + run.stderr
+
+
+def test_package_type_checks_strictly() -> None:
+    root = __import__("pathlib").Path(__file__).parents[1]
+    run = subprocess.run([sys.executable, "-m", "mypy"], cwd=root, capture_output=True, text=True, check=False)
+    assert run.returncode == 0, run.stdout + run.stderr

@@ -1,0 +1,5 @@
+import sys
+
+from fsto.cli import main
+
+sys.exit(main())

@@ -1,0 +1,287 @@
+"""The planning problem as immutable, validated objects: vehicle, obstacle trajectories, scenario.
+
+Every check happens at construction and raises :class:`ScenarioError` (a ``ValueError``) whose
+message names the offending field, e.g. ``obstacles[2].radius``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, fields
+from typing import ClassVar, Union
+
+import numpy as np
+import numpy.typing as npt
+
+from fsto.errors import InvalidInputError
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class ScenarioError(InvalidInputError):
+    """A scenario value or document is invalid; ``path`` locates it (``obstacles[2].velocity``)."""
+
+    def __init__(self, path: str, message: str) -> None:
+        super().__init__(f"{path}: {message}" if path else message)
+        self.path = path
+
+
+def _finite(path: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ScenarioError(path, f"must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(path, f"must be finite, got {value}")
+    return value
+
+
+def _positive(path: str, value: float) -> float:
+    if _finite(path, value) <= 0.0:
+        raise ScenarioError(path, f"must be > 0, got {value}")
+    return float(value)
+
+
+def _array(path: str, values: object, shape_tail: tuple[int, ...] = ()) -> FloatArray:
+    try:
+        array = np.array(values, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(path, f"must be an array of numbers ({err})") from None
+    if array.ndim != 1 + len(shape_tail) or array.shape[1:] != shape_tail:
+        raise ScenarioError(path, f"must have shape (n, {', '.join(map(str, shape_tail))})".replace(", )", ")"))
+    if not np.isfinite(array).all():
+        raise ScenarioError(path, "must be finite everywhere")
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """The car-like AGV of the paper (Fig. 1, Table I). Lengths in m, bounds symmetric."""
+
+    wheelbase: float = 1.414
+    front_hang: float = 0.707
+    rear_hang: float = 0.707
+    width: float = 1.414
+    radius: float = 2.0
+    a_max: float = 1.0
+    v_max: float = 1.0
+    phi_max: float = 0.35
+    omega_max: float = 0.3
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = _positive(f"vehicle.{item.name}", getattr(self, item.name))
+            object.__setattr__(self, item.name, value)
+        if self.phi_max >= math.pi / 2:
+            raise ScenarioError("vehicle.phi_max", f"must be < pi/2, got {self.phi_max}")
+
+    @property
+    def centre_offset(self) -> float:
+        """Distance from the rear-axle point P ahead to the geometric centre G."""
+        return (self.wheelbase + self.front_hang - self.rear_hang) / 2.0
+
+    def min_covering_radius(self) -> float:
+        """Radius of the smallest circle centred at G that covers the rectangular body."""
+        length = self.rear_hang + self.wheelbase + self.front_hang
+        return math.hypot(length / 2.0, self.width / 2.0)
+
+
+def _arrays_equal(a: object, b: object, names: tuple[str, ...]) -> bool:
+    return type(a) is type(b) and all(np.array_equal(getattr(a, n), getattr(b, n)) for n in names)
+
+
+@dataclass(frozen=True, eq=False)
+class Bezier:
+    """A Bézier curve of any degree traversed uniformly over ``[0, duration]``, held after."""
+
+    points: FloatArray
+    duration: float
+
+    def __post_init__(self) -> None:
+        points = _array("bezier", self.points, (2,))
+        if len(points) < 2:
+            raise ScenarioError("bezier", f"needs at least 2 control points, got {len(points)}")
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "duration", _positive("duration", self.duration))
+
+    def __eq__(self, other: object) -> bool:
+        return _arrays_equal(self, other, ("points", "duration"))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def positions(self, t: npt.ArrayLike) -> FloatArray:
+        s = np.clip(np.asarray(t, dtype=np.float64) / self.duration, 0.0, 1.0)
+        degree = len(self.points) - 1
+        k = np.arange(degree + 1)
+        binomial = np.array([math.comb(degree, int(i)) for i in k], dtype=np.float64)
+        basis = binomial * s[..., None] ** k * (1.0 - s[..., None]) ** (degree - k)
+        return basis @ self.points
+
+    def speed_bound(self) -> float:
+        # The hodograph is a Bézier of the scaled differences: the convex hull bounds it.
+        degree = len(self.points) - 1
+        return degree * float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).max()) / self.duration
+
+    def interpolation_error(self, step: float) -> float:
+        """Bound on the distance to its chord between samples ``step`` apart: |accel| step^2 / 8."""
+        degree = len(self.points) - 1
+        if degree < 2:
+            return 0.0
+        second = np.linalg.norm(np.diff(self.points, n=2, axis=0), axis=1).max()
+        return degree * (degree - 1) * float(second) / self.duration**2 * step**2 / 8.0
+
+
+@dataclass(frozen=True, eq=False)
+class Waypoints:
+    """Timed waypoints, linear in between, holding the first and last positions outside."""
+
+    t: FloatArray
+    x: FloatArray
+    y: FloatArray
+    key: ClassVar[str] = "waypoints"
+
+    def __post_init__(self) -> None:
+        for name in ("t", "x", "y"):
+            object.__setattr__(self, name, _array(f"{self.key}.{name}", getattr(self, name)))
+        if not len(self.t) == len(self.x) == len(self.y) or len(self.t) == 0:
+            raise ScenarioError(self.key, "t, x and y must be non-empty and of equal length")
+        steps = np.diff(self.t)
+        if (steps <= 0).any():
+            bad = int(np.argmax(steps <= 0)) + 1
+            raise ScenarioError(f"{self.key}.t", f"must be increasing, but t[{bad}] = {self.t[bad]} follows {self.t[bad - 1]}")
+
+    def __eq__(self, other: object) -> bool:
+        return _arrays_equal(self, other, ("t", "x", "y"))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def positions(self, t: npt.ArrayLike) -> FloatArray:
+        t = np.asarray(t, dtype=np.float64)
+        return np.stack([np.interp(t, self.t, self.x), np.interp(t, self.t, self.y)], axis=-1)
+
+    def speed_bound(self) -> float:
+        if len(self.t) < 2:
+            return 0.0
+        return float((np.hypot(np.diff(self.x), np.diff(self.y)) / np.diff(self.t)).max())
+
+    def interpolation_error(self, step: float) -> float:
+        return self.speed_bound() * step / 2.0
+
+
+@dataclass(frozen=True, eq=False)
+class Samples(Waypoints):
+    """Densely sampled positions given by the user, linear between samples."""
+
+    key: ClassVar[str] = "samples"
+
+
+@dataclass(frozen=True)
+class ConstantVelocity:
+    position: tuple[float, float]
+    velocity: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("position", "velocity"):
+            values = _array(name, [getattr(self, name)], (2,))[0]
+            object.__setattr__(self, name, (float(values[0]), float(values[1])))
+
+    def positions(self, t: npt.ArrayLike) -> FloatArray:
+        times: FloatArray = np.asarray(t, dtype=np.float64)[..., None]
+        return np.asarray(self.position, dtype=np.float64) + times * np.asarray(self.velocity, dtype=np.float64)
+
+    def speed_bound(self) -> float:
+        return math.hypot(*self.velocity)
+
+    def interpolation_error(self, step: float) -> float:
+        return 0.0
+
+
+Trajectory = Union[Bezier, Waypoints, ConstantVelocity]
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    radius: float
+    trajectory: Trajectory
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", _positive("radius", self.radius))
+
+
+@dataclass(frozen=True)
+class State:
+    """Configuration [x, y, theta, v, phi, a, omega] of eq. (3); the goal uses the same fields."""
+
+    x: float
+    y: float
+    theta: float = 0.0
+    v: float = 0.0
+    phi: float = 0.0
+    a: float = 0.0
+    omega: float = 0.0
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            object.__setattr__(self, item.name, _finite(item.name, getattr(self, item.name)))
+
+
+@dataclass(frozen=True)
+class MapBounds:
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            object.__setattr__(self, item.name, _finite(f"map.{item.name}", getattr(self, item.name)))
+        for axis in ("x", "y"):
+            lo, hi = getattr(self, f"{axis}_min"), getattr(self, f"{axis}_max")
+            if hi <= lo:
+                raise ScenarioError(f"map.{axis}_max", f"must exceed {axis}_min = {lo}, got {hi}")
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.x_min <= x <= self.x_max and self.y_min <= y <= self.y_max
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One planning problem: map, horizon t_f, vehicle, start (eq. 3), goal (eqs. 4-5), obstacles."""
+
+    map: MapBounds
+    horizon: float
+    start: State
+    goal: State
+    obstacles: tuple[Obstacle, ...] = ()
+    vehicle: Vehicle = field(default_factory=Vehicle)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "horizon", _positive("horizon", self.horizon))
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if not self.map.contains(self.start.x, self.start.y):
+            raise ScenarioError("start", f"({self.start.x}, {self.start.y}) lies outside the map {self.map}")
+        limits = {"v": self.vehicle.v_max, "phi": self.vehicle.phi_max, "a": self.vehicle.a_max, "omega": self.vehicle.omega_max}
+        for name, bound in limits.items():
+            for role, state in (("start", self.start), ("goal", self.goal)):
+                value = getattr(state, name)
+                if abs(value) > bound:
+                    raise ScenarioError(f"{role}.{name}", f"|{value}| exceeds the vehicle bound {bound}")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Scenario:
+        from fsto.scenario_file import load
+
+        return load(path)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        from fsto.scenario_file import save
+
+        save(self, path)
+
+    def obstacle_positions(self, t: npt.ArrayLike) -> FloatArray:
+        """Positions of every obstacle at times ``t``: shape (obstacles, len(t), 2)."""
+        t = np.asarray(t, dtype=np.float64)
+        if not self.obstacles:
+            return np.empty((0, *t.shape, 2))
+        return np.stack([o.trajectory.positions(t) for o in self.obstacles])

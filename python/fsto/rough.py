@@ -1,0 +1,70 @@
+"""Stage 1 on a scenario: sample the obstacles, rasterize them into the grid, run the 3D A*.
+
+Grid nodes stand for the rear-axle point P, so the covering circle's centre G may lie anywhere
+within ``vehicle.centre_offset`` of a node; obstacles are sampled ``samples_per_step`` times per
+time step and their radius grows by the trajectory's bound on its distance from the sampled
+polyline. A path through free nodes of the swept occupancy therefore keeps the covering circle
+clear of every true obstacle trajectory in continuous time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from fsto._core import DEFAULT_GOAL_WEIGHT, DEFAULT_MAX_MEMORY_BYTES, Grid, MoveSet, Occupancy, SearchResult, rasterize, search
+from fsto.model import Scenario
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """Resolution and rules of Stage 1; the defaults are the paper's 1 m x 1 m x 1 s grid."""
+
+    dx: float = 1.0
+    dy: float = 1.0
+    dt: float = 1.0
+    moves: Literal["forward", "omni"] = "forward"
+    mode: Literal["swept", "point"] = "swept"
+    goal_weight: float = DEFAULT_GOAL_WEIGHT
+    samples_per_step: int = 2
+    max_expansions: int | None = None
+    max_memory_bytes: int = DEFAULT_MAX_MEMORY_BYTES
+
+    def move_set(self) -> MoveSet:
+        return MoveSet.forward() if self.moves == "forward" else MoveSet.omni()
+
+
+@dataclass(frozen=True)
+class RoughPlan:
+    grid: Grid
+    occupancy: Occupancy
+    result: SearchResult
+
+
+def occupancy_of(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> Occupancy:
+    bounds = scenario.map
+    grid = Grid(
+        bounds.x_min, bounds.x_max, bounds.y_min, bounds.y_max, scenario.horizon,
+        settings.dx, settings.dy, settings.dt, max_memory_bytes=settings.max_memory_bytes,
+    )
+    step = grid.dt / max(1, settings.samples_per_step)
+    times = np.linspace(0.0, grid.horizon, round(grid.horizon / step) + 1)
+    positions = scenario.obstacle_positions(times)
+    radii = [o.radius + o.trajectory.interpolation_error(times[1] - times[0] if len(times) > 1 else 0.0) for o in scenario.obstacles]
+    return rasterize(
+        grid, times, positions[..., 0], positions[..., 1], radii,
+        ego_radius=scenario.vehicle.radius, ego_offset=scenario.vehicle.centre_offset,
+        moves=settings.move_set(), mode=settings.mode,
+    )
+
+
+def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> RoughPlan:
+    """Runs Stage 1. Raises :class:`fsto.StartBlockedError` when the start is covered at t = 0."""
+    occupancy = occupancy_of(scenario, settings)
+    result = search(
+        occupancy, settings.move_set(), (scenario.start.x, scenario.start.y), (scenario.goal.x, scenario.goal.y),
+        goal_weight=settings.goal_weight, max_expansions=settings.max_expansions,
+    )
+    return RoughPlan(occupancy.grid, occupancy, result)

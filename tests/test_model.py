@@ -1,0 +1,168 @@
+"""Scenario model, file format and generators."""
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import jsonschema
+
+import fsto.scenario_file as scenario_file
+from fsto.model import Bezier, ConstantVelocity, MapBounds, Obstacle, Samples, Scenario, ScenarioError, State, Vehicle, Waypoints
+from fsto.scenarios import paper_example, table2_case
+
+SCHEMA = json.loads((Path(scenario_file.__file__).parent / "scenario.schema.json").read_text())
+EXAMPLE = {
+    "format": "fsto.scenario/1",
+    "horizon": 40.0,
+    "map": {"x_min": 0, "x_max": 40, "y_min": 0, "y_max": 10},
+    "vehicle": {"radius": 2.0},
+    "start": {"x": 0, "y": 5, "theta": 0, "v": 0, "phi": 0, "a": 0, "omega": 0},
+    "goal": {"x": 40, "y": 5},
+    "obstacles": [
+        {"radius": 0.8, "bezier": [[3, 1], [20, 9], [25, 2], [39, 8]]},
+        {"radius": 0.6, "waypoints": {"t": [0, 20, 40], "x": [10, 15, 30], "y": [0, 5, 10]}},
+        {"radius": 0.5, "position": [30, 2], "velocity": [-0.5, 0.1]},
+        {"radius": 1.0, "position": [20, 8]},
+        {"radius": 0.7, "samples": {"t": [0, 1, 2], "x": [5, 6, 7], "y": [5, 5, 5]}},
+    ],
+}
+
+
+def test_example_document_loads_and_round_trips(tmp_path: Path) -> None:
+    jsonschema.validate(EXAMPLE, SCHEMA)
+    scenario = scenario_file.from_dict(EXAMPLE)
+    kinds = [type(o.trajectory) for o in scenario.obstacles]
+    assert kinds == [Bezier, Waypoints, ConstantVelocity, ConstantVelocity, Samples]
+    path = tmp_path / "s.json"
+    scenario.save(path)
+    jsonschema.validate(json.loads(path.read_text()), SCHEMA)
+    assert Scenario.load(path) == scenario
+
+
+@pytest.mark.parametrize(
+    ("edit", "path", "message"),
+    [
+        (lambda d: d.update(format="fsto.scenario/2"), "format", "must be 'fsto.scenario/1'"),
+        (lambda d: d.update(extra=1), "extra", "unknown key"),
+        (lambda d: d["obstacles"][2].update(velocity="fast"), "obstacles[2].velocity", "array of numbers"),
+        (lambda d: d["obstacles"][2].update(speed=[1, 1]), "obstacles[2].speed", "unknown key"),
+        (lambda d: d["obstacles"][0].update(radius=-1), "obstacles[0].radius", "must be > 0"),
+        (lambda d: d["obstacles"][0].update(radius=0), "obstacles[0].radius", "must be > 0"),
+        (lambda d: d["obstacles"][0].update(bezier=[[1, 2]]), "obstacles[0].bezier", "at least 2 control points"),
+        (lambda d: d["obstacles"][1]["waypoints"].update(t=[0, 20, 20]), "obstacles[1].waypoints.t", "must be increasing"),
+        (lambda d: d.update(horizon=0), "horizon", "> 0"),
+        (lambda d: d.update(horizon=float("nan")), "horizon", "> 0"),
+        (lambda d: d["map"].update(x_max=-1), "map.x_max", "must exceed x_min"),
+        (lambda d: d["start"].update(x=50), "start", "outside the map"),
+        (lambda d: d["start"].update(v=2.0), "start.v", "exceeds the vehicle bound"),
+        (lambda d: d["goal"].update(y=float("inf")), "goal.y", "must be finite"),
+        (lambda d: d["vehicle"].update(radius="big"), "vehicle.radius", "must be a number"),
+        (lambda d: d.pop("goal"), "goal", "is required"),
+        (lambda d: d["obstacles"][3].update(bezier=[[0, 0], [1, 1]]), "obstacles[3]", "exactly one of"),
+    ],
+)
+def test_invalid_documents_name_the_field(edit, path: str, message: str) -> None:  # type: ignore[no-untyped-def]
+    document = copy.deepcopy(EXAMPLE)
+    edit(document)
+    with pytest.raises(ScenarioError, match=message) as info:
+        scenario_file.from_dict(document)
+    assert info.value.path == path
+    assert isinstance(info.value, ValueError)
+    # The schema checks structure and signs; ordering, the map and the bounds are checked in code.
+    semantic = {"horizon", "start", "start.v", "map.x_max", "goal.y", "obstacles[1].waypoints.t"}
+    if path not in semantic:
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(document, SCHEMA)
+
+
+def test_unreadable_files_give_one_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match="cannot read scenario file"):
+        Scenario.load(tmp_path / "missing.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ScenarioError, match="not valid JSON"):
+        Scenario.load(bad)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ScenarioError):
+        Scenario.load(deep)
+
+
+def test_vehicle_defaults_are_table_one() -> None:
+    vehicle = Vehicle()
+    assert (vehicle.wheelbase, vehicle.radius, vehicle.v_max, vehicle.phi_max, vehicle.omega_max) == (1.414, 2.0, 1.0, 0.35, 0.3)
+    assert vehicle.centre_offset == pytest.approx(0.707)
+    assert vehicle.min_covering_radius() == pytest.approx(np.hypot(1.414, 0.707))
+    with pytest.raises(ScenarioError, match="vehicle.width"):
+        Vehicle(width=-1.0)
+
+
+def test_trajectories_match_closed_forms() -> None:
+    bezier = Bezier([[3, 1], [20, 9], [25, 2], [39, 8]], 40.0)
+    assert bezier.positions([0.0, 40.0, 50.0]).tolist() == [[3, 1], [39, 8], [39, 8]]
+    mid = bezier.positions(np.array([20.0]))[0]
+    assert mid == pytest.approx((np.array([3, 1]) + 3 * np.array([20, 9]) + 3 * np.array([25, 2]) + np.array([39, 8])) / 8)
+    moving = ConstantVelocity((30.0, 2.0), (-0.5, 0.1))
+    assert moving.positions([10.0])[0] == pytest.approx([25.0, 3.0])
+    waypoints = Waypoints([0, 20, 40], [10, 15, 30], [0, 5, 10])
+    assert waypoints.positions([10.0, 60.0, -1.0]).tolist() == [[12.5, 2.5], [30, 10], [10, 0]]
+
+
+@given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=2, max_size=7), st.floats(1.0, 100.0))
+def test_bezier_speed_and_chord_bounds_hold(points: list[tuple[float, float]], duration: float) -> None:
+    curve = Bezier(points, duration)
+    t = np.linspace(0.0, duration, 4001)
+    p = curve.positions(t)
+    speeds = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
+    assert speeds.max() <= curve.speed_bound() * (1 + 1e-9) + 1e-9
+    step = duration / 20
+    coarse_t = np.linspace(0.0, duration, 21)
+    chord = np.stack([np.interp(t, coarse_t, curve.positions(coarse_t)[:, axis]) for axis in (0, 1)], axis=1)
+    assert np.linalg.norm(chord - p, axis=1).max() <= curve.interpolation_error(step) + 1e-9
+
+
+@st.composite
+def scenarios(draw: st.DrawFn) -> Scenario:
+    number = st.floats(-100, 100, allow_nan=False)
+    x_min, y_min = draw(number), draw(number)
+    bounds = MapBounds(x_min, x_min + draw(st.floats(1, 100)), y_min, y_min + draw(st.floats(1, 100)))
+    horizon = draw(st.floats(0.1, 1000))
+    obstacles = []
+    for _ in range(draw(st.integers(0, 4))):
+        kind = draw(st.sampled_from(["bezier", "waypoints", "samples", "position"]))
+        if kind == "bezier":
+            trajectory: object = Bezier(draw(st.lists(st.tuples(number, number), min_size=2, max_size=5)), draw(st.sampled_from([horizon, 7.5])))
+        elif kind == "position":
+            trajectory = ConstantVelocity((draw(number), draw(number)), (draw(number), draw(number)))
+        else:
+            times = sorted(draw(st.lists(st.floats(0, 1000), min_size=1, max_size=5, unique=True)))
+            cls = Waypoints if kind == "waypoints" else Samples
+            trajectory = cls(times, [draw(number) for _ in times], [draw(number) for _ in times])
+        obstacles.append(Obstacle(draw(st.floats(0.01, 10)), trajectory))  # type: ignore[arg-type]
+    start = State(draw(st.floats(bounds.x_min, bounds.x_max)), draw(st.floats(bounds.y_min, bounds.y_max)), draw(number))
+    return Scenario(bounds, horizon, start, State(draw(number), draw(number)), tuple(obstacles))
+
+
+@given(scenarios())
+def test_round_trip_is_exact(scenario: Scenario) -> None:
+    document = json.loads(json.dumps(scenario_file.to_dict(scenario)))
+    jsonschema.validate(document, SCHEMA)
+    assert scenario_file.from_dict(document) == scenario
+
+
+def test_generators_are_reproducible() -> None:
+    first = paper_example(0).obstacles[0]
+    assert first.trajectory.points[0].tolist() == [25.478467492858172, 2.697867137638703]  # type: ignore[union-attr]
+    assert first.radius == 0.7718124957327115
+    assert paper_example(5) == paper_example(5) and paper_example(5) != paper_example(6)
+    for n in range(1, 11):
+        case = table2_case(n, seed=n)
+        assert len(case.obstacles) == n
+        for obstacle in case.obstacles:
+            p0 = obstacle.trajectory.positions([0.0])[0]
+            assert np.hypot(p0[0] - 0.707, p0[1] - 5.0) > 2.0 + obstacle.radius
