@@ -1,0 +1,125 @@
+"""End-to-end Stage 1 latency from Python: rasterization + search on Table II cases, the
+pure-Python reference on the same cases, and the 401 x 101 x 401 grid with its peak memory.
+
+    python benches/stage1_latency.py [--cases 300] [--obstacles 10] [--reference-cases 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
+
+import fsto  # noqa: E402
+import reference  # noqa: E402
+from fsto.rough import SearchSettings, occupancy_of  # noqa: E402
+from fsto.scenarios import table2_case  # noqa: E402
+
+
+def sampled(scenario: fsto.model.Scenario, grid: fsto.Grid) -> tuple[np.ndarray, np.ndarray, list[float]]:
+    times = np.linspace(0.0, grid.horizon, 2 * (grid.nt - 1) + 1)
+    radii = [o.radius + o.trajectory.interpolation_error(times[1]) for o in scenario.obstacles]
+    return times, scenario.obstacle_positions(times), radii
+
+
+def stage1(scenario: fsto.model.Scenario, settings: SearchSettings) -> fsto.SearchResult | None:
+    occupancy = occupancy_of(scenario, settings)
+    try:
+        return fsto.search(occupancy, settings.move_set(), (0.0, 5.0), (40.0, 5.0))
+    except fsto.StartBlockedError:
+        return None
+
+
+def large_grid() -> None:
+    """Runs in a child process so that its peak RSS is its own."""
+    scenario = table2_case(10, seed=1)
+    scale = np.array([10.0, 10.0])
+    obstacles = tuple(
+        fsto.model.Obstacle(o.radius, fsto.model.Bezier(o.trajectory.points * scale, 400.0))  # type: ignore[union-attr]
+        for o in scenario.obstacles
+    )
+    big = fsto.model.Scenario(
+        fsto.model.MapBounds(0, 400, 0, 100), 400.0, fsto.model.State(0, 50), fsto.model.State(400, 50), obstacles
+    )
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    began = time.perf_counter()
+    occupancy = occupancy_of(big)
+    result = fsto.search(occupancy, fsto.MoveSet.forward(), (0.0, 50.0), (400.0, 50.0))
+    elapsed = time.perf_counter() - began
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(f"large grid {occupancy.grid.nx} x {occupancy.grid.ny} x {occupancy.grid.nt}: {elapsed * 1e3:.1f} ms "
+          f"({result.status}, {result.expanded} expanded), peak RSS {peak / 1024:.1f} MB "
+          f"(+{(peak - before) / 1024:.1f} MB over the interpreter with numpy and fsto loaded)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--cases", type=int, default=300)
+    parser.add_argument("--obstacles", type=int, default=10)
+    parser.add_argument("--reference-cases", type=int, default=10)
+    parser.add_argument("--large-only", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.large_only:
+        large_grid()
+        return
+    settings = SearchSettings()
+    scenarios = [table2_case(args.obstacles, seed) for seed in range(args.cases)]
+    for scenario in scenarios[:20]:
+        stage1(scenario, settings)
+    grid = fsto.Grid(0, 40, 0, 10, 40, 1, 1, 1)
+    forward = fsto.MoveSet.forward()
+    core_times, full_times, found, blocked = [], [], 0, 0
+    for scenario in scenarios:
+        t, positions, radii = sampled(scenario, grid)
+        began = time.perf_counter()
+        occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0,
+                                   ego_offset=scenario.vehicle.centre_offset, moves=forward)
+        try:
+            found += fsto.search(occupancy, forward, (0.0, 5.0), (40.0, 5.0)).found
+        except fsto.StartBlockedError:
+            blocked += 1
+        core_times.append(time.perf_counter() - began)
+        began = time.perf_counter()
+        stage1(scenario, settings)
+        full_times.append(time.perf_counter() - began)
+    for label, values in (("rasterize + search calls", core_times), ("scenario to path (with sampling)", full_times)):
+        ms = np.array(values) * 1e3
+        print(f"{label}, paper grid, {args.obstacles} obstacles, {args.cases} cases: median {np.median(ms):.4f} ms, "
+              f"p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms")
+    print(f"found {found}, start blocked {blocked} of {args.cases}")
+
+    ref_times, fast_times = [], []
+    ref_grid = reference.RefGrid.of(0, 40, 0, 10, 40, 1, 1, 1)
+    moves = fsto.MoveSet.forward().steps
+    for scenario in scenarios[: args.reference_cases]:
+        t, positions, radii = sampled(scenario, grid)
+        began = time.perf_counter()
+        occupied = reference.rasterize(
+            ref_grid, t.tolist(), positions[..., 0].tolist(), positions[..., 1].tolist(), radii,
+            scenario.vehicle.radius, scenario.vehicle.centre_offset, math.sqrt(2.0), "swept",
+        )
+        if not occupied[0, 5, 0]:
+            reference.search(ref_grid, occupied, moves, (0.0, 5.0), (40.0, 5.0), fsto.DEFAULT_GOAL_WEIGHT)
+        ref_times.append(time.perf_counter() - began)
+        began = time.perf_counter()
+        occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0,
+                                   ego_offset=scenario.vehicle.centre_offset, moves=forward)
+        if not occupancy.is_occupied(0, 5, 0):
+            fsto.search(occupancy, forward, (0.0, 5.0), (40.0, 5.0))
+        fast_times.append(time.perf_counter() - began)
+    ratio = np.median(ref_times) / np.median(fast_times)
+    print(f"pure-Python reference on {args.reference_cases} of the cases: median {np.median(ref_times) * 1e3:.1f} ms, "
+          f"fsto {np.median(fast_times) * 1e3:.4f} ms: {ratio:.0f}x faster")
+    subprocess.run([sys.executable, __file__, "--large-only"], check=True)
+
+
+if __name__ == "__main__":
+    main()
