@@ -13,8 +13,30 @@ from fsto._core import (
     search,
 )
 from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, StartBlockedError
+from fsto.model import (
+    Bezier,
+    ConstantVelocity,
+    MapBounds,
+    Obstacle,
+    Samples,
+    Scenario,
+    ScenarioError,
+    State,
+    Vehicle,
+    Waypoints,
+)
 
 __all__ = [
+    "Bezier",
+    "ConstantVelocity",
+    "MapBounds",
+    "Obstacle",
+    "Samples",
+    "Scenario",
+    "ScenarioError",
+    "State",
+    "Vehicle",
+    "Waypoints",
     "DEFAULT_GOAL_WEIGHT",
     "DEFAULT_MAX_MEMORY_BYTES",
     "FstoError",
