@@ -20,14 +20,8 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
 
 import fsto  # noqa: E402
 import reference  # noqa: E402
-from fsto.rough import SearchSettings, occupancy_of  # noqa: E402
+from fsto.rough import SearchSettings, obstacle_samples, occupancy_of  # noqa: E402
 from fsto.scenarios import table2_case  # noqa: E402
-
-
-def sampled(scenario: fsto.model.Scenario, grid: fsto.Grid) -> tuple[np.ndarray, np.ndarray, list[float]]:
-    times = np.linspace(0.0, grid.horizon, 2 * (grid.nt - 1) + 1)
-    radii = [o.radius + o.trajectory.interpolation_error(times[1]) for o in scenario.obstacles]
-    return times, scenario.obstacle_positions(times), radii
 
 
 def stage1(scenario: fsto.model.Scenario, settings: SearchSettings) -> fsto.SearchResult | None:
@@ -78,7 +72,7 @@ def main() -> None:
     forward = fsto.MoveSet.forward()
     core_times, full_times, found, blocked = [], [], 0, 0
     for scenario in scenarios:
-        t, positions, radii = sampled(scenario, grid)
+        t, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
         began = time.perf_counter()
         occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0,
                                    ego_offset=scenario.vehicle.centre_offset, moves=forward)
@@ -100,7 +94,7 @@ def main() -> None:
     ref_grid = reference.RefGrid.of(0, 40, 0, 10, 40, 1, 1, 1)
     moves = fsto.MoveSet.forward().steps
     for scenario in scenarios[: args.reference_cases]:
-        t, positions, radii = sampled(scenario, grid)
+        t, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
         began = time.perf_counter()
         occupied = reference.rasterize(
             ref_grid, t.tolist(), positions[..., 0].tolist(), positions[..., 1].tolist(), radii,

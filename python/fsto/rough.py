@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 
 from fsto._core import DEFAULT_GOAL_WEIGHT, DEFAULT_MAX_MEMORY_BYTES, Grid, MoveSet, Occupancy, SearchResult, rasterize, search
-from fsto.model import Scenario
+from fsto.model import FloatArray, Scenario
 
 
 @dataclass(frozen=True)
@@ -43,16 +43,22 @@ class RoughPlan:
     result: SearchResult
 
 
+def obstacle_samples(scenario: Scenario, grid: Grid, samples_per_step: int) -> tuple[FloatArray, FloatArray, list[float]]:
+    """Shared sample times, positions (obstacles, times, 2) and radii grown by each trajectory's
+    distance bound from its sampled polyline."""
+    step = grid.dt / max(1, samples_per_step)
+    times = np.linspace(0.0, grid.horizon, round(grid.horizon / step) + 1)
+    radii = [o.radius + o.trajectory.interpolation_error(float(times[1] - times[0])) for o in scenario.obstacles]
+    return times, scenario.obstacle_positions(times), radii
+
+
 def occupancy_of(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> Occupancy:
     bounds = scenario.map
     grid = Grid(
         bounds.x_min, bounds.x_max, bounds.y_min, bounds.y_max, scenario.horizon,
         settings.dx, settings.dy, settings.dt, max_memory_bytes=settings.max_memory_bytes,
     )
-    step = grid.dt / max(1, settings.samples_per_step)
-    times = np.linspace(0.0, grid.horizon, round(grid.horizon / step) + 1)
-    positions = scenario.obstacle_positions(times)
-    radii = [o.radius + o.trajectory.interpolation_error(times[1] - times[0] if len(times) > 1 else 0.0) for o in scenario.obstacles]
+    times, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
     return rasterize(
         grid, times, positions[..., 0], positions[..., 1], radii,
         ego_radius=scenario.vehicle.radius, ego_offset=scenario.vehicle.centre_offset,

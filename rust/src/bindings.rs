@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyType;
 
 use crate::error::Error;
-use crate::grid::{Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
+use crate::grid::{Axis, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
 use crate::raster::{self, Ego, Mode, Obstacles};
 use crate::search::{MoveSet, SearchParams, Status};
 
@@ -53,6 +53,10 @@ fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, Al
         return Err(core_error(py, Error::invalid(field, format!("must be a {ndim}-D array, got shape {shape:?}"))));
     }
     Ok((array.as_array().iter().copied().collect(), shape))
+}
+
+fn coords(py: Python<'_>, axis: Axis) -> Bound<'_, PyArray1<f64>> {
+    PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
 }
 
 /// The x-y-t grid: nodes at both ends of every range, steps no coarser than the resolution given.
@@ -127,16 +131,13 @@ impl PyGrid {
         self.inner.memory_bytes()
     }
     fn xs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let axis = self.inner.x;
-        PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
+        coords(py, self.inner.x)
     }
     fn ys<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let axis = self.inner.y;
-        PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
+        coords(py, self.inner.y)
     }
     fn ts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let axis = self.inner.t;
-        PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
+        coords(py, self.inner.t)
     }
     fn __repr__(&self) -> String {
         let g = &self.inner;
