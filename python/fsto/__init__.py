@@ -12,7 +12,7 @@ from fsto._core import (
     rasterize,
     search,
 )
-from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, StartBlockedError
+from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, PlanningFailedError, StartBlockedError
 from fsto.model import (
     Bezier,
     ConstantVelocity,
@@ -25,8 +25,28 @@ from fsto.model import (
     Vehicle,
     Waypoints,
 )
+from fsto.ocp import OcpSettings
+from fsto.planner import Planner, PlannerSettings, plan
+from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
+from fsto.rough import SearchSettings
+from fsto.verify import Tolerances, Verification, verify
 
 __all__ = [
+    "OcpSettings",
+    "Path",
+    "PlanResult",
+    "PlanStatus",
+    "Planner",
+    "PlannerSettings",
+    "PlanningFailedError",
+    "SearchSettings",
+    "Stage1Report",
+    "Stage2Report",
+    "Tolerances",
+    "Trajectory",
+    "Verification",
+    "plan",
+    "verify",
     "Bezier",
     "ConstantVelocity",
     "MapBounds",

@@ -15,3 +15,12 @@ class GridTooLargeError(InvalidInputError):
 
 class StartBlockedError(InvalidInputError):
     """The start node is occupied at t = 0, so no collision-free path can leave it."""
+
+
+class PlanningFailedError(FstoError):
+    """Raised by ``PlanResult.raise_for_status()``; ``status`` and ``result`` tell what failed."""
+
+    def __init__(self, status: str, message: str, result: object) -> None:
+        super().__init__(message)
+        self.status = status
+        self.result = result

@@ -1,0 +1,304 @@
+"""Stage 2: the optimal control problem of the paper (eqs. 1-6), discretized with explicit Euler.
+
+States ``[x, y, theta, v, phi]`` live at the NE + 1 nodes ``t_k = k h``, controls ``[a, omega]``
+are held constant over each element ``[t_k, t_k+1)``. The value of the controls *at* t_f, which the
+terminal condition (4) fixes, acts on no element and is therefore not a variable: the trajectory
+reports it as the goal's ``a`` and ``omega``.
+
+Variables and constraints are ordered stage by stage, ``X_0, U_0, X_1, U_1, ..., X_NE``, with each
+stage's dynamics gap first, so that fatrop's structure detection sees an optimal control problem.
+
+One :class:`TrajectoryProblem` is built per :class:`ProblemShape`; everything that changes from plan
+to plan (start, goal, obstacle positions, required distances, vehicle geometry, bounds, step) is a
+parameter or a bound, so the symbolics are never rebuilt in the hot path.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import casadi as ca
+import numpy as np
+
+from fsto.model import FloatArray, Scenario
+
+STATE_NAMES = ("x", "y", "theta", "v", "phi")
+CONTROL_NAMES = ("a", "omega")
+NX, NU = len(STATE_NAMES), len(CONTROL_NAMES)
+INF = math.inf
+
+Solver = Literal["ipopt", "fatrop"]
+
+
+@dataclass(frozen=True)
+class OcpSettings:
+    """How Stage 2 discretizes and solves the problem.
+
+    ``elements``: NE of Table I. ``solver``: the interior-point method. ``continuous_safety``: raise
+    the distance each node must keep so that the motion between nodes, with the ego linear and the
+    obstacles on their true trajectories, stays clear (off = the paper's node-only constraint (2)).
+    ``safety_margin`` (m) is kept on top of that. ``keep_in_map``: the covering circle's centre G
+    stays inside the map at every node (the paper does not ask for it). ``regularization``: weight of
+    ``h * sum(a^2 + omega^2)`` added to the cost (5); zero in the paper.
+    """
+
+    elements: int = 80
+    solver: Solver = "ipopt"
+    continuous_safety: bool = True
+    safety_margin: float = 0.005
+    keep_in_map: bool = True
+    regularization: float = 0.0
+    max_iterations: int = 300
+    tolerance: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.elements, int) or self.elements < 2:
+            raise ValueError(f"elements must be an integer >= 2, got {self.elements!r}")
+        if self.solver not in ("ipopt", "fatrop"):
+            raise ValueError(f"solver must be 'ipopt' or 'fatrop', got {self.solver!r}")
+        for name in ("safety_margin", "regularization"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        if self.max_iterations < 1 or not self.tolerance > 0:
+            raise ValueError("max_iterations must be >= 1 and tolerance > 0")
+
+    @classmethod
+    def paper(cls, solver: Solver = "ipopt") -> OcpSettings:
+        """The formulation exactly as published: node-only collision constraints, no extras."""
+        return cls(solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False)
+
+
+@dataclass(frozen=True)
+class ProblemShape:
+    """What decides the symbolic structure; one solver is built per distinct shape."""
+
+    elements: int
+    obstacles: int
+    solver: Solver
+    max_iterations: int
+    tolerance: float
+
+    @classmethod
+    def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
+        return cls(settings.elements, len(scenario.obstacles), settings.solver, settings.max_iterations, settings.tolerance)
+
+
+@dataclass(frozen=True)
+class Guess:
+    """Initial values for every NLP variable: states (NE + 1, 5) and controls (NE, 2)."""
+
+    states: FloatArray
+    controls: FloatArray
+
+
+@dataclass(frozen=True)
+class OcpSolution:
+    converged: bool
+    return_status: str
+    iterations: int
+    cost: float
+    states: FloatArray
+    controls: FloatArray
+    time_s: float
+
+
+def node_times(scenario: Scenario, elements: int) -> FloatArray:
+    return np.linspace(0.0, scenario.horizon, elements + 1)
+
+
+def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSettings) -> FloatArray:
+    """Distance (obstacles, nodes) between G and each obstacle centre that node k must keep.
+
+    On an element the ego's centre G and an obstacle's chord both move linearly, so their offset
+    ``p(s) = (1 - s) p_k + s p_k+1`` obeys ``|p(s)|^2 >= min(|p_k|^2, |p_k+1|^2) - |p_k+1 - p_k|^2 / 4``.
+    Requiring ``D^2 = (R + r + e)^2 + delta^2 / 4`` at both ends, with ``delta`` bounding the offset's
+    change over the element, keeps the chords ``R + r + e`` apart; ``e`` covers how far the true
+    obstacle strays from its chord, how far G strays from its chord while the heading turns, and the
+    safety margin.
+    """
+    vehicle = scenario.vehicle
+    radii = np.array([vehicle.radius + o.radius for o in scenario.obstacles])[:, None]
+    if not settings.continuous_safety:
+        return np.broadcast_to(radii + settings.safety_margin, (len(scenario.obstacles), len(times))).copy()
+    h = float(times[1] - times[0])
+    ego_step, ego_bow = _centre_motion_bounds(scenario, h)
+    bows = np.array([o.trajectory.interpolation_error(h) for o in scenario.obstacles])[:, None]
+    positions = scenario.obstacle_positions(times)
+    delta = ego_step + np.linalg.norm(np.diff(positions, axis=1), axis=2)
+    # Node k bounds both the element before it and the one after it.
+    worst = np.maximum(np.pad(delta, ((0, 0), (1, 0))), np.pad(delta, ((0, 0), (0, 1))))
+    keep = radii + bows + ego_bow + settings.safety_margin
+    distances: FloatArray = np.sqrt(keep**2 + worst**2 / 4.0)
+    return distances
+
+
+def map_inset(scenario: Scenario, settings: OcpSettings) -> float:
+    """How far inside the map G must stay at the nodes so that it stays inside between them."""
+    if not settings.continuous_safety:
+        return settings.safety_margin
+    return _centre_motion_bounds(scenario, scenario.horizon / settings.elements)[1] + settings.safety_margin
+
+
+def _centre_motion_bounds(scenario: Scenario, h: float) -> tuple[float, float]:
+    """Over one element: the most G can move, and the most it can stray from its chord while the
+    heading turns at the largest rate v_max tan(phi_max) / L."""
+    vehicle = scenario.vehicle
+    turn = h * vehicle.v_max * math.tan(vehicle.phi_max) / vehicle.wheelbase
+    return h * vehicle.v_max + vehicle.centre_offset * turn, vehicle.centre_offset * turn**2 / 8.0
+
+
+class TrajectoryProblem:
+    """The discretized OCP for one :class:`ProblemShape`, with its NLP solver built once.
+
+    Not thread-safe: CasADi functions keep per-call workspaces, so give each thread its own (the
+    :class:`fsto.Planner` does).
+    """
+
+    def __init__(self, shape: ProblemShape) -> None:
+        started = time.perf_counter()
+        self.shape = shape
+        ne, n_obs = shape.elements, shape.obstacles
+        start = ca.SX.sym("start", NX + NU)  # x0..phi0, a0, omega0
+        target = ca.SX.sym("target", 5)  # x_f, y_f, theta_f, v_f, phi_f
+        geometry = ca.SX.sym("geometry", 4)  # h, wheelbase, centre offset, regularization weight
+        obstacles = ca.SX.sym("obstacles", 2 * n_obs, ne + 1)  # rows x_i, y_i; column per node
+        distances = ca.SX.sym("distances", max(n_obs, 1), ne + 1)
+        h, wheelbase, offset, reg = geometry[0], geometry[1], geometry[2], geometry[3]
+
+        state, control = ca.SX.sym("state", NX), ca.SX.sym("control", NU)
+        x, y, theta, v, phi = (state[i] for i in range(NX))
+        rate = ca.vertcat(v * ca.cos(theta), v * ca.sin(theta), v * ca.tan(phi) / wheelbase, control[0], control[1])
+        step = ca.Function("euler", [state, control, geometry], [state + h * rate])
+        centre = ca.Function("centre", [state, geometry], [ca.vertcat(x + offset * ca.cos(theta), y + offset * ca.sin(theta))])
+
+        states = [ca.SX.sym(f"X{k}", NX) for k in range(ne + 1)]
+        controls = [ca.SX.sym(f"U{k}", NU) for k in range(ne)]
+        variables: list[ca.SX] = []
+        rows: list[ca.SX] = []
+        equality: list[bool] = []
+        # Row kinds in order, so that bounds can be laid out to match in :meth:`solve`.
+        self._layout: list[tuple[str, int]] = []
+
+        def add(kind: str, node: int, expression: ca.SX, is_equality: bool) -> None:
+            rows.append(expression)
+            equality.extend([is_equality] * expression.numel())
+            self._layout.append((kind, node))
+
+        def path_rows(k: int) -> None:
+            g = centre(states[k], geometry)
+            if n_obs:
+                ox, oy = obstacles[0::2, k], obstacles[1::2, k]
+                add("collision", k, (g[0] - ox) ** 2 + (g[1] - oy) ** 2 - distances[:n_obs, k] ** 2, False)
+            add("map", k, g, False)
+
+        for k in range(ne):
+            variables += [states[k], controls[k]]
+            add("dynamics", k, states[k + 1] - step(states[k], controls[k], geometry), True)
+            if k == 0:
+                add("initial", 0, ca.vertcat(states[0], controls[0]) - start, True)
+            else:
+                path_rows(k)
+        variables.append(states[ne])
+        path_rows(ne)
+        add("terminal", ne, states[ne][3:5] - target[3:5], True)
+
+        final = states[ne]
+        cost = (final[0] - target[0]) ** 2 + (final[1] - target[1]) ** 2 + (final[2] - target[2]) ** 2
+        cost += reg * h * ca.sumsqr(ca.horzcat(*controls))
+        parameters = ca.vertcat(start, target, geometry, ca.vec(obstacles), ca.vec(distances))
+        nlp = {"x": ca.vertcat(*variables), "p": parameters, "f": cost, "g": ca.vertcat(*rows)}
+        self.n_variables = int(nlp["x"].numel())
+        self.n_rows = int(nlp["g"].numel())
+        self.solver = ca.nlpsol("stage2", shape.solver, nlp, _solver_options(shape, equality))
+        self.build_time_s = time.perf_counter() - started
+
+    def solve(
+        self,
+        scenario: Scenario,
+        settings: OcpSettings,
+        guess: Guess,
+        obstacle_positions: FloatArray,
+        distances: FloatArray,
+    ) -> OcpSolution:
+        """Solves for one scenario; ``obstacle_positions`` (obstacles, NE + 1, 2) and ``distances``
+        (obstacles, NE + 1) at the nodes."""
+        ne, n_obs = self.shape.elements, self.shape.obstacles
+        vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
+        h = scenario.horizon / ne
+        obstacles = np.zeros((2 * n_obs, ne + 1))
+        obstacles[0::2], obstacles[1::2] = obstacle_positions[..., 0], obstacle_positions[..., 1]
+        required = np.zeros((max(n_obs, 1), ne + 1))
+        required[:n_obs] = distances
+        parameters = np.concatenate([
+            [start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega],
+            [goal.x, goal.y, goal.theta, goal.v, goal.phi],
+            [h, vehicle.wheelbase, vehicle.centre_offset, settings.regularization],
+            obstacles.ravel(order="F"), required.ravel(order="F"),
+        ])
+        state_bound = np.array([INF, INF, INF, vehicle.v_max, vehicle.phi_max])
+        control_bound = np.array([vehicle.a_max, vehicle.omega_max])
+        upper = np.concatenate([np.tile(np.concatenate([state_bound, control_bound]), ne), state_bound])
+        lower_g, upper_g = self._row_bounds(scenario, settings)
+        initial = np.concatenate([np.hstack([guess.states[:-1], guess.controls]).ravel(), guess.states[-1]])
+        started = time.perf_counter()
+        solution = self.solver(x0=initial, p=parameters, lbx=-upper, ubx=upper, lbg=lower_g, ubg=upper_g)
+        elapsed = time.perf_counter() - started
+        stats = self.solver.stats()
+        values = np.asarray(solution["x"]).ravel()
+        stages = values[:-NX].reshape(ne, NX + NU)
+        states = np.vstack([stages[:, :NX], values[-NX:]])
+        return OcpSolution(
+            converged=bool(stats.get("success", False)),
+            return_status=str(stats.get("return_status", "unknown")),
+            iterations=int(stats.get("iter_count", -1)),
+            cost=float(solution["f"]),
+            states=states,
+            controls=stages[:, NX:].copy(),
+            time_s=elapsed,
+        )
+
+    def _row_bounds(self, scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
+        bounds = scenario.map
+        lower: list[FloatArray] = []
+        upper: list[FloatArray] = []
+        for kind, _node in self._layout:
+            if kind == "dynamics":
+                lo = hi = np.zeros(NX)
+            elif kind == "initial":
+                lo = hi = np.zeros(NX + NU)
+            elif kind == "terminal":
+                lo = hi = np.zeros(2)
+            elif kind == "collision":
+                lo, hi = np.zeros(self.shape.obstacles), np.full(self.shape.obstacles, INF)
+            elif settings.keep_in_map:
+                inset = map_inset(scenario, settings)
+                lo = np.array([bounds.x_min + inset, bounds.y_min + inset])
+                hi = np.array([bounds.x_max - inset, bounds.y_max - inset])
+            else:
+                lo, hi = np.full(2, -INF), np.full(2, INF)
+            lower.append(lo)
+            upper.append(hi)
+        return np.concatenate(lower), np.concatenate(upper)
+
+
+def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]:
+    common: dict[str, Any] = {"expand": True, "print_time": False, "error_on_fail": False}
+    if shape.solver == "ipopt":
+        return common | {
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": shape.max_iterations,
+                "tol": shape.tolerance,
+                "linear_solver": "mumps",
+            }
+        }
+    return common | {
+        "structure_detection": "auto",
+        "equality": equality,
+        "fatrop": {"print_level": 0, "max_iter": shape.max_iterations, "tol": shape.tolerance},
+    }

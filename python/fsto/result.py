@@ -1,0 +1,186 @@
+"""What a plan returns: an explicit status, per-stage reports, the trajectory and its verification.
+
+Ordinary failure is a status; :meth:`PlanResult.raise_for_status` turns it into an exception for
+callers who prefer one. Results round-trip through the ``fsto.result/1`` JSON document.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, fields
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+from fsto.errors import PlanningFailedError
+from fsto.model import FloatArray
+from fsto.verify import Verification
+
+FORMAT = "fsto.result/1"
+
+
+class PlanStatus(str, Enum):
+    SUCCESS = "success"
+    SEARCH_FAILED = "search_failed"
+    NLP_FAILED = "nlp_failed"
+    VERIFICATION_FAILED = "verification_failed"
+
+
+def _frozen_array(values: object) -> FloatArray:
+    array = np.array(values, dtype=np.float64)
+    array.setflags(write=False)
+    return array
+
+
+def _equal_arrays(a: object, b: object) -> bool:
+    return type(a) is type(b) and all(np.array_equal(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True, eq=False)
+class Path:
+    """Stage 1's rough path of the rear-axle point: one entry per grid time step."""
+
+    t: FloatArray
+    x: FloatArray
+    y: FloatArray
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            object.__setattr__(self, item.name, _frozen_array(getattr(self, item.name)))
+
+    def __eq__(self, other: object) -> bool:
+        return _equal_arrays(self, other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """States at the NE + 1 nodes; ``a[k]``, ``omega[k]`` act on ``[t_k, t_k+1)`` and the last entry
+    is the value at t_f fixed by the terminal condition (4)."""
+
+    t: FloatArray
+    x: FloatArray
+    y: FloatArray
+    theta: FloatArray
+    v: FloatArray
+    phi: FloatArray
+    a: FloatArray
+    omega: FloatArray
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            object.__setattr__(self, item.name, _frozen_array(getattr(self, item.name)))
+        if len({len(getattr(self, f.name)) for f in fields(self)}) != 1:
+            raise ValueError("trajectory arrays must all have one entry per node")
+
+    def __eq__(self, other: object) -> bool:
+        return _equal_arrays(self, other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def states(self) -> FloatArray:
+        """(nodes, 5): x, y, theta, v, phi."""
+        return np.column_stack([self.x, self.y, self.theta, self.v, self.phi])
+
+    @property
+    def controls(self) -> FloatArray:
+        """(nodes - 1, 2): a, omega held over each element."""
+        return np.column_stack([self.a[:-1], self.omega[:-1]])
+
+
+@dataclass(frozen=True)
+class Stage1Report:
+    """``status``: found, no_path, expansion_limit, start_blocked, or skipped (straight-line start)."""
+
+    status: str
+    time_s: float
+    expanded: int = 0
+    path: Path | None = None
+
+
+@dataclass(frozen=True)
+class Stage2Report:
+    """``status``: converged, not_converged or skipped; ``return_status`` is the solver's own word."""
+
+    status: str
+    time_s: float
+    solver: str
+    init: str
+    iterations: int = 0
+    cost: float | None = None
+    return_status: str = ""
+    solve_time_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    status: PlanStatus
+    stage1: Stage1Report
+    stage2: Stage2Report
+    trajectory: Trajectory | None = None
+    verification: Verification | None = None
+    time_s: float = 0.0
+
+    @property
+    def success(self) -> bool:
+        return self.status is PlanStatus.SUCCESS
+
+    def raise_for_status(self) -> PlanResult:
+        """Returns ``self`` on success, raises :class:`fsto.PlanningFailedError` otherwise."""
+        if not self.success:
+            raise PlanningFailedError(self.status.value, self.summary(), self)
+        return self
+
+    def summary(self) -> str:
+        parts = [f"{self.status.value}", f"stage 1 {self.stage1.status} in {self.stage1.time_s * 1e3:.2f} ms"]
+        parts.append(f"stage 2 {self.stage2.status} ({self.stage2.return_status or '-'}) after {self.stage2.iterations} iterations in {self.stage2.time_s * 1e3:.1f} ms")
+        if self.verification is not None and self.verification.failures:
+            parts.append("verifier rejects: " + ", ".join(self.verification.failures))
+        return "; ".join(parts)
+
+    def to_dict(self) -> dict[str, Any]:
+        stage1: dict[str, Any] = {"status": self.stage1.status, "time_s": self.stage1.time_s, "expanded": self.stage1.expanded}
+        if self.stage1.path is not None:
+            stage1["path"] = {f.name: getattr(self.stage1.path, f.name).tolist() for f in fields(Path)}
+        stage2 = {f.name: getattr(self.stage2, f.name) for f in fields(Stage2Report)}
+        data: dict[str, Any] = {
+            "format": FORMAT,
+            "status": self.status.value,
+            "success": self.success,
+            "time_s": self.time_s,
+            "stage1": stage1,
+            "stage2": stage2,
+            "trajectory": None,
+            "verification": None if self.verification is None else self.verification.to_dict(),
+        }
+        if self.trajectory is not None:
+            data["trajectory"] = {f.name: getattr(self.trajectory, f.name).tolist() for f in fields(Trajectory)}
+        return data
+
+    def to_json(self, indent: int | None = None) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PlanResult:
+        if data.get("format") != FORMAT:
+            raise ValueError(f"format must be {FORMAT!r}, got {data.get('format')!r}")
+        stage1 = dict(data["stage1"])
+        path = stage1.pop("path", None)
+        stage2 = dict(data["stage2"])
+        trajectory = data.get("trajectory")
+        verification = data.get("verification")
+        return cls(
+            status=PlanStatus(data["status"]),
+            stage1=Stage1Report(**stage1, path=None if path is None else Path(**path)),
+            stage2=Stage2Report(**stage2),
+            trajectory=None if trajectory is None else Trajectory(**trajectory),
+            verification=None if verification is None else Verification.from_dict(verification),
+            time_s=data["time_s"],
+        )
+
+    @classmethod
+    def from_json(cls, text: str) -> PlanResult:
+        return cls.from_dict(json.loads(text))

@@ -1,0 +1,157 @@
+"""An independent check of a trajectory against a scenario, with numpy alone.
+
+It shares no code with the optimal control problem: it recomputes the explicit-Euler dynamics, the
+bounds (1b)-(1e), the boundary conditions (3)-(4) and the collision constraints (2) in continuous
+time. Between nodes the rear-axle point and the heading move linearly; the obstacles follow their
+true trajectories, sampled every ``sample_step`` seconds at most. Between two samples the offset
+between G and an obstacle is its chord plus a bow no larger than both paths' chord-error bounds,
+and on a chord ``|p(s)|^2 >= min(|p_0|^2, |p_1|^2) - |p_1 - p_0|^2 / 4``: the reported
+``certified_clearance`` is therefore a lower bound on the true minimum clearance, not an estimate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import cast
+
+import numpy as np
+
+from fsto.model import FloatArray, Scenario
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    dynamics: float = 1e-6
+    bounds: float = 1e-7
+    boundary: float = 1e-6
+    clearance: float = 0.0
+    sample_step: float = 0.02
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Worst violation of each requirement (0 when met) and the clearance figures, in SI units.
+
+    Figures that do not exist are ``None``: clearances without obstacles, everything when the
+    trajectory holds a NaN or an infinity.
+    """
+
+    passed: bool
+    failures: tuple[str, ...]
+    dynamics_residual: float | None = None
+    bound_violation: float | None = None
+    boundary_violation: float | None = None
+    map_violation: float | None = None
+    min_clearance: float | None = None
+    min_clearance_time: float | None = None
+    min_clearance_obstacle: int | None = None
+    certified_clearance: float | None = None
+    samples: int = 0
+
+    def to_dict(self) -> dict[str, object]:
+        data = asdict(self)
+        data["failures"] = list(self.failures)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, object]) -> Verification:
+        values = dict(data)
+        values["failures"] = tuple(cast("list[str]", data["failures"]))
+        return cls(**values)  # type: ignore[arg-type]
+
+
+def verify(
+    scenario: Scenario,
+    t: FloatArray,
+    states: FloatArray,
+    controls: FloatArray,
+    *,
+    require_in_map: bool = True,
+    tolerances: Tolerances = Tolerances(),
+) -> Verification:
+    """Checks ``states`` (nodes, 5: x, y, theta, v, phi) at times ``t`` and ``controls`` (nodes - 1,
+    2: a, omega) held over each element. The controls at t_f are the goal's by definition."""
+    vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
+    t, states, controls = (np.asarray(a, dtype=np.float64) for a in (t, states, controls))
+    if states.shape != (len(t), 5) or controls.shape != (len(t) - 1, 2) or len(t) < 2:
+        raise ValueError(f"shapes do not fit: t {t.shape}, states {states.shape}, controls {controls.shape}")
+    failures: list[str] = []
+    if not (np.isfinite(states).all() and np.isfinite(controls).all()):
+        return Verification(False, ("not finite",))
+
+    x, y, theta, v, phi = states.T
+    a, omega = controls.T
+    h = np.diff(t)
+    if (h <= 0).any() or abs(t[0]) > 1e-12 or abs(t[-1] - scenario.horizon) > 1e-9 * max(1.0, scenario.horizon):
+        failures.append("time grid")
+    predicted = np.column_stack([
+        x[:-1] + h * v[:-1] * np.cos(theta[:-1]),
+        y[:-1] + h * v[:-1] * np.sin(theta[:-1]),
+        theta[:-1] + h * v[:-1] * np.tan(phi[:-1]) / vehicle.wheelbase,
+        v[:-1] + h * a,
+        phi[:-1] + h * omega,
+    ])
+    dynamics = float(np.abs(states[1:] - predicted).max())
+    if dynamics > tolerances.dynamics:
+        failures.append("dynamics")
+
+    excess = [np.abs(v) - vehicle.v_max, np.abs(phi) - vehicle.phi_max, np.abs(a) - vehicle.a_max, np.abs(omega) - vehicle.omega_max]
+    bound = max(0.0, max(float(e.max()) for e in excess))
+    if bound > tolerances.bounds:
+        failures.append("bounds")
+
+    initial = np.array([x[0] - start.x, y[0] - start.y, theta[0] - start.theta, v[0] - start.v, phi[0] - start.phi, a[0] - start.a, omega[0] - start.omega])
+    terminal = np.array([v[-1] - goal.v, phi[-1] - goal.phi])
+    boundary = float(np.abs(np.concatenate([initial, terminal])).max())
+    if boundary > tolerances.boundary:
+        failures.append("boundary conditions")
+
+    times, gx, gy, bow = _dense_centre(t, states, vehicle.centre_offset, tolerances.sample_step)
+    bounds = scenario.map
+    outside = np.maximum.reduce([bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max])
+    map_violation = max(0.0, float(outside.max()))
+    if require_in_map and map_violation > tolerances.bounds:
+        failures.append("map")
+
+    clearance: tuple[float | None, float | None, int | None, float | None] = (None, None, None, None)
+    if scenario.obstacles:
+        clearance = _clearance(scenario, times, gx, gy, bow)
+        if clearance[3] < -tolerances.clearance:
+            failures.append("collision")
+    return Verification(not failures, tuple(failures), dynamics, bound, boundary, map_violation, *clearance, samples=len(times))
+
+
+def _dense_centre(t: FloatArray, states: FloatArray, offset: float, sample_step: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """G at sample times (nodes included) with P and heading linear between nodes, and for each
+    sample interval the bound on G's distance from its chord: offset * (turn)^2 / 8."""
+    pieces = np.maximum(1, np.ceil(np.diff(t) / sample_step).astype(int))
+    element = np.repeat(np.arange(len(t) - 1), pieces)
+    fraction = np.concatenate([np.arange(n) / n for n in pieces])
+    element = np.append(element, len(t) - 2)
+    fraction = np.append(fraction, 1.0)
+    start, end = states[element], states[element + 1]
+    mixed = start + fraction[:, None] * (end - start)
+    times = t[element] + fraction * (t[element + 1] - t[element])
+    gx = mixed[:, 0] + offset * np.cos(mixed[:, 2])
+    gy = mixed[:, 1] + offset * np.sin(mixed[:, 2])
+    turn = np.abs(np.diff(mixed[:, 2]))
+    return times, gx, gy, offset * turn**2 / 8.0
+
+
+def _clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray, ego_bow: FloatArray) -> tuple[float, float, int, float]:
+    positions = scenario.obstacle_positions(times)
+    longest = float(np.diff(times).max())
+    radius = scenario.vehicle.radius
+    sampled = np.empty((len(scenario.obstacles), len(times)))
+    certified = np.empty((len(scenario.obstacles), len(times) - 1))
+    for i, obstacle in enumerate(scenario.obstacles):
+        rx, ry = gx - positions[i, :, 0], gy - positions[i, :, 1]
+        squared = rx**2 + ry**2
+        sampled[i] = np.sqrt(squared) - radius - obstacle.radius
+        chord = np.diff(rx) ** 2 + np.diff(ry) ** 2
+        low = np.sqrt(np.maximum(0.0, np.minimum(squared[:-1], squared[1:]) - chord / 4.0))
+        # The chord-error bounds grow with the step, so the longest step bounds every interval.
+        bow = obstacle.trajectory.interpolation_error(longest)
+        certified[i] = low - bow - ego_bow - radius - obstacle.radius
+    worst = np.unravel_index(int(np.argmin(sampled)), sampled.shape)
+    return float(sampled[worst]), float(times[worst[1]]), int(worst[0]), float(certified.min())
