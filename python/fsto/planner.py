@@ -79,7 +79,7 @@ class Planner:
             return Stage1Report("start_blocked", time.perf_counter() - started), None
         elapsed = time.perf_counter() - started
         path = Path(rough.t, rough.x, rough.y)
-        report = Stage1Report(str(rough.status), elapsed, rough.expanded, path)
+        report = Stage1Report(str(rough.status).rsplit(".", 1)[-1].lower(), elapsed, rough.expanded, path)
         if not rough.found:
             return report, None
         return report, guess_from_path(scenario, times, path.t, path.x, path.y)

@@ -1,0 +1,171 @@
+"""The planner end to end: Stage 1, the warm start, Stage 2 and the verifier on seeded scenarios."""
+
+from __future__ import annotations
+
+import json
+import threading
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from fsto import (
+    ConstantVelocity,
+    Obstacle,
+    OcpSettings,
+    PlanResult,
+    Planner,
+    PlannerSettings,
+    PlanningFailedError,
+    PlanStatus,
+    plan,
+    verify,
+)
+from fsto.guess import guess_from_path
+from fsto.model import FloatArray, Scenario
+from fsto.ocp import ProblemShape, node_times
+from fsto.scenarios import paper_example, table2_case
+from test_verify import dense_clearance
+
+FSTO = Planner()
+
+
+def winding(scenario: Scenario, t: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
+    """Total angle each obstacle's offset to the ego turns through: equal up to pi, same side."""
+    times = np.linspace(0.0, scenario.horizon, 801)
+    px, py = np.interp(times, t, x), np.interp(times, t, y)
+    offsets = scenario.obstacle_positions(times)
+    angles = np.unwrap(np.arctan2(py - offsets[..., 1], px - offsets[..., 0]), axis=1)
+    total: FloatArray = angles[:, -1] - angles[:, 0]
+    return total
+
+
+def test_paper_example_plans_verified_and_homotopic_to_the_rough_path() -> None:
+    scenario = paper_example(seed=0)
+    result = FSTO.plan(scenario)
+    assert result.status is PlanStatus.SUCCESS, result.summary()
+    assert result.stage1.status == "found" and result.stage2.status == "converged"
+    trajectory, path = result.trajectory, result.stage1.path
+    assert trajectory is not None and path is not None
+    assert len(trajectory.t) == 81 and trajectory.t[-1] == 40.0
+    again = verify(scenario, trajectory.t, trajectory.states, trajectory.controls)
+    assert again.passed and again.certified_clearance is not None and again.certified_clearance >= 0.0
+    assert dense_clearance(scenario, trajectory.t, trajectory.states, step=1e-3) >= 0.0
+    np.testing.assert_allclose(winding(scenario, path.t, path.x, path.y), winding(scenario, trajectory.t, trajectory.x, trajectory.y), atol=np.pi / 2)
+    # It gets closer to the goal than where the rough path stopped, or no farther.
+    gap = np.hypot(trajectory.x[-1] - 40.0, trajectory.y[-1] - 5.0)
+    assert gap <= np.hypot(path.x[-1] - 40.0, path.y[-1] - 5.0) + 1e-6
+
+
+@pytest.mark.parametrize("n_obstacles", [1, 4, 7, 10])
+def test_every_success_passes_an_independent_dense_check(n_obstacles: int) -> None:
+    outcomes = []
+    for seed in range(12):
+        scenario = table2_case(n_obstacles, seed)
+        result = FSTO.plan(scenario)
+        outcomes.append(result.status)
+        if result.success:
+            trajectory = result.trajectory
+            assert trajectory is not None
+            assert dense_clearance(scenario, trajectory.t, trajectory.states, step=2e-3) >= 0.0
+            report = verify(scenario, trajectory.t, trajectory.states, trajectory.controls)
+            assert report.passed, report
+            assert abs(trajectory.v[-1]) < 1e-6 and trajectory.a[-1] == 0.0
+    assert outcomes.count(PlanStatus.SUCCESS) >= 7, outcomes
+
+
+def test_paper_formulation_is_reported_when_it_cuts_corners() -> None:
+    # Node-only constraints (2) let the optimum graze obstacles between nodes: the verifier
+    # rejects those, and the status says so instead of success.
+    paper = Planner(PlannerSettings.paper())
+    statuses = [paper.plan(table2_case(10, seed)).status for seed in range(36, 40)]
+    assert PlanStatus.VERIFICATION_FAILED in statuses
+    failed = paper.plan(table2_case(10, 39))
+    assert failed.status is PlanStatus.VERIFICATION_FAILED and failed.verification is not None
+    assert failed.verification.failures == ("collision",)
+    with pytest.raises(PlanningFailedError, match="verifier rejects: collision") as raised:
+        failed.raise_for_status()
+    assert raised.value.status == "verification_failed" and raised.value.result is failed
+    assert FSTO.plan(table2_case(10, 39)).success
+
+
+def test_search_failure_is_a_status() -> None:
+    scenario = paper_example()
+    blocked = replace(scenario, obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),))
+    result = FSTO.plan(blocked)
+    assert result.status is PlanStatus.SEARCH_FAILED and result.stage1.status == "start_blocked"
+    assert result.trajectory is None and result.stage2.status == "skipped"
+    with pytest.raises(PlanningFailedError):
+        result.raise_for_status()
+
+
+def test_straight_line_competitor_skips_the_search() -> None:
+    result = Planner(PlannerSettings(init="straight")).plan(table2_case(1, 3))
+    assert result.stage1.status == "skipped" and result.stage1.path is None
+    assert result.stage2.init == "straight" and result.stage2.iterations > 0
+
+
+def test_result_round_trips_through_json() -> None:
+    for result in (FSTO.plan(paper_example()), FSTO.plan(replace(paper_example(), obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),)))):
+        text = result.to_json()
+        data = json.loads(text)
+        assert data["format"] == "fsto.result/1" and data["status"] == result.status.value
+        assert set(data) >= {"success", "stage1", "stage2", "trajectory", "verification"}
+        back = PlanResult.from_json(text)
+        assert back == result
+    assert set(data["stage2"]) >= {"status", "time_s", "iterations", "cost", "solver"}
+    with pytest.raises(ValueError, match="fsto.result/1"):
+        PlanResult.from_dict({"format": "something else"})
+
+
+def test_solvers_are_built_once_per_shape_and_both_solvers_work() -> None:
+    planner = Planner(PlannerSettings(ocp=OcpSettings(solver="ipopt")))
+    first, second = table2_case(3, 1), table2_case(3, 2)
+    assert planner.plan(first).success and planner.plan(second).success
+    shape = ProblemShape.of(first, planner.settings.ocp)
+    assert planner.problem(shape) is planner.problem(ProblemShape.of(second, planner.settings.ocp))
+    assert planner.problem(shape) is not FSTO.problem(ProblemShape.of(first, FSTO.settings.ocp))
+    fatrop = FSTO.plan(first)
+    ipopt = planner.plan(first)
+    assert fatrop.stage2.solver == "fatrop" and ipopt.stage2.solver == "ipopt"
+    assert fatrop.stage2.cost == pytest.approx(ipopt.stage2.cost, rel=1e-4, abs=1e-6)
+    assert plan(first).to_dict()["trajectory"] == FSTO.plan(first).to_dict()["trajectory"]
+
+
+def test_threads_sharing_a_planner_match_sequential_results() -> None:
+    cases = [table2_case(n, seed) for n, seed in [(2, 0), (5, 1), (8, 2), (3, 3), (6, 4), (10, 5)]]
+    planner = Planner()
+    expected = [planner.plan(case).to_dict()["trajectory"] for case in cases]
+    found: dict[int, object] = {}
+
+    def work(index: int) -> None:
+        found[index] = planner.plan(cases[index]).to_dict()["trajectory"]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(cases))]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert [found[i] for i in range(len(cases))] == expected
+
+
+@given(
+    steps=st.lists(st.tuples(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0)), min_size=1, max_size=40),
+    theta=st.floats(-3.0, 3.0),
+)
+def test_guess_respects_bounds_and_starts_at_the_start(steps: list[tuple[float, float]], theta: float) -> None:
+    base = paper_example()
+    scenario = replace(base, start=replace(base.start, theta=theta))
+    path = np.cumsum(np.vstack([[base.start.x, base.start.y], steps]), axis=0)
+    path_t = np.linspace(0.0, scenario.horizon, len(path))
+    times = node_times(scenario, 80)
+    guess = guess_from_path(scenario, times, path_t, path[:, 0], path[:, 1])
+    vehicle = scenario.vehicle
+    assert guess.states.shape == (81, 5) and guess.controls.shape == (80, 2)
+    np.testing.assert_array_equal(guess.states[0], [base.start.x, base.start.y, theta, 0.0, 0.0])
+    assert (np.abs(guess.states[:, 3]) <= vehicle.v_max).all() and (np.abs(guess.states[:, 4]) <= vehicle.phi_max).all()
+    assert (np.abs(guess.controls[:, 0]) <= vehicle.a_max).all() and (np.abs(guess.controls[:, 1]) <= vehicle.omega_max).all()
+    # Headings follow the path without jumps of 2 pi.
+    assert (np.abs(np.diff(guess.states[:, 2])) <= np.pi + 1e-12).all()

@@ -1,0 +1,120 @@
+"""The independent verifier: it must catch every violation and never overstate clearance."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, verify
+from fsto.model import FloatArray
+
+
+def dense_clearance(scenario: Scenario, t: FloatArray, states: FloatArray, step: float) -> float:
+    """Brute force: the ego's P and heading linear between nodes, every obstacle on its true path."""
+    times = np.arange(0.0, t[-1], step)
+    times = np.append(times, t[-1])
+    x, y, theta = (np.interp(times, t, states[:, i]) for i in range(3))
+    offset = scenario.vehicle.centre_offset
+    gx, gy = x + offset * np.cos(theta), y + offset * np.sin(theta)
+    positions = scenario.obstacle_positions(times)
+    return min(
+        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - scenario.vehicle.radius - o.radius).min())
+        for o, p in zip(scenario.obstacles, positions)
+    )
+
+
+def euler_rollout(vehicle: Vehicle, start: State, h: float, controls: FloatArray) -> FloatArray:
+    states = [np.array([start.x, start.y, start.theta, start.v, start.phi])]
+    for a, omega in controls:
+        x, y, theta, v, phi = states[-1]
+        states.append(np.array([
+            x + h * v * math.cos(theta), y + h * v * math.sin(theta),
+            theta + h * v * math.tan(phi) / vehicle.wheelbase, v + h * a, phi + h * omega,
+        ]))
+    return np.array(states)
+
+
+def straight_drive() -> tuple[Scenario, FloatArray, FloatArray, FloatArray]:
+    """One 10 s element at 1 m/s along y = 0, with a static obstacle at x = 5 beside the path."""
+    scenario = Scenario(
+        MapBounds(-5.0, 20.0, -5.0, 5.0), 10.0, State(0.0, 0.0, v=1.0), State(10.0, 0.0, v=1.0),
+        (Obstacle(0.5, ConstantVelocity((5.707, 0.0))),),
+    )
+    t = np.array([0.0, 10.0])
+    states = np.array([[0.0, 0.0, 0.0, 1.0, 0.0], [10.0, 0.0, 0.0, 1.0, 0.0]])
+    return scenario, t, states, np.zeros((1, 2))
+
+
+def test_collision_between_nodes_is_caught() -> None:
+    scenario, t, states, controls = straight_drive()
+    report = verify(scenario, t, states, controls)
+    # Both nodes are more than R + r = 2.5 m away, the middle of the element runs through it.
+    assert report.dynamics_residual == 0.0 and report.bound_violation == 0.0
+    assert report.failures == ("collision",)
+    assert report.min_clearance is not None and report.min_clearance_time is not None
+    assert math.isclose(report.min_clearance, -2.5, abs_tol=1e-9)
+    assert math.isclose(report.min_clearance_time, 5.0, abs_tol=0.02)
+    assert report.certified_clearance is not None and report.certified_clearance <= report.min_clearance
+
+
+def test_each_violation_is_named_with_its_size() -> None:
+    vehicle = Vehicle()
+    scenario = Scenario(MapBounds(-50.0, 50.0, -50.0, 50.0), 4.0, State(0.0, 0.0), State(3.0, 0.0))
+    h = 0.5
+    controls = np.tile([0.5, 0.1], (8, 1))
+    states = euler_rollout(vehicle, scenario.start, h, controls)
+    t = np.linspace(0.0, 4.0, 9)
+    clean = verify(scenario, t, states, controls)
+    assert clean.dynamics_residual is not None and clean.dynamics_residual < 1e-12
+    # v(t_f) = 2 m/s breaks both v_max and the terminal condition v_f = 0, phi too.
+    assert set(clean.failures) == {"bounds", "boundary conditions"}
+    assert clean.bound_violation is not None and math.isclose(clean.bound_violation, 1.0, abs_tol=1e-12)
+
+    moved = states.copy()
+    moved[4, 1] += 1e-3
+    assert "dynamics" in verify(scenario, t, moved, controls).failures
+    assert math.isclose(verify(scenario, t, moved, controls).dynamics_residual or 0.0, 1e-3, rel_tol=1e-6)
+
+    outside = Scenario(MapBounds(-1.0, 1.0, -1.0, 1.0), 4.0, State(0.0, 0.0), State(3.0, 0.0))
+    report = verify(outside, t, states, controls)
+    assert "map" in report.failures and report.map_violation is not None and report.map_violation > 1.0
+    assert "map" not in verify(outside, t, states, controls, require_in_map=False).failures
+
+
+def test_nan_is_a_failure_not_a_crash() -> None:
+    scenario, t, states, controls = straight_drive()
+    states[1, 0] = math.nan
+    report = verify(scenario, t, states, controls)
+    assert not report.passed and report.failures == ("not finite",)
+    assert report.to_dict()["min_clearance"] is None
+
+
+coordinates = st.floats(-10.0, 10.0, allow_nan=False)
+
+
+@given(
+    points=st.lists(st.tuples(coordinates, coordinates), min_size=2, max_size=5),
+    radius=st.floats(0.1, 2.0),
+    nodes=st.lists(st.tuples(coordinates, coordinates, st.floats(-4.0, 4.0)), min_size=3, max_size=6),
+)
+def test_certified_clearance_never_exceeds_the_true_minimum(
+    points: list[tuple[float, float]], radius: float, nodes: list[tuple[float, float, float]]
+) -> None:
+    horizon = 4.0
+    scenario = Scenario(
+        MapBounds(-20.0, 20.0, -20.0, 20.0), horizon, State(nodes[0][0], nodes[0][1]), State(0.0, 0.0),
+        (Obstacle(radius, Bezier(np.array(points), horizon)),),
+    )
+    t = np.linspace(0.0, horizon, len(nodes))
+    states = np.zeros((len(nodes), 5))
+    states[:, :3] = nodes
+    report = verify(scenario, t, states, np.zeros((len(nodes) - 1, 2)))
+    truth = dense_clearance(scenario, t, states, step=2e-4)
+    assert report.certified_clearance is not None and report.min_clearance is not None
+    # The brute force can only overstate the true minimum, the certified figure never may.
+    assert report.certified_clearance <= truth + 1e-9
+    assert report.certified_clearance <= report.min_clearance
+    assert ("collision" in report.failures) == (report.certified_clearance < 0.0)
