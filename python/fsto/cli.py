@@ -3,32 +3,57 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 from fsto.errors import FstoError
-from fsto.rough import rough_plan
+from fsto.model import Scenario
+from fsto.planner import Planner
+from fsto.result import PlanResult, PlanStatus
 from fsto.scenarios import paper_example
 
-EXIT_OK, EXIT_SEARCH_FAILED, EXIT_BAD_INPUT = 0, 3, 2
+EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED = 0, 2, 3, 4, 5
+EXIT_CODES = {
+    PlanStatus.SUCCESS: EXIT_OK,
+    PlanStatus.SEARCH_FAILED: EXIT_SEARCH_FAILED,
+    PlanStatus.NLP_FAILED: EXIT_NLP_FAILED,
+    PlanStatus.VERIFICATION_FAILED: EXIT_VERIFICATION_FAILED,
+}
+
+
+def describe(scenario: Scenario, result: PlanResult) -> str:
+    """A few lines a person reads: status, stage times, iterations, distance to goal, clearance."""
+    lines = [f"status: {result.status.value}"]
+    s1, s2 = result.stage1, result.stage2
+    lines.append(f"stage 1: {s1.status} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded)")
+    if s2.status != "skipped":
+        built = f", of which {s2.build_time_s * 1e3:.0f} ms building the solver" if s2.build_time_s else ""
+        lines.append(f"stage 2: {s2.status} ({s2.solver}: {s2.return_status}) after {s2.iterations} iterations in {s2.time_s * 1e3:.1f} ms{built}")
+    if result.trajectory is not None:
+        end = result.trajectory
+        gap = math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y)
+        lines.append(f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}), {gap:.2f} m from the goal, cost {s2.cost:.3f}")
+    check = result.verification
+    if check is not None:
+        if check.min_clearance is not None:
+            lines.append(f"minimum clearance {check.min_clearance:.3f} m at t = {check.min_clearance_time:.2f} s "
+                         f"(certified lower bound {check.certified_clearance:.3f} m)")
+        lines.append("verifier: " + ("passed" if check.passed else "rejects " + ", ".join(check.failures)))
+    return "\n".join(lines)
 
 
 def _demo(args: argparse.Namespace) -> int:
     scenario = paper_example(args.seed, args.obstacles)
-    plan = rough_plan(scenario)
-    result = plan.result
     print(f"paper example (seed {args.seed}): {len(scenario.obstacles)} obstacles, 40 m x 10 m, t_f = 40 s")
-    print(f"grid {plan.grid.nx} x {plan.grid.ny} x {plan.grid.nt} nodes, {plan.occupancy.count_occupied()} occupied (swept)")
-    print(f"stage 1: {result.status}, {result.expanded} nodes expanded in {result.time_s * 1e3:.3f} ms")
+    result = Planner().plan(scenario)
+    print(describe(scenario, result))
     if args.output is not None:
         args.output.mkdir(parents=True, exist_ok=True)
         scenario.save(args.output / "scenario.json")
-        print(f"wrote {args.output / 'scenario.json'}")
-    if not result.found:
-        print(f"no path: stuck after t = {plan.grid.ts()[result.deepest_layer]:.1f} s")
-        return EXIT_SEARCH_FAILED
-    print(f"rough path ends at ({result.x[-1]:.1f}, {result.y[-1]:.1f}), cost {result.cost:.3f}")
-    return EXIT_OK
+        (args.output / "result.json").write_text(result.to_json(indent=1))
+        print(f"wrote {args.output / 'scenario.json'} and {args.output / 'result.json'}")
+    return EXIT_CODES[result.status]
 
 
 def main(argv: list[str] | None = None) -> int:

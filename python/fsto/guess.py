@@ -25,15 +25,12 @@ def guess_from_path(scenario: Scenario, times: FloatArray, path_t: FloatArray, p
     dx, dy = np.diff(x), np.diff(y)
     length = np.hypot(dx, dy)
 
-    theta = np.empty_like(times)
-    theta[0] = start.theta
-    for k, (ddx, ddy, moved) in enumerate(zip(dx, dy, length)):
-        if moved > _STILL:
-            # Unwrap against the previous heading so that the guess never spins by 2 pi.
-            turn = np.arctan2(ddy, ddx) - theta[k]
-            theta[k + 1] = theta[k] + (turn + np.pi) % (2 * np.pi) - np.pi
-        else:
-            theta[k + 1] = theta[k]
+    # Heading of each move; a waiting element keeps the last heading (the start's before any move).
+    moved = length > _STILL
+    last_move = np.maximum.accumulate(np.where(moved, np.arange(len(length)), -1))
+    heading = np.where(last_move >= 0, np.arctan2(dy, dx)[np.maximum(last_move, 0)], start.theta)
+    # Unwrapped against the start so that the guess never spins by 2 pi.
+    theta = np.unwrap(np.concatenate([[start.theta], heading]))
 
     v = np.empty_like(times)
     v[:-1] = np.minimum(length / h, vehicle.v_max)

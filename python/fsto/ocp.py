@@ -187,31 +187,38 @@ class TrajectoryProblem:
         variables: list[ca.SX] = []
         rows: list[ca.SX] = []
         equality: list[bool] = []
-        # Row kinds in order, so that bounds can be laid out to match in :meth:`solve`.
-        self._layout: list[tuple[str, int]] = []
+        # Rows are equalities (= 0), collision rows (>= 0) or map rows (G_x, G_y, bounded per call).
+        lower: list[float] = []
+        upper: list[float] = []
+        self._map_x_rows: list[int] = []
 
-        def add(kind: str, node: int, expression: ca.SX, is_equality: bool) -> None:
+        def add(expression: ca.SX, kind: Literal["equality", "collision", "map"]) -> None:
+            if kind == "map":
+                self._map_x_rows.append(len(lower))
             rows.append(expression)
-            equality.extend([is_equality] * expression.numel())
-            self._layout.append((kind, node))
+            size = expression.numel()
+            equality.extend([kind == "equality"] * size)
+            lower.extend([0.0] * size)
+            upper.extend([0.0 if kind == "equality" else INF] * size)
 
         def path_rows(k: int) -> None:
             g = centre(states[k], geometry)
             if n_obs:
                 ox, oy = obstacles[0::2, k], obstacles[1::2, k]
-                add("collision", k, (g[0] - ox) ** 2 + (g[1] - oy) ** 2 - distances[:n_obs, k] ** 2, False)
-            add("map", k, g, False)
+                add((g[0] - ox) ** 2 + (g[1] - oy) ** 2 - distances[:n_obs, k] ** 2, "collision")
+            add(g, "map")
 
         for k in range(ne):
             variables += [states[k], controls[k]]
-            add("dynamics", k, states[k + 1] - step(states[k], controls[k], geometry), True)
+            add(states[k + 1] - step(states[k], controls[k], geometry), "equality")
             if k == 0:
-                add("initial", 0, ca.vertcat(states[0], controls[0]) - start, True)
+                add(ca.vertcat(states[0], controls[0]) - start, "equality")
             else:
                 path_rows(k)
         variables.append(states[ne])
         path_rows(ne)
-        add("terminal", ne, states[ne][3:5] - target[3:5], True)
+        add(states[ne][3:5] - target[3:5], "equality")
+        self._lower_g, self._upper_g = np.array(lower), np.array(upper)
 
         final = states[ne]
         cost = (final[0] - target[0]) ** 2 + (final[1] - target[1]) ** 2 + (final[2] - target[2]) ** 2
@@ -260,7 +267,8 @@ class TrajectoryProblem:
         states = np.vstack([stages[:, :NX], values[-NX:]])
         return OcpSolution(
             converged=bool(stats.get("success", False)),
-            return_status=str(stats.get("return_status", "unknown")),
+            # fatrop reports a number; CasADi's unified status is the readable word for it.
+            return_status=str(stats["return_status"] if isinstance(stats.get("return_status"), str) else stats.get("unified_return_status", "unknown")),
             iterations=int(stats.get("iter_count", -1)),
             cost=float(solution["f"]),
             states=states,
@@ -269,27 +277,15 @@ class TrajectoryProblem:
         )
 
     def _row_bounds(self, scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
-        bounds = scenario.map
-        lower: list[FloatArray] = []
-        upper: list[FloatArray] = []
-        for kind, _node in self._layout:
-            if kind == "dynamics":
-                lo = hi = np.zeros(NX)
-            elif kind == "initial":
-                lo = hi = np.zeros(NX + NU)
-            elif kind == "terminal":
-                lo = hi = np.zeros(2)
-            elif kind == "collision":
-                lo, hi = np.zeros(self.shape.obstacles), np.full(self.shape.obstacles, INF)
-            elif settings.keep_in_map:
-                inset = map_inset(scenario, settings)
-                lo = np.array([bounds.x_min + inset, bounds.y_min + inset])
-                hi = np.array([bounds.x_max - inset, bounds.y_max - inset])
-            else:
-                lo, hi = np.full(2, -INF), np.full(2, INF)
-            lower.append(lo)
-            upper.append(hi)
-        return np.concatenate(lower), np.concatenate(upper)
+        lower, upper = self._lower_g.copy(), self._upper_g.copy()
+        x_rows = np.array(self._map_x_rows)
+        if settings.keep_in_map:
+            bounds, inset = scenario.map, map_inset(scenario, settings)
+            lower[x_rows], upper[x_rows] = bounds.x_min + inset, bounds.x_max - inset
+            lower[x_rows + 1], upper[x_rows + 1] = bounds.y_min + inset, bounds.y_max - inset
+        else:
+            lower[x_rows], lower[x_rows + 1] = -INF, -INF
+        return lower, upper
 
 
 def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]:

@@ -51,12 +51,17 @@ class Planner:
         self._local = threading.local()
 
     def problem(self, shape: ProblemShape) -> TrajectoryProblem:
+        """This thread's solver for ``shape``, built on first use."""
+        return self._problem(shape)[0]
+
+    def _problem(self, shape: ProblemShape) -> tuple[TrajectoryProblem, bool]:
         cache: dict[ProblemShape, TrajectoryProblem] = self._local.__dict__.setdefault("problems", {})
         problem = cache.get(shape)
-        if problem is None:
-            with _BUILD_LOCK:
-                problem = cache[shape] = TrajectoryProblem(shape)
-        return problem
+        if problem is not None:
+            return problem, False
+        with _BUILD_LOCK:
+            problem = cache[shape] = TrajectoryProblem(shape)
+        return problem, True
 
     def plan(self, scenario: Scenario) -> PlanResult:
         started = time.perf_counter()
@@ -87,7 +92,7 @@ class Planner:
     def _optimize(self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, started: float) -> PlanResult:
         ocp = self.settings.ocp
         stage2_started = time.perf_counter()
-        problem = self.problem(ProblemShape.of(scenario, ocp))
+        problem, built = self._problem(ProblemShape.of(scenario, ocp))
         positions = scenario.obstacle_positions(times)
         solution = problem.solve(scenario, ocp, guess, positions, required_distances(scenario, times, ocp))
         stage2 = Stage2Report(
@@ -99,6 +104,7 @@ class Planner:
             solution.cost,
             solution.return_status,
             solution.time_s,
+            problem.build_time_s if built else 0.0,
         )
         states, controls = solution.states, solution.controls
         goal = scenario.goal

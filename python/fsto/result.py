@@ -103,7 +103,9 @@ class Stage1Report:
 
 @dataclass(frozen=True)
 class Stage2Report:
-    """``status``: converged, not_converged or skipped; ``return_status`` is the solver's own word."""
+    """``status``: converged, not_converged or skipped; ``return_status`` is the solver's own word.
+    ``time_s`` covers the whole stage (warm start, parameters, solve); ``build_time_s`` is the part
+    spent building the solver, non-zero only on a planner's first plan of a problem shape."""
 
     status: str
     time_s: float
@@ -113,6 +115,7 @@ class Stage2Report:
     cost: float | None = None
     return_status: str = ""
     solve_time_s: float = 0.0
+    build_time_s: float = 0.0
 
 
 @dataclass(frozen=True)
