@@ -1,4 +1,4 @@
-"""The ``fsto`` command line."""
+"""The ``fsto`` command line: ``fsto demo``, ``fsto plan``, ``fsto show``."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ from pathlib import Path
 
 from fsto.errors import FstoError
 from fsto.model import Scenario
-from fsto.planner import Planner
+from fsto.ocp import OcpSettings
+from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, PlanStatus
 from fsto.scenarios import paper_example
 
@@ -20,6 +21,12 @@ EXIT_CODES = {
     PlanStatus.NLP_FAILED: EXIT_NLP_FAILED,
     PlanStatus.VERIFICATION_FAILED: EXIT_VERIFICATION_FAILED,
 }
+EXIT_HELP = """exit codes:
+  0  success (verified)
+  2  bad input: missing or malformed file, invalid scenario, missing optional dependency
+  3  Stage 1 found no path (or the start is blocked)
+  4  Stage 2: the NLP solver did not converge
+  5  the verifier rejected the optimized trajectory"""
 
 
 def describe(scenario: Scenario, result: PlanResult) -> str:
@@ -43,6 +50,18 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     return "\n".join(lines)
 
 
+def _figures(scenario: Scenario, result: PlanResult, directory: Path, required: bool) -> None:
+    from fsto.plot import PlottingUnavailableError, save_figures
+
+    try:
+        for name in save_figures(scenario, result, directory):
+            print(f"wrote {name}")
+    except PlottingUnavailableError as err:
+        if required:
+            raise
+        print(f"no figures: {err}")
+
+
 def _demo(args: argparse.Namespace) -> int:
     scenario = paper_example(args.seed, args.obstacles)
     print(f"paper example (seed {args.seed}): {len(scenario.obstacles)} obstacles, 40 m x 10 m, t_f = 40 s")
@@ -51,25 +70,82 @@ def _demo(args: argparse.Namespace) -> int:
     if args.output is not None:
         args.output.mkdir(parents=True, exist_ok=True)
         scenario.save(args.output / "scenario.json")
-        (args.output / "result.json").write_text(result.to_json(indent=1))
+        result.save(args.output / "result.json")
         print(f"wrote {args.output / 'scenario.json'} and {args.output / 'result.json'}")
+        _figures(scenario, result, args.output, required=False)
     return EXIT_CODES[result.status]
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="fsto", description="First search, then optimize: AGV trajectory planning.")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks")
-    commands = parser.add_subparsers(dest="command", required=True)
-    demo = commands.add_parser("demo", help="plan the paper's Section V.A example")
-    demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--obstacles", type=int, default=3)
-    demo.add_argument("--output", type=Path, default=None, help="directory for the scenario file")
+def _plan(args: argparse.Namespace) -> int:
+    scenario = Scenario.load(args.scenario)
+    ocp = OcpSettings.paper(args.solver or "ipopt") if args.paper else OcpSettings(**({"solver": args.solver} if args.solver else {}))
+    result = Planner(PlannerSettings(ocp=ocp, init=args.init)).plan(scenario)
+    if args.json:
+        print(result.to_json())
+    else:
+        print(describe(scenario, result))
+    if args.output is not None:
+        result.save(args.output)
+    if args.plot is not None:
+        from fsto.plot import plan_views
+
+        figure = plan_views(scenario, result)
+        figure.savefig(args.plot, dpi=110)
+    return EXIT_CODES[result.status]
+
+
+def _show(args: argparse.Namespace) -> int:
+    from fsto import plot
+
+    scenario = Scenario.load(args.scenario)
+    result = PlanResult.load(args.result) if args.result is not None else None
+    if args.output.suffix.lower() == ".gif":
+        plot.animate(scenario, result, args.output)
+    else:
+        figure = plot.plan_views(scenario, result) if result is not None else plot.obstacle_paths(scenario)
+        figure.savefig(args.output, dpi=110)
+    print(f"wrote {args.output}")
+    return EXIT_OK
+
+
+def parser() -> argparse.ArgumentParser:
+    root = argparse.ArgumentParser(
+        prog="fsto", description="First search, then optimize: trajectory planning for a car-like AGV among moving obstacles.",
+        epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    root.add_argument("--debug", action="store_true", help="show tracebacks")
+    commands = root.add_subparsers(dest="command", required=True)
+
+    demo = commands.add_parser("demo", help="plan the paper's Section V.A example", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    demo.add_argument("--seed", type=int, default=0, help="seed of the obstacle draw (default 0)")
+    demo.add_argument("--obstacles", type=int, default=3, help="number of obstacles (default 3)")
+    demo.add_argument("--output", type=Path, default=None, help="directory for scenario.json, result.json and the figures")
     demo.set_defaults(run=_demo)
-    args = parser.parse_args(argv)
+
+    plan = commands.add_parser("plan", help="plan a scenario file", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
+    plan.add_argument("--output", type=Path, help="write the fsto.result/1 JSON here")
+    plan.add_argument("--plot", type=Path, help="draw the plan (PNG) here")
+    plan.add_argument("--solver", choices=["fatrop", "ipopt"], help="NLP solver (default fatrop; ipopt with --paper)")
+    plan.add_argument("--init", choices=["search", "straight"], default="search", help="warm start: Stage 1 path (default) or the straight line")
+    plan.add_argument("--paper", action="store_true", help="the formulation exactly as published (node-only collision checks)")
+    plan.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
+    plan.set_defaults(run=_plan)
+
+    show = commands.add_parser("show", help="draw a scenario and, if given, a result", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    show.add_argument("scenario", type=Path)
+    show.add_argument("result", type=Path, nargs="?")
+    show.add_argument("--output", type=Path, required=True, help="FILE.png for a picture, FILE.gif for an animation")
+    show.set_defaults(run=_show)
+    return root
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     try:
         code: int = args.run(args)
         return code
-    except (FstoError, ValueError) as err:
+    except (FstoError, ValueError, OSError) as err:
         if args.debug:
             raise
         print(f"fsto: error: {err}", file=sys.stderr)

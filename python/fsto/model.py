@@ -93,7 +93,15 @@ def _arrays_equal(a: object, b: object, names: tuple[str, ...]) -> bool:
 
 @dataclass(frozen=True, eq=False)
 class Bezier:
-    """A Bézier curve of any degree traversed uniformly over ``[0, duration]``, held after."""
+    """A Bézier curve of any degree traversed uniformly over ``[0, duration]``, held after.
+
+    >>> from fsto import Bezier
+    >>> curve = Bezier([[0, 0], [10, 0], [10, 10]], duration=10.0)
+    >>> curve.positions([0.0, 5.0, 10.0, 20.0]).tolist()
+    [[0.0, 0.0], [7.5, 2.5], [10.0, 10.0], [10.0, 10.0]]
+    >>> curve.speed_bound()
+    2.0
+    """
 
     points: FloatArray
     duration: float

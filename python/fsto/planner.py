@@ -44,7 +44,18 @@ class PlannerSettings:
 
 class Planner:
     """Plans scenarios with fixed settings. Safe to share between threads: each thread gets its own
-    solvers, built on first use for each problem shape (NE, number of obstacles, solver options)."""
+    solvers, built on first use for each problem shape (NE, number of obstacles, solver options).
+
+    >>> from fsto import Planner, PlannerSettings
+    >>> from fsto.scenarios import table2_case
+    >>> planner = Planner()                                # fsto's defaults: fatrop, continuous-time safety
+    >>> result = planner.plan(table2_case(5, seed=1))
+    >>> result.status.value, result.stage2.iterations > 0
+    ('success', True)
+    >>> competitor = Planner(PlannerSettings(init="straight"))  # the paper's straight-line warm start
+    >>> competitor.plan(table2_case(5, seed=1)).stage1.status
+    'skipped'
+    """
 
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
@@ -129,7 +140,18 @@ _DEFAULT_LOCK = threading.Lock()
 
 def plan(scenario: Scenario, settings: PlannerSettings | None = None) -> PlanResult:
     """Plans one scenario with a shared :class:`Planner` per settings, so repeated calls reuse the
-    built solvers."""
+    built solvers.
+
+    >>> import fsto
+    >>> from fsto.scenarios import paper_example
+    >>> result = fsto.plan(paper_example(seed=0))
+    >>> result.success, result.verification.passed
+    (True, True)
+    >>> round(float(result.trajectory.x[-1]), 1), len(result.trajectory.t)
+    (36.9, 81)
+    >>> fsto.PlanResult.from_json(result.to_json()) == result
+    True
+    """
     settings = settings or PlannerSettings()
     with _DEFAULT_LOCK:
         planner = _DEFAULT_PLANNERS.get(settings) or _DEFAULT_PLANNERS.setdefault(settings, Planner(settings))

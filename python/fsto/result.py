@@ -7,13 +7,15 @@ callers who prefer one. Results round-trip through the ``fsto.result/1`` JSON do
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path as Path_
 from dataclasses import dataclass, fields
 from enum import Enum
 from typing import Any
 
 import numpy as np
 
-from fsto.errors import PlanningFailedError
+from fsto.errors import InvalidInputError, PlanningFailedError
 from fsto.model import FloatArray
 from fsto.verify import Verification
 
@@ -187,3 +189,14 @@ class PlanResult:
     @classmethod
     def from_json(cls, text: str) -> PlanResult:
         return cls.from_dict(json.loads(text))
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        Path_(path).write_text(self.to_json(indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> PlanResult:
+        """Reads a result file; any problem with it raises :class:`fsto.InvalidInputError` naming it."""
+        try:
+            return cls.from_json(Path_(path).read_text())
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, RecursionError) as err:
+            raise InvalidInputError(f"{os.fspath(path)}: not a readable {FORMAT} document ({err})") from None

@@ -70,7 +70,20 @@ def verify(
     tolerances: Tolerances = Tolerances(),
 ) -> Verification:
     """Checks ``states`` (nodes, 5: x, y, theta, v, phi) at times ``t`` and ``controls`` (nodes - 1,
-    2: a, omega) held over each element. The controls at t_f are the goal's by definition."""
+    2: a, omega) held over each element. The controls at t_f are the goal's by definition.
+
+    Driving straight at 1 m/s past a parked obstacle: both nodes are clear, the motion between
+    them is not.
+
+    >>> import numpy as np
+    >>> from fsto import ConstantVelocity, MapBounds, Obstacle, Scenario, State, verify
+    >>> scenario = Scenario(MapBounds(-5, 20, -5, 5), 10.0, State(0, 0, v=1), State(10, 0, v=1),
+    ...                     (Obstacle(0.5, ConstantVelocity((5.707, 0.0))),))
+    >>> states = np.array([[0, 0, 0, 1, 0], [10, 0, 0, 1, 0]], dtype=float)
+    >>> report = verify(scenario, np.array([0.0, 10.0]), states, np.zeros((1, 2)))
+    >>> report.failures, round(report.min_clearance, 3), round(report.min_clearance_time, 2)
+    (('collision',), -2.5, 5.0)
+    """
     vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
     t, states, controls = (np.asarray(a, dtype=np.float64) for a in (t, states, controls))
     if states.shape != (len(t), 5) or controls.shape != (len(t) - 1, 2) or len(t) < 2:

@@ -1,0 +1,254 @@
+"""The paper's figures from any scenario and result, with matplotlib (``pip install "fsto[plot]"``).
+
+Every function draws on a new figure and returns it, so that callers save, show or close it:
+
+- :func:`obstacle_paths`: obstacle trajectories in the plane, time by colour (Fig. 2);
+- :func:`occupancy_views`: the continuous swept obstacles and the grid abstraction in x-y-t (Fig. 3);
+- :func:`plan_views`: rough and optimized trajectories in x-y-t and in the plane, with the footprint
+  and covering circle at a few instants (Figs. 4-5);
+- :func:`profiles`: v, phi, a, omega over time with their bounds;
+- :func:`animate`: the AGV and the obstacles moving, written as a GIF.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING, Any, cast
+
+import numpy as np
+
+from fsto.errors import FstoError
+from fsto.model import FloatArray, Scenario
+from fsto.result import PlanResult
+from fsto.rough import SearchSettings, occupancy_of
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+class PlottingUnavailableError(FstoError):
+    """matplotlib (or Pillow, for GIFs) is not installed."""
+
+
+def _pyplot() -> Any:
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise PlottingUnavailableError('plotting needs matplotlib: pip install "fsto[plot]"') from None
+    return plt
+
+
+TIME_MAP = "viridis"
+DENSE = 400
+
+
+def _times(scenario: Scenario, count: int = DENSE) -> FloatArray:
+    return np.linspace(0.0, scenario.horizon, count)
+
+
+def _frame_map(ax: Any, scenario: Scenario) -> None:
+    bounds = scenario.map
+    ax.add_patch(_pyplot().Rectangle((bounds.x_min, bounds.y_min), bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min, fill=False, lw=1.0, color="0.3"))
+    ax.plot(scenario.start.x, scenario.start.y, "o", color="tab:green", label="start")
+    ax.plot(scenario.goal.x, scenario.goal.y, "*", color="tab:red", ms=12, label="goal")
+    margin = 0.05 * max(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min)
+    ax.set_xlim(bounds.x_min - margin, bounds.x_max + margin)
+    ax.set_ylim(bounds.y_min - margin, bounds.y_max + margin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def obstacle_paths(scenario: Scenario) -> Figure:
+    """Fig. 2: where each obstacle's centre goes over [0, t_f], coloured by time, with its circle
+    at t = 0."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(10, 3.6), layout="constrained")
+    _frame_map(ax, scenario)
+    times = _times(scenario)
+    colours = None
+    for index, (obstacle, points) in enumerate(zip(scenario.obstacles, scenario.obstacle_positions(times))):
+        colours = ax.scatter(points[:, 0], points[:, 1], c=times, cmap=TIME_MAP, s=4, vmin=0.0, vmax=scenario.horizon)
+        ax.add_patch(plt.Circle(points[0], obstacle.radius, fill=False, color="0.2", lw=0.8))
+        ax.annotate(str(index), points[0], ha="center", va="center", fontsize=8)
+    if colours is not None:
+        fig.colorbar(colours, ax=ax, label="t (s)", shrink=0.8)
+    ax.set_title(f"{len(scenario.obstacles)} obstacle trajectories over [0, {scenario.horizon:g}] s")
+    ax.legend(loc="upper left", fontsize=8)
+    return cast("Figure", fig)
+
+
+def _tube(ax: Any, centre: FloatArray, times: FloatArray, radius: float, colour: str, alpha: float) -> None:
+    angles = np.linspace(0.0, 2 * np.pi, 24)
+    x = centre[:, 0, None] + radius * np.cos(angles)
+    y = centre[:, 1, None] + radius * np.sin(angles)
+    t = np.broadcast_to(times[:, None], x.shape)
+    ax.plot_surface(x, y, t, color=colour, alpha=alpha, linewidth=0, shade=True)
+
+
+def _xyt_axes(ax: Any, scenario: Scenario) -> None:
+    bounds = scenario.map
+    ax.set_xlim(bounds.x_min, bounds.x_max)
+    ax.set_ylim(bounds.y_min, bounds.y_max)
+    ax.set_zlim(0.0, scenario.horizon)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("t (s)")
+    ax.set_box_aspect((bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min, 0.5 * (bounds.x_max - bounds.x_min)))
+    ax.yaxis.set_major_locator(_pyplot().MaxNLocator(3))
+    ax.view_init(elev=22, azim=-68)
+
+
+def _obstacle_tubes(ax: Any, scenario: Scenario) -> None:
+    times = _times(scenario, 81)
+    for obstacle, points in zip(scenario.obstacles, scenario.obstacle_positions(times)):
+        _tube(ax, points, times, obstacle.radius, "tab:orange", 0.45)
+
+
+def occupancy_views(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> Figure:
+    """Fig. 3: (a) the obstacles as tubes in x-y-t, (b) the grid nodes Stage 1 treats as occupied
+    (the swept, inflated abstraction the search runs on)."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(13, 5), layout="constrained")
+    continuous = fig.add_subplot(1, 2, 1, projection="3d")
+    _obstacle_tubes(continuous, scenario)
+    _xyt_axes(continuous, scenario)
+    continuous.set_title("(a) continuous x-y-t space")
+    grid_ax = fig.add_subplot(1, 2, 2, projection="3d")
+    occupancy = occupancy_of(scenario, settings)
+    occupied = occupancy.to_numpy()  # [k, j, i]
+    k, j, i = np.nonzero(occupied)
+    grid = occupancy.grid
+    xs, ys, ts = grid.xs(), grid.ys(), grid.ts()
+    grid_ax.scatter(xs[i], ys[j], ts[k], c=ts[k], cmap=TIME_MAP, marker="s", s=6, alpha=0.6, depthshade=False)
+    _xyt_axes(grid_ax, scenario)
+    grid_ax.set_title(f"(b) {grid.nx} x {grid.ny} x {grid.nt} grid: {len(k)} occupied nodes")
+    return cast("Figure", fig)
+
+
+def _footprint(vehicle: Any, x: float, y: float, theta: float) -> FloatArray:
+    """Corners of the rectangular body with the rear axle at (x, y)."""
+    back, front = -vehicle.rear_hang, vehicle.wheelbase + vehicle.front_hang
+    half = vehicle.width / 2.0
+    corners = np.array([[back, -half], [front, -half], [front, half], [back, half]])
+    rotation = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    points: FloatArray = corners @ rotation.T + [x, y]
+    return points
+
+
+def plan_views(scenario: Scenario, result: PlanResult, snapshots: int = 6) -> Figure:
+    """Figs. 4-5: the rough path (Stage 1) and the optimized trajectory (Stage 2) among the obstacle
+    tubes in x-y-t, and in the plane with the body and its covering circle at a few instants."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(13, 8.5), layout="constrained")
+    space = fig.add_subplot(2, 1, 1, projection="3d")
+    _obstacle_tubes(space, scenario)
+    path, trajectory = result.stage1.path, result.trajectory
+    if path is not None:
+        space.plot(path.x, path.y, path.t, "o-", color="tab:blue", ms=2.5, lw=1.2, label="Stage 1 rough path")
+    if trajectory is not None:
+        space.plot(trajectory.x, trajectory.y, trajectory.t, "-", color="tab:red", lw=2.0, label="Stage 2 trajectory")
+    _xyt_axes(space, scenario)
+    space.legend(loc="upper left", fontsize=8)
+    space.set_title(f"x-y-t: {result.status.value}")
+
+    plane = fig.add_subplot(2, 1, 2)
+    _frame_map(plane, scenario)
+    if path is not None:
+        plane.plot(path.x, path.y, "o--", color="tab:blue", ms=3, lw=1.0, label="Stage 1 rough path")
+    if trajectory is not None:
+        plane.plot(trajectory.x, trajectory.y, "-", color="tab:red", lw=1.8, label="Stage 2 trajectory (P)")
+        vehicle = scenario.vehicle
+        picks = np.linspace(0, len(trajectory.t) - 1, snapshots).round().astype(int)
+        cmap = plt.get_cmap(TIME_MAP)
+        positions = scenario.obstacle_positions(trajectory.t[picks])
+        for n, k in enumerate(picks):
+            colour = cmap(trajectory.t[k] / scenario.horizon)
+            x, y, theta = trajectory.x[k], trajectory.y[k], trajectory.theta[k]
+            plane.add_patch(plt.Polygon(_footprint(vehicle, x, y, theta), closed=True, fill=False, color=colour, lw=1.2))
+            centre = (x + vehicle.centre_offset * np.cos(theta), y + vehicle.centre_offset * np.sin(theta))
+            plane.add_patch(plt.Circle(centre, vehicle.radius, fill=False, ls=":", color=colour, lw=1.0))
+            for obstacle, where in zip(scenario.obstacles, positions[:, n]):
+                plane.add_patch(plt.Circle(where, obstacle.radius, color=colour, alpha=0.35))
+            plane.annotate(f"{trajectory.t[k]:.0f} s", centre, fontsize=7, color=colour, ha="center", va="bottom")
+    plane.legend(loc="upper left", fontsize=8)
+    plane.set_title("plane: body and covering circle with the obstacles at the same instants (colour = time)")
+    return cast("Figure", fig)
+
+
+def profiles(scenario: Scenario, result: PlanResult) -> Figure:
+    """v, phi, a and omega over time against the bounds (1b)-(1e); controls drawn as held steps."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True, layout="constrained")
+    trajectory, vehicle = result.trajectory, scenario.vehicle
+    rows = [("v", "v (m/s)", vehicle.v_max), ("phi", "phi (rad)", vehicle.phi_max), ("a", "a (m/s²)", vehicle.a_max), ("omega", "omega (rad/s)", vehicle.omega_max)]
+    for ax, (name, label, bound) in zip(axes, rows):
+        if trajectory is not None:
+            values = getattr(trajectory, name)
+            if name in ("a", "omega"):
+                ax.step(trajectory.t, values, where="post", color="tab:red")
+            else:
+                ax.plot(trajectory.t, values, color="tab:red")
+        for sign in (-1, 1):
+            ax.axhline(sign * bound, color="0.4", ls="--", lw=0.8)
+        ax.set_ylabel(label)
+        ax.set_ylim(-1.25 * bound, 1.25 * bound)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t (s)")
+    axes[0].set_title(f"profiles and bounds: {result.status.value}")
+    return cast("Figure", fig)
+
+
+def animate(scenario: Scenario, result: PlanResult | None, path: str | os.PathLike[str], frames: int = 61, fps: int = 10) -> None:
+    """Writes a GIF of the obstacles and, given a result, the AGV moving along its trajectory."""
+    plt = _pyplot()
+    try:
+        from matplotlib.animation import FuncAnimation, PillowWriter
+        import PIL  # noqa: F401
+    except ImportError:
+        raise PlottingUnavailableError('GIFs need Pillow: pip install "fsto[plot]"') from None
+    fig, ax = plt.subplots(figsize=(10, 3.4), layout="constrained")
+    _frame_map(ax, scenario)
+    times = _times(scenario, frames)
+    positions = scenario.obstacle_positions(times)
+    circles = [ax.add_patch(plt.Circle(positions[i, 0], o.radius, color="tab:orange", alpha=0.7)) for i, o in enumerate(scenario.obstacles)]
+    trajectory = result.trajectory if result is not None else None
+    vehicle = scenario.vehicle
+    body = ax.add_patch(plt.Polygon(np.zeros((4, 2)), closed=True, color="tab:blue", alpha=0.8))
+    cover = ax.add_patch(plt.Circle((0, 0), vehicle.radius, fill=False, ls=":", color="tab:blue"))
+    body.set_visible(trajectory is not None)
+    cover.set_visible(trajectory is not None)
+    if trajectory is not None:
+        ax.plot(trajectory.x, trajectory.y, "-", color="tab:red", lw=1.0, alpha=0.6)
+    label = ax.set_title("")
+
+    def draw(frame: int) -> list[Any]:
+        for circle, where in zip(circles, positions[:, frame]):
+            circle.center = where
+        if trajectory is not None:
+            t = times[frame]
+            x, y, theta = (float(np.interp(t, trajectory.t, getattr(trajectory, n))) for n in ("x", "y", "theta"))
+            body.set_xy(_footprint(vehicle, x, y, theta))
+            cover.center = (x + vehicle.centre_offset * np.cos(theta), y + vehicle.centre_offset * np.sin(theta))
+        label.set_text(f"t = {times[frame]:.1f} s")
+        return [*circles, body, cover, label]
+
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(os.fspath(path), writer=PillowWriter(fps=fps), dpi=80)
+    plt.close(fig)
+
+
+def save_figures(scenario: Scenario, result: PlanResult | None, directory: str | os.PathLike[str]) -> list[str]:
+    """Writes every figure that applies as PNG into ``directory``; returns the file names."""
+    plt = _pyplot()
+    os.makedirs(directory, exist_ok=True)
+    figures = {"obstacles.png": obstacle_paths(scenario), "occupancy.png": occupancy_views(scenario)}
+    if result is not None:
+        figures["plan.png"] = plan_views(scenario, result)
+        figures["profiles.png"] = profiles(scenario, result)
+    written = []
+    for name, fig in figures.items():
+        target = os.path.join(directory, name)
+        fig.savefig(target, dpi=110)
+        plt.close(fig)
+        written.append(target)
+    return written

@@ -1,0 +1,104 @@
+"""The command line and the pictures, run headless."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanResult, PlanStatus
+from fsto import plot
+from fsto.cli import EXIT_CODES, main
+from fsto.scenario_file import to_dict
+from fsto.scenarios import paper_example
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    directory = tmp_path_factory.mktemp("demo")
+    assert main(["demo", "--output", str(directory)]) == 0
+    return directory
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    with Image.open(path) as image:
+        image.load()
+        return image.size
+
+
+def test_demo_writes_scenario_result_and_figures(demo_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    result = PlanResult.load(demo_dir / "result.json")
+    assert result.status is PlanStatus.SUCCESS and result.verification is not None and result.verification.passed
+    # Figure sizes are figsize x 110 dpi.
+    expected = {"obstacles.png": (1100, 396), "occupancy.png": (1430, 550), "plan.png": (1430, 935), "profiles.png": (990, 880)}
+    for name, size in expected.items():
+        assert image_size(demo_dir / name) == size, name
+    assert main(["demo", "--seed", "0"]) == 0
+    out = capsys.readouterr().out
+    for phrase in ("status: success", "stage 1: found", "iterations", "m from the goal", "minimum clearance", "verifier: passed"):
+        assert phrase in out
+
+
+def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scenario_file = demo_dir / "scenario.json"
+    capsys.readouterr()
+    assert main(["plan", str(scenario_file), "--json", "--output", str(tmp_path / "r.json"), "--plot", str(tmp_path / "p.png")]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["format"] == "fsto.result/1" and printed["success"] is True
+    assert PlanResult.load(tmp_path / "r.json").to_dict()["trajectory"] == printed["trajectory"]
+    assert image_size(tmp_path / "p.png") == (1430, 935)
+    # The published formulation grazes an obstacle between two nodes of this example.
+    assert main(["plan", str(scenario_file), "--paper"]) == 5
+    assert "verifier: rejects collision" in capsys.readouterr().out
+
+    blocked = replace(paper_example(), obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),))
+    blocked.save(tmp_path / "blocked.json")
+    assert main(["plan", str(tmp_path / "blocked.json")]) == 3
+    assert main(["plan", str(scenario_file), "--init", "straight", "--solver", "ipopt"]) in (0, 4, 5)
+
+
+def test_nlp_failure_has_its_own_code() -> None:
+    result = Planner(PlannerSettings(ocp=OcpSettings(max_iterations=2))).plan(paper_example())
+    assert result.status is PlanStatus.NLP_FAILED and EXIT_CODES[result.status] == 4
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        (None, "cannot read scenario file"),
+        ('{"format": "fsto.scenario/1",', "not valid JSON"),
+        (json.dumps({**to_dict(paper_example()), "horizon": -1.0}), "horizon: must be a finite number > 0"),
+    ],
+)
+def test_bad_input_is_one_line_without_traceback(tmp_path: Path, content: str | None, needle: str) -> None:
+    path = tmp_path / "scenario.json"
+    if content is not None:
+        path.write_text(content)
+    run = subprocess.run([sys.executable, "-m", "fsto", "plan", str(path)], capture_output=True, text=True)
+    assert run.returncode == 2
+    assert needle in run.stderr and len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr
+    debug = subprocess.run([sys.executable, "-m", "fsto", "--debug", "plan", str(path)], capture_output=True, text=True)
+    assert debug.returncode != 0 and "Traceback" in debug.stderr
+
+
+def test_show_draws_png_and_gif(demo_dir: Path, tmp_path: Path) -> None:
+    scenario, result = demo_dir / "scenario.json", demo_dir / "result.json"
+    assert main(["show", str(scenario), "--output", str(tmp_path / "s.png")]) == 0
+    assert image_size(tmp_path / "s.png") == (1100, 396)
+    assert main(["show", str(scenario), str(result), "--output", str(tmp_path / "r.png")]) == 0
+    assert image_size(tmp_path / "r.png") == (1430, 935)
+    plot.animate(paper_example(), PlanResult.load(result), tmp_path / "a.gif", frames=4)
+    with Image.open(tmp_path / "a.gif") as gif:
+        assert gif.size == (800, 272) and gif.n_frames == 4
+    assert main(["show", str(scenario), str(tmp_path / "missing.json"), "--output", str(tmp_path / "x.png")]) == 2
+
+
+def test_help_documents_the_exit_codes() -> None:
+    run = subprocess.run([sys.executable, "-m", "fsto", "plan", "--help"], capture_output=True, text=True, check=True)
+    for line in ("3  Stage 1 found no path", "4  Stage 2", "5  the verifier"):
+        assert line in run.stdout
