@@ -125,8 +125,8 @@ def test_solvers_are_built_once_per_shape_and_both_solvers_work() -> None:
     first, second = table2_case(3, 1), table2_case(3, 2)
     assert planner.plan(first).success and planner.plan(second).success
     shape = ProblemShape.of(first, planner.settings.ocp)
-    assert planner.problem(shape) is planner.problem(ProblemShape.of(second, planner.settings.ocp))
-    assert planner.problem(shape) is not FSTO.problem(ProblemShape.of(first, FSTO.settings.ocp))
+    assert shape == ProblemShape.of(second, planner.settings.ocp) and planner.solver_count(shape) == 1
+    assert planner.plan(second).stage2.build_time_s == 0.0
     fatrop = FSTO.plan(first)
     ipopt = planner.plan(first)
     assert fatrop.stage2.solver == "fatrop" and ipopt.stage2.solver == "ipopt"
@@ -149,6 +149,9 @@ def test_threads_sharing_a_planner_match_sequential_results() -> None:
     for thread in threads:
         thread.join()
     assert [found[i] for i in range(len(cases))] == expected
+    # Solvers outlive the threads that borrowed them: at most one per concurrent plan of a shape.
+    shapes = {ProblemShape.of(case, planner.settings.ocp) for case in cases}
+    assert all(1 <= planner.solver_count(shape) <= len(cases) for shape in shapes)
 
 
 @given(

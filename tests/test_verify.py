@@ -58,6 +58,8 @@ def test_collision_between_nodes_is_caught() -> None:
     assert math.isclose(report.min_clearance, -2.5, abs_tol=1e-9)
     assert math.isclose(report.min_clearance_time, 5.0, abs_tol=0.02)
     assert report.certified_clearance is not None and report.certified_clearance <= report.min_clearance
+    # The paper's node-only test sees nothing wrong: the nearer node is 5.707 - 0.707 - 2.5 away.
+    assert report.node_clearance is not None and math.isclose(report.node_clearance, 2.5, abs_tol=1e-9)
 
 
 def test_each_violation_is_named_with_its_size() -> None:
@@ -117,4 +119,5 @@ def test_certified_clearance_never_exceeds_the_true_minimum(
     # The brute force can only overstate the true minimum, the certified figure never may.
     assert report.certified_clearance <= truth + 1e-9
     assert report.certified_clearance <= report.min_clearance
+    assert report.node_clearance is not None and report.min_clearance <= report.node_clearance + 1e-12
     assert ("collision" in report.failures) == (report.certified_clearance < 0.0)

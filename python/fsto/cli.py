@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
+import time
 from pathlib import Path
 
 from fsto.errors import FstoError
@@ -108,6 +110,37 @@ def _show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _obstacle_counts(text: str) -> tuple[int, ...]:
+    counts: list[int] = []
+    try:
+        for part in text.split(","):
+            low, _, high = part.partition("-")
+            counts.extend(range(int(low), int(high or low) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected counts like 1-10 or 1,5,10, got {text!r}") from None
+    if not counts or min(counts) < 0:
+        raise argparse.ArgumentTypeError(f"expected non-negative counts, got {text!r}")
+    return tuple(counts)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from fsto import bench
+
+    workers = args.workers or os.cpu_count() or 1
+    plan = bench.BenchPlan(args.cases, args.obstacles, args.seed)
+    results = args.results or Path(f"fsto-bench-seed{args.seed}.jsonl")
+    print(f"{len(plan.keys())} cases ({args.cases} per N_obs for N_obs in {list(args.obstacles)}), "
+          f"{workers} workers ({args.executor}); records in {results}", file=sys.stderr)
+    began = time.perf_counter()
+    records = bench.run(plan, results, workers=workers, executor=args.executor, scheduler=args.scheduler, progress=bench.Progress())
+    text = bench.render(bench.summarize(records), bench.machine_description(workers))
+    print(text)
+    if args.output is not None:
+        args.output.write_text(text)
+    print(f"done in {time.perf_counter() - began:.1f} s", file=sys.stderr)
+    return EXIT_OK
+
+
 def parser() -> argparse.ArgumentParser:
     root = argparse.ArgumentParser(
         prog="fsto", description="First search, then optimize: trajectory planning for a car-like AGV among moving obstacles.",
@@ -137,6 +170,17 @@ def parser() -> argparse.ArgumentParser:
     show.add_argument("result", type=Path, nargs="?")
     show.add_argument("--output", type=Path, required=True, help="FILE.png for a picture, FILE.gif for an animation")
     show.set_defaults(run=_show)
+
+    bench = commands.add_parser("bench", help="reproduce the paper's Table II (FSTO and the straight-line competitor)")
+    bench.add_argument("--cases", type=int, default=5000, help="cases per N_obs (default 5000, as in the paper)")
+    bench.add_argument("--obstacles", type=_obstacle_counts, default=tuple(range(1, 11)), help="N_obs values, e.g. 1-10 or 1,5,10")
+    bench.add_argument("--seed", type=int, default=0, help="first case seed; case i uses seed + i")
+    bench.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
+    bench.add_argument("--executor", choices=["process", "dask"], default="process")
+    bench.add_argument("--scheduler", help="dask scheduler address (tcp://host:port); default a local cluster")
+    bench.add_argument("--results", type=Path, help="JSON-lines file of per-case records, appended to and resumed from")
+    bench.add_argument("--output", type=Path, help="write the table (Markdown) here")
+    bench.set_defaults(run=_bench)
     return root
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -43,8 +45,10 @@ class PlannerSettings:
 
 
 class Planner:
-    """Plans scenarios with fixed settings. Safe to share between threads: each thread gets its own
-    solvers, built on first use for each problem shape (NE, number of obstacles, solver options).
+    """Plans scenarios with fixed settings, keeping the solvers it builds: one per problem shape
+    (NE, number of obstacles, solver options) and per concurrent user. Safe to share between
+    threads: a plan borrows an idle solver of its shape, or builds one when all are busy, and
+    returns it afterwards, so threads that come and go (thread pools) reuse the same solvers.
 
     >>> from fsto import Planner, PlannerSettings
     >>> from fsto.scenarios import table2_case
@@ -59,63 +63,68 @@ class Planner:
 
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
-        self._local = threading.local()
+        self._idle: dict[ProblemShape, list[TrajectoryProblem]] = {}
+        self._lock = threading.Lock()
 
-    def problem(self, shape: ProblemShape) -> TrajectoryProblem:
-        """This thread's solver for ``shape``, built on first use."""
-        return self._problem(shape)[0]
+    def solver_count(self, shape: ProblemShape) -> int:
+        """How many solvers of ``shape`` are idle (all of them, between plans)."""
+        with self._lock:
+            return len(self._idle.get(shape, []))
 
-    def _problem(self, shape: ProblemShape) -> tuple[TrajectoryProblem, bool]:
-        cache: dict[ProblemShape, TrajectoryProblem] = self._local.__dict__.setdefault("problems", {})
-        problem = cache.get(shape)
-        if problem is not None:
-            return problem, False
-        with _BUILD_LOCK:
-            problem = cache[shape] = TrajectoryProblem(shape)
-        return problem, True
+    @contextmanager
+    def _borrow(self, shape: ProblemShape) -> Iterator[tuple[TrajectoryProblem, bool]]:
+        with self._lock:
+            idle = self._idle.setdefault(shape, [])
+            problem = idle.pop() if idle else None
+        built = problem is None
+        if problem is None:
+            with _BUILD_LOCK:
+                problem = TrajectoryProblem(shape)
+        try:
+            yield problem, built
+        finally:
+            with self._lock:
+                self._idle[shape].append(problem)
 
     def plan(self, scenario: Scenario) -> PlanResult:
-        started = time.perf_counter()
+        clock = _Clock()
         settings = self.settings
         times = node_times(scenario, settings.ocp.elements)
         if settings.init == "search":
             stage1, guess = self._search(scenario, times)
             if guess is None:
-                return PlanResult(PlanStatus.SEARCH_FAILED, stage1, Stage2Report("skipped", 0.0, settings.ocp.solver, settings.init), time_s=time.perf_counter() - started)
+                skipped = Stage2Report("skipped", 0.0, settings.ocp.solver, settings.init)
+                return PlanResult(PlanStatus.SEARCH_FAILED, stage1, skipped, *(None, None), *clock.read())
         else:
             stage1 = Stage1Report("skipped", 0.0)
             guess = straight_line_guess(scenario, times)
-        return self._optimize(scenario, times, guess, stage1, started)
+        return self._optimize(scenario, times, guess, stage1, clock)
 
     def _search(self, scenario: Scenario, times: FloatArray) -> tuple[Stage1Report, Guess | None]:
-        started = time.perf_counter()
+        clock = _Clock()
         try:
             rough = rough_plan(scenario, self.settings.search).result
         except StartBlockedError:
-            return Stage1Report("start_blocked", time.perf_counter() - started), None
-        elapsed = time.perf_counter() - started
+            wall, cpu = clock.read()
+            return Stage1Report("start_blocked", wall, cpu), None
         path = Path(rough.t, rough.x, rough.y)
-        report = Stage1Report(str(rough.status).rsplit(".", 1)[-1].lower(), elapsed, rough.expanded, path)
-        if not rough.found:
-            return report, None
-        return report, guess_from_path(scenario, times, path.t, path.x, path.y)
+        status = str(rough.status).rsplit(".", 1)[-1].lower()
+        guess = guess_from_path(scenario, times, path.t, path.x, path.y) if rough.found else None
+        wall, cpu = clock.read()
+        return Stage1Report(status, wall, cpu, rough.expanded, path), guess
 
-    def _optimize(self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, started: float) -> PlanResult:
+    def _optimize(self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock) -> PlanResult:
         ocp = self.settings.ocp
-        stage2_started = time.perf_counter()
-        problem, built = self._problem(ProblemShape.of(scenario, ocp))
+        clock = _Clock()
         positions = scenario.obstacle_positions(times)
-        solution = problem.solve(scenario, ocp, guess, positions, required_distances(scenario, times, ocp))
+        distances = required_distances(scenario, times, ocp)
+        with self._borrow(ProblemShape.of(scenario, ocp)) as (problem, built):
+            solution = problem.solve(scenario, ocp, guess, positions, distances)
+        wall, cpu = clock.read()
         stage2 = Stage2Report(
-            "converged" if solution.converged else "not_converged",
-            time.perf_counter() - stage2_started,
-            ocp.solver,
-            self.settings.init,
-            solution.iterations,
-            solution.cost,
-            solution.return_status,
-            solution.time_s,
-            problem.build_time_s if built else 0.0,
+            "converged" if solution.converged else "not_converged", wall, ocp.solver, self.settings.init,
+            iterations=solution.iterations, cost=solution.cost, return_status=solution.return_status,
+            solve_time_s=solution.time_s, build_time_s=problem.build_time_s if built else 0.0, cpu_s=cpu,
         )
         states, controls = solution.states, solution.controls
         goal = scenario.goal
@@ -131,7 +140,18 @@ class Planner:
             status = PlanStatus.VERIFICATION_FAILED
         else:
             status = PlanStatus.SUCCESS
-        return PlanResult(status, stage1, stage2, trajectory, verification, time.perf_counter() - started)
+        return PlanResult(status, stage1, stage2, trajectory, verification, *total.read())
+
+
+class _Clock:
+    """Wall time and this thread's CPU time since creation (the thread runs the Rust search and
+    the solver itself, so its CPU time is the plan's)."""
+
+    def __init__(self) -> None:
+        self.wall, self.cpu = time.perf_counter(), time.thread_time()
+
+    def read(self) -> tuple[float, float]:
+        return time.perf_counter() - self.wall, time.thread_time() - self.cpu
 
 
 _DEFAULT_PLANNERS: dict[PlannerSettings, Planner] = {}

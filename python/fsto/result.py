@@ -95,10 +95,12 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class Stage1Report:
-    """``status``: found, no_path, expansion_limit, start_blocked, or skipped (straight-line start)."""
+    """``status``: found, no_path, expansion_limit, start_blocked, or skipped (straight-line start).
+    ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time."""
 
     status: str
     time_s: float
+    cpu_s: float = 0.0
     expanded: int = 0
     path: Path | None = None
 
@@ -118,6 +120,7 @@ class Stage2Report:
     return_status: str = ""
     solve_time_s: float = 0.0
     build_time_s: float = 0.0
+    cpu_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,7 @@ class PlanResult:
     trajectory: Trajectory | None = None
     verification: Verification | None = None
     time_s: float = 0.0
+    cpu_s: float = 0.0
 
     @property
     def success(self) -> bool:
@@ -147,7 +151,7 @@ class PlanResult:
         return "; ".join(parts)
 
     def to_dict(self) -> dict[str, Any]:
-        stage1: dict[str, Any] = {"status": self.stage1.status, "time_s": self.stage1.time_s, "expanded": self.stage1.expanded}
+        stage1: dict[str, Any] = {f.name: getattr(self.stage1, f.name) for f in fields(Stage1Report) if f.name != "path"}
         if self.stage1.path is not None:
             stage1["path"] = {f.name: getattr(self.stage1.path, f.name).tolist() for f in fields(Path)}
         stage2 = {f.name: getattr(self.stage2, f.name) for f in fields(Stage2Report)}
@@ -156,6 +160,7 @@ class PlanResult:
             "status": self.status.value,
             "success": self.success,
             "time_s": self.time_s,
+            "cpu_s": self.cpu_s,
             "stage1": stage1,
             "stage2": stage2,
             "trajectory": None,
@@ -184,6 +189,7 @@ class PlanResult:
             trajectory=None if trajectory is None else Trajectory(**trajectory),
             verification=None if verification is None else Verification.from_dict(verification),
             time_s=data["time_s"],
+            cpu_s=data["cpu_s"],
         )
 
     @classmethod

@@ -32,6 +32,10 @@ class Tolerances:
 class Verification:
     """Worst violation of each requirement (0 when met) and the clearance figures, in SI units.
 
+    ``min_clearance`` is the least sampled clearance (at ``min_clearance_time``), ``certified_clearance``
+    a lower bound on the true least clearance between nodes, ``node_clearance`` the least clearance at
+    the nodes alone: the paper's feasibility test, reported for comparison and not used to pass.
+
     Figures that do not exist are ``None``: clearances without obstacles, everything when the
     trajectory holds a NaN or an infinity.
     """
@@ -46,6 +50,7 @@ class Verification:
     min_clearance_time: float | None = None
     min_clearance_obstacle: int | None = None
     certified_clearance: float | None = None
+    node_clearance: float | None = None
     samples: int = 0
 
     def to_dict(self) -> dict[str, object]:
@@ -127,11 +132,19 @@ def verify(
         failures.append("map")
 
     clearance: tuple[float | None, float | None, int | None, float | None] = (None, None, None, None)
+    node_clearance = None
     if scenario.obstacles:
         clearance = _clearance(scenario, times, gx, gy, bow)
         if clearance[3] < -tolerances.clearance:
             failures.append("collision")
-    return Verification(not failures, tuple(failures), dynamics, bound, boundary, map_violation, *clearance, samples=len(times))
+        offset = vehicle.centre_offset
+        at_nodes = scenario.obstacle_positions(t)
+        gap = np.hypot(x + offset * np.cos(theta) - at_nodes[..., 0], y + offset * np.sin(theta) - at_nodes[..., 1])
+        node_clearance = float((gap - vehicle.radius - np.array([o.radius for o in scenario.obstacles])[:, None]).min())
+    return Verification(
+        not failures, tuple(failures), dynamics, bound, boundary, map_violation, *clearance,
+        node_clearance=node_clearance, samples=len(times),
+    )
 
 
 def _dense_centre(t: FloatArray, states: FloatArray, offset: float, sample_step: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

@@ -1,0 +1,331 @@
+"""Table II of the paper, reproduced: FSTO and the straight-line competitor on the same seeded cases.
+
+Each case is planned twice in a worker process, which builds its solvers once: by FSTO (Stage 1,
+then Stage 2 warm-started from the rough path) and by the competitor (Stage 2 warm-started from
+the straight line). One JSON line per case is appended to a results file as soon as it is done, so
+an interrupted run resumes where it stopped. Times are CPU seconds of the planning thread (the
+paper's measure) with wall seconds beside them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Literal, TextIO
+
+import numpy as np
+
+from fsto.errors import FstoError
+from fsto.planner import Planner, PlannerSettings
+from fsto.result import PlanResult
+from fsto.scenarios import table2_case
+
+METHODS = ("fsto", "straight")
+# Table II of the paper: per N_obs, Stage 1 / Stage 2 / competitor as
+# (success rate %, average, maximum, 99th percentile CPU s).
+PAPER_TABLE2: dict[int, tuple[tuple[float, float, float, float], ...]] = {
+    1: ((99.720, 0.033, 0.269, 0.041), (100.000, 0.140, 0.328, 0.173), (99.619, 0.215, 1.006, 0.398)),
+    2: ((99.620, 0.033, 0.109, 0.042), (100.000, 0.143, 0.294, 0.183), (98.510, 0.228, 1.106, 0.423)),
+    3: ((99.280, 0.035, 0.053, 0.043), (99.980, 0.148, 0.779, 0.191), (97.138, 0.226, 2.029, 0.450)),
+    4: ((98.960, 0.038, 0.084, 0.051), (100.000, 0.160, 0.334, 0.243), (95.154, 0.236, 1.465, 0.466)),
+    5: ((98.300, 0.039, 0.074, 0.049), (100.000, 0.158, 0.408, 0.223), (92.231, 0.243, 1.136, 0.555)),
+    6: ((97.980, 0.040, 0.077, 0.050), (100.000, 0.163, 0.454, 0.237), (89.465, 0.249, 1.784, 0.513)),
+    7: ((97.680, 0.043, 0.105, 0.067), (99.959, 0.179, 0.667, 0.287), (85.075, 0.254, 2.448, 0.564)),
+    8: ((97.140, 0.045, 0.090, 0.060), (100.000, 0.180, 0.820, 0.278), (81.967, 0.258, 2.006, 0.604)),
+    9: ((96.980, 0.046, 0.159, 0.061), (100.000, 0.186, 1.973, 0.321), (79.210, 0.267, 1.436, 0.643)),
+    10: ((96.840, 0.048, 0.100, 0.069), (99.979, 0.194, 0.918, 0.329), (75.067, 0.271, 2.877, 0.674)),
+}
+# Node-only feasibility tolerates what the solver's own tolerance leaves.
+NODE_TOLERANCE = 1e-6
+
+
+class BenchError(FstoError):
+    """The benchmark cannot run as asked (a missing optional dependency, a damaged results file)."""
+
+
+# --- one case, in a worker -------------------------------------------------------------------
+
+_PLANNERS: dict[str, Planner] = {}
+
+
+def _planner(method: str) -> Planner:
+    planner = _PLANNERS.get(method)
+    if planner is None:
+        planner = _PLANNERS[method] = Planner(PlannerSettings(init="search" if method == "fsto" else "straight"))
+    return planner
+
+
+def _summary(result: PlanResult, cpu_s: float, wall_s: float, goal: tuple[float, float]) -> dict[str, Any]:
+    s1, s2, check = result.stage1, result.stage2, result.verification
+    node_feasible = (
+        s2.status == "converged" and check is not None
+        and not {"dynamics", "bounds", "boundary conditions", "not finite"} & set(check.failures)
+        and (check.node_clearance is None or check.node_clearance >= -NODE_TOLERANCE)
+    )
+    trajectory = result.trajectory
+    return {
+        "status": result.status.value,
+        "verified": result.success,
+        "node_feasible": bool(node_feasible),
+        "cpu_s": cpu_s,
+        "wall_s": wall_s,
+        "stage1": {"status": s1.status, "cpu_s": s1.cpu_s, "wall_s": s1.time_s, "expanded": s1.expanded},
+        "stage2": {"status": s2.status, "cpu_s": s2.cpu_s, "wall_s": s2.time_s, "iterations": s2.iterations,
+                   "cost": s2.cost, "return_status": s2.return_status},
+        "min_clearance": None if check is None else check.min_clearance,
+        "certified_clearance": None if check is None else check.certified_clearance,
+        "node_clearance": None if check is None else check.node_clearance,
+        "final_distance": None if trajectory is None else math.hypot(trajectory.x[-1] - goal[0], trajectory.y[-1] - goal[1]),
+    }
+
+
+def run_case(n_obstacles: int, seed: int) -> dict[str, Any]:
+    """Plans Table II case (n_obstacles, seed) with both methods; the record of one JSON line."""
+    scenario = table2_case(n_obstacles, seed)
+    record: dict[str, Any] = {"n_obs": n_obstacles, "seed": seed}
+    for method in METHODS:
+        planner = _planner(method)
+        cpu, wall = time.process_time(), time.perf_counter()
+        result = planner.plan(scenario)
+        record[method] = _summary(result, time.process_time() - cpu, time.perf_counter() - wall, (scenario.goal.x, scenario.goal.y))
+    return record
+
+
+def warm_up(obstacle_counts: Iterable[int]) -> None:
+    """Builds the solvers a worker will need (one per N_obs and method) before timing starts."""
+    for n in obstacle_counts:
+        for method in METHODS:
+            _planner(method).plan(table2_case(n, 10**9))
+
+
+def deterministic_part(record: dict[str, Any]) -> dict[str, Any]:
+    """A record without its timings: what must agree between executors and runs."""
+    def strip(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items() if k not in ("cpu_s", "wall_s")}
+        return value
+
+    return strip(record)  # type: ignore[no-any-return]
+
+
+# --- running many cases ----------------------------------------------------------------------
+
+Executor = Literal["process", "dask"]
+
+
+@dataclass(frozen=True)
+class BenchPlan:
+    cases: int = 5000
+    obstacles: tuple[int, ...] = tuple(range(1, 11))
+    seed: int = 0
+
+    def keys(self) -> list[tuple[int, int]]:
+        return [(n, self.seed + i) for n in self.obstacles for i in range(self.cases)]
+
+
+def read_results(path: Path) -> list[dict[str, Any]]:
+    """Records already in ``path``; a last line cut short by an interruption is dropped from it."""
+    if not path.exists():
+        return []
+    lines = path.read_text().splitlines(keepends=True)
+    records, kept = [], []
+    for number, line in enumerate(lines):
+        try:
+            records.append(json.loads(line))
+            kept.append(line if line.endswith("\n") else line + "\n")
+        except json.JSONDecodeError:
+            if number != len(lines) - 1:
+                raise BenchError(f"{path}: line {number + 1} is not JSON; only the last line may be cut short") from None
+    if len(kept) != len(lines) or (lines and not lines[-1].endswith("\n")):
+        path.write_text("".join(kept))
+    return records
+
+
+def run(
+    plan: BenchPlan,
+    results: Path,
+    *,
+    workers: int,
+    executor: Executor = "process",
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Runs the cases of ``plan`` not yet in ``results``, appending each record as it completes;
+    returns every record of ``plan`` (old and new) in the plan's order."""
+    done = {(r["n_obs"], r["seed"]): r for r in read_results(results)}
+    todo = [key for key in plan.keys() if key not in done]
+    runner = _dask_records if executor == "dask" else _process_records
+    with results.open("a") as sink:
+        if progress:
+            progress(0, len(todo))
+        for count, record in enumerate(runner(todo, workers, scheduler), start=1):
+            sink.write(json.dumps(record) + "\n")
+            sink.flush()
+            done[(record["n_obs"], record["seed"])] = record
+            if progress:
+                progress(count, len(todo))
+    return [done[key] for key in plan.keys()]
+
+
+def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None) -> Iterator[dict[str, Any]]:
+    if not todo:
+        return
+    # Spawned workers start clean instead of inheriting the parent's CasADi state.
+    counts = sorted({n for n, _ in todo})
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=warm_up, initargs=(counts,)) as pool:
+        pending: set[Future[dict[str, Any]]] = set()
+        queue = iter(todo)
+        window = 4 * workers
+        for key in queue:
+            pending.add(pool.submit(run_case, *key))
+            if len(pending) >= window:
+                break
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                yield future.result()
+                following = next(queue, None)
+                if following is not None:
+                    pending.add(pool.submit(run_case, *following))
+
+
+def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None) -> Iterator[dict[str, Any]]:
+    try:
+        # An optional dependency, used through its documented API only.
+        distributed: Any = importlib.import_module("distributed")
+    except ImportError:
+        raise BenchError('the dask executor needs dask.distributed: pip install "fsto[dask]"') from None
+    if not todo:
+        return
+    cluster = None
+    if scheduler is None:
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1")
+    client = distributed.Client(scheduler or cluster)
+    try:
+        client.run(warm_up, sorted({n for n, _ in todo}))
+        futures = client.map(run_case, [n for n, _ in todo], [s for _, s in todo], pure=False)
+        for future in distributed.as_completed(futures):
+            yield future.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# --- the table -------------------------------------------------------------------------------
+
+
+def _stats(values: Iterable[float]) -> dict[str, float]:
+    array = np.asarray(list(values), dtype=np.float64)
+    if array.size == 0:
+        return {"mean": math.nan, "median": math.nan, "max": math.nan, "p99": math.nan}
+    return {"mean": float(array.mean()), "median": float(np.median(array)), "max": float(array.max()), "p99": float(np.percentile(array, 99))}
+
+
+def summarize(records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
+    """Per N_obs: the figures of Table II and the extra ones (medians, wall times, both success
+    counts, FSTO / competitor time ratio)."""
+    table: dict[int, dict[str, Any]] = {}
+    for n in sorted({r["n_obs"] for r in records}):
+        rows = [r for r in records if r["n_obs"] == n]
+        found = [r for r in rows if r["fsto"]["stage1"]["status"] == "found"]
+        row: dict[str, Any] = {"cases": len(rows), "found": len(found)}
+        row["stage1"] = _stats(r["fsto"]["stage1"]["cpu_s"] for r in rows)
+        row["stage1_wall"] = _stats(r["fsto"]["stage1"]["wall_s"] for r in rows)
+        row["stage2"] = _stats(r["fsto"]["stage2"]["cpu_s"] for r in found)
+        row["stage2_wall"] = _stats(r["fsto"]["stage2"]["wall_s"] for r in found)
+        row["straight"] = _stats(r["straight"]["stage2"]["cpu_s"] for r in rows)
+        row["straight_wall"] = _stats(r["straight"]["stage2"]["wall_s"] for r in rows)
+        row["stage1_success"] = len(found) / len(rows)
+        row["stage2_verified"] = sum(r["fsto"]["verified"] for r in found) / max(len(found), 1)
+        row["stage2_node"] = sum(r["fsto"]["node_feasible"] for r in found) / max(len(found), 1)
+        row["straight_verified"] = sum(r["straight"]["verified"] for r in rows) / len(rows)
+        row["straight_node"] = sum(r["straight"]["node_feasible"] for r in rows) / len(rows)
+        row["ratio"] = (row["stage1"]["mean"] + row["stage2"]["mean"]) / row["straight"]["mean"]
+        table[n] = row
+    return table
+
+
+def _pct(value: float) -> str:
+    return f"{100 * value:.1f} %"
+
+
+def _ms(value: float) -> str:
+    return "-" if math.isnan(value) else f"{1e3 * value:.1f}"
+
+
+def render(table: dict[int, dict[str, Any]], machine: str) -> str:
+    """Markdown: Table II with the paper's figure beside each of ours, then the extra figures."""
+    lines = [
+        f"Table II reproduced ({machine}). Each cell: fsto / paper. Times are CPU ms of the planning thread;",
+        "Stage 2 success counts the cases where Stage 1 succeeded and is fsto's continuous-time verified success.",
+        "",
+        "| N_obs | cases | S1 success | S1 avg | S1 max | S1 p99 | S2 success | S2 avg | S2 max | S2 p99 "
+        "| competitor success | comp. avg | comp. max | comp. p99 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n, row in table.items():
+        paper = PAPER_TABLE2.get(n)
+        cells = [str(n), str(row["cases"])]
+        for key, success, index in (("stage1", "stage1_success", 0), ("stage2", "stage2_verified", 1), ("straight", "straight_verified", 2)):
+            ours = [_pct(row[success]), _ms(row[key]["mean"]), _ms(row[key]["max"]), _ms(row[key]["p99"])]
+            if paper is None:
+                cells += ours
+            else:
+                theirs = paper[index]
+                cells += [f"{ours[0]} / {theirs[0]:.1f} %"] + [f"{o} / {1e3 * t:.0f}" for o, t in zip(ours[1:], theirs[1:])]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Beside it: medians (CPU ms), wall-time medians and p99 (ms), success counted two ways (node-only = the paper's",
+        "test at the NLP nodes; verified = fsto's continuous-time verifier), and the ratio of FSTO's average time",
+        "(Stage 1 + Stage 2) to the competitor's.",
+        "",
+        "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | comp. wall median "
+        "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n, row in table.items():
+        lines.append("| " + " | ".join([
+            str(n), _ms(row["stage1"]["median"]), _ms(row["stage2"]["median"]), _ms(row["straight"]["median"]),
+            _ms(row["stage2_wall"]["median"]), _ms(row["stage2_wall"]["p99"]), _ms(row["straight_wall"]["median"]),
+            _pct(row["stage2_node"]), _pct(row["stage2_verified"]), _pct(row["straight_node"]), _pct(row["straight_verified"]),
+            f"{row['ratio']:.2f}",
+        ]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+class Progress:
+    """A one-line progress bar on a terminal (cases done, rate, ETA); silent otherwise."""
+
+    def __init__(self, stream: TextIO = sys.stderr, force: bool = False) -> None:
+        self.stream = stream
+        self.enabled = force or stream.isatty()
+        self.started = time.monotonic()
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.monotonic() - self.started
+        rate = done / elapsed if elapsed > 0 and done else 0.0
+        eta = (total - done) / rate if rate else math.inf
+        width = 30
+        filled = width * done // max(total, 1)
+        eta_text = "--:--" if math.isinf(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
+        self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} cases  {rate:.1f}/s  ETA {eta_text} ")
+        if done == total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def machine_description(workers: int) -> str:
+    return f"{os.cpu_count()} cores, {workers} worker process{'es' if workers != 1 else ''}"

@@ -1,0 +1,98 @@
+"""fsto bench: per-case records, resuming, both executors, the table."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+from fsto import bench
+from fsto.cli import main
+
+PLAN = bench.BenchPlan(cases=3, obstacles=(1, 6), seed=5)
+
+
+@pytest.fixture(scope="module")
+def process_records(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict[str, object]]]:
+    results = tmp_path_factory.mktemp("bench") / "runs.jsonl"
+    return results, bench.run(PLAN, results, workers=2)
+
+
+def test_records_one_line_per_case(process_records: tuple[Path, list[dict[str, object]]]) -> None:
+    results, records = process_records
+    lines = results.read_text().splitlines()
+    assert len(lines) == len(records) == 6
+    assert {(r["n_obs"], r["seed"]) for r in map(json.loads, lines)} == set(PLAN.keys())
+    record = records[0]
+    assert (record["n_obs"], record["seed"]) == (1, 5)
+    for method in bench.METHODS:
+        part = record[method]
+        assert isinstance(part, dict)
+        assert {"status", "verified", "node_feasible", "cpu_s", "wall_s", "stage1", "stage2", "min_clearance", "certified_clearance"} <= set(part)
+        assert part["cpu_s"] > 0 and part["stage2"]["iterations"] > 0
+    assert record["straight"]["stage1"]["status"] == "skipped"
+
+
+def test_resume_runs_only_what_is_missing(process_records: tuple[Path, list[dict[str, object]]], tmp_path: Path) -> None:
+    results, records = process_records
+    copy = tmp_path / "runs.jsonl"
+    lines = results.read_text().splitlines(keepends=True)
+    # An interruption mid-write leaves half a line: it is dropped and that case runs again.
+    copy.write_text("".join(lines[:4]) + lines[4][: len(lines[4]) // 2])
+    again = bench.run(PLAN, copy, workers=1)
+    assert len(copy.read_text().splitlines()) == 6
+    assert [bench.deterministic_part(r) for r in again] == [bench.deterministic_part(r) for r in records]
+    before = copy.read_text()
+    assert bench.run(PLAN, copy, workers=1) == again and copy.read_text() == before
+    copy.write_text("not json\n" + before)
+    with pytest.raises(bench.BenchError, match="line 1"):
+        bench.run(PLAN, copy, workers=1)
+
+
+def test_dask_local_cluster_gives_the_same_cases(process_records: tuple[Path, list[dict[str, object]]], tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    _, records = process_records
+    on_dask = bench.run(PLAN, tmp_path / "dask.jsonl", workers=2, executor="dask")
+    assert [bench.deterministic_part(r) for r in on_dask] == [bench.deterministic_part(r) for r in records]
+
+
+def synthetic(n_obs: int, seed: int, found: bool, verified: bool, node: bool, straight: bool) -> dict[str, object]:
+    def method(stage1: str, ok: bool, node_ok: bool, cpu: float) -> dict[str, object]:
+        return {"verified": ok, "node_feasible": node_ok, "stage1": {"status": stage1, "cpu_s": 0.001, "wall_s": 0.001},
+                "stage2": {"status": "converged", "cpu_s": cpu, "wall_s": cpu}}
+    return {"n_obs": n_obs, "seed": seed, "fsto": method("found" if found else "no_path", verified, node, 0.010),
+            "straight": method("skipped", straight, straight, 0.030)}
+
+
+def test_table_counts_success_both_ways_beside_the_paper() -> None:
+    records = [
+        synthetic(3, 0, True, True, True, True),
+        synthetic(3, 1, True, False, True, False),
+        synthetic(3, 2, True, True, True, False),
+        synthetic(3, 3, False, False, False, True),
+    ]
+    row = bench.summarize(records)[3]
+    assert row["stage1_success"] == 0.75
+    assert row["stage2_verified"] == pytest.approx(2 / 3) and row["stage2_node"] == 1.0
+    assert row["straight_verified"] == 0.5
+    assert row["ratio"] == pytest.approx((0.001 + 0.010) / 0.030)
+    text = bench.render({3: row}, "test machine")
+    assert "| 3 | 4 | 75.0 % / 99.3 % | 1.0 / 35 |" in text
+    assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 |" in text
+
+
+def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    stream = io.StringIO()
+    progress = bench.Progress(stream, force=True)
+    progress(0, 3)
+    progress(3, 3)
+    assert "3/3 cases" in stream.getvalue() and stream.getvalue().endswith("\n")
+    assert bench.Progress(io.StringIO()).enabled is False
+    table = tmp_path / "table.md"
+    code = main(["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(tmp_path / "r.jsonl"), "--output", str(table)])
+    assert code == 0 and "| 2 | 1 |" in table.read_text() and "Table II reproduced" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as usage:
+        main(["bench", "--obstacles", "x-y"])
+    assert usage.value.code == 2 and "expected counts like 1-10" in capsys.readouterr().err
