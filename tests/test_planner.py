@@ -53,10 +53,12 @@ def test_paper_example_plans_verified_and_homotopic_to_the_rough_path() -> None:
     again = verify(scenario, trajectory.t, trajectory.states, trajectory.controls)
     assert again.passed and again.certified_clearance is not None and again.certified_clearance >= 0.0
     assert dense_clearance(scenario, trajectory.t, trajectory.states, step=1e-3) >= 0.0
-    np.testing.assert_allclose(winding(scenario, path.t, path.x, path.y), winding(scenario, trajectory.t, trajectory.x, trajectory.y), atol=np.pi / 2)
+    assert path.point == "centre"
+    gx, gy = trajectory.centre(scenario.vehicle.centre_offset)
+    np.testing.assert_allclose(winding(scenario, path.t, path.x, path.y), winding(scenario, trajectory.t, gx, gy), atol=np.pi / 2)
     # It gets closer to the goal than where the rough path stopped, or no farther.
-    gap = np.hypot(trajectory.x[-1] - 40.0, trajectory.y[-1] - 5.0)
-    assert gap <= np.hypot(path.x[-1] - 40.0, path.y[-1] - 5.0) + 1e-6
+    goal_centre = 40.0 + scenario.vehicle.centre_offset
+    assert np.hypot(gx[-1] - goal_centre, gy[-1] - 5.0) <= np.hypot(path.x[-1] - goal_centre, path.y[-1] - 5.0) + 1e-6
 
 
 @pytest.mark.parametrize("n_obstacles", [1, 4, 7, 10])

@@ -6,6 +6,8 @@ pass through :func:`guess_from_path`, so that the two warm starts differ only in
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 from fsto.model import FloatArray, Scenario
@@ -15,9 +17,15 @@ from fsto.ocp import Guess
 _STILL = 1e-9
 
 
-def guess_from_path(scenario: Scenario, times: FloatArray, path_t: FloatArray, path_x: FloatArray, path_y: FloatArray) -> Guess:
+def guess_from_path(
+    scenario: Scenario, times: FloatArray, path_t: FloatArray, path_x: FloatArray, path_y: FloatArray,
+    point: Literal["rear_axle", "centre"] = "rear_axle",
+) -> Guess:
     """Resamples the path to the node ``times`` and derives heading, speed, steering and controls
-    from its differences, each clipped to the vehicle's bounds and matched to the start state."""
+    from its differences, each clipped to the vehicle's bounds and matched to the start state.
+
+    A path of the centre G (``point="centre"``) is moved back to the rear axle along the heading
+    of its own motion, since G moves the way the vehicle points."""
     vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
     h = float(times[1] - times[0])
     x = np.interp(times, path_t, path_x)
@@ -31,6 +39,13 @@ def guess_from_path(scenario: Scenario, times: FloatArray, path_t: FloatArray, p
     heading = np.where(last_move >= 0, np.arctan2(dy, dx)[np.maximum(last_move, 0)], start.theta)
     # Unwrapped against the start so that the guess never spins by 2 pi.
     theta = np.unwrap(np.concatenate([[start.theta], heading]))
+    if point == "centre":
+        x = x - vehicle.centre_offset * np.cos(theta)
+        y = y - vehicle.centre_offset * np.sin(theta)
+        x[0], y[0] = start.x, start.y
+        dx, dy = np.diff(x), np.diff(y)
+        length = np.hypot(dx, dy)
+        length[~moved] = 0.0
 
     v = np.empty_like(times)
     v[:-1] = np.minimum(length / h, vehicle.v_max)

@@ -41,7 +41,9 @@ class PlannerSettings:
 
     @classmethod
     def paper(cls, init: Init = "search") -> PlannerSettings:
-        return cls(ocp=OcpSettings.paper(), init=init)
+        """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
+        only (``mode="point"``), Stage 2 is :meth:`OcpSettings.paper`."""
+        return cls(search=SearchSettings(mode="point"), ocp=OcpSettings.paper(), init=init)
 
 
 class Planner:
@@ -103,13 +105,14 @@ class Planner:
     def _search(self, scenario: Scenario, times: FloatArray) -> tuple[Stage1Report, Guess | None]:
         clock = _Clock()
         try:
-            rough = rough_plan(scenario, self.settings.search).result
+            plan = rough_plan(scenario, self.settings.search)
         except StartBlockedError:
             wall, cpu = clock.read()
             return Stage1Report("start_blocked", wall, cpu), None
-        path = Path(rough.t, rough.x, rough.y)
+        rough = plan.result
+        path = Path(rough.t, rough.x, rough.y, self.settings.search.node_point)
         status = str(rough.status).rsplit(".", 1)[-1].lower()
-        guess = guess_from_path(scenario, times, path.t, path.x, path.y) if rough.found else None
+        guess = guess_from_path(scenario, times, path.t, path.x, path.y, self.settings.search.node_point) if rough.found else None
         wall, cpu = clock.read()
         return Stage1Report(status, wall, cpu, rough.expanded, path), guess
 

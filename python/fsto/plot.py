@@ -144,10 +144,14 @@ def plan_views(scenario: Scenario, result: PlanResult, snapshots: int = 6) -> Fi
     space = fig.add_subplot(2, 1, 1, projection="3d")
     _obstacle_tubes(space, scenario)
     path, trajectory = result.stage1.path, result.trajectory
-    if path is not None:
-        space.plot(path.x, path.y, path.t, "o-", color="tab:blue", ms=2.5, lw=1.2, label="Stage 1 rough path")
+    # Both drawn for the same point of the vehicle: the one Stage 1 searched for.
+    point = "P" if path is not None and path.point == "rear_axle" else "G"
     if trajectory is not None:
-        space.plot(trajectory.x, trajectory.y, trajectory.t, "-", color="tab:red", lw=2.0, label="Stage 2 trajectory")
+        tx, ty = (trajectory.x, trajectory.y) if point == "P" else trajectory.centre(scenario.vehicle.centre_offset)
+    if path is not None:
+        space.plot(path.x, path.y, path.t, "o-", color="tab:blue", ms=2.5, lw=1.2, label=f"Stage 1 rough path ({point})")
+    if trajectory is not None:
+        space.plot(tx, ty, trajectory.t, "-", color="tab:red", lw=2.0, label=f"Stage 2 trajectory ({point})")
     _xyt_axes(space, scenario)
     space.legend(loc="upper left", fontsize=8)
     space.set_title(f"x-y-t: {result.status.value}")
@@ -155,9 +159,9 @@ def plan_views(scenario: Scenario, result: PlanResult, snapshots: int = 6) -> Fi
     plane = fig.add_subplot(2, 1, 2)
     _frame_map(plane, scenario)
     if path is not None:
-        plane.plot(path.x, path.y, "o--", color="tab:blue", ms=3, lw=1.0, label="Stage 1 rough path")
+        plane.plot(path.x, path.y, "o--", color="tab:blue", ms=3, lw=1.0, label=f"Stage 1 rough path ({point})")
     if trajectory is not None:
-        plane.plot(trajectory.x, trajectory.y, "-", color="tab:red", lw=1.8, label="Stage 2 trajectory (P)")
+        plane.plot(tx, ty, "-", color="tab:red", lw=1.8, label=f"Stage 2 trajectory ({point})")
         vehicle = scenario.vehicle
         picks = np.linspace(0, len(trajectory.t) - 1, snapshots).round().astype(int)
         cmap = plt.get_cmap(TIME_MAP)

@@ -39,20 +39,23 @@ def _equal_arrays(a: object, b: object) -> bool:
     return type(a) is type(b) and all(np.array_equal(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))  # type: ignore[arg-type]
 
 
+
 @dataclass(frozen=True, eq=False)
 class Path:
-    """Stage 1's rough path of the rear-axle point: one entry per grid time step."""
+    """Stage 1's rough path, one entry per grid time step, of the vehicle's ``point``: "centre"
+    (the covering circle's centre G) or "rear_axle" (P)."""
 
     t: FloatArray
     x: FloatArray
     y: FloatArray
+    point: str = "centre"
 
     def __post_init__(self) -> None:
-        for item in fields(self):
-            object.__setattr__(self, item.name, _frozen_array(getattr(self, item.name)))
+        for name in ("t", "x", "y"):
+            object.__setattr__(self, name, _frozen_array(getattr(self, name)))
 
     def __eq__(self, other: object) -> bool:
-        return _equal_arrays(self, other)
+        return _equal_arrays(self, other) and self.point == other.point  # type: ignore[attr-defined]
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -86,6 +89,10 @@ class Trajectory:
     def states(self) -> FloatArray:
         """(nodes, 5): x, y, theta, v, phi."""
         return np.column_stack([self.x, self.y, self.theta, self.v, self.phi])
+
+    def centre(self, centre_offset: float) -> tuple[FloatArray, FloatArray]:
+        """x and y of the covering circle's centre G, ``centre_offset`` ahead of P."""
+        return self.x + centre_offset * np.cos(self.theta), self.y + centre_offset * np.sin(self.theta)
 
     @property
     def controls(self) -> FloatArray:
@@ -153,7 +160,8 @@ class PlanResult:
     def to_dict(self) -> dict[str, Any]:
         stage1: dict[str, Any] = {f.name: getattr(self.stage1, f.name) for f in fields(Stage1Report) if f.name != "path"}
         if self.stage1.path is not None:
-            stage1["path"] = {f.name: getattr(self.stage1.path, f.name).tolist() for f in fields(Path)}
+            path = self.stage1.path
+            stage1["path"] = {"point": path.point, "t": path.t.tolist(), "x": path.x.tolist(), "y": path.y.tolist()}
         stage2 = {f.name: getattr(self.stage2, f.name) for f in fields(Stage2Report)}
         data: dict[str, Any] = {
             "format": FORMAT,
