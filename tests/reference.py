@@ -130,8 +130,10 @@ def search(
     goal: tuple[float, float],
     goal_weight: float,
     informed: bool = True,
+    start_layer: int = 0,
 ) -> RefPath:
-    """A* from the node nearest to `start` to any node of the last layer."""
+    """A* from the node nearest to `start`, after waiting there until `start_layer`, to any node
+    of the last layer."""
     nx, ny, nt = grid.x.count, grid.y.count, grid.t.count
     i0 = math.floor((start[0] - grid.x.min) / grid.x.step + 0.5)
     j0 = math.floor((start[1] - grid.y.min) / grid.y.step + 0.5)
@@ -157,12 +159,12 @@ def search(
     def length(m: tuple[int, int]) -> float:
         return math.hypot(m[0] * grid.x.step, m[1] * grid.y.step)
 
-    start_node = (i0, j0, 0)
+    start_node = (i0, j0, start_layer)
     g = {start_node: 0.0}
-    parent: dict[tuple[int, int, int], tuple[int, int, int]] = {}
+    parent: dict[tuple[int, int, int], tuple[int, int, int]] = {(i0, j0, k + 1): (i0, j0, k) for k in range(start_layer)}
     closed: set[tuple[int, int, int]] = set()
     open_list = [(heuristic(*start_node), start_node)]
-    deepest = 0
+    deepest = start_layer
     while open_list:
         f, node = heapq.heappop(open_list)
         if node in closed:

@@ -28,6 +28,7 @@ class Case:
     start_node: tuple[int, int]
     goal: tuple[float, float]
     goal_weight: float
+    start_layer: int = 0
 
     def grid(self) -> fsto.Grid:
         return fsto.Grid(*self.bounds, *self.resolution)
@@ -87,4 +88,5 @@ def cases(draw: st.DrawFn, max_obstacles: int = 4, modes: tuple[str, ...] = ("sw
         start_node=(draw(st.integers(0, grid.x.count - 1)), draw(st.integers(0, grid.y.count - 1))),
         goal=(draw(st.floats(x_min - 5.0, x_min + width + 5.0)), draw(st.floats(y_min - 5.0, y_min + height + 5.0))),
         goal_weight=draw(st.sampled_from([0.0, 0.5, 1.0, 2.0, 10.0])),
+        start_layer=draw(st.sampled_from([0, 0, 1, grid.t.count - 1])),
     )

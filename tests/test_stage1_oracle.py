@@ -34,15 +34,16 @@ def test_occupancy_matches_reference(case: Case) -> None:
 def test_search_cost_matches_reference(case: Case) -> None:
     occupancy = case.rasterize()
     i0, j0 = case.start_node
-    if occupancy.is_occupied(i0, j0, 0):
+    k0 = case.start_layer
+    if occupancy.is_occupied(i0, j0, k0):
         with pytest.raises(fsto.StartBlockedError, match="occupied"):
-            fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight)
+            fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight, start_layer=k0)
         return
-    result = fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight)
+    result = fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight, start_layer=k0)
     occupied = occupancy.to_numpy()
     for informed in (True, False):
         expected = reference.search(
-            case.ref_grid(), occupied, MOVE_SETS[case.moves], case.start(), case.goal, case.goal_weight, informed
+            case.ref_grid(), occupied, MOVE_SETS[case.moves], case.start(), case.goal, case.goal_weight, informed, k0
         )
         assert result.found == expected.found
         if expected.found:
@@ -53,7 +54,8 @@ def test_search_cost_matches_reference(case: Case) -> None:
     if result.found:
         nodes = result.nodes
         assert nodes[:, 2].tolist() == list(range(occupied.shape[0])), "one node per layer, time increasing"
-        assert not occupied[nodes[:, 2], nodes[:, 1], nodes[:, 0]].any(), "the path only uses free nodes"
+        assert (nodes[: k0 + 1, :2] == [i0, j0]).all(), "the path waits at the start until the start layer"
+        assert not occupied[nodes[k0:, 2], nodes[k0:, 1], nodes[k0:, 0]].any(), "the path only uses free nodes from there"
         steps = {tuple(step) for step in np.diff(nodes[:, :2], axis=0).tolist()}
         assert steps <= set(MOVE_SETS[case.moves]), "the path only uses allowed moves"
         grid = case.grid()

@@ -1,5 +1,6 @@
 """Stage 1 of fsto, compiled from Rust: the x-y-t grid, swept-circle occupancy and the 3D A*."""
 
+from collections.abc import Sequence
 from typing import ClassVar, final
 
 import numpy as np
@@ -139,4 +140,6 @@ def search(
     *,
     goal_weight: float = ...,
     max_expansions: int | None = None,
+    start_layer: int = 0,
+    start_moves: Sequence[bool] | None = None,
 ) -> SearchResult: ...

@@ -42,8 +42,8 @@ class PlannerSettings:
     @classmethod
     def paper(cls, init: Init = "search") -> PlannerSettings:
         """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
-        only (``mode="point"``), Stage 2 is :meth:`OcpSettings.paper`."""
-        return cls(search=SearchSettings(mode="point"), ocp=OcpSettings.paper(), init=init)
+        only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`."""
+        return cls(search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init)
 
 
 class Planner:

@@ -19,12 +19,19 @@ from typing import Literal
 import numpy as np
 
 from fsto._core import DEFAULT_GOAL_WEIGHT, DEFAULT_MAX_MEMORY_BYTES, Grid, MoveSet, Occupancy, SearchResult, rasterize, search
+from fsto.errors import StartBlockedError
 from fsto.model import FloatArray, Scenario, State
 
 
 @dataclass(frozen=True)
 class SearchSettings:
-    """Resolution and rules of Stage 1; the defaults are the paper's 1 m x 1 m x 1 s grid."""
+    """Resolution and rules of Stage 1; the defaults are the paper's 1 m x 1 m x 1 s grid.
+
+    ``start_wait``: time layers the path waits at the start before its first move. ``None`` derives
+    it from the start state (:func:`start_wait_layers`): a vehicle at rest cannot follow a move from
+    t = 0, and a path that outruns it is a poor warm start. The wait itself is checked exactly (the
+    covering circle at rest against the true obstacle trajectories) instead of in the grid.
+    """
 
     dx: float = 1.0
     dy: float = 1.0
@@ -36,6 +43,7 @@ class SearchSettings:
     max_expansions: int | None = None
     max_memory_bytes: int = DEFAULT_MAX_MEMORY_BYTES
     node_point: Literal["centre", "rear_axle"] = "centre"
+    start_wait: int | None = None
 
     def move_set(self) -> MoveSet:
         return MoveSet.forward() if self.moves == "forward" else MoveSet.omni()
@@ -84,6 +92,58 @@ def obstacle_samples(scenario: Scenario, grid: Grid, samples_per_step: int) -> t
     return times, scenario.obstacle_positions(times), radii
 
 
+def start_wait_layers(scenario: Scenario, settings: SearchSettings) -> int:
+    """Layers to wait so that a path leaving the start at the straight move's speed ``u`` never
+    runs ahead of the vehicle accelerating from its start speed at ``a_max``: the vehicle needs
+    ``(u - v0) / a_max`` seconds to reach ``u`` and covers ``(u^2 - v0^2) / (2 a_max)`` meanwhile."""
+    if settings.start_wait is not None:
+        return settings.start_wait
+    vehicle, v0 = scenario.vehicle, abs(scenario.start.v)
+    speed = min(vehicle.v_max, settings.dx / settings.dt)
+    if v0 >= speed:
+        return 0
+    catch_up = (speed - v0) / vehicle.a_max - (speed**2 - v0**2) / (2 * vehicle.a_max * speed)
+    return max(0, math.ceil(catch_up / settings.dt - 1e-9))
+
+
+def clearance_bound(scenario: Scenario, times: FloatArray, centres: FloatArray, inflation: float = 0.0) -> float:
+    """Lower bound on the clearance between the covering circle (radius grown by ``inflation``),
+    its centre moving linearly between ``centres`` (samples, 2) at ``times``, and every obstacle on
+    its true trajectory: the least sampled clearance less the most the gap closes in half a step."""
+    if not scenario.obstacles:
+        return math.inf
+    steps = np.diff(times)
+    ego_speed = float((np.linalg.norm(np.diff(centres, axis=0), axis=1) / steps).max())
+    positions = scenario.obstacle_positions(times)
+    radius = scenario.vehicle.radius + inflation
+    return min(
+        float(np.linalg.norm(p - centres, axis=1).min()) - (o.trajectory.speed_bound() + ego_speed) * float(steps.max()) / 2.0 - radius - o.radius
+        for o, p in zip(scenario.obstacles, positions)
+    )
+
+
+def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: int, step: float = 0.02) -> list[bool]:
+    """Checks exactly what the grid would only bound: the wait at the start until layer ``wait``
+    and the first half of each move out of it. Raises :class:`StartBlockedError` when the wait
+    itself is hit; returns which moves may leave."""
+    inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
+    here = np.array(searched_point(scenario, settings, scenario.start))
+    until = float(grid.ts()[wait])
+    if wait:
+        times = np.linspace(0.0, until, max(2, math.ceil(until / step) + 1))
+        if clearance_bound(scenario, times, np.broadcast_to(here, (len(times), 2)), inflation) < 0.0:
+            raise StartBlockedError(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
+    half = np.linspace(0.0, 0.5, max(2, math.ceil(0.5 * grid.dt / step) + 1))
+    times = until + half * grid.dt
+    allowed = []
+    for di, dj in settings.move_set().steps:
+        centres = here + half[:, None] * np.array([di * grid.dx, dj * grid.dy])
+        allowed.append(clearance_bound(scenario, times, centres, inflation) >= 0.0)
+    if not any(allowed):
+        raise StartBlockedError(f"every move out of the start is hit by an obstacle just after t = {until:g} s")
+    return allowed
+
+
 def occupancy_of(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> Occupancy:
     grid = grid_of(scenario, settings)
     times, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
@@ -96,11 +156,16 @@ def occupancy_of(scenario: Scenario, settings: SearchSettings = SearchSettings()
 
 
 def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> RoughPlan:
-    """Runs Stage 1. Raises :class:`fsto.StartBlockedError` when the start is covered at t = 0."""
+    """Runs Stage 1. Raises :class:`fsto.StartBlockedError` when an obstacle reaches the vehicle
+    during its wait at the start or every move out of it."""
     occupancy = occupancy_of(scenario, settings)
+    wait = min(start_wait_layers(scenario, settings), occupancy.grid.nt - 1)
+    # The paper's point mode keeps its own start test; the swept grid's is conservative for any
+    # move at once, so the start is checked exactly, move by move.
+    allowed = start_moves(scenario, settings, occupancy.grid, wait) if settings.mode == "swept" else None
     result = search(
         occupancy, settings.move_set(), searched_point(scenario, settings, scenario.start),
         searched_point(scenario, settings, scenario.goal),
-        goal_weight=settings.goal_weight, max_expansions=settings.max_expansions,
+        goal_weight=settings.goal_weight, max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed,
     )
     return RoughPlan(occupancy.grid, occupancy, result, settings.node_point)

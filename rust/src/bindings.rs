@@ -318,9 +318,11 @@ impl PySearchResult {
     }
 }
 
-/// Runs the 3D A* from the node nearest to `start` at t = 0 to any node of the last layer.
+/// Runs the 3D A* from the node nearest to `start`, waiting there until layer `start_layer`, to any
+/// node of the last layer. `start_moves` (one flag per move) lets the caller vouch for the start
+/// node and restrict the moves out of it.
 #[pyfunction]
-#[pyo3(signature = (occupancy, moves, start, goal, *, goal_weight = SearchParams::default().goal_weight, max_expansions = None))]
+#[pyo3(signature = (occupancy, moves, start, goal, *, goal_weight = SearchParams::default().goal_weight, max_expansions = None, start_layer = 0, start_moves = None))]
 fn search(
     py: Python<'_>,
     occupancy: &Bound<'_, PyOccupancy>,
@@ -329,10 +331,12 @@ fn search(
     goal: (f64, f64),
     goal_weight: f64,
     max_expansions: Option<u64>,
+    start_layer: usize,
+    start_moves: Option<Vec<bool>>,
 ) -> PyResult<PySearchResult> {
     let occupancy = &occupancy.get().inner;
     let moves = moves.inner.clone();
-    let params = SearchParams { goal_weight, max_expansions };
+    let params = SearchParams { goal_weight, max_expansions, start_layer, start_moves };
     let outcome = detached(py, || crate::search::search(occupancy, &moves, start, goal, &params))?;
     let grid = occupancy.grid();
     let path = &outcome.path;

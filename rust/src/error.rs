@@ -10,7 +10,7 @@ pub enum Error {
     /// The grid would need more memory than the caller allowed.
     GridTooLarge { nodes: u64, bytes: u64, limit: u64 },
     /// The start node is occupied, so no collision-free path can leave it.
-    StartBlocked { x: f64, y: f64 },
+    StartBlocked { x: f64, y: f64, t: f64 },
 }
 
 impl Error {
@@ -28,9 +28,9 @@ impl fmt::Display for Error {
                 "grid of {nodes} nodes needs {bytes} bytes for occupancy and search state, \
                  over the limit of {limit} bytes; use a coarser resolution or raise max_memory_bytes"
             ),
-            Error::StartBlocked { x, y } => write!(
+            Error::StartBlocked { x, y, t } => write!(
                 f,
-                "start node at x={x}, y={y}, t=0 is occupied by an obstacle (ego radius and sweep \
+                "start node at x={x}, y={y}, t={t} is occupied by an obstacle (ego radius and sweep \
                  included); no collision-free path can leave it"
             ),
         }

@@ -81,17 +81,26 @@ impl MoveSet {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SearchParams {
     /// Weight of the terminal distance to the goal against path length.
     pub goal_weight: f64,
     /// Stop with [`Status::ExpansionLimit`] after this many expansions.
     pub max_expansions: Option<u64>,
+    /// The path waits at the start until this layer, and only the start node of this layer is
+    /// tested in the occupancy: the caller vouches for the wait before it (a vehicle starting at
+    /// rest cannot follow a move from t = 0 anyway, and its stay at the start can be checked
+    /// exactly).
+    pub start_layer: usize,
+    /// Which moves may leave the start node, one flag per move of the set. When given, the start
+    /// node itself is not tested in the occupancy: the caller has checked exactly the wait and the
+    /// first half of each allowed move (the second half lies in the next node's window).
+    pub start_moves: Option<Vec<bool>>,
 }
 
 impl Default for SearchParams {
     fn default() -> Self {
-        SearchParams { goal_weight: 10.0, max_expansions: None }
+        SearchParams { goal_weight: 10.0, max_expansions: None, start_layer: 0, start_moves: None }
     }
 }
 
@@ -232,8 +241,16 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
             ),
         ));
     };
-    if occupancy.is_occupied(i0, j0, 0) {
-        return Err(Error::StartBlocked { x: grid.x.coord(i0), y: grid.y.coord(j0) });
+    let k0 = params.start_layer;
+    if k0 >= grid.t.count {
+        return Err(Error::invalid("start_layer", format!("must be below the {} time layers, got {k0}", grid.t.count)));
+    }
+    if let Some(allowed) = &params.start_moves {
+        if allowed.len() != moves.steps.len() {
+            return Err(Error::invalid("start_moves", format!("needs one flag per move ({}), got {}", moves.steps.len(), allowed.len())));
+        }
+    } else if occupancy.is_occupied(i0, j0, k0) {
+        return Err(Error::StartBlocked { x: grid.x.coord(i0), y: grid.y.coord(j0), t: grid.t.coord(k0) });
     }
 
     let (nx, ny, nt) = (grid.x.count, grid.y.count, grid.t.count);
@@ -243,12 +260,12 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
     let mut state = vec![0u8; grid.nodes()];
     let mut g = vec![0f64; grid.nodes()];
     let mut open = BinaryHeap::new();
-    let start_node = grid.node_index(i0, j0, 0);
+    let start_node = grid.node_index(i0, j0, k0);
     state[start_node] = START;
-    open.push(Entry { f: heuristic.at(grid.x.coord(i0), grid.y.coord(j0), 0), layer: 0, node: start_node as u32 });
+    open.push(Entry { f: heuristic.at(grid.x.coord(i0), grid.y.coord(j0), k0), layer: k0 as u32, node: start_node as u32 });
 
     let mut expanded = 0u64;
-    let mut deepest_layer = 0usize;
+    let mut deepest_layer = k0;
     let finish = |status, path, cost, expanded, deepest_layer| Outcome { status, path, cost, expanded, deepest_layer, elapsed: began.elapsed() };
     while let Some(Entry { f, layer, node }) = open.pop() {
         let node = node as usize;
@@ -268,6 +285,9 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
             return Ok(finish(Status::Found, path, f, expanded, deepest_layer));
         }
         for (m, &(di, dj)) in moves.steps.iter().enumerate() {
+            if node == start_node && params.start_moves.as_ref().is_some_and(|allowed| !allowed[m]) {
+                continue;
+            }
             let (Some(ni), Some(nj)) = (step(i, di, nx), step(j, dj, ny)) else { continue };
             if occupancy.is_occupied(ni, nj, k + 1) {
                 continue;
@@ -309,6 +329,8 @@ fn backtrack(state: &[u8], grid: &Grid, moves: &MoveSet, end: [usize; 3]) -> Vec
         k -= 1;
         path.push([i, j, k]);
     }
+    // The wait at the start before the start layer.
+    path.extend((0..k).rev().map(|layer| [i, j, layer]));
     path.reverse();
     path
 }
@@ -391,12 +413,42 @@ mod tests {
         assert!(matches!(search(&occupancy, &straight, (-1.0, 5.0), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "start", .. })));
         assert!(matches!(search(&occupancy, &straight, (0.0, f64::NAN), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "start", .. })));
         assert!(matches!(search(&occupancy, &straight, (0.0, 5.0), (f64::INFINITY, 5.0), &params), Err(Error::InvalidInput { field: "goal", .. })));
-        let bad_weight = SearchParams { goal_weight: -1.0, ..params };
+        let bad_weight = SearchParams { goal_weight: -1.0, ..params.clone() };
         assert!(search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &bad_weight).is_err());
         assert!(MoveSet::new(vec![]).is_err());
         assert!(MoveSet::new(vec![(1, 0), (1, 0)]).is_err());
         let obstacles = Obstacles::new(vec![0.0], vec![0.0], vec![5.0], vec![1.0]).unwrap();
         let blocked = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept).unwrap();
         assert!(matches!(search(&blocked, &straight, (0.0, 5.0), (40.0, 5.0), &params), Err(Error::StartBlocked { .. })));
+        let too_late = SearchParams { start_layer: 41, ..params.clone() };
+        let wrong_flags = SearchParams { start_moves: Some(vec![true]), ..params.clone() };
+        assert!(matches!(search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &wrong_flags), Err(Error::InvalidInput { field: "start_moves", .. })));
+        assert!(matches!(search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &too_late), Err(Error::InvalidInput { field: "start_layer", .. })));
+    }
+
+    #[test]
+    fn start_layer_waits_at_the_start_and_skips_the_earlier_layers() {
+        // An obstacle parked on the start until t = 2 s, then gone: blocked from layer 0, free from
+        // layer 3 (the swept window of layer 2 still reaches back to t = 1.5 s).
+        let grid = paper_grid();
+        let obstacles = Obstacles::new(vec![0.0, 2.0, 2.0 + 1e-9], vec![0.0, 0.0, 100.0], vec![5.0, 5.0, 5.0], vec![1.0]).unwrap();
+        let straight = MoveSet::new(vec![(1, 0), (0, 0)]).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept).unwrap();
+        let from = |layer| search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &SearchParams { start_layer: layer, ..SearchParams::default() });
+        assert!(matches!(from(2), Err(Error::StartBlocked { t, .. }) if t == 2.0));
+        let outcome = from(3).unwrap();
+        assert_eq!(outcome.status, Status::Found);
+        assert_eq!(outcome.path.len(), 41);
+        assert_eq!(&outcome.path[..4], &[[0, 5, 0], [0, 5, 1], [0, 5, 2], [0, 5, 3]]);
+        assert_eq!(outcome.path[40], [37, 5, 40]);
+        assert!(outcome.deepest_layer == 40 && outcome.path.windows(2).all(|w| w[1][2] == w[0][2] + 1));
+        // With the start vouched for by the caller, a blocked start node no longer stops the
+        // search, and only the allowed first moves leave it.
+        let vouched = |allowed: Vec<bool>| SearchParams { start_layer: 2, start_moves: Some(allowed), ..SearchParams::default() };
+        let waiting = search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &vouched(vec![false, true])).unwrap();
+        assert_eq!(waiting.status, Status::Found);
+        assert_eq!(waiting.path[3], [0, 5, 3]);
+        let moving = search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &vouched(vec![true, false])).unwrap();
+        assert_eq!(moving.path[3], [1, 5, 3]);
     }
 }

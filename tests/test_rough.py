@@ -1,0 +1,81 @@
+"""Stage 1 on scenarios: the grid aligned with the covering circle, the wait at the start, the
+exact start check, and the continuous-time safety of the rough path."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fsto import ConstantVelocity, Obstacle, SearchSettings, StartBlockedError, State, Waypoints
+from fsto.model import Scenario
+from fsto.rough import grid_of, rough_plan, searched_point, start_wait_layers
+from fsto.scenarios import paper_example, table2_case
+
+
+def path_clearance(scenario: Scenario, t: np.ndarray, x: np.ndarray, y: np.ndarray, step: float = 1e-3) -> float:
+    """Brute force: the covering circle centred on the rough path, linear between layers."""
+    times = np.arange(0.0, scenario.horizon + step / 2, step)
+    gx, gy = np.interp(times, t, x), np.interp(times, t, y)
+    positions = scenario.obstacle_positions(times)
+    return min(
+        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - scenario.vehicle.radius - o.radius).min())
+        for o, p in zip(scenario.obstacles, positions)
+    )
+
+
+def test_grid_puts_a_node_on_the_start_centre() -> None:
+    scenario = paper_example()
+    grid = grid_of(scenario, SearchSettings())
+    x0, y0 = searched_point(scenario, SearchSettings(), scenario.start)
+    assert (x0, y0) == pytest.approx((0.707, 5.0))
+    assert np.isclose(grid.xs(), x0).any() and np.isclose(grid.ys(), y0).any()
+    assert grid.dx == pytest.approx(1.0) and grid.x_min >= 0.0 and grid.x_max <= 40.0
+    rear = grid_of(scenario, SearchSettings(node_point="rear_axle"))
+    assert (rear.x_min, rear.x_max, rear.nx) == (0.0, 40.0, 41)
+
+
+def test_wait_follows_the_start_speed() -> None:
+    scenario = paper_example()
+    assert start_wait_layers(scenario, SearchSettings()) == 1
+    moving = replace(scenario, start=State(0.0, 5.0, v=1.0))
+    assert start_wait_layers(moving, SearchSettings()) == 0
+    assert start_wait_layers(scenario, SearchSettings(start_wait=3)) == 3
+    plan = rough_plan(scenario)
+    assert plan.result.found and plan.point == "centre"
+    assert (plan.result.x[0], plan.result.x[1]) == pytest.approx((0.707, 0.707)), "waits one layer, then moves"
+
+
+def test_an_obstacle_parked_beside_the_start_does_not_block_it() -> None:
+    # 0.2 m of clearance at rest: the swept grid alone would call the start node occupied.
+    beside = Obstacle(0.5, ConstantVelocity((0.707, 5.0 - 2.7)))
+    scenario = replace(paper_example(), obstacles=(beside,))
+    plan = rough_plan(scenario)
+    assert plan.result.found
+    assert path_clearance(scenario, plan.result.t, plan.result.x, plan.result.y) >= 0.0
+
+
+def test_an_obstacle_running_over_the_waiting_vehicle_blocks_the_start() -> None:
+    crossing = Obstacle(0.5, Waypoints(np.array([0.0, 2.0]), np.array([0.707, 0.707]), np.array([0.0, 10.0])))
+    scenario = replace(paper_example(), obstacles=(crossing,))
+    with pytest.raises(StartBlockedError, match="waiting at the start"):
+        rough_plan(scenario)
+    # A path that may move off at once (the paper's rule) escapes ahead of it, on paper.
+    hasty = rough_plan(scenario, SearchSettings(start_wait=0)).result
+    assert hasty.found and hasty.x[1] > hasty.x[0]
+
+
+@pytest.mark.parametrize("n_obstacles", [3, 10])
+def test_rough_paths_are_clear_in_continuous_time(n_obstacles: int) -> None:
+    found = 0
+    for seed in range(25):
+        scenario = table2_case(n_obstacles, seed)
+        try:
+            plan = rough_plan(scenario)
+        except StartBlockedError:
+            continue
+        if plan.result.found:
+            found += 1
+            assert path_clearance(scenario, plan.result.t, plan.result.x, plan.result.y) >= -1e-9, seed
+    assert found >= 22
