@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fsto import ConstantVelocity, Obstacle, SearchSettings, StartBlockedError, State, Waypoints
+from fsto import ConstantVelocity, Obstacle, SearchSettings, SearchStatus, StartBlockedError, State, Waypoints
 from fsto.model import Scenario
 from fsto.rough import grid_of, rough_plan, searched_point, start_wait_layers
 from fsto.scenarios import paper_example, table2_case
@@ -61,9 +61,10 @@ def test_an_obstacle_running_over_the_waiting_vehicle_blocks_the_start() -> None
     scenario = replace(paper_example(), obstacles=(crossing,))
     with pytest.raises(StartBlockedError, match="waiting at the start"):
         rough_plan(scenario)
-    # A path that may move off at once (the paper's rule) escapes ahead of it, on paper.
+    # Moving off at once (the paper's rule) does not escape either: the first moves are allowed,
+    # the nodes they reach are swept by the obstacle.
     hasty = rough_plan(scenario, SearchSettings(start_wait=0)).result
-    assert hasty.found and hasty.x[1] > hasty.x[0]
+    assert hasty.status == SearchStatus.NO_PATH and hasty.deepest_layer == 0
 
 
 @pytest.mark.parametrize("n_obstacles", [3, 10])
