@@ -50,6 +50,13 @@ class OcpSettings:
     ``safety_margin`` (m) is kept on top of that. ``keep_in_map``: the covering circle's centre G
     stays inside the map at every node (the paper does not ask for it). ``regularization``: weight of
     ``h * sum(a^2 + omega^2)`` added to the cost (5); zero in the paper.
+
+    ``elastic``: each stage's collision rows share a slack ``s_k >= 0`` (m^2) priced at
+    ``elastic_penalty * sum(s_k)`` in the cost, so that the NLP stays feasible while the iterates
+    pass through obstacles; an exact penalty, so a solution with zero slack solves the hard
+    problem, and any slack left shows up in the verifier as a collision. The last node keeps hard
+    rows. ``fallback``: solvers tried in turn, from the same warm start, when the first does not
+    converge (IPOPT's adaptive barrier solves most of fatrop's failures, at a few hundred ms).
     """
 
     elements: int = 80
@@ -60,6 +67,9 @@ class OcpSettings:
     regularization: float = 0.0
     max_iterations: int = 300
     tolerance: float = 1e-6
+    elastic: bool = True
+    elastic_penalty: float = 1e3
+    fallback: tuple[Solver, ...] = ("ipopt",)
 
     def __post_init__(self) -> None:
         if not isinstance(self.elements, int) or self.elements < 2:
@@ -72,11 +82,15 @@ class OcpSettings:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if self.max_iterations < 1 or not self.tolerance > 0:
             raise ValueError("max_iterations must be >= 1 and tolerance > 0")
+        if not all(name in ("ipopt", "fatrop") for name in self.fallback):
+            raise ValueError(f"fallback solvers must be 'ipopt' or 'fatrop', got {self.fallback!r}")
+        if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:
+            raise ValueError(f"elastic_penalty must be finite and > 0, got {self.elastic_penalty}")
 
     @classmethod
     def paper(cls, solver: Solver = "ipopt") -> OcpSettings:
         """The formulation exactly as published: node-only collision constraints, no extras."""
-        return cls(solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False)
+        return cls(solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False, elastic=False, fallback=())
 
 
 @dataclass(frozen=True)
@@ -88,10 +102,11 @@ class ProblemShape:
     solver: Solver
     max_iterations: int
     tolerance: float
+    elastic: bool = False
 
     @classmethod
     def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
-        return cls(settings.elements, len(scenario.obstacles), settings.solver, settings.max_iterations, settings.tolerance)
+        return cls(settings.elements, len(scenario.obstacles), settings.solver, settings.max_iterations, settings.tolerance, settings.elastic)
 
 
 @dataclass(frozen=True)
@@ -171,7 +186,7 @@ class TrajectoryProblem:
         ne, n_obs = shape.elements, shape.obstacles
         start = ca.SX.sym("start", NX + NU)  # x0..phi0, a0, omega0
         target = ca.SX.sym("target", 5)  # x_f, y_f, theta_f, v_f, phi_f
-        geometry = ca.SX.sym("geometry", 4)  # h, wheelbase, centre offset, regularization weight
+        geometry = ca.SX.sym("geometry", 5)  # h, wheelbase, centre offset, regularization weight, slack penalty
         obstacles = ca.SX.sym("obstacles", 2 * n_obs, ne + 1)  # rows x_i, y_i; column per node
         distances = ca.SX.sym("distances", max(n_obs, 1), ne + 1)
         h, wheelbase, offset, reg = geometry[0], geometry[1], geometry[2], geometry[3]
@@ -184,6 +199,7 @@ class TrajectoryProblem:
 
         states = [ca.SX.sym(f"X{k}", NX) for k in range(ne + 1)]
         controls = [ca.SX.sym(f"U{k}", NU) for k in range(ne)]
+        slacks = [ca.SX.sym(f"S{k}") for k in range(ne)] if shape.elastic else []
         variables: list[ca.SX] = []
         rows: list[ca.SX] = []
         equality: list[bool] = []
@@ -201,28 +217,31 @@ class TrajectoryProblem:
             lower.extend([0.0] * size)
             upper.extend([0.0 if kind == "equality" else INF] * size)
 
-        def path_rows(k: int) -> None:
+        def path_rows(k: int, slack: ca.SX | float) -> None:
             g = centre(states[k], geometry)
             if n_obs:
                 ox, oy = obstacles[0::2, k], obstacles[1::2, k]
-                add((g[0] - ox) ** 2 + (g[1] - oy) ** 2 - distances[:n_obs, k] ** 2, "collision")
+                add((g[0] - ox) ** 2 + (g[1] - oy) ** 2 - distances[:n_obs, k] ** 2 + slack, "collision")
             add(g, "map")
 
         for k in range(ne):
-            variables += [states[k], controls[k]]
+            variables += [states[k], controls[k], *slacks[k : k + 1]]
             add(states[k + 1] - step(states[k], controls[k], geometry), "equality")
             if k == 0:
                 add(ca.vertcat(states[0], controls[0]) - start, "equality")
             else:
-                path_rows(k)
+                path_rows(k, slacks[k] if shape.elastic else 0.0)
         variables.append(states[ne])
-        path_rows(ne)
+        # The last node has no slack: fatrop's last stage carries states only.
+        path_rows(ne, 0.0)
         add(states[ne][3:5] - target[3:5], "equality")
         self._lower_g, self._upper_g = np.array(lower), np.array(upper)
 
         final = states[ne]
         cost = (final[0] - target[0]) ** 2 + (final[1] - target[1]) ** 2 + (final[2] - target[2]) ** 2
         cost += reg * h * ca.sumsqr(ca.horzcat(*controls))
+        if shape.elastic:
+            cost += geometry[4] * ca.sum1(ca.vertcat(*slacks))
         parameters = ca.vertcat(start, target, geometry, ca.vec(obstacles), ca.vec(distances))
         nlp = {"x": ca.vertcat(*variables), "p": parameters, "f": cost, "g": ca.vertcat(*rows)}
         self.n_variables = int(nlp["x"].numel())
@@ -250,20 +269,26 @@ class TrajectoryProblem:
         parameters = np.concatenate([
             [start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega],
             [goal.x, goal.y, goal.theta, goal.v, goal.phi],
-            [h, vehicle.wheelbase, vehicle.centre_offset, settings.regularization],
+            [h, vehicle.wheelbase, vehicle.centre_offset, settings.regularization, settings.elastic_penalty],
             obstacles.ravel(order="F"), required.ravel(order="F"),
         ])
         state_bound = np.array([INF, INF, INF, vehicle.v_max, vehicle.phi_max])
         control_bound = np.array([vehicle.a_max, vehicle.omega_max])
-        upper = np.concatenate([np.tile(np.concatenate([state_bound, control_bound]), ne), state_bound])
+        stage_upper = np.concatenate([state_bound, control_bound, [INF] if self.shape.elastic else []])
+        upper = np.concatenate([np.tile(stage_upper, ne), state_bound])
+        lower = -upper
+        stage_width = len(stage_upper)
+        if self.shape.elastic:
+            lower[NX + NU : -NX : stage_width] = 0.0
         lower_g, upper_g = self._row_bounds(scenario, settings)
-        initial = np.concatenate([np.hstack([guess.states[:-1], guess.controls]).ravel(), guess.states[-1]])
+        slack_guess = [np.zeros((ne, 1))] if self.shape.elastic else []
+        initial = np.concatenate([np.hstack([guess.states[:-1], guess.controls, *slack_guess]).ravel(), guess.states[-1]])
         started = time.perf_counter()
-        solution = self.solver(x0=initial, p=parameters, lbx=-upper, ubx=upper, lbg=lower_g, ubg=upper_g)
+        solution = self.solver(x0=initial, p=parameters, lbx=lower, ubx=upper, lbg=lower_g, ubg=upper_g)
         elapsed = time.perf_counter() - started
         stats = self.solver.stats()
         values = np.asarray(solution["x"]).ravel()
-        stages = values[:-NX].reshape(ne, NX + NU)
+        stages = values[:-NX].reshape(ne, stage_width)
         states = np.vstack([stages[:, :NX], values[-NX:]])
         return OcpSolution(
             converged=bool(stats.get("success", False)),
@@ -272,7 +297,7 @@ class TrajectoryProblem:
             iterations=int(stats.get("iter_count", -1)),
             cost=float(solution["f"]),
             states=states,
-            controls=stages[:, NX:].copy(),
+            controls=stages[:, NX : NX + NU].copy(),
             time_s=elapsed,
         )
 

@@ -7,7 +7,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -117,17 +117,24 @@ class Planner:
         return Stage1Report(status, wall, cpu, rough.expanded, path), guess
 
     def _optimize(self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock) -> PlanResult:
-        ocp = self.settings.ocp
+        first = self.settings.ocp
         clock = _Clock()
         positions = scenario.obstacle_positions(times)
-        distances = required_distances(scenario, times, ocp)
-        with self._borrow(ProblemShape.of(scenario, ocp)) as (problem, built):
-            solution = problem.solve(scenario, ocp, guess, positions, distances)
+        distances = required_distances(scenario, times, first)
+        build_time = solve_time = 0.0
+        for attempt, solver in enumerate((first.solver, *first.fallback), start=1):
+            ocp = replace(first, solver=solver)
+            with self._borrow(ProblemShape.of(scenario, ocp)) as (problem, built):
+                solution = problem.solve(scenario, ocp, guess, positions, distances)
+            build_time += problem.build_time_s if built else 0.0
+            solve_time += solution.time_s
+            if solution.converged:
+                break
         wall, cpu = clock.read()
         stage2 = Stage2Report(
             "converged" if solution.converged else "not_converged", wall, ocp.solver, self.settings.init,
             iterations=solution.iterations, cost=solution.cost, return_status=solution.return_status,
-            solve_time_s=solution.time_s, build_time_s=problem.build_time_s if built else 0.0, cpu_s=cpu,
+            solve_time_s=solve_time, build_time_s=build_time, cpu_s=cpu, attempts=attempt,
         )
         states, controls = solution.states, solution.controls
         goal = scenario.goal
@@ -136,7 +143,7 @@ class Planner:
             times, x, y, theta, v, phi,
             a=np.append(controls[:, 0], goal.a), omega=np.append(controls[:, 1], goal.omega),
         )
-        verification = verify(scenario, times, states, controls, require_in_map=ocp.keep_in_map)
+        verification = verify(scenario, times, states, controls, require_in_map=first.keep_in_map)
         if not solution.converged:
             status = PlanStatus.NLP_FAILED
         elif not verification.passed:

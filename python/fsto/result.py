@@ -115,6 +115,8 @@ class Stage1Report:
 @dataclass(frozen=True)
 class Stage2Report:
     """``status``: converged, not_converged or skipped; ``return_status`` is the solver's own word.
+    ``solver``, ``iterations`` and ``return_status`` are those of the last of ``attempts`` solves
+    (the first solver, then its fallbacks until one converges); the times cover all of them.
     ``time_s`` covers the whole stage (warm start, parameters, solve); ``build_time_s`` is the part
     spent building the solver, non-zero only on a planner's first plan of a problem shape."""
 
@@ -128,6 +130,7 @@ class Stage2Report:
     solve_time_s: float = 0.0
     build_time_s: float = 0.0
     cpu_s: float = 0.0
+    attempts: int = 0
 
 
 @dataclass(frozen=True)
