@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 from typing import ClassVar, Union
 
 import numpy as np
@@ -119,17 +120,26 @@ class Bezier:
     __hash__ = None  # type: ignore[assignment]
 
     def positions(self, t: npt.ArrayLike) -> FloatArray:
-        s = np.clip(np.asarray(t, dtype=np.float64) / self.duration, 0.0, 1.0)
-        degree = len(self.points) - 1
-        k = np.arange(degree + 1)
-        binomial = np.array([math.comb(degree, int(i)) for i in k], dtype=np.float64)
-        basis = binomial * s[..., None] ** k * (1.0 - s[..., None]) ** (degree - k)
-        return basis @ self.points
+        s = np.clip(np.asarray(t, dtype=np.float64) / self.duration, 0.0, 1.0)[..., None]
+        binomial, powers = self._basis_terms
+        basis = binomial * s**powers * (1.0 - s) ** powers[::-1]
+        positions: FloatArray = basis @ self.points
+        return positions
 
-    def speed_bound(self) -> float:
+    @cached_property
+    def _basis_terms(self) -> tuple[FloatArray, FloatArray]:
+        degree = len(self.points) - 1
+        binomial = np.array([math.comb(degree, i) for i in range(degree + 1)], dtype=np.float64)
+        return binomial, np.arange(degree + 1, dtype=np.float64)
+
+    @cached_property
+    def _speed_bound(self) -> float:
         # The hodograph is a Bézier of the scaled differences: the convex hull bounds it.
         degree = len(self.points) - 1
         return degree * float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).max()) / self.duration
+
+    def speed_bound(self) -> float:
+        return self._speed_bound
 
     def interpolation_error(self, step: float) -> float:
         """Bound on the distance to its chord between samples ``step`` apart: |accel| step^2 / 8."""

@@ -106,20 +106,26 @@ def start_wait_layers(scenario: Scenario, settings: SearchSettings) -> int:
     return max(0, math.ceil(catch_up / settings.dt - 1e-9))
 
 
-def clearance_bound(scenario: Scenario, times: FloatArray, centres: FloatArray, inflation: float = 0.0) -> float:
-    """Lower bound on the clearance between the covering circle (radius grown by ``inflation``),
-    its centre moving linearly between ``centres`` (samples, 2) at ``times``, and every obstacle on
-    its true trajectory: the least sampled clearance less the most the gap closes in half a step."""
+def clearance_bounds(
+    scenario: Scenario, times: FloatArray, centres: FloatArray, inflation: float = 0.0, positions: FloatArray | None = None
+) -> FloatArray:
+    """Lower bounds on the clearance between the covering circle (radius grown by ``inflation``)
+    and every obstacle on its true trajectory, one per candidate motion of the circle's centre:
+    ``centres`` (motions, samples, 2) at ``times``, linear in between. Each is the least sampled
+    clearance less the most the gap can close in half a sample step. ``positions`` are the
+    obstacles' at ``times`` when already known."""
     if not scenario.obstacles:
-        return math.inf
-    steps = np.diff(times)
-    ego_speed = float((np.linalg.norm(np.diff(centres, axis=0), axis=1) / steps).max())
-    positions = scenario.obstacle_positions(times)
-    radius = scenario.vehicle.radius + inflation
-    return min(
-        float(np.linalg.norm(p - centres, axis=1).min()) - (o.trajectory.speed_bound() + ego_speed) * float(steps.max()) / 2.0 - radius - o.radius
-        for o, p in zip(scenario.obstacles, positions)
-    )
+        return np.full(len(centres), math.inf)
+    step = float(np.diff(times).max())
+    ego_speed = np.linalg.norm(np.diff(centres, axis=1), axis=2).max(axis=1) / step
+    obstacles = scenario.obstacles
+    if positions is None:
+        positions = scenario.obstacle_positions(times)
+    speeds = np.array([o.trajectory.speed_bound() for o in obstacles])
+    radii = np.array([o.radius for o in obstacles]) + scenario.vehicle.radius + inflation
+    gaps = np.linalg.norm(centres[:, None] - positions[None], axis=3).min(axis=2)
+    bounds: FloatArray = (gaps - (speeds[None] + ego_speed[:, None]) * step / 2.0 - radii[None]).min(axis=1)
+    return bounds
 
 
 def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: int, step: float = 0.02) -> list[bool]:
@@ -129,16 +135,19 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
     here = np.array(searched_point(scenario, settings, scenario.start))
     until = float(grid.ts()[wait])
-    if wait:
-        times = np.linspace(0.0, until, max(2, math.ceil(until / step) + 1))
-        if clearance_bound(scenario, times, np.broadcast_to(here, (len(times), 2)), inflation) < 0.0:
-            raise StartBlockedError(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
+    waiting = np.linspace(0.0, until, max(2, math.ceil(until / step) + 1))
     half = np.linspace(0.0, 0.5, max(2, math.ceil(0.5 * grid.dt / step) + 1))
-    times = until + half * grid.dt
-    allowed = []
-    for di, dj in settings.move_set().steps:
-        centres = here + half[:, None] * np.array([di * grid.dx, dj * grid.dy])
-        allowed.append(clearance_bound(scenario, times, centres, inflation) >= 0.0)
+    leaving = until + half * grid.dt
+    # One evaluation of the obstacle paths serves both checks.
+    positions = scenario.obstacle_positions(np.concatenate([waiting, leaving]))
+    if wait:
+        still = np.broadcast_to(here, (1, len(waiting), 2))
+        if clearance_bounds(scenario, waiting, still, inflation, positions[:, : len(waiting)])[0] < 0.0:
+            raise StartBlockedError(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
+    offsets = np.array([[di * grid.dx, dj * grid.dy] for di, dj in settings.move_set().steps])
+    centres = here + half[None, :, None] * offsets[:, None, :]
+    bounds = clearance_bounds(scenario, leaving, centres, inflation, positions[:, len(waiting) :])
+    allowed = [bool(ok) for ok in bounds >= 0.0]
     if not any(allowed):
         raise StartBlockedError(f"every move out of the start is hit by an obstacle just after t = {until:g} s")
     return allowed
