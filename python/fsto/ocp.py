@@ -55,8 +55,10 @@ class OcpSettings:
     ``elastic_penalty * sum(s_k)`` in the cost, so that the NLP stays feasible while the iterates
     pass through obstacles; an exact penalty, so a solution with zero slack solves the hard
     problem, and any slack left shows up in the verifier as a collision. The last node keeps hard
-    rows. ``fallback``: solvers tried in turn, from the same warm start, when the first does not
-    converge (IPOPT's adaptive barrier solves most of fatrop's failures, at a few hundred ms).
+    rows. ``fallback``: solvers tried in turn, from the same warm start and with up to
+    ``fallback_iterations`` iterations, when the first does not converge: the cases fatrop leaves
+    are slow valleys that need hundreds of iterations, and IPOPT's adaptive barrier crosses them
+    (30 of 30 such Table II cases, median 0.25 s, against 29 for fatrop allowed 1000 iterations).
     """
 
     elements: int = 80
@@ -70,6 +72,7 @@ class OcpSettings:
     elastic: bool = True
     elastic_penalty: float = 1e3
     fallback: tuple[Solver, ...] = ("ipopt",)
+    fallback_iterations: int = 1000
 
     def __post_init__(self) -> None:
         if not isinstance(self.elements, int) or self.elements < 2:
@@ -80,8 +83,8 @@ class OcpSettings:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
-        if self.max_iterations < 1 or not self.tolerance > 0:
-            raise ValueError("max_iterations must be >= 1 and tolerance > 0")
+        if self.max_iterations < 1 or self.fallback_iterations < 1 or not self.tolerance > 0:
+            raise ValueError("max_iterations and fallback_iterations must be >= 1 and tolerance > 0")
         if not all(name in ("ipopt", "fatrop") for name in self.fallback):
             raise ValueError(f"fallback solvers must be 'ipopt' or 'fatrop', got {self.fallback!r}")
         if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:

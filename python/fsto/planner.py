@@ -123,7 +123,7 @@ class Planner:
         distances = required_distances(scenario, times, first)
         build_time = solve_time = 0.0
         for attempt, solver in enumerate((first.solver, *first.fallback), start=1):
-            ocp = replace(first, solver=solver)
+            ocp = first if attempt == 1 else replace(first, solver=solver, max_iterations=first.fallback_iterations)
             with self._borrow(ProblemShape.of(scenario, ocp)) as (problem, built):
                 solution = problem.solve(scenario, ocp, guess, positions, distances)
             build_time += problem.build_time_s if built else 0.0
