@@ -67,6 +67,18 @@ def test_an_obstacle_running_over_the_waiting_vehicle_blocks_the_start() -> None
     assert hasty.status == SearchStatus.NO_PATH and hasty.deepest_layer == 0
 
 
+def test_a_longer_wait_lets_an_obstacle_beside_the_start_pass() -> None:
+    # Table II case (1, 214): the obstacle starts 0.4 m from touching, just ahead, and every node
+    # a first move reaches is swept by it; waiting at the start until it has gone on is clear.
+    scenario = table2_case(1, 214)
+    assert not rough_plan(scenario, SearchSettings(max_extra_wait=0.0)).result.found
+    result = rough_plan(scenario).result
+    assert result.found
+    waited = int(np.argmax(np.hypot(np.diff(result.x), np.diff(result.y)) > 0))
+    assert waited > start_wait_layers(scenario, SearchSettings())
+    assert path_clearance(scenario, result.t, result.x, result.y) >= 0.0
+
+
 @pytest.mark.parametrize("n_obstacles", [3, 10])
 def test_rough_paths_are_clear_in_continuous_time(n_obstacles: int) -> None:
     found = 0

@@ -30,7 +30,9 @@ class SearchSettings:
     ``start_wait``: time layers the path waits at the start before its first move. ``None`` derives
     it from the start state (:func:`start_wait_layers`): a vehicle at rest cannot follow a move from
     t = 0, and a path that outruns it is a poor warm start. The wait itself is checked exactly (the
-    covering circle at rest against the true obstacle trajectories) instead of in the grid.
+    covering circle at rest against the true obstacle trajectories) instead of in the grid. When
+    the search is stuck right after the start, it runs again with the wait one layer longer, up to
+    ``max_extra_wait`` seconds more, as long as the waiting vehicle stays clear.
     """
 
     dx: float = 1.0
@@ -44,6 +46,7 @@ class SearchSettings:
     max_memory_bytes: int = DEFAULT_MAX_MEMORY_BYTES
     node_point: Literal["centre", "rear_axle"] = "centre"
     start_wait: int | None = None
+    max_extra_wait: float = 10.0
 
     def move_set(self) -> MoveSet:
         return MoveSet.forward() if self.moves == "forward" else MoveSet.omni()
@@ -168,13 +171,24 @@ def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings()) 
     """Runs Stage 1. Raises :class:`fsto.StartBlockedError` when an obstacle reaches the vehicle
     during its wait at the start or every move out of it."""
     occupancy = occupancy_of(scenario, settings)
-    wait = min(start_wait_layers(scenario, settings), occupancy.grid.nt - 1)
-    # The paper's point mode keeps its own start test; the swept grid's is conservative for any
-    # move at once, so the start is checked exactly, move by move.
-    allowed = start_moves(scenario, settings, occupancy.grid, wait) if settings.mode == "swept" else None
-    result = search(
-        occupancy, settings.move_set(), searched_point(scenario, settings, scenario.start),
-        searched_point(scenario, settings, scenario.goal),
-        goal_weight=settings.goal_weight, max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed,
-    )
-    return RoughPlan(occupancy.grid, occupancy, result, settings.node_point)
+    grid = occupancy.grid
+    first = min(start_wait_layers(scenario, settings), grid.nt - 1)
+    last = first if settings.mode == "point" else min(grid.nt - 1, first + math.floor(settings.max_extra_wait / grid.dt + 1e-9))
+    start, goal = searched_point(scenario, settings, scenario.start), searched_point(scenario, settings, scenario.goal)
+    for wait in range(first, last + 1):
+        # The paper's point mode keeps its own start test; the swept grid's is conservative for
+        # any move at once, so the start is checked exactly, move by move.
+        try:
+            allowed = start_moves(scenario, settings, grid, wait) if settings.mode == "swept" else None
+        except StartBlockedError:
+            if wait == first:
+                raise
+            break  # waiting longer runs into an obstacle: the last search stands
+        result = search(
+            occupancy, settings.move_set(), start, goal, goal_weight=settings.goal_weight,
+            max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed,
+        )
+        # Stuck right after the start: an obstacle beside it may pass if the vehicle waits longer.
+        if result.found or result.deepest_layer > wait + 1:
+            break
+    return RoughPlan(grid, occupancy, result, settings.node_point)

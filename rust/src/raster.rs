@@ -215,8 +215,8 @@ fn fill_hull(occupancy: &mut Occupancy, k: usize, (c0, r0): (Point, f64), (c1, r
     for j in first_row..=last_row {
         let y = y_axis.coord(j);
         let mut span = Span::EMPTY;
-        span.add_disc(c0, r0, y);
-        span.add_disc(c1, r1, y);
+        span.add_disc(c0, r0, y, SLACK * y_axis.step);
+        span.add_disc(c1, r1, y, SLACK * y_axis.step);
         for (p0, p1) in tangents.iter().flatten() {
             span.add_segment(*p0, *p1, y);
         }
@@ -269,11 +269,11 @@ impl Span {
         self.hi = self.hi.max(x);
     }
 
-    fn add_disc(&mut self, centre: Point, radius: f64, y: f64) {
+    /// The disc's chord on row `y`; a row within `tolerance` of the disc touches it.
+    fn add_disc(&mut self, centre: Point, radius: f64, y: f64, tolerance: f64) {
         let dy = y - centre.y;
-        let squared = radius * radius - dy * dy;
-        if squared >= 0.0 {
-            let half = squared.sqrt();
+        if dy.abs() <= radius + tolerance {
+            let half = (radius * radius - dy * dy).max(0.0).sqrt();
             self.include(centre.x - half);
             self.include(centre.x + half);
         }
@@ -318,6 +318,17 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_row_grazing_a_disc_counts_as_covered() {
+        // A zero-radius disc a hair below the first row: the rows' own slack must cover it as
+        // the index range does.
+        let grid = Grid::new(0.0, 2.0, 1e-77, 1.0, 1.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        let obstacles = static_obstacle(0.0, 0.0, 0.0);
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 1.0, Mode::Point).unwrap();
+        assert!(occupancy.is_occupied(0, 0, 0) && occupancy.is_occupied(0, 0, 1));
+        assert!(!occupancy.is_occupied(1, 0, 0));
     }
 
     #[test]
