@@ -44,7 +44,7 @@ class OcpSettings:
 
     ``elements``: NE of Table I. ``solver``: the interior-point method; fatrop, which exploits the
     stage structure, is the default because it solved as often as IPOPT at a third of the time on
-    the Table II cases (``benches/stage2_latency.py``). ``continuous_safety``: raise
+    the Table II cases (``benches/plan_latency.py``). ``continuous_safety``: raise
     the distance each node must keep so that the motion between nodes, with the ego linear and the
     obstacles on their true trajectories, stays clear (off = the paper's node-only constraint (2)).
     ``safety_margin`` (m) is kept on top of that. ``keep_in_map``: the covering circle's centre G
