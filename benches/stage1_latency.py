@@ -20,14 +20,14 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
 
 import fsto  # noqa: E402
 import reference  # noqa: E402
-from fsto.rough import SearchSettings, obstacle_samples, occupancy_of  # noqa: E402
+from fsto.rough import SearchSettings, obstacle_samples, rough_plan  # noqa: E402
 from fsto.scenarios import table2_case  # noqa: E402
 
 
 def stage1(scenario: fsto.model.Scenario, settings: SearchSettings) -> fsto.SearchResult | None:
-    occupancy = occupancy_of(scenario, settings)
+    """Stage 1 as the planner runs it: grid, sampling, start checks, rasterization and search."""
     try:
-        return fsto.search(occupancy, settings.move_set(), (0.0, 5.0), (40.0, 5.0))
+        return rough_plan(scenario, settings).result
     except fsto.StartBlockedError:
         return None
 
@@ -45,8 +45,8 @@ def large_grid() -> None:
     )
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     began = time.perf_counter()
-    occupancy = occupancy_of(big)
-    result = fsto.search(occupancy, fsto.MoveSet.forward(), (0.0, 50.0), (400.0, 50.0))
+    plan = rough_plan(big)
+    occupancy, result = plan.occupancy, plan.result
     elapsed = time.perf_counter() - began
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     print(f"large grid {occupancy.grid.nx} x {occupancy.grid.ny} x {occupancy.grid.nt}: {elapsed * 1e3:.1f} ms "
