@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import fsto
 from fsto import (
     ConstantVelocity,
     Obstacle,
@@ -174,3 +175,20 @@ def test_guess_respects_bounds_and_starts_at_the_start(steps: list[tuple[float, 
     assert (np.abs(guess.controls[:, 0]) <= vehicle.a_max).all() and (np.abs(guess.controls[:, 1]) <= vehicle.omega_max).all()
     # Headings follow the path without jumps of 2 pi.
     assert (np.abs(np.diff(guess.states[:, 2])) <= np.pi + 1e-12).all()
+
+
+def test_budgets_cut_plans_short_honestly() -> None:
+    planner = Planner()
+    assert planner.prepare([3]) == 7 and planner.prepare([3]) == 0  # 6 fatrop caps and the IPOPT fallback
+    scenario = table2_case(3, 1)
+    unhurried = planner.plan(scenario, budget_s=30.0)
+    reference = planner.plan(scenario)
+    assert unhurried.success and unhurried.to_dict()["trajectory"] == reference.to_dict()["trajectory"]
+    rushed = planner.plan(scenario, budget_s=1e-6)
+    assert rushed.status is PlanStatus.DEADLINE and not rushed.success
+    assert rushed.stage1.status in ("time_limit", "found") and rushed.stage2.status in ("skipped", "not_converged")
+    with pytest.raises(PlanningFailedError, match="deadline"):
+        rushed.raise_for_status()
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(fsto.InvalidInputError, match="budget_s"):
+            planner.plan(scenario, budget_s=bad)

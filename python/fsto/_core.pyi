@@ -94,6 +94,7 @@ class SearchStatus:
     FOUND: ClassVar[SearchStatus]
     NO_PATH: ClassVar[SearchStatus]
     EXPANSION_LIMIT: ClassVar[SearchStatus]
+    TIME_LIMIT: ClassVar[SearchStatus]
     def __eq__(self, value: object, /) -> bool: ...
     def __int__(self) -> int: ...
 
@@ -142,4 +143,5 @@ def search(
     max_expansions: int | None = None,
     start_layer: int = 0,
     start_moves: Sequence[bool] | None = None,
+    time_limit_s: float | None = None,
 ) -> SearchResult: ...

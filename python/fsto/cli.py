@@ -16,19 +16,21 @@ from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, PlanStatus
 from fsto.scenarios import paper_example
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED = 0, 2, 3, 4, 5
+EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE = 0, 2, 3, 4, 5, 6
 EXIT_CODES = {
     PlanStatus.SUCCESS: EXIT_OK,
     PlanStatus.SEARCH_FAILED: EXIT_SEARCH_FAILED,
     PlanStatus.NLP_FAILED: EXIT_NLP_FAILED,
     PlanStatus.VERIFICATION_FAILED: EXIT_VERIFICATION_FAILED,
+    PlanStatus.DEADLINE: EXIT_DEADLINE,
 }
 EXIT_HELP = """exit codes:
   0  success (verified)
   2  bad input: missing or malformed file, invalid scenario, missing optional dependency
   3  Stage 1 found no path (or the start is blocked)
   4  Stage 2: the NLP solver did not converge
-  5  the verifier rejected the optimized trajectory"""
+  5  the verifier rejected the optimized trajectory
+  6  the time budget ran out first (--budget-ms)"""
 
 
 def describe(scenario: Scenario, result: PlanResult) -> str:
@@ -81,7 +83,10 @@ def _demo(args: argparse.Namespace) -> int:
 def _plan(args: argparse.Namespace) -> int:
     scenario = Scenario.load(args.scenario)
     ocp = OcpSettings.paper(args.solver or "ipopt") if args.paper else OcpSettings(**({"solver": args.solver} if args.solver else {}))
-    result = Planner(PlannerSettings(ocp=ocp, init=args.init)).plan(scenario)
+    planner = Planner(PlannerSettings(ocp=ocp, init=args.init))
+    if args.budget_ms is not None:
+        planner.prepare([len(scenario.obstacles)])
+    result = planner.plan(scenario, budget_s=None if args.budget_ms is None else args.budget_ms / 1e3)
     if args.json:
         print(result.to_json())
     else:
@@ -163,6 +168,7 @@ def parser() -> argparse.ArgumentParser:
     plan.add_argument("--init", choices=["search", "straight"], default="search", help="warm start: Stage 1 path (default) or the straight line")
     plan.add_argument("--paper", action="store_true", help="the formulation exactly as published (node-only collision checks)")
     plan.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
+    plan.add_argument("--budget-ms", type=float, help="time budget of the plan in ms (solvers are built before it starts)")
     plan.set_defaults(run=_plan)
 
     show = commands.add_parser("show", help="draw a scenario and, if given, a result", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)

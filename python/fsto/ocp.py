@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import casadi as ca
@@ -249,7 +250,13 @@ class TrajectoryProblem:
         nlp = {"x": ca.vertcat(*variables), "p": parameters, "f": cost, "g": ca.vertcat(*rows)}
         self.n_variables = int(nlp["x"].numel())
         self.n_rows = int(nlp["g"].numel())
-        self.solver = ca.nlpsol("stage2", shape.solver, nlp, _solver_options(shape, equality))
+        options = _solver_options(shape, equality)
+        # IPOPT asks this callback after every iteration and stops when it says so; fatrop does
+        # not call it, so a deadline bounds fatrop through the iteration cap of its shape instead.
+        self._stopper = _DeadlineStop(self.n_variables, self.n_rows, int(parameters.numel())) if shape.solver == "ipopt" else None
+        if self._stopper is not None:
+            options["iteration_callback"] = self._stopper
+        self.solver = ca.nlpsol("stage2", shape.solver, nlp, options)
         self.build_time_s = time.perf_counter() - started
 
     def solve(
@@ -259,9 +266,11 @@ class TrajectoryProblem:
         guess: Guess,
         obstacle_positions: FloatArray,
         distances: FloatArray,
+        deadline: float | None = None,
     ) -> OcpSolution:
         """Solves for one scenario; ``obstacle_positions`` (obstacles, NE + 1, 2) and ``distances``
-        (obstacles, NE + 1) at the nodes."""
+        (obstacles, NE + 1) at the nodes. IPOPT stops after the iteration that passes ``deadline``
+        (a ``time.perf_counter()`` instant)."""
         ne, n_obs = self.shape.elements, self.shape.obstacles
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
         h = scenario.horizon / ne
@@ -286,6 +295,8 @@ class TrajectoryProblem:
         lower_g, upper_g = self._row_bounds(scenario, settings)
         slack_guess = [np.zeros((ne, 1))] if self.shape.elastic else []
         initial = np.concatenate([np.hstack([guess.states[:-1], guess.controls, *slack_guess]).ravel(), guess.states[-1]])
+        if self._stopper is not None:
+            self._stopper.deadline = math.inf if deadline is None else deadline
         started = time.perf_counter()
         solution = self.solver(x0=initial, p=parameters, lbx=lower, ubx=upper, lbg=lower_g, ubg=upper_g)
         elapsed = time.perf_counter() - started
@@ -314,6 +325,34 @@ class TrajectoryProblem:
         else:
             lower[x_rows], lower[x_rows + 1] = -INF, -INF
         return lower, upper
+
+
+class _DeadlineStop(ca.Callback):
+    """CasADi iteration callback: returns 1 (stop) once ``deadline`` has passed."""
+
+    def __init__(self, n_variables: int, n_rows: int, n_parameters: int) -> None:
+        ca.Callback.__init__(self)
+        self.deadline = math.inf
+        self._sizes = {"x": n_variables, "lam_x": n_variables, "g": n_rows, "lam_g": n_rows, "f": 1, "lam_p": n_parameters}
+        self.construct("deadline_stop", {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, index: int) -> str:
+        return str(ca.nlpsol_out(index))
+
+    def get_name_out(self, index: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, index: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._sizes.get(ca.nlpsol_out(index), 0), 1)
+
+    def eval(self, arguments: Sequence[ca.DM]) -> list[int]:
+        return [1 if time.perf_counter() > self.deadline else 0]
 
 
 def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]:

@@ -3,19 +3,20 @@ verifier, wired together. A :class:`Planner` builds each NLP solver once and reu
 
 from __future__ import annotations
 
+import math
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
-from fsto.errors import StartBlockedError
+from fsto.errors import InvalidInputError, StartBlockedError
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import Guess, OcpSettings, ProblemShape, TrajectoryProblem, node_times, required_distances
+from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
 from fsto.rough import SearchSettings, rough_plan
 from fsto.verify import verify
@@ -66,6 +67,7 @@ class Planner:
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
         self._idle: dict[ProblemShape, list[TrajectoryProblem]] = {}
+        self._rates: dict[tuple[int, int, str, bool], float] = {}
         self._lock = threading.Lock()
 
     def solver_count(self, shape: ProblemShape) -> int:
@@ -88,24 +90,49 @@ class Planner:
             with self._lock:
                 self._idle[shape].append(problem)
 
-    def plan(self, scenario: Scenario) -> PlanResult:
+    def prepare(self, obstacle_counts: Iterable[int], elements: int | None = None) -> int:
+        """Builds, ahead of time, every solver plans with these obstacle counts may need, deadline
+        caps included, so that no plan pays for a build. Returns how many were built."""
+        first = self.settings.ocp
+        built = 0
+        for count in obstacle_counts:
+            base = ProblemShape(elements or first.elements, count, first.solver, first.max_iterations, first.tolerance, first.elastic)
+            shapes = [replace(base, max_iterations=cap) for cap in self._caps(base)] if base.solver == "fatrop" else [base]
+            shapes += [replace(base, solver=solver, max_iterations=first.fallback_iterations) for solver in first.fallback]
+            for shape in shapes:
+                if not self.solver_count(shape):
+                    with self._borrow(shape):
+                        built += 1
+        return built
+
+    def plan(self, scenario: Scenario, *, budget_s: float | None = None) -> PlanResult:
+        """Plans ``scenario``. With ``budget_s``, the plan returns within about that many seconds:
+        Stage 1 stops when it is spent, Stage 2 gets the remainder (fatrop through an iteration cap
+        that fits it, IPOPT through a stop after the iteration that passes it), and a plan cut
+        short says ``deadline``; its trajectory is the last iterate, safe to use only when its
+        ``verification`` passed. Call :meth:`prepare` first so that no solver is built in a plan."""
+        if budget_s is not None and not (math.isfinite(budget_s) and budget_s > 0):
+            raise InvalidInputError(f"budget_s must be a finite number > 0, got {budget_s}")
         clock = _Clock()
+        deadline = None if budget_s is None else clock.wall + budget_s
         settings = self.settings
         times = node_times(scenario, settings.ocp.elements)
         if settings.init == "search":
-            stage1, guess = self._search(scenario, times)
+            stage1, guess = self._search(scenario, times, deadline)
             if guess is None:
                 skipped = Stage2Report("skipped", 0.0, settings.ocp.solver, settings.init)
-                return PlanResult(PlanStatus.SEARCH_FAILED, stage1, skipped, *(None, None), *clock.read())
+                status = PlanStatus.DEADLINE if stage1.status == "time_limit" else PlanStatus.SEARCH_FAILED
+                return PlanResult(status, stage1, skipped, *(None, None), *clock.read())
         else:
             stage1 = Stage1Report("skipped", 0.0)
             guess = straight_line_guess(scenario, times)
-        return self._optimize(scenario, times, guess, stage1, clock)
+        return self._optimize(scenario, times, guess, stage1, clock, deadline)
 
-    def _search(self, scenario: Scenario, times: FloatArray) -> tuple[Stage1Report, Guess | None]:
+    def _search(self, scenario: Scenario, times: FloatArray, deadline: float | None) -> tuple[Stage1Report, Guess | None]:
         clock = _Clock()
+        time_limit = None if deadline is None else max(0.0, deadline - time.perf_counter())
         try:
-            plan = rough_plan(scenario, self.settings.search)
+            plan = rough_plan(scenario, self.settings.search, time_limit_s=time_limit)
         except StartBlockedError:
             wall, cpu = clock.read()
             return Stage1Report("start_blocked", wall, cpu), None
@@ -116,21 +143,40 @@ class Planner:
         wall, cpu = clock.read()
         return Stage1Report(status, wall, cpu, rough.expanded, path), guess
 
-    def _optimize(self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock) -> PlanResult:
+    def _optimize(
+        self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock, deadline: float | None
+    ) -> PlanResult:
         first = self.settings.ocp
         clock = _Clock()
         positions = scenario.obstacle_positions(times)
         distances = required_distances(scenario, times, first)
+        # Room kept for the verifier and the result after the solver returns.
+        solver_deadline = None if deadline is None else deadline - VERIFY_RESERVE_S
         build_time = solve_time = 0.0
+        solution, ran_out, attempt, ocp = None, False, 0, first
         for attempt, solver in enumerate((first.solver, *first.fallback), start=1):
             ocp = first if attempt == 1 else replace(first, solver=solver, max_iterations=first.fallback_iterations)
-            with self._borrow(ProblemShape.of(scenario, ocp)) as (problem, built):
-                solution = problem.solve(scenario, ocp, guess, positions, distances)
+            shape = ProblemShape.of(scenario, ocp)
+            if solver_deadline is not None:
+                cap = self._fitting_cap(shape, solver_deadline - time.perf_counter())
+                if cap is None:
+                    ran_out = True
+                    break
+                shape = replace(shape, max_iterations=cap)
+            with self._borrow(shape) as (problem, built):
+                solution = problem.solve(scenario, ocp, guess, positions, distances, solver_deadline)
+            self._learn_rate(shape, solution)
             build_time += problem.build_time_s if built else 0.0
             solve_time += solution.time_s
             if solution.converged:
                 break
+            if solver_deadline is not None and time.perf_counter() >= solver_deadline - self._rate(shape):
+                ran_out = True
+                break
         wall, cpu = clock.read()
+        if solution is None:
+            skipped = Stage2Report("skipped", wall, first.solver, self.settings.init, cpu_s=cpu)
+            return PlanResult(PlanStatus.DEADLINE, stage1, skipped, None, None, *total.read())
         stage2 = Stage2Report(
             "converged" if solution.converged else "not_converged", wall, ocp.solver, self.settings.init,
             iterations=solution.iterations, cost=solution.cost, return_status=solution.return_status,
@@ -145,12 +191,56 @@ class Planner:
         )
         verification = verify(scenario, times, states, controls, require_in_map=first.keep_in_map)
         if not solution.converged:
-            status = PlanStatus.NLP_FAILED
+            status = PlanStatus.DEADLINE if ran_out else PlanStatus.NLP_FAILED
         elif not verification.passed:
             status = PlanStatus.VERIFICATION_FAILED
         else:
             status = PlanStatus.SUCCESS
         return PlanResult(status, stage1, stage2, trajectory, verification, *total.read())
+
+    # --- fitting solves into a deadline ---------------------------------------------------
+
+    @staticmethod
+    def _caps(shape: ProblemShape) -> list[int]:
+        return [cap for cap in DEADLINE_CAPS if cap < shape.max_iterations] + [shape.max_iterations]
+
+    def _fitting_cap(self, shape: ProblemShape, seconds: float) -> int | None:
+        """The iteration cap for a solve that must end within ``seconds``: for fatrop the largest
+        cap of the ladder that fits at the learnt time per iteration (with a safety factor), for
+        IPOPT its own cap (the stop callback ends it in time)."""
+        rate = self._rate(shape) * RATE_SAFETY
+        if shape.solver != "fatrop":
+            return shape.max_iterations if seconds > rate else None
+        fitting = [cap for cap in self._caps(shape) if cap * rate <= seconds]
+        return fitting[-1] if fitting else None
+
+    def _rate_key(self, shape: ProblemShape) -> tuple[int, int, str, bool]:
+        return shape.elements, shape.obstacles, shape.solver, shape.elastic
+
+    def _rate(self, shape: ProblemShape) -> float:
+        with self._lock:
+            known = self._rates.get(self._rate_key(shape))
+        if known is not None:
+            return known
+        # Before any solve: a per-iteration time above what fatrop and IPOPT take here.
+        per_obstacle = 6e-5 if shape.solver == "fatrop" else 2.5e-4
+        return (3e-4 + per_obstacle * shape.obstacles) * shape.elements / 80
+
+    def _learn_rate(self, shape: ProblemShape, solution: OcpSolution) -> None:
+        if solution.iterations <= 0:
+            return
+        observed = solution.time_s / solution.iterations
+        key = self._rate_key(shape)
+        with self._lock:
+            previous = self._rates.get(key)
+            self._rates[key] = observed if previous is None else max(observed, 0.8 * previous + 0.2 * observed)
+
+
+# fatrop cannot be interrupted, so a deadline picks one of these iteration caps (each its own
+# solver, built by Planner.prepare) from the learnt time per iteration.
+DEADLINE_CAPS = (10, 20, 40, 80, 160)
+RATE_SAFETY = 1.3
+VERIFY_RESERVE_S = 0.002
 
 
 class _Clock:

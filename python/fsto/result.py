@@ -27,6 +27,7 @@ class PlanStatus(str, Enum):
     SEARCH_FAILED = "search_failed"
     NLP_FAILED = "nlp_failed"
     VERIFICATION_FAILED = "verification_failed"
+    DEADLINE = "deadline"
 
 
 def _frozen_array(values: object) -> FloatArray:

@@ -13,6 +13,7 @@ every true obstacle trajectory in continuous time.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Literal
 
@@ -167,9 +168,11 @@ def occupancy_of(scenario: Scenario, settings: SearchSettings = SearchSettings()
     )
 
 
-def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> RoughPlan:
+def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings(), time_limit_s: float | None = None) -> RoughPlan:
     """Runs Stage 1. Raises :class:`fsto.StartBlockedError` when an obstacle reaches the vehicle
-    during its wait at the start or every move out of it."""
+    during its wait at the start or every move out of it. With ``time_limit_s`` the search stops
+    with ``TIME_LIMIT`` once that much time has passed since the call."""
+    began = time.perf_counter()
     occupancy = occupancy_of(scenario, settings)
     grid = occupancy.grid
     first = min(start_wait_layers(scenario, settings), grid.nt - 1)
@@ -184,9 +187,10 @@ def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings()) 
             if wait == first:
                 raise
             break  # waiting longer runs into an obstacle: the last search stands
+        left = None if time_limit_s is None else max(0.0, time_limit_s - (time.perf_counter() - began))
         result = search(
             occupancy, settings.move_set(), start, goal, goal_weight=settings.goal_weight,
-            max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed,
+            max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed, time_limit_s=left,
         )
         # Stuck right after the start: an obstacle beside it may pass if the vehicle waits longer.
         if result.found or result.deepest_layer > wait + 1:

@@ -2,6 +2,7 @@
 //! with the GIL released, and every error (panics included) becomes an `fsto.errors` exception.
 
 use std::panic::{self, AssertUnwindSafe};
+use std::time::Duration;
 
 use numpy::ndarray::{Array2, Array3};
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
@@ -277,6 +278,8 @@ pub enum PySearchStatus {
     NoPath,
     #[pyo3(name = "EXPANSION_LIMIT")]
     ExpansionLimit,
+    #[pyo3(name = "TIME_LIMIT")]
+    TimeLimit,
 }
 
 /// The outcome of one 3D A* search.
@@ -306,6 +309,7 @@ impl PySearchResult {
             PySearchStatus::Found => "FOUND",
             PySearchStatus::NoPath => "NO_PATH",
             PySearchStatus::ExpansionLimit => "EXPANSION_LIMIT",
+            PySearchStatus::TimeLimit => "TIME_LIMIT",
         };
         format!(
             "SearchResult(status={status}, nodes={}, cost={}, expanded={}, deepest_layer={}, time_s={:.6})",
@@ -322,7 +326,7 @@ impl PySearchResult {
 /// node of the last layer. `start_moves` (one flag per move) lets the caller vouch for the start
 /// node and restrict the moves out of it.
 #[pyfunction]
-#[pyo3(signature = (occupancy, moves, start, goal, *, goal_weight = SearchParams::default().goal_weight, max_expansions = None, start_layer = 0, start_moves = None))]
+#[pyo3(signature = (occupancy, moves, start, goal, *, goal_weight = SearchParams::default().goal_weight, max_expansions = None, start_layer = 0, start_moves = None, time_limit_s = None))]
 fn search(
     py: Python<'_>,
     occupancy: &Bound<'_, PyOccupancy>,
@@ -333,10 +337,17 @@ fn search(
     max_expansions: Option<u64>,
     start_layer: usize,
     start_moves: Option<Vec<bool>>,
+    time_limit_s: Option<f64>,
 ) -> PyResult<PySearchResult> {
     let occupancy = &occupancy.get().inner;
     let moves = moves.inner.clone();
-    let params = SearchParams { goal_weight, max_expansions, start_layer, start_moves };
+    let time_limit = match time_limit_s {
+        Some(seconds) if !(seconds >= 0.0 && seconds.is_finite()) => {
+            return Err(core_error(py, Error::invalid("time_limit_s", format!("must be a finite number >= 0, got {seconds}"))));
+        }
+        limit => limit.map(Duration::from_secs_f64),
+    };
+    let params = SearchParams { goal_weight, max_expansions, start_layer, start_moves, time_limit };
     let outcome = detached(py, || crate::search::search(occupancy, &moves, start, goal, &params))?;
     let grid = occupancy.grid();
     let path = &outcome.path;
@@ -347,6 +358,7 @@ fn search(
             Status::Found => PySearchStatus::Found,
             Status::NoPath => PySearchStatus::NoPath,
             Status::ExpansionLimit => PySearchStatus::ExpansionLimit,
+            Status::TimeLimit => PySearchStatus::TimeLimit,
         },
         t: coords(&|n| grid.t.coord(n[2])),
         x: coords(&|n| grid.x.coord(n[0])),

@@ -96,11 +96,17 @@ pub struct SearchParams {
     /// node itself is not tested in the occupancy: the caller has checked exactly the wait and the
     /// first half of each allowed move (the second half lies in the next node's window).
     pub start_moves: Option<Vec<bool>>,
+    /// Stop with [`Status::TimeLimit`] once the search has run this long (checked every
+    /// [`CLOCK_EVERY`] expansions, so it overshoots by microseconds at most).
+    pub time_limit: Option<Duration>,
 }
+
+/// Expansions between two looks at the clock.
+pub const CLOCK_EVERY: u64 = 256;
 
 impl Default for SearchParams {
     fn default() -> Self {
-        SearchParams { goal_weight: 10.0, max_expansions: None, start_layer: 0, start_moves: None }
+        SearchParams { goal_weight: 10.0, max_expansions: None, start_layer: 0, start_moves: None, time_limit: None }
     }
 }
 
@@ -110,6 +116,8 @@ pub enum Status {
     /// OPEN ran empty: every path is blocked before the last layer.
     NoPath,
     ExpansionLimit,
+    /// The time limit ran out first.
+    TimeLimit,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -275,6 +283,9 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
         if params.max_expansions.is_some_and(|limit| expanded >= limit) {
             return Ok(finish(Status::ExpansionLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer));
         }
+        if expanded % CLOCK_EVERY == 0 && params.time_limit.is_some_and(|limit| began.elapsed() >= limit) {
+            return Ok(finish(Status::TimeLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer));
+        }
         state[node] |= CLOSED;
         expanded += 1;
         let k = layer as usize;
@@ -400,6 +411,9 @@ mod tests {
         let outcome = search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &params).unwrap();
         assert_eq!(outcome.status, Status::ExpansionLimit);
         assert_eq!(outcome.expanded, 5);
+        let no_time = SearchParams { time_limit: Some(Duration::ZERO), ..SearchParams::default() };
+        let outcome = search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &no_time).unwrap();
+        assert_eq!((outcome.status, outcome.expanded), (Status::TimeLimit, 0));
     }
 
     #[test]
