@@ -137,24 +137,37 @@ def test_solvers_are_built_once_per_shape_and_both_solvers_work() -> None:
     assert plan(first).to_dict()["trajectory"] == FSTO.plan(first).to_dict()["trajectory"]
 
 
-def test_threads_sharing_a_planner_match_sequential_results() -> None:
-    cases = [table2_case(n, seed) for n, seed in [(2, 0), (5, 1), (8, 2), (3, 3), (6, 4), (10, 5)]]
-    planner = Planner()
-    expected = [planner.plan(case).to_dict()["trajectory"] for case in cases]
+def run_in_threads(plan_for_thread: list[Planner], cases: list[Scenario]) -> list[object]:
+    """Plans case i on thread i % threads with that thread's planner; the trajectories in order."""
     found: dict[int, object] = {}
+    failures: list[BaseException] = []
 
-    def work(index: int) -> None:
-        found[index] = planner.plan(cases[index]).to_dict()["trajectory"]
+    def work(thread: int) -> None:
+        try:
+            for index in range(thread, len(cases), len(plan_for_thread)):
+                found[index] = plan_for_thread[thread].plan(cases[index]).to_dict()["trajectory"]
+        except BaseException as err:  # surfaced below: a thread's exception must fail the test
+            failures.append(err)
 
-    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(cases))]
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(plan_for_thread))]
     for thread in threads:
         thread.start()
     for thread in threads:
-        thread.join()
-    assert [found[i] for i in range(len(cases))] == expected
+        thread.join(timeout=120)
+    assert not failures and not any(t.is_alive() for t in threads)
+    return [found[i] for i in range(len(cases))]
+
+
+def test_eight_threads_sharing_or_owning_planners_match_sequential_results() -> None:
+    cases = [table2_case(n, seed) for seed in range(4) for n in (2, 5, 8, 10)]
+    sequential = Planner()
+    expected = [sequential.plan(case).to_dict()["trajectory"] for case in cases]
+    shared = Planner()
+    assert run_in_threads([shared] * 8, cases) == expected
+    assert run_in_threads([Planner() for _ in range(8)], cases) == expected
     # Solvers outlive the threads that borrowed them: at most one per concurrent plan of a shape.
-    shapes = {ProblemShape.of(case, planner.settings.ocp) for case in cases}
-    assert all(1 <= planner.solver_count(shape) <= len(cases) for shape in shapes)
+    shapes = {ProblemShape.of(case, shared.settings.ocp) for case in cases}
+    assert all(1 <= shared.solver_count(shape) <= 8 for shape in shapes)
 
 
 @given(

@@ -12,7 +12,7 @@ from fsto._core import (
     rasterize,
     search,
 )
-from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, PlanningFailedError, StartBlockedError
+from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, PlanningFailedError, SolverError, StartBlockedError
 from fsto.model import (
     Bezier,
     ConstantVelocity,
@@ -40,6 +40,7 @@ __all__ = [
     "PlannerSettings",
     "PlanningFailedError",
     "SearchSettings",
+    "SolverError",
     "Stage1Report",
     "Stage2Report",
     "Tolerances",

@@ -17,6 +17,10 @@ class StartBlockedError(InvalidInputError):
     """The start node is occupied at t = 0, so no collision-free path can leave it."""
 
 
+class SolverError(FstoError):
+    """The NLP solver raised instead of returning (an internal error, reported with its message)."""
+
+
 class PlanningFailedError(FstoError):
     """Raised by ``PlanResult.raise_for_status()``; ``status`` and ``result`` tell what failed."""
 

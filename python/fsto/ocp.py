@@ -24,6 +24,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
+from fsto.errors import InvalidInputError, SolverError
 from fsto.model import FloatArray, Scenario
 
 STATE_NAMES = ("x", "y", "theta", "v", "phi")
@@ -298,7 +299,10 @@ class TrajectoryProblem:
         if self._stopper is not None:
             self._stopper.deadline = math.inf if deadline is None else deadline
         started = time.perf_counter()
-        solution = self.solver(x0=initial, p=parameters, lbx=lower, ubx=upper, lbg=lower_g, ubg=upper_g)
+        try:
+            solution = self.solver(x0=initial, p=parameters, lbx=lower, ubx=upper, lbg=lower_g, ubg=upper_g)
+        except RuntimeError as err:
+            raise SolverError(f"the {self.shape.solver} solver stopped with an error: {str(err).splitlines()[-1]}") from err
         elapsed = time.perf_counter() - started
         stats = self.solver.stats()
         values = np.asarray(solution["x"]).ravel()
@@ -320,6 +324,13 @@ class TrajectoryProblem:
         x_rows = np.array(self._map_x_rows)
         if settings.keep_in_map:
             bounds, inset = scenario.map, map_inset(scenario, settings)
+            if 2 * inset > min(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min):
+                raise InvalidInputError(
+                    f"map: the covering circle's centre must keep {inset:.3g} m from the map's edges at every node, "
+                    f"since it may turn while moving over an element of {scenario.horizon / self.shape.elements:.3g} s, "
+                    f"and the {bounds.x_max - bounds.x_min:g} m x {bounds.y_max - bounds.y_min:g} m map leaves no room; "
+                    "use more elements (OcpSettings.elements) or keep_in_map=False"
+                )
             lower[x_rows], upper[x_rows] = bounds.x_min + inset, bounds.x_max - inset
             lower[x_rows + 1], upper[x_rows + 1] = bounds.y_min + inset, bounds.y_max - inset
         else:

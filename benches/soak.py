@@ -1,0 +1,61 @@
+"""Many consecutive plans in one process: resident memory drift and failures.
+
+    python benches/soak.py [--plans 10000] [--threads 1] [--warm-up 500]
+
+Plans cycle through seeded Table II cases (N_obs 1..10). Resident memory (VmRSS) is read after the
+warm-up, when every solver exists, and at the end; the drift is their difference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import time
+from collections import Counter
+
+from fsto import Planner
+from fsto.scenarios import table2_case
+
+
+def resident_mb() -> float:
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS in /proc/self/status")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--plans", type=int, default=10_000)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--warm-up", type=int, default=500)
+    args = parser.parse_args()
+    planner = Planner()
+    outcomes: Counter[str] = Counter()
+    lock = threading.Lock()
+
+    def run(first: int, count: int, step: int) -> None:
+        for index in range(first, first + count * step, step):
+            status = planner.plan(table2_case(1 + index % 10, index // 10)).status.value
+            with lock:
+                outcomes[status] += 1
+
+    def in_threads(offset: int, total: int) -> None:
+        per_thread = total // args.threads
+        threads = [threading.Thread(target=run, args=(offset + t, per_thread, args.threads)) for t in range(args.threads)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+
+    in_threads(0, args.warm_up)
+    before, began = resident_mb(), time.perf_counter()
+    in_threads(args.warm_up, args.plans)
+    after, elapsed = resident_mb(), time.perf_counter() - began
+    print(f"{args.plans} plans on {args.threads} thread(s) after {args.warm_up} warm-up plans: {elapsed:.0f} s, "
+          f"RSS {before:.1f} MB -> {after:.1f} MB (drift {after - before:+.1f} MB); outcomes {dict(outcomes)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""Hostile input: random and adversarial documents and scenarios. Every outcome is a valid result
+with an honest status or one of fsto's own exceptions, never another exception, and a success
+always passes the verifier.
+
+The CI profile tries a few hundred inputs; ``pytest tests/test_fuzz.py --hypothesis-profile=fuzz``
+runs the long campaign (100,000 examples per test).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fsto import (
+    Bezier,
+    ConstantVelocity,
+    FstoError,
+    MapBounds,
+    Obstacle,
+    Planner,
+    PlanResult,
+    PlanStatus,
+    Scenario,
+    ScenarioError,
+    State,
+    Vehicle,
+    Waypoints,
+    verify,
+)
+from fsto.scenario_file import from_dict, to_dict
+from fsto.scenarios import paper_example
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=12,
+)
+VALID = to_dict(paper_example())
+
+
+def mutate(document: object, path: list[object], value: object) -> object:
+    """``document`` with the node at ``path`` (keys or indices, as far as they exist) replaced."""
+    if not path:
+        return value
+    head, rest = path[0], path[1:]
+    if isinstance(document, dict) and document:
+        key = sorted(document)[int(head) % len(document)] if isinstance(head, int) else head
+        return {**document, key: mutate(document.get(key), rest, value)}  # type: ignore[call-overload]
+    if isinstance(document, list) and document:
+        index = int(head) % len(document) if isinstance(head, int) else 0
+        return [mutate(item, rest, value) if i == index else item for i, item in enumerate(document)]
+    return value
+
+
+@settings(suppress_health_check=[HealthCheck.too_slow])
+@given(
+    path=st.lists(st.integers(0, 10) | st.sampled_from(["format", "horizon", "obstacles", "bezier", "map", "start"]), max_size=5),
+    value=json_values | st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 0, -1, 1e-300]),
+)
+def test_mutated_documents_load_or_fail_clearly(path: list[object], value: object, tmp_path_factory: object) -> None:
+    document = mutate(VALID, path, value)
+    try:
+        scenario = from_dict(document)
+    except ScenarioError as err:
+        assert str(err), "an error names what is wrong"
+        return
+    assert isinstance(scenario, Scenario)
+    # Whatever loads also saves and loads back to the same scenario.
+    assert from_dict(json.loads(json.dumps(to_dict(scenario)))) == scenario
+
+
+@given(content=st.binary(max_size=200) | st.text(max_size=200).map(str.encode) | json_values.map(lambda v: json.dumps(v).encode()))
+def test_arbitrary_files_load_or_fail_clearly(content: bytes, tmp_path_factory: object) -> None:
+    path = Path(str(getattr(tmp_path_factory, "mktemp")("fuzz"))) / "scenario.json"
+    path.write_bytes(content)
+    try:
+        Scenario.load(path)
+    except ScenarioError:
+        pass
+
+
+anything = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-10**6, 10**6)
+coordinate = st.floats(-200.0, 200.0)
+
+
+@st.composite
+def trajectories(draw: st.DrawFn, horizon: float) -> object:
+    kind = draw(st.sampled_from(["static", "velocity", "bezier", "waypoints"]))
+    if kind == "static":
+        return ConstantVelocity((draw(coordinate), draw(coordinate)))
+    if kind == "velocity":
+        speed = st.floats(-100.0, 100.0)
+        return ConstantVelocity((draw(coordinate), draw(coordinate)), (draw(speed), draw(speed)))
+    if kind == "bezier":
+        points = draw(st.lists(st.tuples(coordinate, coordinate), min_size=2, max_size=6))
+        return Bezier(np.array(points), draw(st.floats(0.01, 10 * horizon)))
+    t = sorted(draw(st.lists(st.floats(-horizon, 2 * horizon), min_size=1, max_size=6, unique=True)))
+    return Waypoints(np.array(t), np.array([draw(coordinate) for _ in t]), np.array([draw(coordinate) for _ in t]))
+
+
+@st.composite
+def scenarios(draw: st.DrawFn) -> Scenario:
+    width, height = draw(st.floats(0.5, 400.0)), draw(st.floats(0.5, 120.0))
+    horizon = draw(st.sampled_from([0.1, 1.0, 7.5, 40.0, 600.0, 3600.0]))
+    bounds = MapBounds(0.0, width, 0.0, height)
+    start = State(draw(st.floats(0.0, width)), draw(st.floats(0.0, height)), draw(st.floats(-7.0, 7.0)))
+    goal = State(draw(coordinate), draw(coordinate), draw(st.floats(-7.0, 7.0)))
+    vehicle = Vehicle(radius=draw(st.floats(0.05, 20.0)), v_max=draw(st.floats(0.01, 30.0)))
+    # Obstacles may sit on the start or the goal, be tiny or huge, slow or fast.
+    obstacles = tuple(
+        Obstacle(draw(st.floats(1e-3, 50.0)), draw(trajectories(horizon)))
+        for _ in range(draw(st.integers(0, 12)))
+    )
+    return Scenario(bounds, horizon, start, goal, obstacles, vehicle)
+
+
+PLANNER = Planner()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
+    try:
+        result = PLANNER.plan(scenario, budget_s=0.5)
+    except FstoError as err:
+        assert str(err)
+        return
+    assert isinstance(result.status, PlanStatus)
+    assert PlanResult.from_json(result.to_json()) == result
+    if result.success:
+        trajectory = result.trajectory
+        assert trajectory is not None
+        assert verify(scenario, trajectory.t, trajectory.states, trajectory.controls).passed
+
+
+@given(
+    fields=st.dictionaries(st.sampled_from(["horizon", "radius", "x", "theta", "v_max", "duration"]), anything, min_size=1),
+)
+def test_constructors_reject_non_finite_and_out_of_range_values(fields: dict[str, object]) -> None:
+    try:
+        vehicle = Vehicle(radius=fields.get("radius", 2.0), v_max=fields.get("v_max", 1.0))  # type: ignore[arg-type]
+        start = State(fields.get("x", 0.0), 5.0, fields.get("theta", 0.0))  # type: ignore[arg-type]
+        obstacle = Obstacle(1.0, Bezier(np.array([[1.0, 1.0], [2.0, 2.0]]), fields.get("duration", 40.0)))  # type: ignore[arg-type]
+        scenario = Scenario(MapBounds(0, 40, 0, 10), fields.get("horizon", 40.0), start, State(40, 5), (obstacle,), vehicle)  # type: ignore[arg-type]
+    except ScenarioError as err:
+        assert str(err)
+        return
+    assert math.isfinite(scenario.horizon) and scenario.horizon > 0 and math.isfinite(scenario.start.x)
