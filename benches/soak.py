@@ -2,8 +2,9 @@
 
     python benches/soak.py [--plans 10000] [--threads 1] [--warm-up 500]
 
-Plans cycle through seeded Table II cases (N_obs 1..10). Resident memory (VmRSS) is read after the
-warm-up, when every solver exists, and at the end; the drift is their difference.
+Plans cycle through seeded Table II cases (N_obs 1..10). The planner is prepared first (every
+solver built), then warmed up; resident memory (VmRSS) is read after the warm-up and at every
+tenth of the run; the drift is the last reading less the first.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ def main() -> None:
     parser.add_argument("--warm-up", type=int, default=500)
     args = parser.parse_args()
     planner = Planner()
+    planner.prepare(range(1, 11))
     outcomes: Counter[str] = Counter()
     lock = threading.Lock()
 
@@ -51,8 +53,13 @@ def main() -> None:
 
     in_threads(0, args.warm_up)
     before, began = resident_mb(), time.perf_counter()
-    in_threads(args.warm_up, args.plans)
+    readings = []
+    tenth = max(1, args.plans // 10)
+    for offset in range(args.warm_up, args.warm_up + args.plans, tenth):
+        in_threads(offset, min(tenth, args.warm_up + args.plans - offset))
+        readings.append(resident_mb())
     after, elapsed = resident_mb(), time.perf_counter() - began
+    print("RSS after each tenth (MB): " + " ".join(f"{r:.1f}" for r in readings))
     print(f"{args.plans} plans on {args.threads} thread(s) after {args.warm_up} warm-up plans: {elapsed:.0f} s, "
           f"RSS {before:.1f} MB -> {after:.1f} MB (drift {after - before:+.1f} MB); outcomes {dict(outcomes)}")
 

@@ -168,6 +168,11 @@ class Waypoints:
         if (steps <= 0).any():
             bad = int(np.argmax(steps <= 0)) + 1
             raise ScenarioError(f"{self.key}.t", f"must be increasing, but t[{bad}] = {self.t[bad]} follows {self.t[bad - 1]}")
+        with np.errstate(over="ignore", divide="ignore"):
+            speeds = np.hypot(np.diff(self.x), np.diff(self.y)) / steps
+        if not np.isfinite(speeds).all():
+            bad = int(np.argmax(~np.isfinite(speeds))) + 1
+            raise ScenarioError(f"{self.key}.t", f"t[{bad}] = {self.t[bad]} is too close to t[{bad - 1}] for the move between them: the speed overflows")
 
     def __eq__(self, other: object) -> bool:
         return _arrays_equal(self, other, ("t", "x", "y"))

@@ -14,3 +14,6 @@ pub use error::{Error, Result};
 pub use grid::{Axis, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
 pub use raster::{rasterize, Ego, Mode, Obstacles};
 pub use search::{search, MoveSet, Outcome, SearchParams, Status};
+
+#[cfg(test)]
+mod fuzz;
