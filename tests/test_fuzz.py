@@ -2,8 +2,8 @@
 with an honest status or one of fsto's own exceptions, never another exception, and a success
 always passes the verifier.
 
-The CI profile tries a few hundred inputs; ``pytest tests/test_fuzz.py --hypothesis-profile=fuzz``
-runs the long campaign (100,000 examples per test).
+The CI profile tries 200 inputs per test (40 plans); ``pytest tests/test_fuzz.py
+--hypothesis-profile=fuzz`` runs the long campaign (100,000 per test, 20,000 plans).
 """
 
 from __future__ import annotations
@@ -120,9 +120,11 @@ def scenarios(draw: st.DrawFn) -> Scenario:
 
 
 PLANNER = Planner()
+# Plans cost more than parsing: a fifth of the profile's examples (40 in CI, 20,000 in the campaign).
+PLAN_EXAMPLES = max(20, settings().max_examples // 5)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=PLAN_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
     try:
