@@ -11,6 +11,7 @@ import math
 import resource
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -32,17 +33,22 @@ def stage1(scenario: fsto.model.Scenario, settings: SearchSettings) -> fsto.Sear
         return None
 
 
-def large_grid() -> None:
-    """Runs in a child process so that its peak RSS is its own."""
-    scenario = table2_case(10, seed=1)
+def large_scenario(seed: int) -> fsto.model.Scenario:
+    """A Table II case scaled tenfold: 400 m x 100 m over 400 s, about 16 million grid nodes."""
+    scenario = table2_case(10, seed=seed)
     scale = np.array([10.0, 10.0])
     obstacles = tuple(
         fsto.model.Obstacle(o.radius, fsto.model.Bezier(o.trajectory.points * scale, 400.0))  # type: ignore[union-attr]
         for o in scenario.obstacles
     )
-    big = fsto.model.Scenario(
+    return fsto.model.Scenario(
         fsto.model.MapBounds(0, 400, 0, 100), 400.0, fsto.model.State(0, 50), fsto.model.State(400, 50), obstacles
     )
+
+
+def large_grid() -> None:
+    """Runs in a child process so that its peak RSS is its own."""
+    big = large_scenario(1)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     began = time.perf_counter()
     plan = rough_plan(big)
@@ -113,6 +119,40 @@ def main() -> None:
     print(f"pure-Python reference on {args.reference_cases} of the cases: median {np.median(ref_times) * 1e3:.1f} ms, "
           f"fsto {np.median(fast_times) * 1e3:.4f} ms: {ratio:.0f}x faster")
     subprocess.run([sys.executable, __file__, "--large-only"], check=True)
+    released_gil()
+
+
+def released_gil() -> None:
+    """Rasterization and search of two large grids one after the other and on two threads at once:
+    with the GIL released around the Rust work, the threads take about half the time."""
+    jobs = []
+    for seed in (1, 2):
+        big = large_scenario(seed)
+        grid = fsto.Grid(0, 400, 0, 100, 400, 1, 1, 1)
+        t, positions, radii = obstacle_samples(big, grid, 2)
+        jobs.append((grid, t, positions, radii))
+
+    def run(job: tuple[fsto.Grid, np.ndarray, np.ndarray, list[float]]) -> None:
+        grid, t, positions, radii = job
+        for _ in range(10):
+            occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0, moves=fsto.MoveSet.forward())
+            fsto.search(occupancy, fsto.MoveSet.forward(), (0.0, 50.0), (400.0, 50.0))
+
+    for job in jobs:
+        run(job)
+    began = time.perf_counter()
+    for job in jobs:
+        run(job)
+    sequential = time.perf_counter() - began
+    threads = [threading.Thread(target=run, args=(job,)) for job in jobs]
+    began = time.perf_counter()
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    parallel = time.perf_counter() - began
+    print(f"two threads of ten large-grid rasterize + search calls each: sequential {sequential * 1e3:.1f} ms, two threads "
+          f"{parallel * 1e3:.1f} ms (ratio {parallel / sequential:.2f})")
 
 
 if __name__ == "__main__":

@@ -58,6 +58,15 @@ def test_dask_local_cluster_gives_the_same_cases(process_records: tuple[Path, li
     assert [bench.deterministic_part(r) for r in on_dask] == [bench.deterministic_part(r) for r in records]
 
 
+def test_the_paper_pipeline_runs_apart(tmp_path: Path) -> None:
+    results = tmp_path / "paper.jsonl"
+    paper = bench.BenchPlan(cases=1, obstacles=(3,), seed=0, pipeline="paper")
+    (record,) = bench.run(paper, results, workers=1)
+    assert record["pipeline"] == "paper" and record["fsto"]["stage1"]["status"] == "found"
+    with pytest.raises(bench.BenchError, match="paper"):
+        bench.run(bench.BenchPlan(cases=1, obstacles=(3,), seed=0), results, workers=1)
+
+
 def synthetic(n_obs: int, seed: int, found: bool, verified: bool, node: bool, straight: bool) -> dict[str, object]:
     def method(stage1: str, ok: bool, node_ok: bool, cpu: float) -> dict[str, object]:
         return {"verified": ok, "node_feasible": node_ok, "stage1": {"status": stage1, "cpu_s": 0.001, "wall_s": 0.001},

@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from fsto import (
@@ -100,7 +100,11 @@ def trajectories(draw: st.DrawFn, horizon: float) -> object:
         points = draw(st.lists(st.tuples(coordinate, coordinate), min_size=2, max_size=6))
         return Bezier(np.array(points), draw(st.floats(0.01, 10 * horizon)))
     t = sorted(draw(st.lists(st.floats(-horizon, 2 * horizon), min_size=1, max_size=6, unique=True)))
-    return Waypoints(np.array(t), np.array([draw(coordinate) for _ in t]), np.array([draw(coordinate) for _ in t]))
+    try:
+        return Waypoints(np.array(t), np.array([draw(coordinate) for _ in t]), np.array([draw(coordinate) for _ in t]))
+    except ScenarioError:
+        assume(False)  # times so close that the speed overflows: rejected at construction, as it should be
+        raise
 
 
 @st.composite

@@ -54,13 +54,18 @@ class BenchError(FstoError):
 
 # --- one case, in a worker -------------------------------------------------------------------
 
-_PLANNERS: dict[str, Planner] = {}
+Pipeline = Literal["fsto", "paper"]
+_PLANNERS: dict[tuple[str, str], Planner] = {}
 
 
-def _planner(method: str) -> Planner:
-    planner = _PLANNERS.get(method)
+def _planner(method: str, pipeline: Pipeline) -> Planner:
+    """The worker's planner for a method ("fsto": Stage 1 warm start, "straight": the competitor)
+    of a pipeline (fsto's defaults or the paper's formulation, ``PlannerSettings.paper``)."""
+    planner = _PLANNERS.get((method, pipeline))
     if planner is None:
-        planner = _PLANNERS[method] = Planner(PlannerSettings(init="search" if method == "fsto" else "straight"))
+        init: Literal["search", "straight"] = "search" if method == "fsto" else "straight"
+        settings = PlannerSettings.paper(init) if pipeline == "paper" else PlannerSettings(init=init)
+        planner = _PLANNERS[(method, pipeline)] = Planner(settings)
     return planner
 
 
@@ -88,23 +93,23 @@ def _summary(result: PlanResult, cpu_s: float, wall_s: float, goal: tuple[float,
     }
 
 
-def run_case(n_obstacles: int, seed: int) -> dict[str, Any]:
+def run_case(n_obstacles: int, seed: int, pipeline: Pipeline = "fsto") -> dict[str, Any]:
     """Plans Table II case (n_obstacles, seed) with both methods; the record of one JSON line."""
     scenario = table2_case(n_obstacles, seed)
-    record: dict[str, Any] = {"n_obs": n_obstacles, "seed": seed}
+    record: dict[str, Any] = {"n_obs": n_obstacles, "seed": seed, "pipeline": pipeline}
     for method in METHODS:
-        planner = _planner(method)
+        planner = _planner(method, pipeline)
         cpu, wall = time.process_time(), time.perf_counter()
         result = planner.plan(scenario)
         record[method] = _summary(result, time.process_time() - cpu, time.perf_counter() - wall, (scenario.goal.x, scenario.goal.y))
     return record
 
 
-def warm_up(obstacle_counts: Iterable[int]) -> None:
+def warm_up(obstacle_counts: Iterable[int], pipeline: Pipeline = "fsto") -> None:
     """Builds the solvers a worker will need (one per N_obs and method) before timing starts."""
     for n in obstacle_counts:
         for method in METHODS:
-            _planner(method).plan(table2_case(n, 10**9))
+            _planner(method, pipeline).plan(table2_case(n, 10**9))
 
 
 def deterministic_part(record: dict[str, Any]) -> dict[str, Any]:
@@ -127,6 +132,7 @@ class BenchPlan:
     cases: int = 5000
     obstacles: tuple[int, ...] = tuple(range(1, 11))
     seed: int = 0
+    pipeline: Pipeline = "fsto"
 
     def keys(self) -> list[tuple[int, int]]:
         return [(n, self.seed + i) for n in self.obstacles for i in range(self.cases)]
@@ -161,13 +167,17 @@ def run(
 ) -> list[dict[str, Any]]:
     """Runs the cases of ``plan`` not yet in ``results``, appending each record as it completes;
     returns every record of ``plan`` (old and new) in the plan's order."""
-    done = {(r["n_obs"], r["seed"]): r for r in read_results(results)}
+    existing = read_results(results)
+    others = {r.get("pipeline", "fsto") for r in existing} - {plan.pipeline}
+    if others:
+        raise BenchError(f"{results} holds records of the {sorted(others)} pipeline; use another --results file for {plan.pipeline!r}")
+    done = {(r["n_obs"], r["seed"]): r for r in existing}
     todo = [key for key in plan.keys() if key not in done]
     runner = _dask_records if executor == "dask" else _process_records
     with results.open("a") as sink:
         if progress:
             progress(0, len(todo))
-        for count, record in enumerate(runner(todo, workers, scheduler), start=1):
+        for count, record in enumerate(runner(todo, workers, scheduler, plan.pipeline), start=1):
             sink.write(json.dumps(record) + "\n")
             sink.flush()
             done[(record["n_obs"], record["seed"])] = record
@@ -176,17 +186,17 @@ def run(
     return [done[key] for key in plan.keys()]
 
 
-def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None) -> Iterator[dict[str, Any]]:
+def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None, pipeline: Pipeline) -> Iterator[dict[str, Any]]:
     if not todo:
         return
     # Spawned workers start clean instead of inheriting the parent's CasADi state.
     counts = sorted({n for n, _ in todo})
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=warm_up, initargs=(counts,)) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=warm_up, initargs=(counts, pipeline)) as pool:
         pending: set[Future[dict[str, Any]]] = set()
         queue = iter(todo)
         window = 4 * workers
         for key in queue:
-            pending.add(pool.submit(run_case, *key))
+            pending.add(pool.submit(run_case, *key, pipeline))
             if len(pending) >= window:
                 break
         while pending:
@@ -195,10 +205,10 @@ def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str |
                 yield future.result()
                 following = next(queue, None)
                 if following is not None:
-                    pending.add(pool.submit(run_case, *following))
+                    pending.add(pool.submit(run_case, *following, pipeline))
 
 
-def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None) -> Iterator[dict[str, Any]]:
+def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None, pipeline: Pipeline) -> Iterator[dict[str, Any]]:
     try:
         # An optional dependency, used through its documented API only.
         distributed: Any = importlib.import_module("distributed")
@@ -211,8 +221,8 @@ def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | No
         cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1")
     client = distributed.Client(scheduler or cluster)
     try:
-        client.run(warm_up, sorted({n for n, _ in todo}))
-        futures = client.map(run_case, [n for n, _ in todo], [s for _, s in todo], pure=False)
+        client.run(warm_up, sorted({n for n, _ in todo}), pipeline)
+        futures = client.map(run_case, [n for n, _ in todo], [s for _, s in todo], [pipeline] * len(todo), pure=False)
         for future in distributed.as_completed(futures):
             yield future.result()
     finally:

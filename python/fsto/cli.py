@@ -132,13 +132,13 @@ def _bench(args: argparse.Namespace) -> int:
     from fsto import bench
 
     workers = args.workers or os.cpu_count() or 1
-    plan = bench.BenchPlan(args.cases, args.obstacles, args.seed)
-    results = args.results or Path(f"fsto-bench-seed{args.seed}.jsonl")
+    plan = bench.BenchPlan(args.cases, args.obstacles, args.seed, "paper" if args.paper else "fsto")
+    results = args.results or Path(f"fsto-bench-{plan.pipeline}-seed{args.seed}.jsonl")
     print(f"{len(plan.keys())} cases ({args.cases} per N_obs for N_obs in {list(args.obstacles)}), "
           f"{workers} workers ({args.executor}); records in {results}", file=sys.stderr)
     began = time.perf_counter()
     records = bench.run(plan, results, workers=workers, executor=args.executor, scheduler=args.scheduler, progress=bench.Progress())
-    text = bench.render(bench.summarize(records), bench.machine_description(workers))
+    text = bench.render(bench.summarize(records), bench.machine_description(workers) + f", {plan.pipeline} pipeline")
     print(text)
     if args.output is not None:
         args.output.write_text(text)
@@ -186,6 +186,7 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--scheduler", help="dask scheduler address (tcp://host:port); default a local cluster")
     bench.add_argument("--results", type=Path, help="JSON-lines file of per-case records, appended to and resumed from")
     bench.add_argument("--output", type=Path, help="write the table (Markdown) here")
+    bench.add_argument("--paper", action="store_true", help="run the paper's formulation (PlannerSettings.paper) instead of fsto's")
     bench.set_defaults(run=_bench)
     return root
 
