@@ -140,7 +140,8 @@ def scenarios(draw: st.DrawFn) -> Scenario:
         elif kind == "position":
             trajectory = ConstantVelocity((draw(number), draw(number)), (draw(number), draw(number)))
         else:
-            times = sorted(draw(st.lists(st.floats(0, 1000), min_size=1, max_size=5, unique=True)))
+            # Quarter seconds apart at least: closer times overflow the speed and are rejected.
+            times = sorted(k / 4 for k in draw(st.lists(st.integers(0, 4000), min_size=1, max_size=5, unique=True)))
             cls = Waypoints if kind == "waypoints" else Samples
             trajectory = cls(times, [draw(number) for _ in times], [draw(number) for _ in times])
         obstacles.append(Obstacle(draw(st.floats(0.01, 10)), trajectory))  # type: ignore[arg-type]
