@@ -26,7 +26,7 @@ from fsto.scenarios import table2_case
 
 def build_in_fresh_process(solver: str) -> None:
     began = time.perf_counter()
-    problem = TrajectoryProblem(ProblemShape(80, 10, solver, 300, 1e-6, elastic=True))  # type: ignore[arg-type]
+    problem = TrajectoryProblem(ProblemShape.for_obstacles(10, OcpSettings(solver=solver)))  # type: ignore[arg-type]
     print(f"  {solver}: build {problem.build_time_s * 1e3:.0f} ms ({problem.n_variables} variables, "
           f"{problem.n_rows} constraints; import to built {time.perf_counter() - began:.2f} s after import)")
 

@@ -12,17 +12,13 @@ from fsto import ConstantVelocity, Obstacle, SearchSettings, SearchStatus, Start
 from fsto.model import Scenario
 from fsto.rough import grid_of, rough_plan, searched_point, start_wait_layers
 from fsto.scenarios import paper_example, table2_case
+from test_verify import centre_clearance
 
 
 def path_clearance(scenario: Scenario, t: np.ndarray, x: np.ndarray, y: np.ndarray, step: float = 1e-3) -> float:
     """Brute force: the covering circle centred on the rough path, linear between layers."""
     times = np.arange(0.0, scenario.horizon + step / 2, step)
-    gx, gy = np.interp(times, t, x), np.interp(times, t, y)
-    positions = scenario.obstacle_positions(times)
-    return min(
-        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - scenario.vehicle.radius - o.radius).min())
-        for o, p in zip(scenario.obstacles, positions)
-    )
+    return centre_clearance(scenario, times, np.interp(times, t, x), np.interp(times, t, y))
 
 
 def test_grid_puts_a_node_on_the_start_centre() -> None:

@@ -12,18 +12,23 @@ from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State,
 from fsto.model import FloatArray
 
 
+def centre_clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray) -> float:
+    """Least clearance between the covering circle centred at (gx, gy) and every obstacle on its
+    true path, at ``times``."""
+    positions = scenario.obstacle_positions(times)
+    return min(
+        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - scenario.vehicle.radius - o.radius).min())
+        for o, p in zip(scenario.obstacles, positions)
+    )
+
+
 def dense_clearance(scenario: Scenario, t: FloatArray, states: FloatArray, step: float) -> float:
     """Brute force: the ego's P and heading linear between nodes, every obstacle on its true path."""
     times = np.arange(0.0, t[-1], step)
     times = np.append(times, t[-1])
     x, y, theta = (np.interp(times, t, states[:, i]) for i in range(3))
     offset = scenario.vehicle.centre_offset
-    gx, gy = x + offset * np.cos(theta), y + offset * np.sin(theta)
-    positions = scenario.obstacle_positions(times)
-    return min(
-        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - scenario.vehicle.radius - o.radius).min())
-        for o, p in zip(scenario.obstacles, positions)
-    )
+    return centre_clearance(scenario, times, x + offset * np.cos(theta), y + offset * np.sin(theta))
 
 
 def euler_rollout(vehicle: Vehicle, start: State, h: float, controls: FloatArray) -> FloatArray:

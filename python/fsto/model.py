@@ -88,7 +88,9 @@ class Vehicle:
         return math.hypot(length / 2.0, self.width / 2.0)
 
 
-def _arrays_equal(a: object, b: object, names: tuple[str, ...]) -> bool:
+def arrays_equal(a: object, b: object, names: tuple[str, ...]) -> bool:
+    """Equality of frozen objects holding numpy arrays, field by field (dataclass ``==`` would
+    compare arrays element-wise)."""
     return type(a) is type(b) and all(np.array_equal(getattr(a, n), getattr(b, n)) for n in names)
 
 
@@ -115,7 +117,7 @@ class Bezier:
         object.__setattr__(self, "duration", _positive("duration", self.duration))
 
     def __eq__(self, other: object) -> bool:
-        return _arrays_equal(self, other, ("points", "duration"))
+        return arrays_equal(self, other, ("points", "duration"))
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -175,7 +177,7 @@ class Waypoints:
             raise ScenarioError(f"{self.key}.t", f"t[{bad}] = {self.t[bad]} is too close to t[{bad - 1}] for the move between them: the speed overflows")
 
     def __eq__(self, other: object) -> bool:
-        return _arrays_equal(self, other, ("t", "x", "y"))
+        return arrays_equal(self, other, ("t", "x", "y"))
 
     __hash__ = None  # type: ignore[assignment]
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from collections.abc import Sequence
 from typing import Any, Literal
 
@@ -92,6 +92,11 @@ class OcpSettings:
         if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:
             raise ValueError(f"elastic_penalty must be finite and > 0, got {self.elastic_penalty}")
 
+    def attempts(self) -> list[OcpSettings]:
+        """The solves a plan tries in turn: these settings, then each fallback solver with the
+        fallback's iteration cap."""
+        return [self, *(replace(self, solver=solver, max_iterations=self.fallback_iterations) for solver in self.fallback)]
+
     @classmethod
     def paper(cls, solver: Solver = "ipopt") -> OcpSettings:
         """The formulation exactly as published: node-only collision constraints, no extras."""
@@ -111,7 +116,11 @@ class ProblemShape:
 
     @classmethod
     def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
-        return cls(settings.elements, len(scenario.obstacles), settings.solver, settings.max_iterations, settings.tolerance, settings.elastic)
+        return cls.for_obstacles(len(scenario.obstacles), settings)
+
+    @classmethod
+    def for_obstacles(cls, count: int, settings: OcpSettings) -> ProblemShape:
+        return cls(settings.elements, count, settings.solver, settings.max_iterations, settings.tolerance, settings.elastic)
 
 
 @dataclass(frozen=True)

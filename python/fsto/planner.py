@@ -90,19 +90,18 @@ class Planner:
             with self._lock:
                 self._idle[shape].append(problem)
 
-    def prepare(self, obstacle_counts: Iterable[int], elements: int | None = None) -> int:
+    def prepare(self, obstacle_counts: Iterable[int]) -> int:
         """Builds, ahead of time, every solver plans with these obstacle counts may need, deadline
         caps included, so that no plan pays for a build. Returns how many were built."""
-        first = self.settings.ocp
         built = 0
         for count in obstacle_counts:
-            base = ProblemShape(elements or first.elements, count, first.solver, first.max_iterations, first.tolerance, first.elastic)
-            shapes = [replace(base, max_iterations=cap) for cap in self._caps(base)] if base.solver == "fatrop" else [base]
-            shapes += [replace(base, solver=solver, max_iterations=first.fallback_iterations) for solver in first.fallback]
-            for shape in shapes:
-                if not self.solver_count(shape):
-                    with self._borrow(shape):
-                        built += 1
+            for ocp in self.settings.ocp.attempts():
+                base = ProblemShape.for_obstacles(count, ocp)
+                shapes = [replace(base, max_iterations=cap) for cap in self._caps(base)] if base.solver == "fatrop" else [base]
+                for shape in shapes:
+                    if not self.solver_count(shape):
+                        with self._borrow(shape):
+                            built += 1
         return built
 
     def plan(self, scenario: Scenario, *, budget_s: float | None = None) -> PlanResult:
@@ -154,8 +153,7 @@ class Planner:
         solver_deadline = None if deadline is None else deadline - VERIFY_RESERVE_S
         build_time = solve_time = 0.0
         solution, ran_out, attempt, ocp = None, False, 0, first
-        for attempt, solver in enumerate((first.solver, *first.fallback), start=1):
-            ocp = first if attempt == 1 else replace(first, solver=solver, max_iterations=first.fallback_iterations)
+        for attempt, ocp in enumerate(first.attempts(), start=1):
             shape = ProblemShape.of(scenario, ocp)
             if solver_deadline is not None:
                 cap = self._fitting_cap(shape, solver_deadline - time.perf_counter())

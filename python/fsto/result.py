@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from fsto.errors import InvalidInputError, PlanningFailedError
-from fsto.model import FloatArray
+from fsto.model import FloatArray, arrays_equal
 from fsto.verify import Verification
 
 FORMAT = "fsto.result/1"
@@ -36,10 +36,6 @@ def _frozen_array(values: object) -> FloatArray:
     return array
 
 
-def _equal_arrays(a: object, b: object) -> bool:
-    return type(a) is type(b) and all(np.array_equal(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))  # type: ignore[arg-type]
-
-
 
 @dataclass(frozen=True, eq=False)
 class Path:
@@ -56,7 +52,7 @@ class Path:
             object.__setattr__(self, name, _frozen_array(getattr(self, name)))
 
     def __eq__(self, other: object) -> bool:
-        return _equal_arrays(self, other) and self.point == other.point  # type: ignore[attr-defined]
+        return arrays_equal(self, other, ("t", "x", "y", "point"))
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -82,7 +78,7 @@ class Trajectory:
             raise ValueError("trajectory arrays must all have one entry per node")
 
     def __eq__(self, other: object) -> bool:
-        return _equal_arrays(self, other)
+        return arrays_equal(self, other, tuple(f.name for f in fields(self)))
 
     __hash__ = None  # type: ignore[assignment]
 
