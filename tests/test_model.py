@@ -100,6 +100,25 @@ def test_vehicle_defaults_are_table_one() -> None:
     assert vehicle.min_covering_radius() == pytest.approx(np.hypot(1.414, 0.707))
     with pytest.raises(ScenarioError, match="vehicle.width"):
         Vehicle(width=-1.0)
+    for discs in (0, 9, 1.5, True):
+        with pytest.raises(ScenarioError, match="vehicle.discs"):
+            Vehicle(discs=discs)  # type: ignore[arg-type]
+
+
+@given(
+    st.floats(0.1, 5), st.floats(0.05, 3), st.floats(0.05, 3), st.floats(0.1, 4), st.integers(2, 8),
+    st.floats(0, 1), st.floats(0, 1),
+)
+def test_footprint_discs_cover_the_body_and_no_more_than_needed(
+    wheelbase: float, front: float, rear: float, width: float, discs: int, u: float, w: float
+) -> None:
+    vehicle = Vehicle(wheelbase=wheelbase, front_hang=front, rear_hang=rear, width=width, discs=discs)
+    offsets, radius = vehicle.footprint()
+    assert len(offsets) == discs and radius < vehicle.min_covering_radius()
+    # Any point of the body (in P's frame) lies in some disc; a corner lies on its disc's edge.
+    along, across = -rear + u * vehicle.length, (w - 0.5) * width
+    assert np.hypot(along - offsets, across).min() <= radius + 1e-9
+    assert np.hypot(-rear - offsets[0], width / 2) == pytest.approx(radius)
 
 
 def test_trajectories_match_closed_forms() -> None:
@@ -146,7 +165,8 @@ def scenarios(draw: st.DrawFn) -> Scenario:
             trajectory = cls(times, [draw(number) for _ in times], [draw(number) for _ in times])
         obstacles.append(Obstacle(draw(st.floats(0.01, 10)), trajectory))  # type: ignore[arg-type]
     start = State(draw(st.floats(bounds.x_min, bounds.x_max)), draw(st.floats(bounds.y_min, bounds.y_max)), draw(number))
-    return Scenario(bounds, horizon, start, State(draw(number), draw(number)), tuple(obstacles))
+    vehicle = Vehicle(width=draw(st.floats(0.1, 5)), discs=draw(st.integers(1, 8)))
+    return Scenario(bounds, horizon, start, State(draw(number), draw(number)), tuple(obstacles), vehicle)
 
 
 @given(scenarios())

@@ -12,23 +12,25 @@ from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State,
 from fsto.model import FloatArray
 
 
-def centre_clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray) -> float:
-    """Least clearance between the covering circle centred at (gx, gy) and every obstacle on its
-    true path, at ``times``."""
+def centre_clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray, radius: float | None = None) -> float:
+    """Least clearance between a disc (the covering circle unless ``radius`` says otherwise)
+    centred at (gx, gy) and every obstacle on its true path, at ``times``."""
     positions = scenario.obstacle_positions(times)
+    radius = scenario.vehicle.radius if radius is None else radius
     return min(
-        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - scenario.vehicle.radius - o.radius).min())
+        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - radius - o.radius).min())
         for o, p in zip(scenario.obstacles, positions)
     )
 
 
 def dense_clearance(scenario: Scenario, t: FloatArray, states: FloatArray, step: float) -> float:
-    """Brute force: the ego's P and heading linear between nodes, every obstacle on its true path."""
+    """Brute force: the ego's P and heading linear between nodes, every obstacle on its true path,
+    every disc of the footprint."""
     times = np.arange(0.0, t[-1], step)
     times = np.append(times, t[-1])
     x, y, theta = (np.interp(times, t, states[:, i]) for i in range(3))
-    offset = scenario.vehicle.centre_offset
-    return centre_clearance(scenario, times, x + offset * np.cos(theta), y + offset * np.sin(theta))
+    offsets, radius = scenario.vehicle.footprint()
+    return min(centre_clearance(scenario, times, x + d * np.cos(theta), y + d * np.sin(theta), radius) for d in offsets)
 
 
 def euler_rollout(vehicle: Vehicle, start: State, h: float, controls: FloatArray) -> FloatArray:

@@ -85,7 +85,7 @@ def _plan(args: argparse.Namespace) -> int:
     ocp = OcpSettings.paper(args.solver or "ipopt") if args.paper else OcpSettings(**({"solver": args.solver} if args.solver else {}))
     planner = Planner(PlannerSettings(ocp=ocp, init=args.init))
     if args.budget_ms is not None:
-        planner.prepare([len(scenario.obstacles)])
+        planner.prepare([len(scenario.obstacles)], scenario.vehicle.discs)
     result = planner.plan(scenario, budget_s=None if args.budget_ms is None else args.budget_ms / 1e3)
     if args.json:
         print(result.to_json())

@@ -56,9 +56,25 @@ def _array(path: str, values: object, shape_tail: tuple[int, ...] = ()) -> Float
     return array
 
 
+# More discs than this buys nothing: with the paper's body, 8 discs are already within 3 % of the
+# half width, and each disc adds a collision row per obstacle and node.
+MAX_DISCS = 8
+
+
 @dataclass(frozen=True)
 class Vehicle:
-    """The car-like AGV of the paper (Fig. 1, Table I). Lengths in m, bounds symmetric."""
+    """The car-like AGV of the paper (Fig. 1, Table I). Lengths in m, bounds symmetric.
+
+    ``discs`` chooses the footprint the collision constraints and the verifier use: 1 is the
+    paper's covering circle of ``radius`` centred at G; n >= 2 cuts the rectangular body into n
+    equal pieces along its axis and covers each with the smallest disc (:meth:`footprint`), a
+    much tighter cover. Stage 1 always uses the covering circle: grid nodes carry no heading.
+
+    >>> from fsto import Vehicle
+    >>> offsets, radius = Vehicle(discs=2).footprint()
+    >>> offsets.round(3).tolist(), round(radius, 3)
+    ([0.0, 1.414], 1.0)
+    """
 
     wheelbase: float = 1.414
     front_hang: float = 0.707
@@ -69,13 +85,18 @@ class Vehicle:
     v_max: float = 1.0
     phi_max: float = 0.35
     omega_max: float = 0.3
+    discs: int = 1
 
     def __post_init__(self) -> None:
         for item in fields(self):
-            value = _positive(f"vehicle.{item.name}", getattr(self, item.name))
-            object.__setattr__(self, item.name, value)
+            if item.name != "discs":
+                object.__setattr__(self, item.name, _positive(f"vehicle.{item.name}", getattr(self, item.name)))
         if self.phi_max >= math.pi / 2:
             raise ScenarioError("vehicle.phi_max", f"must be < pi/2, got {self.phi_max}")
+        discs = self.discs
+        if isinstance(discs, bool) or not isinstance(discs, (int, np.integer)) or not 1 <= discs <= MAX_DISCS:
+            raise ScenarioError("vehicle.discs", f"must be an integer from 1 to {MAX_DISCS}, got {discs!r}")
+        object.__setattr__(self, "discs", int(discs))
 
     @property
     def centre_offset(self) -> float:
@@ -84,8 +105,20 @@ class Vehicle:
 
     def min_covering_radius(self) -> float:
         """Radius of the smallest circle centred at G that covers the rectangular body."""
-        length = self.rear_hang + self.wheelbase + self.front_hang
-        return math.hypot(length / 2.0, self.width / 2.0)
+        return math.hypot(self.length / 2.0, self.width / 2.0)
+
+    @property
+    def length(self) -> float:
+        return self.rear_hang + self.wheelbase + self.front_hang
+
+    def footprint(self) -> tuple[FloatArray, float]:
+        """The collision discs: their centres' offsets ahead of P along the heading, and their
+        common radius."""
+        if self.discs == 1:
+            return np.array([self.centre_offset]), self.radius
+        piece = self.length / self.discs
+        offsets: FloatArray = -self.rear_hang + piece * (np.arange(self.discs, dtype=np.float64) + 0.5)
+        return offsets, math.hypot(piece / 2.0, self.width / 2.0)
 
 
 def arrays_equal(a: object, b: object, names: tuple[str, ...]) -> bool:

@@ -44,6 +44,9 @@ FATROP_MU_INIT = 3.0
 class OcpSettings:
     """How Stage 2 discretizes and solves the problem.
 
+    Collision rows cover the vehicle's footprint (:meth:`fsto.Vehicle.footprint`): the paper's
+    covering circle, or several discs along the body.
+
     ``elements``: NE of Table I. ``solver``: the interior-point method; fatrop, which exploits the
     stage structure, is the default because it solved as often as IPOPT at a third of the time on
     the Table II cases (``benches/plan_latency.py``). ``continuous_safety``: raise
@@ -61,6 +64,13 @@ class OcpSettings:
     ``fallback_iterations`` iterations, when the first does not converge: the cases fatrop leaves
     are slow valleys that need hundreds of iterations, and IPOPT's adaptive barrier crosses them
     (30 of 30 such Table II cases, median 0.25 s, against 29 for fatrop allowed 1000 iterations).
+
+    ``terminal_safety`` (s, 0 = off) addresses the paper's Section V.C: a plan may end where an
+    obstacle runs over the vehicle right after t_f. When on, the vehicle braking at ``a_max`` from
+    t_f, anywhere within its stopping distance, must stay ``safety_margin`` clear of every
+    obstacle's predicted motion for that many seconds more; ``terminal_samples`` instants spread
+    over that window carry the rows, and the obstacles' travel between them is accounted for as
+    between nodes, so the guarantee holds in continuous time.
     """
 
     elements: int = 80
@@ -75,13 +85,15 @@ class OcpSettings:
     elastic_penalty: float = 1e3
     fallback: tuple[Solver, ...] = ("ipopt",)
     fallback_iterations: int = 1000
+    terminal_safety: float = 0.0
+    terminal_samples: int = 21
 
     def __post_init__(self) -> None:
         if not isinstance(self.elements, int) or self.elements < 2:
             raise ValueError(f"elements must be an integer >= 2, got {self.elements!r}")
         if self.solver not in ("ipopt", "fatrop"):
             raise ValueError(f"solver must be 'ipopt' or 'fatrop', got {self.solver!r}")
-        for name in ("safety_margin", "regularization"):
+        for name in ("safety_margin", "regularization", "terminal_safety"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -89,6 +101,8 @@ class OcpSettings:
             raise ValueError("max_iterations and fallback_iterations must be >= 1 and tolerance > 0")
         if not all(name in ("ipopt", "fatrop") for name in self.fallback):
             raise ValueError(f"fallback solvers must be 'ipopt' or 'fatrop', got {self.fallback!r}")
+        if not isinstance(self.terminal_samples, int) or self.terminal_samples < 2:
+            raise ValueError(f"terminal_samples must be an integer >= 2, got {self.terminal_samples!r}")
         if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:
             raise ValueError(f"elastic_penalty must be finite and > 0, got {self.elastic_penalty}")
 
@@ -105,7 +119,8 @@ class OcpSettings:
 
 @dataclass(frozen=True)
 class ProblemShape:
-    """What decides the symbolic structure; one solver is built per distinct shape."""
+    """What decides the symbolic structure; one solver is built per distinct shape.
+    ``terminal_samples`` is 0 without terminal safety."""
 
     elements: int
     obstacles: int
@@ -113,14 +128,17 @@ class ProblemShape:
     max_iterations: int
     tolerance: float
     elastic: bool = False
+    discs: int = 1
+    terminal_samples: int = 0
 
     @classmethod
     def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
-        return cls.for_obstacles(len(scenario.obstacles), settings)
+        return cls.for_obstacles(len(scenario.obstacles), settings, scenario.vehicle.discs)
 
     @classmethod
-    def for_obstacles(cls, count: int, settings: OcpSettings) -> ProblemShape:
-        return cls(settings.elements, count, settings.solver, settings.max_iterations, settings.tolerance, settings.elastic)
+    def for_obstacles(cls, count: int, settings: OcpSettings, discs: int = 1) -> ProblemShape:
+        terminal = settings.terminal_samples if settings.terminal_safety > 0 else 0
+        return cls(settings.elements, count, settings.solver, settings.max_iterations, settings.tolerance, settings.elastic, discs, terminal)
 
 
 @dataclass(frozen=True)
@@ -147,44 +165,73 @@ def node_times(scenario: Scenario, elements: int) -> FloatArray:
 
 
 def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSettings) -> FloatArray:
-    """Distance (obstacles, nodes) between G and each obstacle centre that node k must keep.
+    """Distance (discs, obstacles, nodes) between each footprint disc's centre and each obstacle
+    centre that node k must keep.
 
-    On an element the ego's centre G and an obstacle's chord both move linearly, so their offset
+    On an element a disc centre and an obstacle's chord both move linearly, so their offset
     ``p(s) = (1 - s) p_k + s p_k+1`` obeys ``|p(s)|^2 >= min(|p_k|^2, |p_k+1|^2) - |p_k+1 - p_k|^2 / 4``.
     Requiring ``D^2 = (R + r + e)^2 + delta^2 / 4`` at both ends, with ``delta`` bounding the offset's
     change over the element, keeps the chords ``R + r + e`` apart; ``e`` covers how far the true
-    obstacle strays from its chord, how far G strays from its chord while the heading turns, and the
-    safety margin.
+    obstacle strays from its chord, how far the disc centre strays from its chord while the heading
+    turns, and the safety margin.
     """
-    vehicle = scenario.vehicle
-    radii = np.array([vehicle.radius + o.radius for o in scenario.obstacles])[:, None]
+    offsets, radius = scenario.vehicle.footprint()
+    radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
     if not settings.continuous_safety:
-        return np.broadcast_to(radii + settings.safety_margin, (len(scenario.obstacles), len(times))).copy()
+        return np.broadcast_to(radii + settings.safety_margin, (len(offsets), len(scenario.obstacles), len(times))).copy()
     h = float(times[1] - times[0])
-    ego_step, ego_bow = _centre_motion_bounds(scenario, h)
-    bows = np.array([o.trajectory.interpolation_error(h) for o in scenario.obstacles])[:, None]
-    positions = scenario.obstacle_positions(times)
-    delta = ego_step + np.linalg.norm(np.diff(positions, axis=1), axis=2)
+    ego_step, ego_bow = _disc_motion_bounds(scenario, h, offsets)
+    bows = np.array([o.trajectory.interpolation_error(h) for o in scenario.obstacles])[None, :, None]
+    travel = np.linalg.norm(np.diff(scenario.obstacle_positions(times), axis=1), axis=2)[None]
+    delta = ego_step[:, None, None] + travel
     # Node k bounds both the element before it and the one after it.
-    worst = np.maximum(np.pad(delta, ((0, 0), (1, 0))), np.pad(delta, ((0, 0), (0, 1))))
-    keep = radii + bows + ego_bow + settings.safety_margin
+    worst = np.maximum(np.pad(delta, ((0, 0), (0, 0), (1, 0))), np.pad(delta, ((0, 0), (0, 0), (0, 1))))
+    keep = radii + bows + ego_bow[:, None, None] + settings.safety_margin
     distances: FloatArray = np.sqrt(keep**2 + worst**2 / 4.0)
     return distances
+
+
+def terminal_requirements(scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
+    """For terminal safety: the obstacles' predicted positions (obstacles, samples, 2) at the
+    ``terminal_samples`` instants of ``[t_f, t_f + terminal_safety]``, and the distance (discs,
+    obstacles, samples) each footprint disc's centre at t_f must keep from them.
+
+    Braking at ``a_max`` from the goal speed with the steering held, P travels
+    ``b = v_f^2 / (2 a_max)`` and a disc centre at offset d at most ``b sqrt(1 + (d tan phi_f / L)^2)``,
+    so the disc stays in a ball of that radius around its place at t_f whatever the heading. Between
+    two samples an obstacle stays within its chord-error bound of a chord of length c, whose points
+    lie at least ``sqrt(D^2 - c^2 / 4)`` from a point D away from both ends."""
+    vehicle, goal = scenario.vehicle, scenario.goal
+    offsets, radius = vehicle.footprint()
+    times = scenario.horizon + np.linspace(0.0, settings.terminal_safety, settings.terminal_samples)
+    positions = scenario.obstacle_positions(times)
+    braking = goal.v**2 / (2.0 * vehicle.a_max) * np.sqrt(1.0 + (offsets * math.tan(abs(goal.phi)) / vehicle.wheelbase) ** 2)
+    spacing = float(times[1] - times[0])
+    bows = np.array([o.trajectory.interpolation_error(spacing) for o in scenario.obstacles])[None, :, None]
+    radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
+    travel = np.linalg.norm(np.diff(positions, axis=1), axis=2)[None]
+    worst = np.maximum(np.pad(travel, ((0, 0), (0, 0), (1, 0))), np.pad(travel, ((0, 0), (0, 0), (0, 1))))
+    keep = radii + braking[:, None, None] + bows + settings.safety_margin
+    distances: FloatArray = np.sqrt(keep**2 + worst**2 / 4.0)
+    return positions, distances
 
 
 def map_inset(scenario: Scenario, settings: OcpSettings) -> float:
     """How far inside the map G must stay at the nodes so that it stays inside between them."""
     if not settings.continuous_safety:
         return settings.safety_margin
-    return _centre_motion_bounds(scenario, scenario.horizon / settings.elements)[1] + settings.safety_margin
+    offset = np.array([scenario.vehicle.centre_offset])
+    return float(_disc_motion_bounds(scenario, scenario.horizon / settings.elements, offset)[1][0]) + settings.safety_margin
 
 
-def _centre_motion_bounds(scenario: Scenario, h: float) -> tuple[float, float]:
-    """Over one element: the most G can move, and the most it can stray from its chord while the
-    heading turns at the largest rate v_max tan(phi_max) / L."""
+def _disc_motion_bounds(scenario: Scenario, h: float, offsets: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Over one element, for disc centres at ``offsets`` ahead of P: the most each can move, and
+    the most it can stray from its chord while the heading turns at the largest rate
+    v_max tan(phi_max) / L."""
     vehicle = scenario.vehicle
     turn = h * vehicle.v_max * math.tan(vehicle.phi_max) / vehicle.wheelbase
-    return h * vehicle.v_max + vehicle.centre_offset * turn, vehicle.centre_offset * turn**2 / 8.0
+    reach = np.abs(offsets)
+    return h * vehicle.v_max + reach * turn, reach * turn**2 / 8.0
 
 
 class TrajectoryProblem:
@@ -197,19 +244,23 @@ class TrajectoryProblem:
     def __init__(self, shape: ProblemShape) -> None:
         started = time.perf_counter()
         self.shape = shape
-        ne, n_obs = shape.elements, shape.obstacles
+        ne, n_obs, n_discs, n_term = shape.elements, shape.obstacles, shape.discs, shape.terminal_samples
         start = ca.SX.sym("start", NX + NU)  # x0..phi0, a0, omega0
         target = ca.SX.sym("target", 5)  # x_f, y_f, theta_f, v_f, phi_f
-        geometry = ca.SX.sym("geometry", 5)  # h, wheelbase, centre offset, regularization weight, slack penalty
-        obstacles = ca.SX.sym("obstacles", 2 * n_obs, ne + 1)  # rows x_i, y_i; column per node
-        distances = ca.SX.sym("distances", max(n_obs, 1), ne + 1)
-        h, wheelbase, offset, reg = geometry[0], geometry[1], geometry[2], geometry[3]
+        geometry = ca.SX.sym("geometry", 5)  # h, wheelbase, regularization weight, slack penalty, centre offset
+        offsets = ca.SX.sym("offsets", n_discs)  # footprint disc centres ahead of P
+        # Per obstacle two rows x_i, y_i, a column per node; distances: a row per disc and obstacle.
+        obstacles = ca.SX.sym("obstacles", 2 * n_obs, ne + 1)
+        distances = ca.SX.sym("distances", max(n_discs * n_obs, 1), ne + 1)
+        terminal_obstacles = ca.SX.sym("terminal_obstacles", 2 * n_obs, n_term)
+        terminal_distances = ca.SX.sym("terminal_distances", n_discs * n_obs, n_term)
+        h, wheelbase, reg = geometry[0], geometry[1], geometry[2]
 
         state, control = ca.SX.sym("state", NX), ca.SX.sym("control", NU)
         x, y, theta, v, phi = (state[i] for i in range(NX))
         rate = ca.vertcat(v * ca.cos(theta), v * ca.sin(theta), v * ca.tan(phi) / wheelbase, control[0], control[1])
         step = ca.Function("euler", [state, control, geometry], [state + h * rate])
-        centre = ca.Function("centre", [state, geometry], [ca.vertcat(x + offset * ca.cos(theta), y + offset * ca.sin(theta))])
+        discs = ca.Function("discs", [state, offsets], [ca.horzcat(x + offsets * ca.cos(theta), y + offsets * ca.sin(theta))])
 
         states = [ca.SX.sym(f"X{k}", NX) for k in range(ne + 1)]
         controls = [ca.SX.sym(f"U{k}", NU) for k in range(ne)]
@@ -231,12 +282,17 @@ class TrajectoryProblem:
             lower.extend([0.0] * size)
             upper.extend([0.0 if kind == "equality" else INF] * size)
 
+        def clearance_rows(centres: ca.SX, positions: ca.SX, required: ca.SX, slack: ca.SX | float) -> None:
+            ox, oy = positions[0::2], positions[1::2]
+            for j in range(n_discs):
+                gap = (centres[j, 0] - ox) ** 2 + (centres[j, 1] - oy) ** 2
+                add(gap - required[j * n_obs : (j + 1) * n_obs] ** 2 + slack, "collision")
+
         def path_rows(k: int, slack: ca.SX | float) -> None:
-            g = centre(states[k], geometry)
+            centres = discs(states[k], offsets)
             if n_obs:
-                ox, oy = obstacles[0::2, k], obstacles[1::2, k]
-                add((g[0] - ox) ** 2 + (g[1] - oy) ** 2 - distances[:n_obs, k] ** 2 + slack, "collision")
-            add(g, "map")
+                clearance_rows(centres, obstacles[:, k], distances[:, k], slack)
+            add(discs(states[k], geometry[4])[0, :].T, "map")
 
         for k in range(ne):
             variables += [states[k], controls[k], *slacks[k : k + 1]]
@@ -248,6 +304,8 @@ class TrajectoryProblem:
         variables.append(states[ne])
         # The last node has no slack: fatrop's last stage carries states only.
         path_rows(ne, 0.0)
+        for sample in range(n_term if n_obs else 0):
+            clearance_rows(discs(states[ne], offsets), terminal_obstacles[:, sample], terminal_distances[:, sample], 0.0)
         add(states[ne][3:5] - target[3:5], "equality")
         self._lower_g, self._upper_g = np.array(lower), np.array(upper)
 
@@ -255,8 +313,10 @@ class TrajectoryProblem:
         cost = (final[0] - target[0]) ** 2 + (final[1] - target[1]) ** 2 + (final[2] - target[2]) ** 2
         cost += reg * h * ca.sumsqr(ca.horzcat(*controls))
         if shape.elastic:
-            cost += geometry[4] * ca.sum1(ca.vertcat(*slacks))
-        parameters = ca.vertcat(start, target, geometry, ca.vec(obstacles), ca.vec(distances))
+            cost += geometry[3] * ca.sum1(ca.vertcat(*slacks))
+        parameters = ca.vertcat(
+            start, target, geometry, offsets, ca.vec(obstacles), ca.vec(distances), ca.vec(terminal_obstacles), ca.vec(terminal_distances)
+        )
         nlp = {"x": ca.vertcat(*variables), "p": parameters, "f": cost, "g": ca.vertcat(*rows)}
         self.n_variables = int(nlp["x"].numel())
         self.n_rows = int(nlp["g"].numel())
@@ -277,22 +337,27 @@ class TrajectoryProblem:
         obstacle_positions: FloatArray,
         distances: FloatArray,
         deadline: float | None = None,
+        terminal: tuple[FloatArray, FloatArray] | None = None,
     ) -> OcpSolution:
         """Solves for one scenario; ``obstacle_positions`` (obstacles, NE + 1, 2) and ``distances``
-        (obstacles, NE + 1) at the nodes. IPOPT stops after the iteration that passes ``deadline``
-        (a ``time.perf_counter()`` instant)."""
+        (discs, obstacles, NE + 1) at the nodes, and with terminal safety ``terminal``, what
+        :func:`terminal_requirements` gives. IPOPT stops after the iteration that passes
+        ``deadline`` (a ``time.perf_counter()`` instant)."""
         ne, n_obs = self.shape.elements, self.shape.obstacles
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
+        if (vehicle.discs, len(scenario.obstacles)) != (self.shape.discs, n_obs) or (terminal is None) != (self.shape.terminal_samples == 0):
+            raise ValueError(f"this solver was built for {self.shape}, which the scenario or its terminal rows do not fit")
         h = scenario.horizon / ne
-        obstacles = np.zeros((2 * n_obs, ne + 1))
-        obstacles[0::2], obstacles[1::2] = obstacle_positions[..., 0], obstacle_positions[..., 1]
-        required = np.zeros((max(n_obs, 1), ne + 1))
-        required[:n_obs] = distances
+        terminal_positions, terminal_distances = terminal if terminal is not None else (np.zeros((n_obs, 0, 2)), np.zeros((vehicle.discs, n_obs, 0)))
+        required = np.zeros((max(vehicle.discs * n_obs, 1), ne + 1))
+        required[: vehicle.discs * n_obs] = distances.reshape(-1, ne + 1)
         parameters = np.concatenate([
             [start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega],
             [goal.x, goal.y, goal.theta, goal.v, goal.phi],
-            [h, vehicle.wheelbase, vehicle.centre_offset, settings.regularization, settings.elastic_penalty],
-            obstacles.ravel(order="F"), required.ravel(order="F"),
+            [h, vehicle.wheelbase, settings.regularization, settings.elastic_penalty, vehicle.centre_offset],
+            vehicle.footprint()[0],
+            _interleave(obstacle_positions).ravel(order="F"), required.ravel(order="F"),
+            _interleave(terminal_positions).ravel(order="F"), terminal_distances.reshape(vehicle.discs * n_obs, self.shape.terminal_samples).ravel(order="F"),
         ])
         state_bound = np.array([INF, INF, INF, vehicle.v_max, vehicle.phi_max])
         control_bound = np.array([vehicle.a_max, vehicle.omega_max])
@@ -345,6 +410,11 @@ class TrajectoryProblem:
         else:
             lower[x_rows], lower[x_rows + 1] = -INF, -INF
         return lower, upper
+
+
+def _interleave(positions: FloatArray) -> FloatArray:
+    """(obstacles, samples, 2) as the rows x_0, y_0, x_1, y_1, ... the parameters hold."""
+    return positions.transpose(0, 2, 1).reshape(2 * positions.shape[0], positions.shape[1])
 
 
 class _DeadlineStop(ca.Callback):

@@ -16,7 +16,7 @@ import numpy as np
 from fsto.errors import InvalidInputError, StartBlockedError
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances
+from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances, terminal_requirements
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
 from fsto.rough import SearchSettings, rough_plan
 from fsto.verify import verify
@@ -67,7 +67,7 @@ class Planner:
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
         self._idle: dict[ProblemShape, list[TrajectoryProblem]] = {}
-        self._rates: dict[tuple[int, int, str, bool], float] = {}
+        self._rates: dict[ProblemShape, float] = {}
         self._lock = threading.Lock()
 
     def solver_count(self, shape: ProblemShape) -> int:
@@ -90,13 +90,14 @@ class Planner:
             with self._lock:
                 self._idle[shape].append(problem)
 
-    def prepare(self, obstacle_counts: Iterable[int]) -> int:
-        """Builds, ahead of time, every solver plans with these obstacle counts may need, deadline
-        caps included, so that no plan pays for a build. Returns how many were built."""
+    def prepare(self, obstacle_counts: Iterable[int], discs: int = 1) -> int:
+        """Builds, ahead of time, every solver plans with these obstacle counts (and a vehicle of
+        this many footprint discs) may need, deadline caps included, so that no plan pays for a
+        build. Returns how many were built."""
         built = 0
         for count in obstacle_counts:
             for ocp in self.settings.ocp.attempts():
-                base = ProblemShape.for_obstacles(count, ocp)
+                base = ProblemShape.for_obstacles(count, ocp, discs)
                 shapes = [replace(base, max_iterations=cap) for cap in self._caps(base)] if base.solver == "fatrop" else [base]
                 for shape in shapes:
                     if not self.solver_count(shape):
@@ -149,6 +150,7 @@ class Planner:
         clock = _Clock()
         positions = scenario.obstacle_positions(times)
         distances = required_distances(scenario, times, first)
+        terminal = terminal_requirements(scenario, first) if first.terminal_safety > 0 else None
         # Room kept for the verifier and the result after the solver returns.
         solver_deadline = None if deadline is None else deadline - VERIFY_RESERVE_S
         build_time = solve_time = 0.0
@@ -162,7 +164,7 @@ class Planner:
                     break
                 shape = replace(shape, max_iterations=cap)
             with self._borrow(shape) as (problem, built):
-                solution = problem.solve(scenario, ocp, guess, positions, distances, solver_deadline)
+                solution = problem.solve(scenario, ocp, guess, positions, distances, solver_deadline, terminal)
             self._learn_rate(shape, solution)
             build_time += problem.build_time_s if built else 0.0
             solve_time += solution.time_s
@@ -187,7 +189,7 @@ class Planner:
             times, x, y, theta, v, phi,
             a=np.append(controls[:, 0], goal.a), omega=np.append(controls[:, 1], goal.omega),
         )
-        verification = verify(scenario, times, states, controls, require_in_map=first.keep_in_map)
+        verification = verify(scenario, times, states, controls, require_in_map=first.keep_in_map, terminal_safety=first.terminal_safety)
         if not solution.converged:
             status = PlanStatus.DEADLINE if ran_out else PlanStatus.NLP_FAILED
         elif not verification.passed:
@@ -212,8 +214,8 @@ class Planner:
         fitting = [cap for cap in self._caps(shape) if cap * rate <= seconds]
         return fitting[-1] if fitting else None
 
-    def _rate_key(self, shape: ProblemShape) -> tuple[int, int, str, bool]:
-        return shape.elements, shape.obstacles, shape.solver, shape.elastic
+    def _rate_key(self, shape: ProblemShape) -> ProblemShape:
+        return replace(shape, max_iterations=0)
 
     def _rate(self, shape: ProblemShape) -> float:
         with self._lock:
@@ -222,7 +224,8 @@ class Planner:
             return known
         # Before any solve: a per-iteration time above what fatrop and IPOPT take here.
         per_obstacle = 6e-5 if shape.solver == "fatrop" else 2.5e-4
-        return (3e-4 + per_obstacle * shape.obstacles) * shape.elements / 80
+        rows = shape.discs * (shape.obstacles + shape.terminal_samples * shape.obstacles / shape.elements)
+        return (3e-4 + per_obstacle * rows) * shape.elements / 80
 
     def _learn_rate(self, shape: ProblemShape, solution: OcpSolution) -> None:
         if solution.iterations <= 0:

@@ -136,9 +136,16 @@ def _footprint(vehicle: Any, x: float, y: float, theta: float) -> FloatArray:
     return points
 
 
+def _discs(vehicle: Any, x: float, y: float, theta: float) -> FloatArray:
+    """Centres of the footprint discs (the covering circle's alone for one disc)."""
+    offsets = vehicle.footprint()[0]
+    centres: FloatArray = np.column_stack([x + offsets * np.cos(theta), y + offsets * np.sin(theta)])
+    return centres
+
+
 def plan_views(scenario: Scenario, result: PlanResult, snapshots: int = 6) -> Figure:
     """Figs. 4-5: the rough path (Stage 1) and the optimized trajectory (Stage 2) among the obstacle
-    tubes in x-y-t, and in the plane with the body and its covering circle at a few instants."""
+    tubes in x-y-t, and in the plane with the body and its collision discs at a few instants."""
     plt = _pyplot()
     fig = plt.figure(figsize=(13, 8.5), layout="constrained")
     space = fig.add_subplot(2, 1, 1, projection="3d")
@@ -171,12 +178,14 @@ def plan_views(scenario: Scenario, result: PlanResult, snapshots: int = 6) -> Fi
             x, y, theta = trajectory.x[k], trajectory.y[k], trajectory.theta[k]
             plane.add_patch(plt.Polygon(_footprint(vehicle, x, y, theta), closed=True, fill=False, color=colour, lw=1.2))
             centre = (x + vehicle.centre_offset * np.cos(theta), y + vehicle.centre_offset * np.sin(theta))
-            plane.add_patch(plt.Circle(centre, vehicle.radius, fill=False, ls=":", color=colour, lw=1.0))
+            for disc in _discs(vehicle, x, y, theta):
+                plane.add_patch(plt.Circle(disc, vehicle.footprint()[1], fill=False, ls=":", color=colour, lw=1.0))
             for obstacle, where in zip(scenario.obstacles, positions[:, n]):
                 plane.add_patch(plt.Circle(where, obstacle.radius, color=colour, alpha=0.35))
             plane.annotate(f"{trajectory.t[k]:.0f} s", centre, fontsize=7, color=colour, ha="center", va="bottom")
     plane.legend(loc="upper left", fontsize=8)
-    plane.set_title("plane: body and covering circle with the obstacles at the same instants (colour = time)")
+    cover = "covering circle" if scenario.vehicle.discs == 1 else f"{scenario.vehicle.discs} collision discs"
+    plane.set_title(f"plane: body and {cover} with the obstacles at the same instants (colour = time)")
     return cast("Figure", fig)
 
 
@@ -219,9 +228,10 @@ def animate(scenario: Scenario, result: PlanResult | None, path: str | os.PathLi
     trajectory = result.trajectory if result is not None else None
     vehicle = scenario.vehicle
     body = ax.add_patch(plt.Polygon(np.zeros((4, 2)), closed=True, color="tab:blue", alpha=0.8))
-    cover = ax.add_patch(plt.Circle((0, 0), vehicle.radius, fill=False, ls=":", color="tab:blue"))
-    body.set_visible(trajectory is not None)
-    cover.set_visible(trajectory is not None)
+    offsets, radius = vehicle.footprint()
+    discs = [ax.add_patch(plt.Circle((0, 0), radius, fill=False, ls=":", color="tab:blue")) for _ in offsets]
+    for patch in (body, *discs):
+        patch.set_visible(trajectory is not None)
     if trajectory is not None:
         ax.plot(trajectory.x, trajectory.y, "-", color="tab:red", lw=1.0, alpha=0.6)
     label = ax.set_title("")
@@ -233,9 +243,10 @@ def animate(scenario: Scenario, result: PlanResult | None, path: str | os.PathLi
             t = times[frame]
             x, y, theta = (float(np.interp(t, trajectory.t, getattr(trajectory, n))) for n in ("x", "y", "theta"))
             body.set_xy(_footprint(vehicle, x, y, theta))
-            cover.center = (x + vehicle.centre_offset * np.cos(theta), y + vehicle.centre_offset * np.sin(theta))
+            for disc, centre in zip(discs, _discs(vehicle, x, y, theta)):
+                disc.center = centre
         label.set_text(f"t = {times[frame]:.1f} s")
-        return [*circles, body, cover, label]
+        return [*circles, body, *discs, label]
 
     FuncAnimation(fig, draw, frames=frames, blit=False).save(os.fspath(path), writer=PillowWriter(fps=fps), dpi=80)
     plt.close(fig)

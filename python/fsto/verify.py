@@ -2,9 +2,10 @@
 
 It shares no code with the optimal control problem: it recomputes the explicit-Euler dynamics, the
 bounds (1b)-(1e), the boundary conditions (3)-(4) and the collision constraints (2) in continuous
-time. Between nodes the rear-axle point and the heading move linearly; the obstacles follow their
-true trajectories, sampled every ``sample_step`` seconds at most. Between two samples the offset
-between G and an obstacle is its chord plus a bow no larger than both paths' chord-error bounds,
+time, for every disc of the vehicle's footprint. Between nodes the rear-axle point and the heading
+move linearly; the obstacles follow their true trajectories, sampled every ``sample_step`` seconds
+at most. Between two samples the offset between a disc centre and an obstacle is its chord plus a
+bow no larger than both paths' chord-error bounds,
 and on a chord ``|p(s)|^2 >= min(|p_0|^2, |p_1|^2) - |p_1 - p_0|^2 / 4``: the reported
 ``certified_clearance`` is therefore a lower bound on the true minimum clearance, not an estimate.
 """
@@ -72,10 +73,15 @@ def verify(
     controls: FloatArray,
     *,
     require_in_map: bool = True,
+    terminal_safety: float = 0.0,
     tolerances: Tolerances = Tolerances(),
 ) -> Verification:
     """Checks ``states`` (nodes, 5: x, y, theta, v, phi) at times ``t`` and ``controls`` (nodes - 1,
     2: a, omega) held over each element. The controls at t_f are the goal's by definition.
+
+    With ``terminal_safety`` (s) it also drives the vehicle on past t_f, braking at ``a_max`` with
+    the steering held (:func:`braking_states`), and requires that motion to stay clear of the
+    obstacles' predicted paths for that many seconds (failure ``terminal safety``).
 
     Driving straight at 1 m/s past a parked obstacle: both nodes are clear, the motion between
     them is not.
@@ -124,8 +130,10 @@ def verify(
     if boundary > tolerances.boundary:
         failures.append("boundary conditions")
 
-    times, gx, gy, bow = _dense_centre(t, states, vehicle.centre_offset, tolerances.sample_step)
+    times, mixed = _dense_states(t, states, tolerances.sample_step)
+    offsets, radius = vehicle.footprint()
     bounds = scenario.map
+    gx, gy = _disc_centre(mixed, vehicle.centre_offset)
     outside = np.maximum.reduce([bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max])
     map_violation = max(0.0, float(outside.max()))
     if require_in_map and map_violation > tolerances.bounds:
@@ -134,22 +142,69 @@ def verify(
     clearance: tuple[float | None, float | None, int | None, float | None] = (None, None, None, None)
     node_clearance = None
     if scenario.obstacles:
-        clearance = _clearance(scenario, times, gx, gy, bow)
+        clearance = footprint_clearance(scenario, times, mixed)
         if clearance[3] < -tolerances.clearance:
             failures.append("collision")
-        offset = vehicle.centre_offset
         at_nodes = scenario.obstacle_positions(t)
-        gap = np.hypot(x + offset * np.cos(theta) - at_nodes[..., 0], y + offset * np.sin(theta) - at_nodes[..., 1])
-        node_clearance = float((gap - vehicle.radius - np.array([o.radius for o in scenario.obstacles])[:, None]).min())
+        obstacle_radii = np.array([o.radius for o in scenario.obstacles])[:, None]
+        for offset in offsets:
+            gx, gy = _disc_centre(states, offset)
+            gap = np.hypot(gx - at_nodes[..., 0], gy - at_nodes[..., 1]) - radius - obstacle_radii
+            node_clearance = min(float(gap.min()), np.inf if node_clearance is None else node_clearance)
+        if terminal_safety > 0:
+            after, braking = braking_states(scenario, states[-1], terminal_safety, tolerances.sample_step)
+            # P drives an arc, not a chord, between braking samples: its chord error is added.
+            arc_bow = float(np.abs(np.diff(braking[:, 2])).max()) * float(np.hypot(*np.diff(braking[:, :2], axis=0).T).max()) / 8.0
+            if footprint_clearance(scenario, scenario.horizon + after, braking, arc_bow)[3] < -tolerances.clearance:
+                failures.append("terminal safety")
     return Verification(
         not failures, tuple(failures), dynamics, bound, boundary, map_violation, *clearance,
         node_clearance=node_clearance, samples=len(times),
     )
 
 
-def _dense_centre(t: FloatArray, states: FloatArray, offset: float, sample_step: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """G at sample times (nodes included) with P and heading linear between nodes, and for each
-    sample interval the bound on G's distance from its chord: offset * (turn)^2 / 8."""
+def braking_states(scenario: Scenario, final: FloatArray, duration: float, step: float) -> tuple[FloatArray, FloatArray]:
+    """The vehicle after t_f: from state ``final`` it brakes at ``a_max`` to a stop with the
+    steering held, integrated exactly on the arc; returns times after t_f, every ``step`` at most
+    over ``duration``, and the states (samples, 5) there."""
+    vehicle = scenario.vehicle
+    x0, y0, theta0, v0, phi = (float(value) for value in final)
+    after = np.linspace(0.0, duration, max(2, int(np.ceil(duration / step)) + 1))
+    stop = abs(v0) / vehicle.a_max
+    moving = np.minimum(after, stop)
+    speed = np.sign(v0) * np.maximum(0.0, abs(v0) - vehicle.a_max * after)
+    travelled = np.sign(v0) * (abs(v0) * moving - vehicle.a_max * moving**2 / 2.0)
+    curvature = np.tan(phi) / vehicle.wheelbase
+    theta = theta0 + curvature * travelled
+    if abs(curvature) < 1e-12:
+        x, y = x0 + travelled * np.cos(theta0), y0 + travelled * np.sin(theta0)
+    else:
+        x = x0 + (np.sin(theta) - np.sin(theta0)) / curvature
+        y = y0 - (np.cos(theta) - np.cos(theta0)) / curvature
+    return after, np.column_stack([x, y, theta, speed, np.full_like(after, phi)])
+
+
+def footprint_clearance(scenario: Scenario, times: FloatArray, states: FloatArray, path_bow: float = 0.0) -> tuple[float, float, int, float]:
+    """Clearance of the vehicle's footprint from the obstacles along densely sampled ``states``
+    (P and heading linear between samples, or P within ``path_bow`` of its chord): the least
+    sampled clearance, its time and obstacle, and the certified lower bound on the least
+    clearance between samples (see the module)."""
+    offsets, radius = scenario.vehicle.footprint()
+    worst: tuple[float, float, int, float] | None = None
+    certified = np.inf
+    turn = np.abs(np.diff(states[:, 2]))
+    for offset in offsets:
+        gx, gy = _disc_centre(states, offset)
+        found = _clearance(scenario, times, gx, gy, abs(offset) * turn**2 / 8.0 + path_bow, radius)
+        certified = min(certified, found[3])
+        if worst is None or found[0] < worst[0]:
+            worst = found
+    assert worst is not None
+    return worst[0], worst[1], worst[2], float(certified)
+
+
+def _dense_states(t: FloatArray, states: FloatArray, sample_step: float) -> tuple[FloatArray, FloatArray]:
+    """The states at sample times (nodes included) with everything linear between nodes."""
     pieces = np.maximum(1, np.ceil(np.diff(t) / sample_step).astype(int))
     element = np.repeat(np.arange(len(t) - 1), pieces)
     fraction = np.concatenate([np.arange(n) / n for n in pieces])
@@ -158,16 +213,18 @@ def _dense_centre(t: FloatArray, states: FloatArray, offset: float, sample_step:
     start, end = states[element], states[element + 1]
     mixed = start + fraction[:, None] * (end - start)
     times = t[element] + fraction * (t[element + 1] - t[element])
-    gx = mixed[:, 0] + offset * np.cos(mixed[:, 2])
-    gy = mixed[:, 1] + offset * np.sin(mixed[:, 2])
-    turn = np.abs(np.diff(mixed[:, 2]))
-    return times, gx, gy, offset * turn**2 / 8.0
+    return times, mixed
 
 
-def _clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray, ego_bow: FloatArray) -> tuple[float, float, int, float]:
+def _disc_centre(states: FloatArray, offset: float) -> tuple[FloatArray, FloatArray]:
+    return states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
+
+
+def _clearance(
+    scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray, ego_bow: FloatArray, radius: float
+) -> tuple[float, float, int, float]:
     positions = scenario.obstacle_positions(times)
     longest = float(np.diff(times).max())
-    radius = scenario.vehicle.radius
     sampled = np.empty((len(scenario.obstacles), len(times)))
     certified = np.empty((len(scenario.obstacles), len(times) - 1))
     for i, obstacle in enumerate(scenario.obstacles):
