@@ -60,18 +60,18 @@ def test_dask_local_cluster_gives_the_same_cases(process_records: tuple[Path, li
 
 def test_the_paper_pipeline_runs_apart(tmp_path: Path) -> None:
     results = tmp_path / "paper.jsonl"
-    paper = bench.BenchPlan(cases=1, obstacles=(3,), seed=0, pipeline="paper")
+    paper = bench.BenchPlan(cases=1, obstacles=(3,), seed=0, pipeline=bench.Pipeline("paper"))
     (record,) = bench.run(paper, results, workers=1)
     assert record["pipeline"] == "paper" and record["fsto"]["stage1"]["status"] == "found"
     with pytest.raises(bench.BenchError, match="paper"):
         bench.run(bench.BenchPlan(cases=1, obstacles=(3,), seed=0), results, workers=1)
 
 
-def synthetic(n_obs: int, seed: int, found: bool, verified: bool, node: bool, straight: bool) -> dict[str, object]:
+def synthetic(n_obs: int, seed: int, found: bool, verified: bool, node: bool, straight: bool, cost: float = 1.0) -> dict[str, object]:
     def method(stage1: str, ok: bool, node_ok: bool, cpu: float) -> dict[str, object]:
         return {"verified": ok, "node_feasible": node_ok, "stage1": {"status": stage1, "cpu_s": 0.001, "wall_s": 0.001},
-                "stage2": {"status": "converged", "cpu_s": cpu, "wall_s": cpu}}
-    return {"n_obs": n_obs, "seed": seed, "fsto": method("found" if found else "no_path", verified, node, 0.010),
+                "stage2": {"status": "converged", "cpu_s": cpu, "wall_s": cpu, "cost": cost}, "final_distance": cost**0.5}
+    return {"n_obs": n_obs, "seed": seed, "pipeline": "fsto", "fsto": method("found" if found else "no_path", verified, node, 0.010),
             "straight": method("skipped", straight, straight, 0.030)}
 
 
@@ -89,7 +89,18 @@ def test_table_counts_success_both_ways_beside_the_paper() -> None:
     assert row["ratio"] == pytest.approx((0.001 + 0.010) / 0.030)
     text = bench.render({3: row}, "test machine")
     assert "| 3 | 4 | 75.0 % / 99.3 % | 1.0 / 35 |" in text
-    assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 |" in text
+    assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 | 1.00 |" in text
+
+
+def test_comparison_pairs_cases_and_counts_cost_on_those_both_verified() -> None:
+    ours = [synthetic(2, seed, True, seed != 3, True, True, cost=cost) for seed, cost in enumerate([1.0, 4.0, 9.0, 0.0])]
+    theirs = [synthetic(2, seed, True, seed != 0, True, True, cost=cost) for seed, cost in enumerate([0.0, 1.0, 16.0, 1.0, 5.0])]
+    for record in theirs:
+        record["pipeline"] = "paper"
+    text = bench.compare(ours, theirs)
+    # Cases 1 and 2 are verified in both: cost differences +3 and -7, final distances +1 and -1.
+    assert "| 2 | 4 | 75.0 % | 75.0 % | 2 | -2.00 | -6.00 / +2.00 | 50.0 % | +0.00 | +0.80 |" in text, text
+    assert text.startswith("fsto against paper")
 
 
 def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -102,6 +113,13 @@ def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str
     table = tmp_path / "table.md"
     code = main(["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(tmp_path / "r.jsonl"), "--output", str(table)])
     assert code == 0 and "| 2 | 1 |" in table.read_text() and "Table II reproduced" in capsys.readouterr().out
+    variant = tmp_path / "variant.jsonl"
+    code = main(["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(variant),
+                 "--discs", "2", "--terminal-safety", "4", "--against", str(tmp_path / "r.jsonl")])
+    out = capsys.readouterr().out
+    assert code == 0 and "fsto-discs2-terminal4 pipeline" in out and "fsto-discs2-terminal4 against fsto" in out
+    (record,) = bench.read_results(variant)
+    assert record["pipeline"] == "fsto-discs2-terminal4" and record["fsto"]["verified"]
     with pytest.raises(SystemExit) as usage:
         main(["bench", "--obstacles", "x-y"])
     assert usage.value.code == 2 and "expected counts like 1-10" in capsys.readouterr().err

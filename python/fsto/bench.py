@@ -17,7 +17,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Literal, TextIO
@@ -25,6 +25,7 @@ from typing import Any, Literal, TextIO
 import numpy as np
 
 from fsto.errors import FstoError
+from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult
 from fsto.scenarios import table2_case
@@ -54,18 +55,44 @@ class BenchError(FstoError):
 
 # --- one case, in a worker -------------------------------------------------------------------
 
-Pipeline = Literal["fsto", "paper"]
-_PLANNERS: dict[tuple[str, str], Planner] = {}
+@dataclass(frozen=True)
+class Pipeline:
+    """What a run plans with: fsto's settings or the paper's formulation
+    (``PlannerSettings.paper``), on the Table II cases with a footprint of ``discs`` discs
+    (:class:`fsto.Vehicle`) and ``terminal_safety`` seconds of terminal safety."""
+
+    formulation: Literal["fsto", "paper"] = "fsto"
+    discs: int = 1
+    terminal_safety: float = 0.0
+
+    @property
+    def label(self) -> str:
+        """The name records carry, e.g. ``fsto``, ``paper``, ``fsto-discs2-terminal5``."""
+        parts: list[str] = [self.formulation]
+        if self.discs != 1:
+            parts.append(f"discs{self.discs}")
+        if self.terminal_safety:
+            parts.append(f"terminal{self.terminal_safety:g}")
+        return "-".join(parts)
+
+    def settings(self, init: Literal["search", "straight"]) -> PlannerSettings:
+        base = PlannerSettings.paper(init) if self.formulation == "paper" else PlannerSettings(init=init)
+        return replace(base, ocp=replace(base.ocp, terminal_safety=self.terminal_safety))
+
+    def case(self, n_obstacles: int, seed: int) -> Scenario:
+        return table2_case(n_obstacles, seed, Vehicle(discs=self.discs))
+
+
+FSTO = Pipeline()
+_PLANNERS: dict[tuple[str, Pipeline], Planner] = {}
 
 
 def _planner(method: str, pipeline: Pipeline) -> Planner:
     """The worker's planner for a method ("fsto": Stage 1 warm start, "straight": the competitor)
-    of a pipeline (fsto's defaults or the paper's formulation, ``PlannerSettings.paper``)."""
+    of a pipeline."""
     planner = _PLANNERS.get((method, pipeline))
     if planner is None:
-        init: Literal["search", "straight"] = "search" if method == "fsto" else "straight"
-        settings = PlannerSettings.paper(init) if pipeline == "paper" else PlannerSettings(init=init)
-        planner = _PLANNERS[(method, pipeline)] = Planner(settings)
+        planner = _PLANNERS[(method, pipeline)] = Planner(pipeline.settings("search" if method == "fsto" else "straight"))
     return planner
 
 
@@ -93,10 +120,10 @@ def _summary(result: PlanResult, cpu_s: float, wall_s: float, goal: tuple[float,
     }
 
 
-def run_case(n_obstacles: int, seed: int, pipeline: Pipeline = "fsto") -> dict[str, Any]:
+def run_case(n_obstacles: int, seed: int, pipeline: Pipeline = FSTO) -> dict[str, Any]:
     """Plans Table II case (n_obstacles, seed) with both methods; the record of one JSON line."""
-    scenario = table2_case(n_obstacles, seed)
-    record: dict[str, Any] = {"n_obs": n_obstacles, "seed": seed, "pipeline": pipeline}
+    scenario = pipeline.case(n_obstacles, seed)
+    record: dict[str, Any] = {"n_obs": n_obstacles, "seed": seed, "pipeline": pipeline.label}
     for method in METHODS:
         planner = _planner(method, pipeline)
         cpu, wall = time.process_time(), time.perf_counter()
@@ -105,11 +132,11 @@ def run_case(n_obstacles: int, seed: int, pipeline: Pipeline = "fsto") -> dict[s
     return record
 
 
-def warm_up(obstacle_counts: Iterable[int], pipeline: Pipeline = "fsto") -> None:
+def warm_up(obstacle_counts: Iterable[int], pipeline: Pipeline = FSTO) -> None:
     """Builds the solvers a worker will need (one per N_obs and method) before timing starts."""
     for n in obstacle_counts:
         for method in METHODS:
-            _planner(method, pipeline).plan(table2_case(n, 10**9))
+            _planner(method, pipeline).plan(pipeline.case(n, 10**9))
 
 
 def deterministic_part(record: dict[str, Any]) -> dict[str, Any]:
@@ -132,7 +159,7 @@ class BenchPlan:
     cases: int = 5000
     obstacles: tuple[int, ...] = tuple(range(1, 11))
     seed: int = 0
-    pipeline: Pipeline = "fsto"
+    pipeline: Pipeline = FSTO
 
     def keys(self) -> list[tuple[int, int]]:
         return [(n, self.seed + i) for n in self.obstacles for i in range(self.cases)]
@@ -168,9 +195,9 @@ def run(
     """Runs the cases of ``plan`` not yet in ``results``, appending each record as it completes;
     returns every record of ``plan`` (old and new) in the plan's order."""
     existing = read_results(results)
-    others = {r.get("pipeline", "fsto") for r in existing} - {plan.pipeline}
+    others = {r.get("pipeline", "fsto") for r in existing} - {plan.pipeline.label}
     if others:
-        raise BenchError(f"{results} holds records of the {sorted(others)} pipeline; use another --results file for {plan.pipeline!r}")
+        raise BenchError(f"{results} holds records of the {sorted(others)} pipeline; use another --results file for {plan.pipeline.label!r}")
     done = {(r["n_obs"], r["seed"]): r for r in existing}
     todo = [key for key in plan.keys() if key not in done]
     runner = _dask_records if executor == "dask" else _process_records
@@ -261,8 +288,43 @@ def summarize(records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
         row["straight_verified"] = sum(r["straight"]["verified"] for r in rows) / len(rows)
         row["straight_node"] = sum(r["straight"]["node_feasible"] for r in rows) / len(rows)
         row["ratio"] = (row["stage1"]["mean"] + row["stage2"]["mean"]) / row["straight"]["mean"]
+        row["cost"] = _stats(r["fsto"]["stage2"]["cost"] for r in found if r["fsto"]["verified"])
         table[n] = row
     return table
+
+
+def _percentile(values: FloatArray, q: float) -> str:
+    return "-" if not len(values) else f"{np.percentile(values, q):+.2f}"
+
+
+def compare(records: list[dict[str, Any]], baseline: list[dict[str, Any]]) -> str:
+    """Markdown: FSTO's results in ``records`` against those of another pipeline's run on the
+    same cases: verified success of each, and on the cases both verified, the distribution of the
+    differences in cost (5) and in final distance to the goal."""
+    base = {(r["n_obs"], r["seed"]): r["fsto"] for r in baseline}
+    label, other = records[0]["pipeline"] if records else "-", baseline[0]["pipeline"] if baseline else "-"
+    lines = [
+        f"{label} against {other} on the cases both ran (FSTO method). Differences are {label} minus {other}, over the",
+        "cases both verified: cost (5) in m^2 + rad^2, final distance of P to the goal in m.",
+        "",
+        f"| N_obs | cases | {label} verified | {other} verified | both | cost diff median | cost diff p10 / p90 "
+        "| cost no worse | distance diff median | distance diff p90 |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n in sorted({r["n_obs"] for r in records}):
+        pairs = [(r["fsto"], base[(n, r["seed"])]) for r in records if r["n_obs"] == n and (n, r["seed"]) in base]
+        if not pairs:
+            continue
+        both = [(a, b) for a, b in pairs if a["verified"] and b["verified"]]
+        cost = np.array([a["stage2"]["cost"] - b["stage2"]["cost"] for a, b in both])
+        distance = np.array([a["final_distance"] - b["final_distance"] for a, b in both])
+        lines.append("| " + " | ".join([
+            str(n), str(len(pairs)), _pct(sum(a["verified"] for a, _ in pairs) / len(pairs)),
+            _pct(sum(b["verified"] for _, b in pairs) / len(pairs)), str(len(both)),
+            _percentile(cost, 50), f"{_percentile(cost, 10)} / {_percentile(cost, 90)}",
+            "-" if not len(cost) else _pct(float(np.mean(cost <= 1e-6))), _percentile(distance, 50), _percentile(distance, 90),
+        ]) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _pct(value: float) -> str:
@@ -298,18 +360,18 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
         "",
         "Beside it: medians (CPU ms), wall-time medians and p99 (ms), success counted two ways (node-only = the paper's",
         "test at the NLP nodes; verified = fsto's continuous-time verifier), and the ratio of FSTO's average time",
-        "(Stage 1 + Stage 2) to the competitor's.",
+        "(Stage 1 + Stage 2) to the competitor's, and the median cost (5) of FSTO's verified plans.",
         "",
         "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | comp. wall median "
-        "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time | S2 cost median |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, row in table.items():
         lines.append("| " + " | ".join([
             str(n), _ms(row["stage1"]["median"]), _ms(row["stage2"]["median"]), _ms(row["straight"]["median"]),
             _ms(row["stage2_wall"]["median"]), _ms(row["stage2_wall"]["p99"]), _ms(row["straight_wall"]["median"]),
             _pct(row["stage2_node"]), _pct(row["stage2_verified"]), _pct(row["straight_node"]), _pct(row["straight_verified"]),
-            f"{row['ratio']:.2f}",
+            f"{row['ratio']:.2f}", "-" if math.isnan(row["cost"]["median"]) else f"{row['cost']['median']:.2f}",
         ]) + " |")
     return "\n".join(lines) + "\n"
 

@@ -132,13 +132,16 @@ def _bench(args: argparse.Namespace) -> int:
     from fsto import bench
 
     workers = args.workers or os.cpu_count() or 1
-    plan = bench.BenchPlan(args.cases, args.obstacles, args.seed, "paper" if args.paper else "fsto")
-    results = args.results or Path(f"fsto-bench-{plan.pipeline}-seed{args.seed}.jsonl")
+    pipeline = bench.Pipeline("paper" if args.paper else "fsto", args.discs, args.terminal_safety)
+    plan = bench.BenchPlan(args.cases, args.obstacles, args.seed, pipeline)
+    results = args.results or Path(f"fsto-bench-{pipeline.label}-seed{args.seed}.jsonl")
     print(f"{len(plan.keys())} cases ({args.cases} per N_obs for N_obs in {list(args.obstacles)}), "
           f"{workers} workers ({args.executor}); records in {results}", file=sys.stderr)
     began = time.perf_counter()
     records = bench.run(plan, results, workers=workers, executor=args.executor, scheduler=args.scheduler, progress=bench.Progress())
-    text = bench.render(bench.summarize(records), bench.machine_description(workers) + f", {plan.pipeline} pipeline")
+    text = bench.render(bench.summarize(records), bench.machine_description(workers) + f", {pipeline.label} pipeline")
+    if args.against is not None:
+        text += "\n" + bench.compare(records, bench.read_results(args.against))
     print(text)
     if args.output is not None:
         args.output.write_text(text)
@@ -187,6 +190,11 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--results", type=Path, help="JSON-lines file of per-case records, appended to and resumed from")
     bench.add_argument("--output", type=Path, help="write the table (Markdown) here")
     bench.add_argument("--paper", action="store_true", help="run the paper's formulation (PlannerSettings.paper) instead of fsto's")
+    bench.add_argument("--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)")
+    bench.add_argument("--terminal-safety", type=float, default=0.0, metavar="SECONDS",
+                       help="terminal safety window (OcpSettings.terminal_safety; default 0, off)")
+    bench.add_argument("--against", type=Path, metavar="RESULTS",
+                       help="another run's records: add a table of success and cost differences on the same cases")
     bench.set_defaults(run=_bench)
     return root
 
