@@ -112,9 +112,12 @@ def scenarios(draw: st.DrawFn) -> Scenario:
     width, height = draw(st.floats(0.5, 400.0)), draw(st.floats(0.5, 120.0))
     horizon = draw(st.sampled_from([0.1, 1.0, 7.5, 40.0, 600.0, 3600.0]))
     bounds = MapBounds(0.0, width, 0.0, height)
-    start = State(draw(st.floats(0.0, width)), draw(st.floats(0.0, height)), draw(st.floats(-7.0, 7.0)))
+    vehicle = Vehicle(radius=draw(st.floats(0.05, 20.0)), v_max=draw(st.floats(0.01, 30.0)), discs=draw(st.integers(1, 4)))
+    # The start's body centre G lies in the map, anywhere up to its edges.
+    theta = draw(st.floats(-7.0, 7.0))
+    gx, gy = (size * (1e-9 + draw(st.floats(0.0, 1.0)) * (1 - 2e-9)) for size in (width, height))
+    start = State(gx - vehicle.centre_offset * math.cos(theta), gy - vehicle.centre_offset * math.sin(theta), theta)
     goal = State(draw(coordinate), draw(coordinate), draw(st.floats(-7.0, 7.0)))
-    vehicle = Vehicle(radius=draw(st.floats(0.05, 20.0)), v_max=draw(st.floats(0.01, 30.0)))
     # Obstacles may sit on the start or the goal, be tiny or huge, slow or fast.
     obstacles = tuple(
         Obstacle(draw(st.floats(1e-3, 50.0)), draw(trajectories(horizon)))

@@ -2,6 +2,7 @@
 
 import copy
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -164,8 +165,11 @@ def scenarios(draw: st.DrawFn) -> Scenario:
             cls = Waypoints if kind == "waypoints" else Samples
             trajectory = cls(times, [draw(number) for _ in times], [draw(number) for _ in times])
         obstacles.append(Obstacle(draw(st.floats(0.01, 10)), trajectory))  # type: ignore[arg-type]
-    start = State(draw(st.floats(bounds.x_min, bounds.x_max)), draw(st.floats(bounds.y_min, bounds.y_max)), draw(number))
     vehicle = Vehicle(width=draw(st.floats(0.1, 5)), discs=draw(st.integers(1, 8)))
+    # The body's centre G lies in the map (kept off its edges so that rounding keeps it there).
+    theta = draw(number)
+    gx, gy = draw(st.floats(bounds.x_min + 1e-6, bounds.x_max - 1e-6)), draw(st.floats(bounds.y_min + 1e-6, bounds.y_max - 1e-6))
+    start = State(gx - vehicle.centre_offset * math.cos(theta), gy - vehicle.centre_offset * math.sin(theta), theta)
     return Scenario(bounds, horizon, start, State(draw(number), draw(number)), tuple(obstacles), vehicle)
 
 

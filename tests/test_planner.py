@@ -176,14 +176,16 @@ def test_eight_threads_sharing_or_owning_planners_match_sequential_results() -> 
 )
 def test_guess_respects_bounds_and_starts_at_the_start(steps: list[tuple[float, float]], theta: float) -> None:
     base = paper_example()
-    scenario = replace(base, start=replace(base.start, theta=theta))
-    path = np.cumsum(np.vstack([[base.start.x, base.start.y], steps]), axis=0)
+    # Two metres in, the body's centre stays in the map whatever the heading.
+    scenario = replace(base, start=replace(base.start, x=2.0, theta=theta))
+    start = scenario.start
+    path = np.cumsum(np.vstack([[start.x, start.y], steps]), axis=0)
     path_t = np.linspace(0.0, scenario.horizon, len(path))
     times = node_times(scenario, 80)
     guess = guess_from_path(scenario, times, path_t, path[:, 0], path[:, 1])
     vehicle = scenario.vehicle
     assert guess.states.shape == (81, 5) and guess.controls.shape == (80, 2)
-    np.testing.assert_array_equal(guess.states[0], [base.start.x, base.start.y, theta, 0.0, 0.0])
+    np.testing.assert_array_equal(guess.states[0], [start.x, start.y, theta, 0.0, 0.0])
     assert (np.abs(guess.states[:, 3]) <= vehicle.v_max).all() and (np.abs(guess.states[:, 4]) <= vehicle.phi_max).all()
     assert (np.abs(guess.controls[:, 0]) <= vehicle.a_max).all() and (np.abs(guess.controls[:, 1]) <= vehicle.omega_max).all()
     # Headings follow the path without jumps of 2 pi.

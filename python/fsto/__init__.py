@@ -21,17 +21,24 @@ from fsto.model import (
     Samples,
     Scenario,
     ScenarioError,
+    Shifted,
     State,
     Vehicle,
     Waypoints,
 )
 from fsto.ocp import OcpSettings
 from fsto.planner import Planner, PlannerSettings, plan
+from fsto.replan import Cycle, PredictionNoise, Replanner, ReplanSettings, Simulation
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
 from fsto.rough import SearchSettings
 from fsto.verify import Tolerances, Verification, verify
 
 __all__ = [
+    "Cycle",
+    "PredictionNoise",
+    "Replanner",
+    "ReplanSettings",
+    "Simulation",
     "OcpSettings",
     "Path",
     "PlanResult",
@@ -55,6 +62,7 @@ __all__ = [
     "Samples",
     "Scenario",
     "ScenarioError",
+    "Shifted",
     "State",
     "Vehicle",
     "Waypoints",

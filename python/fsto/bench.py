@@ -65,6 +65,11 @@ class Pipeline:
     discs: int = 1
     terminal_safety: float = 0.0
 
+    def __post_init__(self) -> None:
+        # Checked here, before any worker starts, by the objects that own the rules.
+        Vehicle(discs=self.discs)
+        self.settings("search")
+
     @property
     def label(self) -> str:
         """The name records carry, e.g. ``fsto``, ``paper``, ``fsto-discs2-terminal5``."""

@@ -1,4 +1,4 @@
-"""The ``fsto`` command line: ``fsto demo``, ``fsto plan``, ``fsto show``."""
+"""The ``fsto`` command line: ``fsto demo``, ``fsto plan``, ``fsto show``, ``fsto simulate``, ``fsto bench``."""
 
 from __future__ import annotations
 
@@ -6,17 +6,21 @@ import argparse
 import math
 import os
 import sys
+import json
 import time
+from dataclasses import replace
 from pathlib import Path
+
+import numpy as np
 
 from fsto.errors import FstoError
 from fsto.model import Scenario
 from fsto.ocp import OcpSettings
 from fsto.planner import Planner, PlannerSettings
-from fsto.result import PlanResult, PlanStatus
+from fsto.result import PlanResult, PlanStatus, Trajectory
 from fsto.scenarios import paper_example
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE = 0, 2, 3, 4, 5, 6
+EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE, EXIT_UNSAFE = 0, 2, 3, 4, 5, 6, 7
 EXIT_CODES = {
     PlanStatus.SUCCESS: EXIT_OK,
     PlanStatus.SEARCH_FAILED: EXIT_SEARCH_FAILED,
@@ -30,7 +34,8 @@ EXIT_HELP = """exit codes:
   3  Stage 1 found no path (or the start is blocked)
   4  Stage 2: the NLP solver did not converge
   5  the verifier rejected the optimized trajectory
-  6  the time budget ran out first (--budget-ms)"""
+  6  the time budget ran out first (--budget-ms)
+  7  simulate: the executed motion came closer to an obstacle than allowed (not safe)"""
 
 
 def describe(scenario: Scenario, result: PlanResult) -> str:
@@ -83,6 +88,7 @@ def _demo(args: argparse.Namespace) -> int:
 def _plan(args: argparse.Namespace) -> int:
     scenario = Scenario.load(args.scenario)
     ocp = OcpSettings.paper(args.solver or "ipopt") if args.paper else OcpSettings(**({"solver": args.solver} if args.solver else {}))
+    ocp = replace(ocp, terminal_safety=args.terminal_safety)
     planner = Planner(PlannerSettings(ocp=ocp, init=args.init))
     if args.budget_ms is not None:
         planner.prepare([len(scenario.obstacles)], scenario.vehicle.discs)
@@ -101,11 +107,55 @@ def _plan(args: argparse.Namespace) -> int:
     return EXIT_CODES[result.status]
 
 
+def _load_motion(path: Path) -> PlanResult | Trajectory:
+    """A result file, or the executed motion of a simulation file."""
+    from fsto.replan import FORMAT as SIMULATION, Simulation
+
+    try:
+        is_simulation = json.loads(path.read_text()).get("format") == SIMULATION
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        is_simulation = False  # PlanResult.load says what is wrong with the file
+    return Simulation.load_executed(path) if is_simulation else PlanResult.load(path)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from fsto.replan import PredictionNoise, Replanner, ReplanSettings
+
+    scenario = Scenario.load(args.scenario)
+    ocp = OcpSettings(terminal_safety=args.terminal_safety)
+    noise = PredictionNoise(args.noise, args.seed)
+    budget = None if args.budget_ms is None else args.budget_ms / 1e3
+    replanner = Replanner(PlannerSettings(ocp=ocp), ReplanSettings(args.period, args.duration, noise, budget))
+    run = replanner.run(scenario)
+    warm = run.warm_solve_times() * 1e3
+    statuses = sorted({c.status for c in run.cycles})
+    print(f"{len(run.cycles)} cycles every {args.period:g} s: plans {', '.join(statuses)}; "
+          f"executed: {sum(c.executed == 'plan' for c in run.cycles)} new plan, "
+          f"{sum(c.executed == 'previous' for c in run.cycles)} previous plan, {sum(c.executed == 'brake' for c in run.cycles)} braking")
+    if len(warm):
+        print(f"warm re-solves: {len(warm)}, median {np.median(warm):.1f} ms, p90 {np.percentile(warm, 90):.1f} ms")
+    end = run.executed
+    print(f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}) at t = {end.t[-1]:g} s, "
+          f"{math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y):.2f} m from the goal")
+    clearance = "no obstacles" if run.certified_clearance is None else f"certified clearance {run.certified_clearance:.3f} m"
+    print(f"closed loop: {'safe' if run.safe else 'NOT SAFE'} ({clearance} from the true obstacle motion)")
+    if args.output is not None:
+        args.output.mkdir(parents=True, exist_ok=True)
+        run.save(args.output / "simulation.json")
+        print(f"wrote {args.output / 'simulation.json'}; animate it with: fsto show {args.scenario} {args.output / 'simulation.json'} --output run.gif")
+    return EXIT_OK if run.safe else EXIT_UNSAFE
+
+
 def _show(args: argparse.Namespace) -> int:
     from fsto import plot
 
     scenario = Scenario.load(args.scenario)
-    result = PlanResult.load(args.result) if args.result is not None else None
+    result: PlanResult | Trajectory | None = None
+    if args.result is not None:
+        result = _load_motion(args.result)
+        if isinstance(result, Trajectory):
+            # A closed-loop run may last longer or shorter than one horizon: show all of it.
+            scenario = replace(scenario, horizon=float(result.t[-1]))
     if args.output.suffix.lower() == ".gif":
         plot.animate(scenario, result, args.output)
     else:
@@ -172,6 +222,8 @@ def parser() -> argparse.ArgumentParser:
     plan.add_argument("--paper", action="store_true", help="the formulation exactly as published (node-only collision checks)")
     plan.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
     plan.add_argument("--budget-ms", type=float, help="time budget of the plan in ms (solvers are built before it starts)")
+    plan.add_argument("--terminal-safety", type=float, default=0.0, metavar="SECONDS",
+                      help="keep clear of the obstacles' predicted motion for this long after t_f, braking (default 0, off)")
     plan.set_defaults(run=_plan)
 
     show = commands.add_parser("show", help="draw a scenario and, if given, a result", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -179,6 +231,21 @@ def parser() -> argparse.ArgumentParser:
     show.add_argument("result", type=Path, nargs="?")
     show.add_argument("--output", type=Path, required=True, help="FILE.png for a picture, FILE.gif for an animation")
     show.set_defaults(run=_show)
+
+    simulate = commands.add_parser(
+        "simulate", help="replan every period in closed loop while the obstacles move (receding horizon)",
+        epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    simulate.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
+    simulate.add_argument("--period", type=float, default=1.0, help="seconds executed between replans (default 1.0; a whole number of NLP elements)")
+    simulate.add_argument("--duration", type=float, help="seconds simulated (default: the scenario's horizon)")
+    simulate.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
+                          help="prediction error: each cycle, each obstacle's predicted path drifts at a normal velocity of SIGMA m/s per axis")
+    simulate.add_argument("--seed", type=int, default=0, help="seed of the prediction noise (default 0)")
+    simulate.add_argument("--terminal-safety", type=float, default=0.0, metavar="SECONDS", help="terminal safety window of each plan (default 0, off)")
+    simulate.add_argument("--budget-ms", type=float, help="time budget of each replan in ms")
+    simulate.add_argument("--output", type=Path, help="directory for simulation.json (executed motion, every cycle and plan)")
+    simulate.set_defaults(run=_simulate)
 
     bench = commands.add_parser("bench", help="reproduce the paper's Table II (FSTO and the straight-line competitor)")
     bench.add_argument("--cases", type=int, default=5000, help="cases per N_obs (default 5000, as in the paper)")

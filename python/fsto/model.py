@@ -255,7 +255,40 @@ class ConstantVelocity:
         return 0.0
 
 
-Trajectory = Union[Bezier, Waypoints, ConstantVelocity]
+@dataclass(frozen=True)
+class Shifted:
+    """Another trajectory seen from a clock started ``start`` seconds later, plus a ``drift``
+    (m/s) times the time on that clock: what a planner started at ``start`` is told when its
+    predictions err by a constant velocity. No file form: save the original scenario instead.
+
+    >>> from fsto import ConstantVelocity, Shifted
+    >>> Shifted(ConstantVelocity((0, 0), (1, 0)), start=2.0, drift=(0, 0.5)).positions([0.0, 2.0]).tolist()
+    [[2.0, 0.0], [4.0, 1.0]]
+    """
+
+    base: Trajectory
+    start: float
+    drift: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _finite("start", self.start))
+        values = _array("drift", [self.drift], (2,))[0]
+        object.__setattr__(self, "drift", (float(values[0]), float(values[1])))
+
+    def positions(self, t: npt.ArrayLike) -> FloatArray:
+        times = np.asarray(t, dtype=np.float64)
+        positions: FloatArray = self.base.positions(times + self.start) + times[..., None] * np.asarray(self.drift)
+        return positions
+
+    def speed_bound(self) -> float:
+        return self.base.speed_bound() + math.hypot(*self.drift)
+
+    def interpolation_error(self, step: float) -> float:
+        # A linear drift moves every chord with the path: the base's bound stands.
+        return self.base.interpolation_error(step)
+
+
+Trajectory = Union[Bezier, Waypoints, ConstantVelocity, Shifted]
 
 
 @dataclass(frozen=True)
@@ -317,8 +350,12 @@ class Scenario:
     def __post_init__(self) -> None:
         object.__setattr__(self, "horizon", _positive("horizon", self.horizon))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
-        if not self.map.contains(self.start.x, self.start.y):
-            raise ScenarioError("start", f"({self.start.x}, {self.start.y}) lies outside the map {self.map}")
+        # The body's centre G is what stays in the map (Stage 1 searches it, Stage 2 keeps it in);
+        # P may stick out behind it, as it does at the paper's start.
+        offset = self.vehicle.centre_offset
+        gx, gy = self.start.x + offset * math.cos(self.start.theta), self.start.y + offset * math.sin(self.start.theta)
+        if not self.map.contains(gx, gy):
+            raise ScenarioError("start", f"the body's centre ({gx:.6g}, {gy:.6g}) of the start ({self.start.x}, {self.start.y}) lies outside the map {self.map}")
         limits = {"v": self.vehicle.v_max, "phi": self.vehicle.phi_max, "a": self.vehicle.a_max, "omega": self.vehicle.omega_max}
         for name, bound in limits.items():
             for role, state in (("start", self.start), ("goal", self.goal)):

@@ -38,6 +38,10 @@ Solver = Literal["ipopt", "fatrop"]
 # larger start keeps the iterates central: on 40 Table II cases per N_obs this cut the median
 # iteration count from 74 to 43 at N_obs = 10 and changed little at N_obs = 1 (21 against 20).
 FATROP_MU_INIT = 3.0
+# fatrop's initial barrier parameter for warm starts (a previous solution shifted in time): started
+# at its own solution, a Table II case at N_obs = 10 took 26 iterations from 3, 15 from 0.1, 12
+# from 0.01 and 11 from 0.001. CasADi's fatrop interface takes primal values only, no multipliers.
+WARM_MU_INIT = 0.01
 
 
 @dataclass(frozen=True)
@@ -120,7 +124,8 @@ class OcpSettings:
 @dataclass(frozen=True)
 class ProblemShape:
     """What decides the symbolic structure; one solver is built per distinct shape.
-    ``terminal_samples`` is 0 without terminal safety."""
+    ``terminal_samples`` is 0 without terminal safety; ``warm`` solvers start from a small barrier
+    parameter (:data:`WARM_MU_INIT`)."""
 
     elements: int
     obstacles: int
@@ -130,6 +135,7 @@ class ProblemShape:
     elastic: bool = False
     discs: int = 1
     terminal_samples: int = 0
+    warm: bool = False
 
     @classmethod
     def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
@@ -463,5 +469,5 @@ def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]
     return common | {
         "structure_detection": "auto",
         "equality": equality,
-        "fatrop": {"print_level": 0, "max_iter": shape.max_iterations, "tol": shape.tolerance, "mu_init": FATROP_MU_INIT},
+        "fatrop": {"print_level": 0, "max_iter": shape.max_iterations, "tol": shape.tolerance, "mu_init": WARM_MU_INIT if shape.warm else FATROP_MU_INIT},
     }

@@ -90,14 +90,16 @@ class Planner:
             with self._lock:
                 self._idle[shape].append(problem)
 
-    def prepare(self, obstacle_counts: Iterable[int], discs: int = 1) -> int:
+    def prepare(self, obstacle_counts: Iterable[int], discs: int = 1, warm: bool = False) -> int:
         """Builds, ahead of time, every solver plans with these obstacle counts (and a vehicle of
         this many footprint discs) may need, deadline caps included, so that no plan pays for a
-        build. Returns how many were built."""
+        build; with ``warm``, those of warm-started plans too. Returns how many were built."""
         built = 0
         for count in obstacle_counts:
-            for ocp in self.settings.ocp.attempts():
-                base = ProblemShape.for_obstacles(count, ocp, discs)
+            attempts = [ProblemShape.for_obstacles(count, ocp, discs) for ocp in self.settings.ocp.attempts()]
+            if warm:
+                attempts.append(replace(attempts[0], warm=True))
+            for base in attempts:
                 shapes = [replace(base, max_iterations=cap) for cap in self._caps(base)] if base.solver == "fatrop" else [base]
                 for shape in shapes:
                     if not self.solver_count(shape):
@@ -105,18 +107,33 @@ class Planner:
                             built += 1
         return built
 
-    def plan(self, scenario: Scenario, *, budget_s: float | None = None) -> PlanResult:
+    def plan(self, scenario: Scenario, *, budget_s: float | None = None, warm_start: Guess | None = None) -> PlanResult:
         """Plans ``scenario``. With ``budget_s``, the plan returns within about that many seconds:
         Stage 1 stops when it is spent, Stage 2 gets the remainder (fatrop through an iteration cap
         that fits it, IPOPT through a stop after the iteration that passes it), and a plan cut
         short says ``deadline``; its trajectory is the last iterate, safe to use only when its
-        ``verification`` passed. Call :meth:`prepare` first so that no solver is built in a plan."""
+        ``verification`` passed. Call :meth:`prepare` first so that no solver is built in a plan.
+
+        ``warm_start``: values for every NLP variable, e.g. the previous plan shifted in time; the
+        first solve starts there, skipping Stage 1, with a barrier that starts small
+        (:data:`fsto.ocp.WARM_MU_INIT`). When it does not end verified, the plan starts over as
+        without it, within what is left of the budget; a warm plan's ``stage2.init`` is "warm"."""
         if budget_s is not None and not (math.isfinite(budget_s) and budget_s > 0):
             raise InvalidInputError(f"budget_s must be a finite number > 0, got {budget_s}")
         clock = _Clock()
         deadline = None if budget_s is None else clock.wall + budget_s
         settings = self.settings
         times = node_times(scenario, settings.ocp.elements)
+        if warm_start is not None:
+            expected = (len(times), 5), (len(times) - 1, 2)
+            if (warm_start.states.shape, warm_start.controls.shape) != expected:
+                raise InvalidInputError(
+                    f"warm_start: states {warm_start.states.shape} and controls {warm_start.controls.shape} do not fit "
+                    f"NE = {settings.ocp.elements}, which needs {expected[0]} and {expected[1]}"
+                )
+            warm = self._optimize(scenario, times, warm_start, Stage1Report("skipped", 0.0), clock, deadline, warm=True)
+            if warm.success or (deadline is not None and time.perf_counter() >= deadline):
+                return warm
         if settings.init == "search":
             stage1, guess = self._search(scenario, times, deadline)
             if guess is None:
@@ -144,7 +161,8 @@ class Planner:
         return Stage1Report(status, wall, cpu, rough.expanded, path), guess
 
     def _optimize(
-        self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock, deadline: float | None
+        self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock, deadline: float | None,
+        warm: bool = False,
     ) -> PlanResult:
         first = self.settings.ocp
         clock = _Clock()
@@ -155,8 +173,9 @@ class Planner:
         solver_deadline = None if deadline is None else deadline - VERIFY_RESERVE_S
         build_time = solve_time = 0.0
         solution, ran_out, attempt, ocp = None, False, 0, first
-        for attempt, ocp in enumerate(first.attempts(), start=1):
-            shape = ProblemShape.of(scenario, ocp)
+        # A warm start tries the first solver alone: the fallbacks belong to the plan that follows.
+        for attempt, ocp in enumerate(first.attempts()[:1] if warm else first.attempts(), start=1):
+            shape = replace(ProblemShape.of(scenario, ocp), warm=warm)
             if solver_deadline is not None:
                 cap = self._fitting_cap(shape, solver_deadline - time.perf_counter())
                 if cap is None:
@@ -174,11 +193,12 @@ class Planner:
                 ran_out = True
                 break
         wall, cpu = clock.read()
+        init = "warm" if warm else self.settings.init
         if solution is None:
-            skipped = Stage2Report("skipped", wall, first.solver, self.settings.init, cpu_s=cpu)
+            skipped = Stage2Report("skipped", wall, first.solver, init, cpu_s=cpu)
             return PlanResult(PlanStatus.DEADLINE, stage1, skipped, None, None, *total.read())
         stage2 = Stage2Report(
-            "converged" if solution.converged else "not_converged", wall, ocp.solver, self.settings.init,
+            "converged" if solution.converged else "not_converged", wall, ocp.solver, init,
             iterations=solution.iterations, cost=solution.cost, return_status=solution.return_status,
             solve_time_s=solve_time, build_time_s=build_time, cpu_s=cpu, attempts=attempt,
         )

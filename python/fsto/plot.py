@@ -19,7 +19,7 @@ import numpy as np
 
 from fsto.errors import FstoError
 from fsto.model import FloatArray, Scenario
-from fsto.result import PlanResult
+from fsto.result import PlanResult, Trajectory
 from fsto.rough import SearchSettings, occupancy_of
 
 if TYPE_CHECKING:
@@ -143,14 +143,19 @@ def _discs(vehicle: Any, x: float, y: float, theta: float) -> FloatArray:
     return centres
 
 
-def plan_views(scenario: Scenario, result: PlanResult, snapshots: int = 6) -> Figure:
+def plan_views(scenario: Scenario, result: PlanResult | Trajectory, snapshots: int = 6) -> Figure:
     """Figs. 4-5: the rough path (Stage 1) and the optimized trajectory (Stage 2) among the obstacle
-    tubes in x-y-t, and in the plane with the body and its collision discs at a few instants."""
+    tubes in x-y-t, and in the plane with the body and its collision discs at a few instants. Given
+    a trajectory alone (e.g. a closed-loop run's executed motion), that trajectory."""
     plt = _pyplot()
     fig = plt.figure(figsize=(13, 8.5), layout="constrained")
     space = fig.add_subplot(2, 1, 1, projection="3d")
     _obstacle_tubes(space, scenario)
-    path, trajectory = result.stage1.path, result.trajectory
+    trajectory: Trajectory | None
+    if isinstance(result, Trajectory):
+        path, trajectory, title, label = None, result, "executed", "executed"
+    else:
+        path, trajectory, title, label = result.stage1.path, result.trajectory, result.status.value, "Stage 2 trajectory"
     # Both drawn for the same point of the vehicle: the one Stage 1 searched for.
     point = "P" if path is not None and path.point == "rear_axle" else "G"
     if trajectory is not None:
@@ -158,17 +163,17 @@ def plan_views(scenario: Scenario, result: PlanResult, snapshots: int = 6) -> Fi
     if path is not None:
         space.plot(path.x, path.y, path.t, "o-", color="tab:blue", ms=2.5, lw=1.2, label=f"Stage 1 rough path ({point})")
     if trajectory is not None:
-        space.plot(tx, ty, trajectory.t, "-", color="tab:red", lw=2.0, label=f"Stage 2 trajectory ({point})")
+        space.plot(tx, ty, trajectory.t, "-", color="tab:red", lw=2.0, label=f"{label} ({point})")
     _xyt_axes(space, scenario)
     space.legend(loc="upper left", fontsize=8)
-    space.set_title(f"x-y-t: {result.status.value}")
+    space.set_title(f"x-y-t: {title}")
 
     plane = fig.add_subplot(2, 1, 2)
     _frame_map(plane, scenario)
     if path is not None:
         plane.plot(path.x, path.y, "o--", color="tab:blue", ms=3, lw=1.0, label=f"Stage 1 rough path ({point})")
     if trajectory is not None:
-        plane.plot(tx, ty, "-", color="tab:red", lw=1.8, label=f"Stage 2 trajectory ({point})")
+        plane.plot(tx, ty, "-", color="tab:red", lw=1.8, label=f"{label} ({point})")
         vehicle = scenario.vehicle
         picks = np.linspace(0, len(trajectory.t) - 1, snapshots).round().astype(int)
         cmap = plt.get_cmap(TIME_MAP)
@@ -212,8 +217,8 @@ def profiles(scenario: Scenario, result: PlanResult) -> Figure:
     return cast("Figure", fig)
 
 
-def animate(scenario: Scenario, result: PlanResult | None, path: str | os.PathLike[str], frames: int = 61, fps: int = 10) -> None:
-    """Writes a GIF of the obstacles and, given a result, the AGV moving along its trajectory."""
+def animate(scenario: Scenario, result: PlanResult | Trajectory | None, path: str | os.PathLike[str], frames: int = 61, fps: int = 10) -> None:
+    """Writes a GIF of the obstacles and, given a result or a trajectory, the AGV moving along it."""
     plt = _pyplot()
     try:
         from matplotlib.animation import FuncAnimation, PillowWriter
@@ -225,7 +230,7 @@ def animate(scenario: Scenario, result: PlanResult | None, path: str | os.PathLi
     times = _times(scenario, frames)
     positions = scenario.obstacle_positions(times)
     circles = [ax.add_patch(plt.Circle(positions[i, 0], o.radius, color="tab:orange", alpha=0.7)) for i, o in enumerate(scenario.obstacles)]
-    trajectory = result.trajectory if result is not None else None
+    trajectory = result if isinstance(result, Trajectory) or result is None else result.trajectory
     vehicle = scenario.vehicle
     body = ax.add_patch(plt.Polygon(np.zeros((4, 2)), closed=True, color="tab:blue", alpha=0.8))
     offsets, radius = vehicle.footprint()

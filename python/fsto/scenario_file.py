@@ -23,6 +23,7 @@ from fsto.model import (
     Samples,
     Scenario,
     ScenarioError,
+    Shifted,
     State,
     Trajectory,
     Vehicle,
@@ -113,6 +114,8 @@ def _trajectory_dict(trajectory: Trajectory, horizon: float) -> dict[str, Any]:
         return out
     if isinstance(trajectory, Waypoints):
         return {trajectory.key: {"t": trajectory.t.tolist(), "x": trajectory.x.tolist(), "y": trajectory.y.tolist()}}
+    if isinstance(trajectory, Shifted):
+        raise ScenarioError("", "a shifted prediction (fsto.Shifted) has no file form; save the scenario it was taken from")
     out = {"position": list(trajectory.position)}
     if trajectory.velocity != (0.0, 0.0):
         out["velocity"] = list(trajectory.velocity)

@@ -130,7 +130,7 @@ def verify(
     if boundary > tolerances.boundary:
         failures.append("boundary conditions")
 
-    times, mixed = _dense_states(t, states, tolerances.sample_step)
+    times, mixed = dense_states(t, states, tolerances.sample_step)
     offsets, radius = vehicle.footprint()
     bounds = scenario.map
     gx, gy = _disc_centre(mixed, vehicle.centre_offset)
@@ -203,8 +203,9 @@ def footprint_clearance(scenario: Scenario, times: FloatArray, states: FloatArra
     return worst[0], worst[1], worst[2], float(certified)
 
 
-def _dense_states(t: FloatArray, states: FloatArray, sample_step: float) -> tuple[FloatArray, FloatArray]:
-    """The states at sample times (nodes included) with everything linear between nodes."""
+def dense_states(t: FloatArray, states: FloatArray, sample_step: float) -> tuple[FloatArray, FloatArray]:
+    """The states at times at most ``sample_step`` apart (nodes included), everything linear
+    between nodes: the motion the verifier checks."""
     pieces = np.maximum(1, np.ceil(np.diff(t) / sample_step).astype(int))
     element = np.repeat(np.arange(len(t) - 1), pieces)
     fraction = np.concatenate([np.arange(n) / n for n in pieces])
