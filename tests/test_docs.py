@@ -14,7 +14,7 @@ README = Path(__file__).parents[1] / "README.md"
 
 
 # By module path: the package root exports a function named ``verify`` too.
-MODULES = ["fsto.planner", "fsto.verify", "fsto.model"]
+MODULES = ["fsto.planner", "fsto.verify", "fsto.model", "fsto.replan"]
 
 
 def module(name: str) -> ModuleType:

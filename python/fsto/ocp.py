@@ -38,10 +38,12 @@ Solver = Literal["ipopt", "fatrop"]
 # larger start keeps the iterates central: on 40 Table II cases per N_obs this cut the median
 # iteration count from 74 to 43 at N_obs = 10 and changed little at N_obs = 1 (21 against 20).
 FATROP_MU_INIT = 3.0
-# fatrop's initial barrier parameter for warm starts (a previous solution shifted in time): started
-# at its own solution, a Table II case at N_obs = 10 took 26 iterations from 3, 15 from 0.1, 12
-# from 0.01 and 11 from 0.001. CasADi's fatrop interface takes primal values only, no multipliers.
-WARM_MU_INIT = 0.01
+# fatrop's initial barrier parameter for warm starts (a previous solution shifted in time). In
+# closed loop on 10 Table II runs at N_obs = 10 (benches/replan_latency.py, 390 replans each), the
+# warm solve ended verified in 93.1 % of the replans from 0.1, 95.4 % from 0.01, 98.7 % from 0.001
+# and 99.2 % from 0.0001, at a median of 31-34 iterations in every case (p90 116, 93, 69, 67 ms).
+# CasADi's fatrop interface takes primal values only, no multipliers.
+WARM_MU_INIT = 0.001
 
 
 @dataclass(frozen=True)
