@@ -207,3 +207,16 @@ def test_budgets_cut_plans_short_honestly() -> None:
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(fsto.InvalidInputError, match="budget_s"):
             planner.plan(scenario, budget_s=bad)
+
+
+def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
+    # Table II case (2, 55): from the 1 s wait the rough path threads a gap the vehicle, still
+    # accelerating, reaches too late; Stage 2 converges with slack, which the verifier rejects.
+    scenario = table2_case(2, 55)
+    once = Planner(PlannerSettings(retry_waits=())).plan(scenario)
+    assert once.status is PlanStatus.VERIFICATION_FAILED and once.stage1.retries == 0
+    result = FSTO.plan(scenario)
+    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
+    path = result.stage1.path
+    assert path is not None and path.t[np.argmax(path.x != path.x[0])] == 3.0  # waits 2 s, leaves at the third layer
+    assert fsto.PlanResult.from_json(result.to_json()) == result

@@ -18,7 +18,7 @@ from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
 from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances, terminal_requirements
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
-from fsto.rough import SearchSettings, rough_plan
+from fsto.rough import SearchSettings, rough_plan, start_wait_layers
 from fsto.verify import verify
 
 Init = Literal["search", "straight"]
@@ -30,21 +30,31 @@ _BUILD_LOCK = threading.Lock()
 @dataclass(frozen=True)
 class PlannerSettings:
     """``init``: warm start Stage 2 from the Stage 1 path (FSTO) or from the straight line from
-    start to goal (the paper's competitor, which skips Stage 1)."""
+    start to goal (the paper's competitor, which skips Stage 1).
+
+    ``retry_waits``: when Stage 2 does not end verified, Stage 1 runs again with its path waiting
+    this many seconds at the start (each value in turn, if longer than the wait already tried) and
+    Stage 2 starts over from that path, within what is left of any budget. A vehicle at rest lags
+    a path that leaves early, and the warm start then threads a gap the vehicle cannot reach in
+    time: of 10 Table II cases that failed to verify, 9 planned verified with a 2 s wait.
+    """
 
     search: SearchSettings = field(default_factory=SearchSettings)
     ocp: OcpSettings = field(default_factory=OcpSettings)
     init: Init = "search"
+    retry_waits: tuple[float, ...] = (2.0,)
 
     def __post_init__(self) -> None:
         if self.init not in ("search", "straight"):
             raise ValueError(f"init must be 'search' or 'straight', got {self.init!r}")
+        if not all(math.isfinite(w) and w >= 0 for w in self.retry_waits):
+            raise ValueError(f"retry_waits must be finite seconds >= 0, got {self.retry_waits!r}")
 
     @classmethod
     def paper(cls, init: Init = "search") -> PlannerSettings:
         """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
         only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`."""
-        return cls(search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init)
+        return cls(search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=())
 
 
 class Planner:
@@ -134,29 +144,47 @@ class Planner:
             warm = self._optimize(scenario, times, warm_start, Stage1Report("skipped", 0.0), clock, deadline, warm=True)
             if warm.success or (deadline is not None and time.perf_counter() >= deadline):
                 return warm
-        if settings.init == "search":
-            stage1, guess = self._search(scenario, times, deadline)
-            if guess is None:
-                skipped = Stage2Report("skipped", 0.0, settings.ocp.solver, settings.init)
-                status = PlanStatus.DEADLINE if stage1.status == "time_limit" else PlanStatus.SEARCH_FAILED
-                return PlanResult(status, stage1, skipped, *(None, None), *clock.read())
-        else:
-            stage1 = Stage1Report("skipped", 0.0)
-            guess = straight_line_guess(scenario, times)
+        if settings.init == "straight":
+            return self._optimize(scenario, times, straight_line_guess(scenario, times), Stage1Report("skipped", 0.0), clock, deadline)
+        search = settings.search
+        waited = start_wait_layers(scenario, search)
+        result = self._search_then_optimize(scenario, times, search, clock, deadline)
+        retries = 0
+        for seconds in settings.retry_waits:
+            layers = math.ceil(seconds / search.dt - 1e-9)
+            retry = result.status in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED) and layers > waited
+            if not retry or (deadline is not None and time.perf_counter() >= deadline):
+                continue
+            retries, waited = retries + 1, layers
+            again = self._search_then_optimize(scenario, times, replace(search, start_wait=layers), clock, deadline)
+            # A search that finds nothing says less than the failed plan before it.
+            if again.status is not PlanStatus.SEARCH_FAILED:
+                result = again
+        # Times already cover every run: they share the plan's clock.
+        return result if not retries else replace(result, stage1=replace(result.stage1, retries=retries))
+
+    def _search_then_optimize(
+        self, scenario: Scenario, times: FloatArray, search: SearchSettings, clock: _Clock, deadline: float | None
+    ) -> PlanResult:
+        stage1, guess = self._search(scenario, times, search, deadline)
+        if guess is None:
+            skipped = Stage2Report("skipped", 0.0, self.settings.ocp.solver, self.settings.init)
+            status = PlanStatus.DEADLINE if stage1.status == "time_limit" else PlanStatus.SEARCH_FAILED
+            return PlanResult(status, stage1, skipped, *(None, None), *clock.read())
         return self._optimize(scenario, times, guess, stage1, clock, deadline)
 
-    def _search(self, scenario: Scenario, times: FloatArray, deadline: float | None) -> tuple[Stage1Report, Guess | None]:
+    def _search(self, scenario: Scenario, times: FloatArray, search: SearchSettings, deadline: float | None) -> tuple[Stage1Report, Guess | None]:
         clock = _Clock()
         time_limit = None if deadline is None else max(0.0, deadline - time.perf_counter())
         try:
-            plan = rough_plan(scenario, self.settings.search, time_limit_s=time_limit)
+            plan = rough_plan(scenario, search, time_limit_s=time_limit)
         except StartBlockedError:
             wall, cpu = clock.read()
             return Stage1Report("start_blocked", wall, cpu), None
         rough = plan.result
-        path = Path(rough.t, rough.x, rough.y, self.settings.search.node_point)
+        path = Path(rough.t, rough.x, rough.y, search.node_point)
         status = str(rough.status).rsplit(".", 1)[-1].lower()
-        guess = guess_from_path(scenario, times, path.t, path.x, path.y, self.settings.search.node_point) if rough.found else None
+        guess = guess_from_path(scenario, times, path.t, path.x, path.y, search.node_point) if rough.found else None
         wall, cpu = clock.read()
         return Stage1Report(status, wall, cpu, rough.expanded, path), guess
 

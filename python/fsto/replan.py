@@ -50,8 +50,8 @@ class PredictionNoise:
 @dataclass(frozen=True)
 class ReplanSettings:
     """``period``: seconds executed between replans, a whole number of NLP elements.
-    ``duration``: seconds simulated (default: the scenario's horizon). ``budget_s``: each replan's
-    time budget (:meth:`fsto.Planner.plan`), none by default."""
+    ``duration``: seconds simulated, rounded up to whole periods (default: the scenario's horizon).
+    ``budget_s``: each replan's time budget (:meth:`fsto.Planner.plan`), none by default."""
 
     period: float = 1.0
     duration: float | None = None

@@ -100,13 +100,16 @@ class Trajectory:
 @dataclass(frozen=True)
 class Stage1Report:
     """``status``: found, no_path, expansion_limit, start_blocked, or skipped (straight-line start).
-    ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time."""
+    ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time. ``retries``: how many times
+    the plan ran Stage 1 again with a longer start wait (``PlannerSettings.retry_waits``); the
+    report, path and Stage 2 report are those of the last run."""
 
     status: str
     time_s: float
     cpu_s: float = 0.0
     expanded: int = 0
     path: Path | None = None
+    retries: int = 0
 
 
 @dataclass(frozen=True)
