@@ -92,14 +92,15 @@ def test_table_counts_success_both_ways_beside_the_paper() -> None:
     assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 | 1.00 |" in text
 
 
-def test_comparison_pairs_cases_and_counts_cost_on_those_both_verified() -> None:
+def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:
     ours = [synthetic(2, seed, True, seed != 3, True, True, cost=cost) for seed, cost in enumerate([1.0, 4.0, 9.0, 0.0])]
     theirs = [synthetic(2, seed, True, seed != 0, True, True, cost=cost) for seed, cost in enumerate([0.0, 1.0, 16.0, 1.0, 5.0])]
     for record in theirs:
         record["pipeline"] = "paper"
     text = bench.compare(ours, theirs)
-    # Cases 1 and 2 are verified in both: cost differences +3 and -7, final distances +1 and -1.
-    assert "| 2 | 4 | 75.0 % | 75.0 % | 2 | -2.00 | -6.00 / +2.00 | 50.0 % | +0.00 | +0.80 |" in text, text
+    # Cases 0-2 are verified here and node-feasible there: cost differences +1, +3 and -7, final
+    # distances +1, +1 and -1.
+    assert "| 2 | 4 | 75.0 % | 75.0 % | 100.0 % | 3 | +1.00 | -5.40 / +2.60 | 33.3 % | +1.00 | +1.00 |" in text, text
     assert text.startswith("fsto against paper")
 
 

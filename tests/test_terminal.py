@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from fsto import MapBounds, Obstacle, OcpSettings, Planner, PlannerSettings, PlanStatus, Scenario, State, Vehicle, Waypoints, verify
@@ -60,6 +60,7 @@ def test_paper_formulation_ends_in_inevitable_collision_and_terminal_safety_does
 
 
 @given(st.floats(-1, 1), st.floats(-0.35, 0.35), st.floats(-math.pi, math.pi))
+@example(1.0, 2.349336122083205e-11, 1.0)  # a curvature so small that arc formulas cancel
 def test_braking_stops_within_the_stopping_distance_on_the_steering_arc(v: float, phi: float, theta: float) -> None:
     scenario = Scenario(MapBounds(-10, 10, -10, 10), 1.0, State(0, 0), State(0, 0))
     vehicle = scenario.vehicle

@@ -304,28 +304,29 @@ def _percentile(values: FloatArray, q: float) -> str:
 
 def compare(records: list[dict[str, Any]], baseline: list[dict[str, Any]]) -> str:
     """Markdown: FSTO's results in ``records`` against those of another pipeline's run on the
-    same cases: verified success of each, and on the cases both verified, the distribution of the
-    differences in cost (5) and in final distance to the goal."""
+    same cases: verified success of each, and on the cases both solved (``records`` verified, the
+    other converged to a point that passes its own test, the paper's at the nodes), the
+    distribution of the differences in cost (5) and in final distance to the goal."""
     base = {(r["n_obs"], r["seed"]): r["fsto"] for r in baseline}
     label, other = records[0]["pipeline"] if records else "-", baseline[0]["pipeline"] if baseline else "-"
     lines = [
         f"{label} against {other} on the cases both ran (FSTO method). Differences are {label} minus {other}, over the",
-        "cases both verified: cost (5) in m^2 + rad^2, final distance of P to the goal in m.",
+        f"cases both solved ({label} verified, {other} node-feasible): cost (5) in m^2 + rad^2, final distance of P to the goal in m.",
         "",
-        f"| N_obs | cases | {label} verified | {other} verified | both | cost diff median | cost diff p10 / p90 "
+        f"| N_obs | cases | {label} verified | {other} verified | {other} node-feasible | both solved | cost diff median | cost diff p10 / p90 "
         "| cost no worse | distance diff median | distance diff p90 |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n in sorted({r["n_obs"] for r in records}):
         pairs = [(r["fsto"], base[(n, r["seed"])]) for r in records if r["n_obs"] == n and (n, r["seed"]) in base]
         if not pairs:
             continue
-        both = [(a, b) for a, b in pairs if a["verified"] and b["verified"]]
+        both = [(a, b) for a, b in pairs if a["verified"] and b["node_feasible"]]
         cost = np.array([a["stage2"]["cost"] - b["stage2"]["cost"] for a, b in both])
         distance = np.array([a["final_distance"] - b["final_distance"] for a, b in both])
         lines.append("| " + " | ".join([
             str(n), str(len(pairs)), _pct(sum(a["verified"] for a, _ in pairs) / len(pairs)),
-            _pct(sum(b["verified"] for _, b in pairs) / len(pairs)), str(len(both)),
+            _pct(sum(b["verified"] for _, b in pairs) / len(pairs)), _pct(sum(b["node_feasible"] for _, b in pairs) / len(pairs)), str(len(both)),
             _percentile(cost, 50), f"{_percentile(cost, 10)} / {_percentile(cost, 90)}",
             "-" if not len(cost) else _pct(float(np.mean(cost <= 1e-6))), _percentile(distance, 50), _percentile(distance, 90),
         ]) + " |")

@@ -174,13 +174,12 @@ def braking_states(scenario: Scenario, final: FloatArray, duration: float, step:
     moving = np.minimum(after, stop)
     speed = np.sign(v0) * np.maximum(0.0, abs(v0) - vehicle.a_max * after)
     travelled = np.sign(v0) * (abs(v0) * moving - vehicle.a_max * moving**2 / 2.0)
-    curvature = np.tan(phi) / vehicle.wheelbase
-    theta = theta0 + curvature * travelled
-    if abs(curvature) < 1e-12:
-        x, y = x0 + travelled * np.cos(theta0), y0 + travelled * np.sin(theta0)
-    else:
-        x = x0 + (np.sin(theta) - np.sin(theta0)) / curvature
-        y = y0 - (np.cos(theta) - np.cos(theta0)) / curvature
+    turn = np.tan(phi) / vehicle.wheelbase * travelled
+    theta = theta0 + turn
+    # The chord of an arc of length s turning by d: s sinc(d / 2) along the mean heading, which
+    # stays exact as the curvature goes to 0 (numpy's sinc is sin(pi x) / (pi x)).
+    chord = travelled * np.sinc(turn / (2 * np.pi))
+    x, y = x0 + chord * np.cos(theta0 + turn / 2), y0 + chord * np.sin(theta0 + turn / 2)
     return after, np.column_stack([x, y, theta, speed, np.full_like(after, phi)])
 
 
