@@ -82,6 +82,7 @@ def test_table_counts_success_both_ways_beside_the_paper() -> None:
         synthetic(3, 2, True, True, True, False),
         synthetic(3, 3, False, False, False, True),
     ]
+    records[0]["fsto"]["braking_clearance"] = -0.1  # type: ignore[index]
     row = bench.summarize(records)[3]
     assert row["stage1_success"] == 0.75
     assert row["stage2_verified"] == pytest.approx(2 / 3) and row["stage2_node"] == 1.0
@@ -89,7 +90,7 @@ def test_table_counts_success_both_ways_beside_the_paper() -> None:
     assert row["ratio"] == pytest.approx((0.001 + 0.010) / 0.030)
     text = bench.render({3: row}, "test machine")
     assert "| 3 | 4 | 75.0 % / 99.3 % | 1.0 / 35 |" in text
-    assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 | 1.00 |" in text
+    assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 | 1.00 | 50.0 % |" in text
 
 
 def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:
@@ -121,6 +122,8 @@ def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert code == 0 and "fsto-discs2-terminal4 pipeline" in out and "fsto-discs2-terminal4 against fsto" in out
     (record,) = bench.read_results(variant)
     assert record["pipeline"] == "fsto-discs2-terminal4" and record["fsto"]["verified"]
+    # Every record carries how its plan fares braking after t_f.
+    assert record["fsto"]["braking_clearance"] is not None
     with pytest.raises(SystemExit) as usage:
         main(["bench", "--obstacles", "x-y"])
     assert usage.value.code == 2 and "expected counts like 1-10" in capsys.readouterr().err

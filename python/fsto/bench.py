@@ -29,6 +29,7 @@ from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult
 from fsto.scenarios import table2_case
+from fsto.verify import Tolerances, braking_states, footprint_clearance
 
 METHODS = ("fsto", "straight")
 # Table II of the paper: per N_obs, Stage 1 / Stage 2 / competitor as
@@ -59,16 +60,20 @@ class BenchError(FstoError):
 class Pipeline:
     """What a run plans with: fsto's settings or the paper's formulation
     (``PlannerSettings.paper``), on the Table II cases with a footprint of ``discs`` discs
-    (:class:`fsto.Vehicle`) and ``terminal_safety`` seconds of terminal safety."""
+    (:class:`fsto.Vehicle`), ``terminal_safety`` seconds of terminal safety, and obstacles that
+    take ``motion_scale`` horizons to travel their curves."""
 
     formulation: Literal["fsto", "paper"] = "fsto"
     discs: int = 1
     terminal_safety: float = 0.0
+    motion_scale: float = 1.0
 
     def __post_init__(self) -> None:
         # Checked here, before any worker starts, by the objects that own the rules.
         Vehicle(discs=self.discs)
         self.settings("search")
+        if not (math.isfinite(self.motion_scale) and self.motion_scale > 0):
+            raise ValueError(f"motion_scale must be a finite number > 0, got {self.motion_scale}")
 
     @property
     def label(self) -> str:
@@ -78,6 +83,8 @@ class Pipeline:
             parts.append(f"discs{self.discs}")
         if self.terminal_safety:
             parts.append(f"terminal{self.terminal_safety:g}")
+        if self.motion_scale != 1.0:
+            parts.append(f"motion{self.motion_scale:g}")
         return "-".join(parts)
 
     def settings(self, init: Literal["search", "straight"]) -> PlannerSettings:
@@ -85,7 +92,7 @@ class Pipeline:
         return replace(base, ocp=replace(base.ocp, terminal_safety=self.terminal_safety))
 
     def case(self, n_obstacles: int, seed: int) -> Scenario:
-        return table2_case(n_obstacles, seed, Vehicle(discs=self.discs))
+        return table2_case(n_obstacles, seed, Vehicle(discs=self.discs), self.motion_scale)
 
 
 FSTO = Pipeline()
@@ -101,7 +108,21 @@ def _planner(method: str, pipeline: Pipeline) -> Planner:
     return planner
 
 
-def _summary(result: PlanResult, cpu_s: float, wall_s: float, goal: tuple[float, float]) -> dict[str, Any]:
+# How long after t_f a plan's braking continuation is checked against the obstacles' motion.
+BRAKING_CHECK_S = 5.0
+
+
+def _braking_clearance(scenario: Scenario, result: PlanResult) -> float | None:
+    """Certified clearance of the vehicle braking at a_max from the plan's final state over
+    ``BRAKING_CHECK_S`` seconds after t_f: negative when the plan ends where that runs into an
+    obstacle."""
+    if result.trajectory is None or not scenario.obstacles:
+        return None
+    after, states = braking_states(scenario, result.trajectory.states[-1], BRAKING_CHECK_S, Tolerances().sample_step)
+    return footprint_clearance(scenario, scenario.horizon + after, states)[3]
+
+
+def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float) -> dict[str, Any]:
     s1, s2, check = result.stage1, result.stage2, result.verification
     node_feasible = (
         s2.status == "converged" and check is not None
@@ -121,7 +142,8 @@ def _summary(result: PlanResult, cpu_s: float, wall_s: float, goal: tuple[float,
         "min_clearance": None if check is None else check.min_clearance,
         "certified_clearance": None if check is None else check.certified_clearance,
         "node_clearance": None if check is None else check.node_clearance,
-        "final_distance": None if trajectory is None else math.hypot(trajectory.x[-1] - goal[0], trajectory.y[-1] - goal[1]),
+        "final_distance": None if trajectory is None else math.hypot(trajectory.x[-1] - scenario.goal.x, trajectory.y[-1] - scenario.goal.y),
+        "braking_clearance": _braking_clearance(scenario, result),
     }
 
 
@@ -133,7 +155,7 @@ def run_case(n_obstacles: int, seed: int, pipeline: Pipeline = FSTO) -> dict[str
         planner = _planner(method, pipeline)
         cpu, wall = time.process_time(), time.perf_counter()
         result = planner.plan(scenario)
-        record[method] = _summary(result, time.process_time() - cpu, time.perf_counter() - wall, (scenario.goal.x, scenario.goal.y))
+        record[method] = _summary(scenario, result, time.process_time() - cpu, time.perf_counter() - wall)
     return record
 
 
@@ -294,6 +316,10 @@ def summarize(records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
         row["straight_node"] = sum(r["straight"]["node_feasible"] for r in rows) / len(rows)
         row["ratio"] = (row["stage1"]["mean"] + row["stage2"]["mean"]) / row["straight"]["mean"]
         row["cost"] = _stats(r["fsto"]["stage2"]["cost"] for r in found if r["fsto"]["verified"])
+        verified = [r["fsto"] for r in found if r["fsto"]["verified"]]
+        # Older records lack the figure; a plan without obstacles cannot run into one.
+        doomed = [f for f in verified if (f.get("braking_clearance") or 0.0) < 0.0]
+        row["braking_unsafe"] = len(doomed) / max(len(verified), 1)
         table[n] = row
     return table
 
@@ -366,18 +392,19 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
         "",
         "Beside it: medians (CPU ms), wall-time medians and p99 (ms), success counted two ways (node-only = the paper's",
         "test at the NLP nodes; verified = fsto's continuous-time verifier), and the ratio of FSTO's average time",
-        "(Stage 1 + Stage 2) to the competitor's, and the median cost (5) of FSTO's verified plans.",
+        "(Stage 1 + Stage 2) to the competitor's, the median cost (5) of FSTO's verified plans, and the share of those",
+        f"that end where braking at a_max runs into an obstacle within {BRAKING_CHECK_S:g} s after t_f (ends unsafe).",
         "",
         "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | comp. wall median "
-        "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time | S2 cost median |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time | S2 cost median | S2 ends unsafe |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, row in table.items():
         lines.append("| " + " | ".join([
             str(n), _ms(row["stage1"]["median"]), _ms(row["stage2"]["median"]), _ms(row["straight"]["median"]),
             _ms(row["stage2_wall"]["median"]), _ms(row["stage2_wall"]["p99"]), _ms(row["straight_wall"]["median"]),
             _pct(row["stage2_node"]), _pct(row["stage2_verified"]), _pct(row["straight_node"]), _pct(row["straight_verified"]),
-            f"{row['ratio']:.2f}", "-" if math.isnan(row["cost"]["median"]) else f"{row['cost']['median']:.2f}",
+            f"{row['ratio']:.2f}", "-" if math.isnan(row["cost"]["median"]) else f"{row['cost']['median']:.2f}", _pct(row["braking_unsafe"]),
         ]) + " |")
     return "\n".join(lines) + "\n"
 

@@ -182,7 +182,7 @@ def _bench(args: argparse.Namespace) -> int:
     from fsto import bench
 
     workers = args.workers or os.cpu_count() or 1
-    pipeline = bench.Pipeline("paper" if args.paper else "fsto", args.discs, args.terminal_safety)
+    pipeline = bench.Pipeline("paper" if args.paper else "fsto", args.discs, args.terminal_safety, args.motion_scale)
     plan = bench.BenchPlan(args.cases, args.obstacles, args.seed, pipeline)
     results = args.results or Path(f"fsto-bench-{pipeline.label}-seed{args.seed}.jsonl")
     print(f"{len(plan.keys())} cases ({args.cases} per N_obs for N_obs in {list(args.obstacles)}), "
@@ -260,6 +260,8 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)")
     bench.add_argument("--terminal-safety", type=float, default=0.0, metavar="SECONDS",
                        help="terminal safety window (OcpSettings.terminal_safety; default 0, off)")
+    bench.add_argument("--motion-scale", type=float, default=1.0, metavar="K",
+                       help="obstacles take K horizons to travel their curves (default 1, the paper's: all stop at t_f)")
     bench.add_argument("--against", type=Path, metavar="RESULTS",
                        help="another run's records: add a table of success and cost differences on the same cases")
     bench.set_defaults(run=_bench)

@@ -15,7 +15,7 @@ PAPER_START = State(0.0, 5.0)
 PAPER_GOAL = State(40.0, 5.0)
 
 
-def table2_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None) -> Scenario:
+def table2_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None, motion_scale: float = 1.0) -> Scenario:
     """A case of the Table II family: the Section V.A setup with ``n_obstacles`` obstacles.
 
     Each obstacle, in turn, draws its four cubic Bézier control points (x uniform in [0, 40],
@@ -23,6 +23,10 @@ def table2_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None) -> 
     [0.5, 1.0] m. A draw whose circle overlaps the ego's covering circle at t = 0 (centre G of the
     start configuration) is rejected and drawn again, because such a case is infeasible before the
     planner starts; nothing else is rejected.
+
+    ``motion_scale`` stretches each obstacle's traversal of its curve to ``motion_scale * t_f``
+    (1 in the paper, where every obstacle stops at t_f): with more, obstacles are still moving at
+    t_f, which is what terminal safety is about.
     """
     if n_obstacles < 0:
         raise ValueError(f"n_obstacles must be >= 0, got {n_obstacles}")
@@ -37,7 +41,7 @@ def table2_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None) -> 
         points = rng.uniform(low, high, size=(4, 2))
         radius = float(rng.uniform(0.5, 1.0))
         if np.linalg.norm(points[0] - centre) > vehicle.radius + radius:
-            obstacles.append(Obstacle(radius, Bezier(points, PAPER_HORIZON)))
+            obstacles.append(Obstacle(radius, Bezier(points, PAPER_HORIZON * motion_scale)))
     return Scenario(PAPER_MAP, PAPER_HORIZON, PAPER_START, PAPER_GOAL, tuple(obstacles), vehicle)
 
 
