@@ -4,12 +4,17 @@
 
 Plans cycle through seeded Table II cases (N_obs 1..10). The planner is prepared first (every
 solver built), then warmed up; resident memory (VmRSS) is read after the warm-up and at every
-tenth of the run; the drift is the last reading less the first.
+tenth of the run; the drift is the last reading less the first. Beside it: the Python objects
+alive (``sys.getallocatedblocks``), which tells growth in Python from growth in native code, and
+with ``--trim`` glibc's ``malloc_trim(0)`` before each reading, which tells memory held free by
+the allocator from memory in use.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
+import sys
 import threading
 import time
 from collections import Counter
@@ -31,7 +36,15 @@ def main() -> None:
     parser.add_argument("--plans", type=int, default=10_000)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--warm-up", type=int, default=500)
+    parser.add_argument("--trim", action="store_true", help="return free heap to the system before each reading")
     args = parser.parse_args()
+    trim = ctypes.CDLL("libc.so.6").malloc_trim if args.trim else None
+
+    def reading() -> tuple[float, int]:
+        if trim is not None:
+            trim(0)
+        return resident_mb(), sys.getallocatedblocks()
+
     planner = Planner()
     planner.prepare(range(1, 11))
     outcomes: Counter[str] = Counter()
@@ -52,16 +65,18 @@ def main() -> None:
             thread.join()
 
     in_threads(0, args.warm_up)
-    before, began = resident_mb(), time.perf_counter()
+    (before, blocks_before), began = reading(), time.perf_counter()
     readings = []
     tenth = max(1, args.plans // 10)
     for offset in range(args.warm_up, args.warm_up + args.plans, tenth):
         in_threads(offset, min(tenth, args.warm_up + args.plans - offset))
-        readings.append(resident_mb())
-    after, elapsed = resident_mb(), time.perf_counter() - began
-    print("RSS after each tenth (MB): " + " ".join(f"{r:.1f}" for r in readings))
-    print(f"{args.plans} plans on {args.threads} thread(s) after {args.warm_up} warm-up plans: {elapsed:.0f} s, "
-          f"RSS {before:.1f} MB -> {after:.1f} MB (drift {after - before:+.1f} MB); outcomes {dict(outcomes)}")
+        readings.append(reading())
+    (after, blocks_after), elapsed = readings[-1], time.perf_counter() - began
+    print("RSS after each tenth (MB): " + " ".join(f"{r:.1f}" for r, _ in readings))
+    print("Python blocks after each tenth: " + " ".join(str(b) for _, b in readings))
+    print(f"{args.plans} plans on {args.threads} thread(s) after {args.warm_up} warm-up plans{' (malloc_trim)' if trim else ''}: "
+          f"{elapsed:.0f} s, RSS {before:.1f} MB -> {after:.1f} MB (drift {after - before:+.1f} MB), Python blocks "
+          f"{blocks_before} -> {blocks_after}; outcomes {dict(outcomes)}")
 
 
 if __name__ == "__main__":
