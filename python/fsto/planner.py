@@ -160,8 +160,11 @@ class Planner:
             # A search that finds nothing says less than the failed plan before it.
             if again.status is not PlanStatus.SEARCH_FAILED:
                 result = again
-        # Times already cover every run: they share the plan's clock.
-        return result if not retries else replace(result, stage1=replace(result.stage1, retries=retries))
+        if not retries:
+            return result
+        # The plan's times cover every run, the ones whose results were dropped too.
+        wall, cpu = clock.read()
+        return replace(result, stage1=replace(result.stage1, retries=retries), time_s=wall, cpu_s=cpu)
 
     def _search_then_optimize(
         self, scenario: Scenario, times: FloatArray, search: SearchSettings, clock: _Clock, deadline: float | None
