@@ -22,9 +22,14 @@ from fsto import (
     FstoError,
     MapBounds,
     Obstacle,
+    OcpSettings,
     Planner,
+    PlannerSettings,
     PlanResult,
     PlanStatus,
+    PredictionNoise,
+    Replanner,
+    ReplanSettings,
     Scenario,
     ScenarioError,
     State,
@@ -34,6 +39,7 @@ from fsto import (
 )
 from fsto.scenario_file import from_dict, to_dict
 from fsto.scenarios import paper_example
+from test_verify import dense_clearance
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
@@ -160,3 +166,43 @@ def test_constructors_reject_non_finite_and_out_of_range_values(fields: dict[str
         assert str(err)
         return
     assert math.isfinite(scenario.horizon) and scenario.horizon > 0 and math.isfinite(scenario.start.x)
+
+
+TERMINAL_PLANNER = Planner(PlannerSettings(ocp=OcpSettings(terminal_safety=5.0)))
+
+
+@settings(max_examples=max(10, PLAN_EXAMPLES // 2), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_terminal_safe_plans_on_adversarial_scenarios_are_honest(scenario: Scenario) -> None:
+    try:
+        result = TERMINAL_PLANNER.plan(scenario, budget_s=0.5)
+    except FstoError as err:
+        assert str(err)
+        return
+    if result.success:
+        trajectory = result.trajectory
+        assert trajectory is not None
+        assert verify(scenario, trajectory.t, trajectory.states, trajectory.controls, terminal_safety=5.0).passed
+
+
+REPLANNER = Replanner()
+
+
+@settings(max_examples=max(10, PLAN_EXAMPLES // 4), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(), st.integers(1, 40), st.floats(0.0, 2.0))
+def test_closed_loop_runs_on_adversarial_scenarios_are_honest(scenario: Scenario, elements: int, noise: float) -> None:
+    period = scenario.horizon / 80 * elements
+    REPLANNER.replan = ReplanSettings(period=period, duration=3 * period, noise=PredictionNoise(noise), budget_s=0.3)
+    try:
+        run = REPLANNER.run(scenario)
+    except FstoError as err:
+        assert str(err)
+        return
+    executed = run.executed
+    assert len(run.cycles) == 3 and len(executed.t) == 3 * elements + 1
+    assert np.isfinite(executed.states).all()
+    if scenario.obstacles:
+        assert run.certified_clearance is not None
+        # Whatever the planner did, "safe" is judged against the true motion: the brute-force
+        # clearance can only be larger than the certified bound.
+        assert dense_clearance(scenario, executed.t, executed.states, step=executed.t[-1] / 20_000) >= run.certified_clearance - 1e-9
