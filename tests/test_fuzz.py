@@ -2,8 +2,9 @@
 with an honest status or one of fsto's own exceptions, never another exception, and a success
 always passes the verifier.
 
-The CI profile tries 200 inputs per test (40 plans); ``pytest tests/test_fuzz.py
---hypothesis-profile=fuzz`` runs the long campaign (100,000 per test, 20,000 plans).
+The CI profile tries 200 inputs per test (40 plans, 20 terminal-safe plans, 10 closed-loop runs);
+``pytest tests/test_fuzz.py --hypothesis-profile=fuzz -o faulthandler_timeout=0`` runs the long
+campaign (100,000 per test, 20,000 plans).
 """
 
 from __future__ import annotations
