@@ -138,11 +138,11 @@ PLANNER = Planner()
 PLAN_EXAMPLES = max(20, settings().max_examples // 5)
 
 
-@settings(max_examples=PLAN_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(scenarios())
-def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
+def plans_honestly(planner: Planner, scenario: Scenario) -> None:
+    """One plan: fsto's own exception with a message, or a result that survives JSON and whose
+    success the verifier confirms with the planner's own terminal-safety window."""
     try:
-        result = PLANNER.plan(scenario, budget_s=0.5)
+        result = planner.plan(scenario, budget_s=0.5)
     except FstoError as err:
         assert str(err)
         return
@@ -151,7 +151,14 @@ def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
     if result.success:
         trajectory = result.trajectory
         assert trajectory is not None
-        assert verify(scenario, trajectory.t, trajectory.states, trajectory.controls).passed
+        window = planner.settings.ocp.terminal_safety
+        assert verify(scenario, trajectory.t, trajectory.states, trajectory.controls, terminal_safety=window).passed
+
+
+@settings(max_examples=PLAN_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
+    plans_honestly(PLANNER, scenario)
 
 
 @given(
@@ -175,15 +182,7 @@ TERMINAL_PLANNER = Planner(PlannerSettings(ocp=OcpSettings(terminal_safety=5.0))
 @settings(max_examples=max(10, PLAN_EXAMPLES // 2), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_terminal_safe_plans_on_adversarial_scenarios_are_honest(scenario: Scenario) -> None:
-    try:
-        result = TERMINAL_PLANNER.plan(scenario, budget_s=0.5)
-    except FstoError as err:
-        assert str(err)
-        return
-    if result.success:
-        trajectory = result.trajectory
-        assert trajectory is not None
-        assert verify(scenario, trajectory.t, trajectory.states, trajectory.controls, terminal_safety=5.0).passed
+    plans_honestly(TERMINAL_PLANNER, scenario)
 
 
 REPLANNER = Replanner()
