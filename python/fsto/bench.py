@@ -29,7 +29,7 @@ from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult
 from fsto.scenarios import table2_case
-from fsto.verify import Tolerances, braking_states, footprint_clearance
+from fsto.verify import Tolerances, braking_clearance
 
 METHODS = ("fsto", "straight")
 # Table II of the paper: per N_obs, Stage 1 / Stage 2 / competitor as
@@ -112,16 +112,6 @@ def _planner(method: str, pipeline: Pipeline) -> Planner:
 BRAKING_CHECK_S = 5.0
 
 
-def _braking_clearance(scenario: Scenario, result: PlanResult) -> float | None:
-    """Certified clearance of the vehicle braking at a_max from the plan's final state over
-    ``BRAKING_CHECK_S`` seconds after t_f: negative when the plan ends where that runs into an
-    obstacle."""
-    if result.trajectory is None or not scenario.obstacles:
-        return None
-    after, states = braking_states(scenario, result.trajectory.states[-1], BRAKING_CHECK_S, Tolerances().sample_step)
-    return footprint_clearance(scenario, scenario.horizon + after, states)[3]
-
-
 def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float) -> dict[str, Any]:
     s1, s2, check = result.stage1, result.stage2, result.verification
     node_feasible = (
@@ -143,7 +133,9 @@ def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float
         "certified_clearance": None if check is None else check.certified_clearance,
         "node_clearance": None if check is None else check.node_clearance,
         "final_distance": None if trajectory is None else math.hypot(trajectory.x[-1] - scenario.goal.x, trajectory.y[-1] - scenario.goal.y),
-        "braking_clearance": _braking_clearance(scenario, result),
+        # Negative when the plan ends where braking at a_max runs into an obstacle.
+        "braking_clearance": None if trajectory is None or not scenario.obstacles
+        else braking_clearance(scenario, trajectory.states[-1], BRAKING_CHECK_S, Tolerances().sample_step),
     }
 
 

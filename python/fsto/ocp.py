@@ -189,14 +189,7 @@ def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSetti
         return np.broadcast_to(radii + settings.safety_margin, (len(offsets), len(scenario.obstacles), len(times))).copy()
     h = float(times[1] - times[0])
     ego_step, ego_bow = _disc_motion_bounds(scenario, h, offsets)
-    bows = np.array([o.trajectory.interpolation_error(h) for o in scenario.obstacles])[None, :, None]
-    travel = np.linalg.norm(np.diff(scenario.obstacle_positions(times), axis=1), axis=2)[None]
-    delta = ego_step[:, None, None] + travel
-    # Node k bounds both the element before it and the one after it.
-    worst = np.maximum(np.pad(delta, ((0, 0), (0, 0), (1, 0))), np.pad(delta, ((0, 0), (0, 0), (0, 1))))
-    keep = radii + bows + ego_bow[:, None, None] + settings.safety_margin
-    distances: FloatArray = np.sqrt(keep**2 + worst**2 / 4.0)
-    return distances
+    return _keep_apart(scenario, scenario.obstacle_positions(times), h, ego_step, ego_bow, settings.safety_margin)
 
 
 def terminal_requirements(scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
@@ -210,18 +203,32 @@ def terminal_requirements(scenario: Scenario, settings: OcpSettings) -> tuple[Fl
     two samples an obstacle stays within its chord-error bound of a chord of length c, whose points
     lie at least ``sqrt(D^2 - c^2 / 4)`` from a point D away from both ends."""
     vehicle, goal = scenario.vehicle, scenario.goal
-    offsets, radius = vehicle.footprint()
+    offsets, _ = vehicle.footprint()
     times = scenario.horizon + np.linspace(0.0, settings.terminal_safety, settings.terminal_samples)
     positions = scenario.obstacle_positions(times)
     braking = goal.v**2 / (2.0 * vehicle.a_max) * np.sqrt(1.0 + (offsets * math.tan(abs(goal.phi)) / vehicle.wheelbase) ** 2)
+    # The disc is anywhere in its ball, not on a chord: it adds no travel between samples.
     spacing = float(times[1] - times[0])
-    bows = np.array([o.trajectory.interpolation_error(spacing) for o in scenario.obstacles])[None, :, None]
+    return positions, _keep_apart(scenario, positions, spacing, np.zeros_like(offsets), braking, settings.safety_margin)
+
+
+def _keep_apart(
+    scenario: Scenario, positions: FloatArray, spacing: float, ego_step: FloatArray, ego_spread: FloatArray, margin: float
+) -> FloatArray:
+    """The distance ``sqrt((R + r + e)^2 + delta^2 / 4)`` (discs, obstacles, samples) that keeps a
+    footprint disc and an obstacle ``margin`` apart between samples ``spacing`` apart. ``e`` adds
+    the obstacle's chord error, each disc's ``ego_spread`` and the margin; ``delta`` is the most
+    their offset moves over the intervals on either side of a sample: each disc's ``ego_step``
+    plus the obstacle's travel between its ``positions`` (obstacles, samples, 2)."""
+    _, radius = scenario.vehicle.footprint()
     radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
-    travel = np.linalg.norm(np.diff(positions, axis=1), axis=2)[None]
-    worst = np.maximum(np.pad(travel, ((0, 0), (0, 0), (1, 0))), np.pad(travel, ((0, 0), (0, 0), (0, 1))))
-    keep = radii + braking[:, None, None] + bows + settings.safety_margin
+    bows = np.array([o.trajectory.interpolation_error(spacing) for o in scenario.obstacles])[None, :, None]
+    delta = ego_step[:, None, None] + np.linalg.norm(np.diff(positions, axis=1), axis=2)[None]
+    # A sample bounds both the interval before it and the one after it.
+    worst = np.maximum(np.pad(delta, ((0, 0), (0, 0), (1, 0))), np.pad(delta, ((0, 0), (0, 0), (0, 1))))
+    keep = radii + bows + ego_spread[:, None, None] + margin
     distances: FloatArray = np.sqrt(keep**2 + worst**2 / 4.0)
-    return positions, distances
+    return distances
 
 
 def map_inset(scenario: Scenario, settings: OcpSettings) -> float:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -104,7 +104,7 @@ class Simulation:
             "format": FORMAT,
             "safe": self.safe,
             "certified_clearance": self.certified_clearance,
-            "executed": {name: getattr(trajectory, name).tolist() for name in ("t", "x", "y", "theta", "v", "phi", "a", "omega")},
+            "executed": {f.name: getattr(trajectory, f.name).tolist() for f in fields(Trajectory)},
             "cycles": [
                 {
                     "time": c.time, "status": c.status, "warm": c.warm, "executed": c.executed, "plan_time_s": c.plan_time_s,

@@ -151,12 +151,8 @@ def verify(
             gx, gy = _disc_centre(states, offset)
             gap = np.hypot(gx - at_nodes[..., 0], gy - at_nodes[..., 1]) - radius - obstacle_radii
             node_clearance = min(float(gap.min()), np.inf if node_clearance is None else node_clearance)
-        if terminal_safety > 0:
-            after, braking = braking_states(scenario, states[-1], terminal_safety, tolerances.sample_step)
-            # P drives an arc, not a chord, between braking samples: its chord error is added.
-            arc_bow = float(np.abs(np.diff(braking[:, 2])).max()) * float(np.hypot(*np.diff(braking[:, :2], axis=0).T).max()) / 8.0
-            if footprint_clearance(scenario, scenario.horizon + after, braking, arc_bow)[3] < -tolerances.clearance:
-                failures.append("terminal safety")
+        if terminal_safety > 0 and braking_clearance(scenario, states[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
+            failures.append("terminal safety")
     return Verification(
         not failures, tuple(failures), dynamics, bound, boundary, map_violation, *clearance,
         node_clearance=node_clearance, samples=len(times),
@@ -181,6 +177,15 @@ def braking_states(scenario: Scenario, final: FloatArray, duration: float, step:
     chord = travelled * np.sinc(turn / (2 * np.pi))
     x, y = x0 + chord * np.cos(theta0 + turn / 2), y0 + chord * np.sin(theta0 + turn / 2)
     return after, np.column_stack([x, y, theta, speed, np.full_like(after, phi)])
+
+
+def braking_clearance(scenario: Scenario, final: FloatArray, duration: float, step: float) -> float:
+    """Certified least clearance from the obstacles of the vehicle braking from state ``final`` at
+    t_f (:func:`braking_states`) over the next ``duration`` seconds."""
+    after, braking = braking_states(scenario, final, duration, step)
+    # P drives an arc, not a chord, between braking samples: its chord error is added.
+    arc_bow = float(np.abs(np.diff(braking[:, 2])).max()) * float(np.hypot(*np.diff(braking[:, :2], axis=0).T).max()) / 8.0
+    return footprint_clearance(scenario, scenario.horizon + after, braking, arc_bow)[3]
 
 
 def footprint_clearance(scenario: Scenario, times: FloatArray, states: FloatArray, path_bow: float = 0.0) -> tuple[float, float, int, float]:
