@@ -20,13 +20,14 @@ from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, PlanStatus, Trajectory
 from fsto.scenarios import paper_example
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE, EXIT_UNSAFE = 0, 2, 3, 4, 5, 6, 7
+EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE, EXIT_UNSAFE, EXIT_INFEASIBLE = 0, 2, 3, 4, 5, 6, 7, 8
 EXIT_CODES = {
     PlanStatus.SUCCESS: EXIT_OK,
     PlanStatus.SEARCH_FAILED: EXIT_SEARCH_FAILED,
     PlanStatus.NLP_FAILED: EXIT_NLP_FAILED,
     PlanStatus.VERIFICATION_FAILED: EXIT_VERIFICATION_FAILED,
     PlanStatus.DEADLINE: EXIT_DEADLINE,
+    PlanStatus.INFEASIBLE: EXIT_INFEASIBLE,
 }
 EXIT_HELP = """exit codes:
   0  success (verified)
@@ -35,7 +36,8 @@ EXIT_HELP = """exit codes:
   4  Stage 2: the NLP solver did not converge
   5  the verifier rejected the optimized trajectory
   6  the time budget ran out first (--budget-ms)
-  7  simulate: the executed motion came closer to an obstacle than allowed (not safe)"""
+  7  simulate: the executed motion came closer to an obstacle than allowed (not safe)
+  8  Stage 2 is infeasible: no motion from the start can meet some constraint (proved, no solve)"""
 
 
 def describe(scenario: Scenario, result: PlanResult) -> str:

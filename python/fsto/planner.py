@@ -16,7 +16,8 @@ import numpy as np
 from fsto.errors import InvalidInputError, StartBlockedError
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances, terminal_requirements
+from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, map_inset, node_times, required_distances, terminal_requirements
+from fsto.reach import first_conflict
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
 from fsto.rough import SearchSettings, rough_plan, start_wait_layers
 from fsto.verify import verify
@@ -142,7 +143,7 @@ class Planner:
                     f"NE = {settings.ocp.elements}, which needs {expected[0]} and {expected[1]}"
                 )
             warm = self._optimize(scenario, times, warm_start, Stage1Report("skipped", 0.0), clock, deadline, warm=True)
-            if warm.success or (deadline is not None and time.perf_counter() >= deadline):
+            if warm.status in (PlanStatus.SUCCESS, PlanStatus.INFEASIBLE) or (deadline is not None and time.perf_counter() >= deadline):
                 return warm
         if settings.init == "straight":
             return self._optimize(scenario, times, straight_line_guess(scenario, times), Stage1Report("skipped", 0.0), clock, deadline)
@@ -200,6 +201,12 @@ class Planner:
         positions = scenario.obstacle_positions(times)
         distances = required_distances(scenario, times, first)
         terminal = terminal_requirements(scenario, first) if first.terminal_safety > 0 else None
+        inset = map_inset(scenario, first) if first.keep_in_map else None
+        conflict = first_conflict(scenario, times, positions, distances, terminal, first.terminal_safety, inset)
+        if conflict is not None:
+            wall, cpu = clock.read()
+            proof = Stage2Report("infeasible", wall, first.solver, "warm" if warm else self.settings.init, return_status=conflict, cpu_s=cpu)
+            return PlanResult(PlanStatus.INFEASIBLE, stage1, proof, None, None, *total.read())
         # Room kept for the verifier and the result after the solver returns.
         solver_deadline = None if deadline is None else deadline - VERIFY_RESERVE_S
         build_time = solve_time = 0.0

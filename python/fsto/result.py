@@ -28,6 +28,8 @@ class PlanStatus(str, Enum):
     NLP_FAILED = "nlp_failed"
     VERIFICATION_FAILED = "verification_failed"
     DEADLINE = "deadline"
+    # Proved before solving (fsto.reach): no trajectory from the start meets the constraints.
+    INFEASIBLE = "infeasible"
 
 
 def _frozen_array(values: object) -> FloatArray:
@@ -114,7 +116,8 @@ class Stage1Report:
 
 @dataclass(frozen=True)
 class Stage2Report:
-    """``status``: converged, not_converged or skipped; ``return_status`` is the solver's own word.
+    """``status``: converged, not_converged, infeasible (no solver ran: ``return_status`` says which
+    constraint no motion from the start can meet) or skipped; ``return_status`` is the solver's own word.
     ``solver``, ``iterations`` and ``return_status`` are those of the last of ``attempts`` solves
     (the first solver, then its fallbacks until one converges); the times cover all of them.
     ``time_s`` covers the whole stage (warm start, parameters, solve); ``build_time_s`` is the part
