@@ -2,8 +2,9 @@
 
 use crate::error::{finite, positive, Error, Result};
 
-/// Bytes of search state per node: one byte for the parent move and closed flag, eight for g.
-pub const SEARCH_BYTES_PER_NODE: u64 = 9;
+/// Bytes of search state per node: one byte for the parent move and closed flag, eight for g,
+/// and on large grids up to one more for the hash map the search starts with (`visits`).
+pub const SEARCH_BYTES_PER_NODE: u64 = 10;
 
 /// Default for [`Grid::new`]'s memory limit: 1 GiB.
 pub const DEFAULT_MAX_MEMORY_BYTES: u64 = 1 << 30;

@@ -6,6 +6,7 @@ pub mod error;
 pub mod grid;
 pub mod raster;
 pub mod search;
+mod visits;
 
 #[cfg(feature = "python")]
 mod bindings;

@@ -23,6 +23,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::{finite, Error, Result};
 use crate::grid::{Grid, Occupancy};
+use crate::visits::{Arrays, MapThenArrays, Visits, ARRAYS_UP_TO};
 
 /// Moves as node steps `(di, dj)`; each also advances one time layer.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -216,6 +217,22 @@ impl Heuristic {
 
 /// Runs the 3D A* from the node nearest to `start` at t = 0.
 pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Result<Outcome> {
+    let nodes = occupancy.grid().nodes();
+    if nodes <= ARRAYS_UP_TO {
+        search_with(occupancy, moves, start, goal, params, Arrays::new(nodes))
+    } else {
+        search_with(occupancy, moves, start, goal, params, MapThenArrays::new(nodes))
+    }
+}
+
+fn search_with<V: Visits>(
+    occupancy: &Occupancy,
+    moves: &MoveSet,
+    start: (f64, f64),
+    goal: (f64, f64),
+    params: &SearchParams,
+    mut visits: V,
+) -> Result<Outcome> {
     let began = Instant::now();
     let grid = occupancy.grid();
     if let Some(reach) = occupancy.swept_reach() {
@@ -265,11 +282,9 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
     let layer_size = nx * ny;
     let lengths = moves.lengths(grid);
     let heuristic = Heuristic::new(grid, moves, goal, weight);
-    let mut state = vec![0u8; grid.nodes()];
-    let mut g = vec![0f64; grid.nodes()];
     let mut open = BinaryHeap::new();
     let start_node = grid.node_index(i0, j0, k0);
-    state[start_node] = START;
+    visits.set(start_node, START, 0.0);
     open.push(Entry { f: heuristic.at(grid.x.coord(i0), grid.y.coord(j0), k0), layer: k0 as u32, node: start_node as u32 });
 
     let mut expanded = 0u64;
@@ -277,7 +292,7 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
     let finish = |status, path, cost, expanded, deepest_layer| Outcome { status, path, cost, expanded, deepest_layer, elapsed: began.elapsed() };
     while let Some(Entry { f, layer, node }) = open.pop() {
         let node = node as usize;
-        if state[node] & CLOSED != 0 {
+        if visits.state(node) & CLOSED != 0 {
             continue;
         }
         if params.max_expansions.is_some_and(|limit| expanded >= limit) {
@@ -286,13 +301,13 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
         if expanded % CLOCK_EVERY == 0 && params.time_limit.is_some_and(|limit| began.elapsed() >= limit) {
             return Ok(finish(Status::TimeLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer));
         }
-        state[node] |= CLOSED;
+        visits.mark(node, CLOSED);
         expanded += 1;
         let k = layer as usize;
         deepest_layer = deepest_layer.max(k);
         let (j, i) = ((node - k * layer_size) / nx, (node - k * layer_size) % nx);
         if k == nt - 1 {
-            let path = backtrack(&state, grid, moves, [i, j, k]);
+            let path = backtrack(&visits, grid, moves, [i, j, k]);
             return Ok(finish(Status::Found, path, f, expanded, deepest_layer));
         }
         for (m, &(di, dj)) in moves.steps.iter().enumerate() {
@@ -304,14 +319,13 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
                 continue;
             }
             let next = grid.node_index(ni, nj, k + 1);
-            let reached = state[next];
+            let reached = visits.state(next);
             if reached & CLOSED != 0 {
                 continue;
             }
-            let cost = g[node] + lengths[m];
-            if reached == 0 || cost < g[next] {
-                g[next] = cost;
-                state[next] = m as u8 + 1;
+            let cost = visits.cost(node) + lengths[m];
+            if reached == 0 || cost < visits.cost(next) {
+                visits.set(next, m as u8 + 1, cost);
                 let f = cost + heuristic.at(grid.x.coord(ni), grid.y.coord(nj), k + 1);
                 open.push(Entry { f, layer: layer + 1, node: next as u32 });
             }
@@ -326,11 +340,11 @@ fn step(index: usize, delta: i32, count: usize) -> Option<usize> {
     (0..count as i64).contains(&moved).then_some(moved as usize)
 }
 
-fn backtrack(state: &[u8], grid: &Grid, moves: &MoveSet, end: [usize; 3]) -> Vec<[usize; 3]> {
+fn backtrack(visits: &impl Visits, grid: &Grid, moves: &MoveSet, end: [usize; 3]) -> Vec<[usize; 3]> {
     let mut path = vec![end];
     let [mut i, mut j, mut k] = end;
     loop {
-        let code = state[grid.node_index(i, j, k)] & !CLOSED;
+        let code = visits.state(grid.node_index(i, j, k)) & !CLOSED;
         if code == START {
             break;
         }
@@ -354,6 +368,27 @@ mod tests {
 
     fn paper_grid() -> Grid {
         Grid::new(0.0, 40.0, 0.0, 10.0, 40.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap()
+    }
+
+    #[test]
+    fn a_large_grid_searched_through_the_map_finds_what_the_arrays_find() {
+        let grid = Grid::new(0.0, 200.0, 0.0, 50.0, 200.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        assert!(grid.nodes() > 1 << 20, "large enough to start with the map");
+        let times: Vec<f64> = (0..=20).map(|n| n as f64 * 10.0).collect();
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for (centre, speed) in [(60.0, 0.1), (120.0, -0.15), (170.0, 0.05)] {
+            x.extend(times.iter().map(|_| centre));
+            y.extend(times.iter().map(|t| (25.0 + speed * t).rem_euclid(50.0)));
+        }
+        let obstacles = Obstacles::new(times, x, y, vec![12.0, 15.0, 10.0]).unwrap();
+        let moves = MoveSet::forward();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(2.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept).unwrap();
+        let params = SearchParams::default();
+        let mapped = search(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
+        let reference = search_with(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params, Arrays::new(grid.nodes())).unwrap();
+        assert_eq!(mapped.status, Status::Found);
+        assert!(mapped.path.iter().any(|node| node[1] != 25), "the obstacles force a detour");
+        assert_eq!((mapped.path, mapped.cost, mapped.expanded), (reference.path, reference.cost, reference.expanded));
     }
 
     #[test]
