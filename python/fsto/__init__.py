@@ -12,6 +12,7 @@ from fsto._core import (
     rasterize,
     search,
 )
+from fsto.allocator import tune_allocator
 from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, PlanningFailedError, SolverError, StartBlockedError
 from fsto.model import (
     Bezier,
@@ -54,6 +55,7 @@ __all__ = [
     "Trajectory",
     "Verification",
     "plan",
+    "tune_allocator",
     "verify",
     "Bezier",
     "ConstantVelocity",

@@ -1,0 +1,40 @@
+"""glibc malloc settings for long-running planning services.
+
+IPOPT and MUMPS allocate and free work arrays of a few hundred kilobytes on every solve. glibc
+raises its mmap threshold each time such a block is freed, so later ones come from the heap, and
+the heap keeps what fragments: in one process, 500 IPOPT plans of the same 20 scenarios grew the
+resident set by 9 MB, and 10,000 Table II plans by 27.6 MB, while Python's own objects stayed flat.
+Fixed thresholds (what ``MALLOC_MMAP_THRESHOLD_`` and ``MALLOC_TRIM_THRESHOLD_`` set at process
+start) keep large blocks in mmap and return freed heap tops; the same 500 plans then grew it by
+0.5 MB (the README has the figures, ``benches/soak.py`` measures them).
+
+The settings are process-wide: every later allocation of the threshold or more costs an mmap, so
+fsto never applies them on its own.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+from fsto.errors import InvalidInputError
+
+# glibc's mallopt parameters (malloc.h) and its ceiling for the mmap threshold on 64-bit systems.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_MAX = 32 * 1024 * 1024
+
+
+def tune_allocator(threshold_bytes: int = 128 * 1024) -> bool:
+    """Fixes glibc's mmap and trim thresholds at ``threshold_bytes`` for this process, which stops
+    the slow growth of resident memory over many plans. Returns False, changing nothing, where
+    the C library is not glibc."""
+    if isinstance(threshold_bytes, bool) or not isinstance(threshold_bytes, int) or not 0 < threshold_bytes <= _MMAP_THRESHOLD_MAX:
+        raise InvalidInputError(f"threshold_bytes must be an integer in 1..{_MMAP_THRESHOLD_MAX}, got {threshold_bytes!r}")
+    try:
+        libc = ctypes.CDLL(None)
+    except OSError:
+        return False
+    # gnu_get_libc_version exists in glibc alone, whose mallopt honours both parameters.
+    if not (hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallopt")):
+        return False
+    mallopt = libc.mallopt
+    return bool(mallopt(_M_MMAP_THRESHOLD, threshold_bytes)) and bool(mallopt(_M_TRIM_THRESHOLD, threshold_bytes))
