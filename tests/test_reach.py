@@ -66,15 +66,26 @@ def test_a_terminal_row_out_of_reach_is_reported_at_once_instead_of_stalling_fat
     assert plain.status is PlanStatus.INFEASIBLE and "inside the map" in plain.stage2.return_status
 
 
-def test_an_obstacle_parked_on_the_start_makes_the_node_rows_infeasible() -> None:
+def test_an_obstacle_parked_on_the_start_makes_the_hard_node_rows_infeasible() -> None:
     base = table2_case(3, 7)
-    assert Planner(PlannerSettings(init="straight")).plan(base).status is not PlanStatus.INFEASIBLE
     parked = replace(base, obstacles=(*base.obstacles, Obstacle(3.0, ConstantVelocity((base.start.x + 1.0, base.start.y)))))
     # Stage 1 sees it first; the straight-line start, which skips Stage 1, meets the proof.
     assert Planner().plan(parked).stage1.status == "start_blocked"
-    result = Planner(PlannerSettings(init="straight")).plan(parked)
+    hard = PlannerSettings(init="straight", ocp=OcpSettings(elastic=False))
+    assert Planner(hard).plan(base).status is not PlanStatus.INFEASIBLE
+    result = Planner(hard).plan(parked)
     assert result.status is PlanStatus.INFEASIBLE and result.trajectory is None
     assert "obstacle 3" in result.stage2.return_status and "t = 0.5 s" in result.stage2.return_status
+    # The elastic rows can always be met: the solver runs, and the verifier judges its plan.
+    elastic = Planner(PlannerSettings(init="straight")).plan(parked)
+    assert elastic.status is not PlanStatus.INFEASIBLE and elastic.stage2.iterations > 0
+
+
+def test_the_proof_never_blocks_a_plan_that_verifies() -> None:
+    """Table II case (3, 702): the rows of node 1 ask 1.5 cm more than the vehicle at rest can give,
+    but they carry the elastic slack, and the plan verifies with the true obstacle motion."""
+    result = Planner().plan(table2_case(3, 702))
+    assert result.success and result.verification is not None and result.verification.min_clearance > 0
 
 
 def test_an_end_speed_the_controls_cannot_reach_is_infeasible() -> None:

@@ -202,7 +202,7 @@ class Planner:
         distances = required_distances(scenario, times, first)
         terminal = terminal_requirements(scenario, first) if first.terminal_safety > 0 else None
         inset = map_inset(scenario, first) if first.keep_in_map else None
-        conflict = first_conflict(scenario, times, positions, distances, terminal, first.terminal_safety, inset)
+        conflict = first_conflict(scenario, times, positions, distances, terminal, first.terminal_safety, inset, first.elastic)
         if conflict is not None:
             wall, cpu = clock.read()
             proof = Stage2Report("infeasible", wall, first.solver, "warm" if warm else self.settings.init, return_status=conflict, cpu_s=cpu)

@@ -6,7 +6,10 @@ turns by at most ``s_k tan(phi_max) / L``, and a point d ahead of P moves by at 
 ``s_k + |d| min(2, s_k tan(phi_max) / L)``. A row that asks a footprint disc to keep farther from
 an obstacle than the farthest place it can reach, a map row the body's centre cannot reach, or an
 end speed or steering angle the bounded controls cannot reach, makes the problem infeasible whatever
-the solver and its start. Such a problem is reported as ``infeasible`` at once instead of being
+the solver and its start. Only hard rows prove anything: the elastic slack of fsto's default
+formulation lets the collision rows of the intermediate nodes always be met (and a plan whose slack
+stays within the rows' safety margins still verifies), so with it only the last node's rows count,
+with the terminal and map rows. Such a problem is reported as ``infeasible`` at once instead of being
 handed to a solver that would spend its budget, or, in fatrop's restoration phase, never return.
 """
 
@@ -48,13 +51,16 @@ def first_conflict(
     terminal: tuple[FloatArray, FloatArray] | None,
     terminal_safety: float,
     map_inset: float | None,
+    elastic: bool,
 ) -> str | None:
     """Why the OCP on the nodes ``times`` has no solution, or None when this proves nothing.
 
     ``positions`` (obstacles, nodes, 2) and ``distances`` (discs, obstacles, nodes) are the node
     collision rows, imposed from node 1 on; ``terminal`` the rows at t_f for the obstacles over
-    ``[t_f, t_f + terminal_safety]``, as :func:`fsto.ocp.terminal_requirements` gives them; ``map_inset`` how far inside the map the
-    body's centre must stay at each node from node 1 on (None: no map rows)."""
+    ``[t_f, t_f + terminal_safety]``, as :func:`fsto.ocp.terminal_requirements` gives them;
+    ``map_inset`` how far inside the map the body's centre must stay at each node from node 1 on
+    (None: no map rows). With ``elastic`` the collision rows of nodes 1 to NE - 1 carry a slack
+    and can always be met, so only the last node's rows count."""
     vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
     h = float(times[1] - times[0])
     # a_0 and omega_0 are the start's; the later elements' controls are free within their bounds.
@@ -70,22 +76,21 @@ def first_conflict(
     reach = point_reach(scenario, s, offsets)
     angle = np.array([math.cos(start.theta), math.sin(start.theta)])
     origins = np.array([start.x, start.y])[None, :] + offsets[:, None] * angle[None, :]
-    checks = [(times, positions, distances, reach)]
+    # (where the disc is, obstacle instants, obstacle places, distances, reach, first row imposed)
+    checks = [("", times, positions, distances, reach, len(times) - 1 if elastic else 1)]
     if terminal is not None:
         samples = terminal[0].shape[1]
         instants = scenario.horizon + np.linspace(0.0, terminal_safety, samples)
-        checks.append((instants, terminal[0], terminal[1], np.repeat(reach[:, -1:], samples, axis=1)))
-    for instants, places, required, reachable in checks:
+        checks.append((f" at t_f = {scenario.horizon:g} s", instants, terminal[0], terminal[1], np.repeat(reach[:, -1:], samples, axis=1), 0))
+    for when, instants, places, required, reachable, first in checks:
         if places.size == 0:
             continue
         # (discs, obstacles, samples): the farthest a disc centre can get from the obstacle.
         farthest = np.linalg.norm(places[None, :, :, :] - origins[:, None, None, :], axis=3) + reachable[:, None, :]
         missing = required - farthest > TOLERANCE * (1.0 + required)
-        if instants is times:
-            missing[:, :, 0] = False
+        missing[:, :, :first] = False
         if missing.any():
             disc, obstacle, sample = (int(i) for i in np.argwhere(missing)[0])
-            when = "" if instants is times else f" at t_f = {scenario.horizon:g} s"
             return (
                 f"footprint disc {disc}{when} must keep {required[disc, obstacle, sample]:.6g} m from where obstacle {obstacle} is "
                 f"at t = {instants[sample]:g} s, but no motion from the start gets it farther than {farthest[disc, obstacle, sample]:.6g} m"
