@@ -1,9 +1,9 @@
 """glibc malloc settings for long-running planning services.
 
-IPOPT and MUMPS allocate and free work arrays of a few hundred kilobytes on every solve. glibc
-raises its mmap threshold each time such a block is freed, so later ones come from the heap, and
-the heap keeps what fragments: in one process, 500 IPOPT plans of the same 20 scenarios grew the
-resident set by 9 MB, and 10,000 Table II plans by 27.6 MB, while Python's own objects stayed flat.
+IPOPT and MUMPS allocate and free work arrays of megabytes on every solve. glibc raises its mmap
+threshold each time such a block is freed, so later ones come from the heap, and the heap keeps
+what fragments: in one process, 500 IPOPT plans of the same 20 scenarios grew the resident set by
+9 MB, while Python's own objects stayed flat.
 Fixed thresholds (what ``MALLOC_MMAP_THRESHOLD_`` and ``MALLOC_TRIM_THRESHOLD_`` set at process
 start) keep large blocks in mmap and return freed heap tops; the same 500 plans then grew it by
 0.5 MB (the README has the figures, ``benches/soak.py`` measures them).

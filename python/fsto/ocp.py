@@ -473,6 +473,11 @@ def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]
                 # Measured on 40 Table II cases at N_obs = 10: 46 median iterations against 73 for
                 # the monotone default, and 97 % converged against 87 %.
                 "mu_strategy": "adaptive",
+                # MUMPS's work space over its estimate; IPOPT's 1000 % allocates and frees megabytes
+                # per solve, which glibc's heap keeps. 10,000 Table II plans (benches/soak.py) grew
+                # the resident set by 15.3 MB at 100 % against 26.9 MB, with the same outcomes.
+                # IPOPT raises it itself when MUMPS runs short.
+                "mumps_mem_percent": 100,
             }
         }
     return common | {
