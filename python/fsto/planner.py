@@ -4,12 +4,13 @@ verifier, wired together. A :class:`Planner` builds each NLP solver once and reu
 from __future__ import annotations
 
 import math
+import queue
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -210,7 +211,8 @@ class Planner:
         # Room kept for the verifier and the result after the solver returns.
         solver_deadline = None if deadline is None else deadline - VERIFY_RESERVE_S
         build_time = solve_time = 0.0
-        solution, ran_out, attempt, ocp = None, False, 0, first
+        solution, ran_out, attempt, solved_by = None, False, 0, first
+        stalled: list[str] = []
         # A warm start tries the first solver alone: the fallbacks belong to the plan that follows.
         for attempt, ocp in enumerate(first.attempts()[:1] if warm else first.attempts(), start=1):
             shape = replace(ProblemShape.of(scenario, ocp), warm=warm)
@@ -220,10 +222,22 @@ class Planner:
                     ran_out = True
                     break
                 shape = replace(shape, max_iterations=cap)
-            with self._borrow(shape) as (problem, built):
-                solution = problem.solve(scenario, ocp, guess, positions, distances, solver_deadline, terminal)
+            def call(problem: TrajectoryProblem, ocp: OcpSettings = ocp) -> OcpSolution:
+                return problem.solve(scenario, ocp, guess, positions, distances, solver_deadline, terminal)
+
+            limit = self._stall_limit(shape, solver_deadline)
+            returned, built_s, worker_cpu = self._watched_solve(shape, limit, call)
+            build_time += built_s
+            for clock_ in (clock, total):
+                clock_.add_cpu(worker_cpu)
+            if returned is None:
+                stalled.append(f"{shape.solver} did not return within {limit:.3g} s")
+                if solver_deadline is not None and time.perf_counter() >= solver_deadline:
+                    ran_out = True
+                    break
+                continue
+            solution, solved_by = returned, ocp
             self._learn_rate(shape, solution)
-            build_time += problem.build_time_s if built else 0.0
             solve_time += solution.time_s
             if solution.converged:
                 break
@@ -233,10 +247,16 @@ class Planner:
         wall, cpu = clock.read()
         init = "warm" if warm else self.settings.init
         if solution is None:
-            skipped = Stage2Report("skipped", wall, first.solver, init, cpu_s=cpu)
-            return PlanResult(PlanStatus.DEADLINE, stage1, skipped, None, None, *total.read())
+            if not stalled:
+                skipped = Stage2Report("skipped", wall, first.solver, init, cpu_s=cpu)
+                return PlanResult(PlanStatus.DEADLINE, stage1, skipped, None, None, *total.read())
+            lost = Stage2Report(
+                "stalled", wall, first.solver, init, return_status="; ".join(stalled) + " (its thread was left to it)",
+                build_time_s=build_time, cpu_s=cpu, attempts=attempt,
+            )
+            return PlanResult(PlanStatus.DEADLINE if ran_out else PlanStatus.NLP_FAILED, stage1, lost, None, None, *total.read())
         stage2 = Stage2Report(
-            "converged" if solution.converged else "not_converged", wall, ocp.solver, init,
+            "converged" if solution.converged else "not_converged", wall, solved_by.solver, init,
             iterations=solution.iterations, cost=solution.cost, return_status=solution.return_status,
             solve_time_s=solve_time, build_time_s=build_time, cpu_s=cpu, attempts=attempt,
         )
@@ -255,6 +275,55 @@ class Planner:
         else:
             status = PlanStatus.SUCCESS
         return PlanResult(status, stage1, stage2, trajectory, verification, *total.read())
+
+    # --- solving on a watched thread -------------------------------------------------------
+
+    def _watched_solve(
+        self, shape: ProblemShape, wait_s: float, call: Callable[[TrajectoryProblem], OcpSolution]
+    ) -> tuple[OcpSolution | None, float, float]:
+        """Runs ``call`` on a solver of ``shape`` in a worker thread and waits at most ``wait_s``.
+        Returns the solution (None if the solver had not returned), the time spent building the
+        solver and the worker's CPU time. fatrop's search-direction loop has no exit of its own
+        (a fuzzed 3600 s horizon never left it); a solver that does not return is left to its
+        thread, which gives it back to the pool if it ever does, and the plan goes on without it."""
+        with self._lock:
+            idle = self._idle.setdefault(shape, [])
+            problem = idle.pop() if idle else None
+        built_s = 0.0
+        if problem is None:
+            with _BUILD_LOCK:
+                problem = TrajectoryProblem(shape)
+            built_s = problem.build_time_s
+        outcome: dict[str, Any] = {}
+        finished = threading.Event()
+
+        def work() -> None:
+            started = time.thread_time()
+            try:
+                outcome["solution"] = call(problem)
+            except BaseException as err:  # handed to the waiting thread, which raises it
+                outcome["error"] = err
+            finally:
+                outcome["cpu"] = time.thread_time() - started
+                with self._lock:
+                    self._idle[shape].append(problem)
+
+        _SolverThread.run_soon(work, finished.set)
+        if not finished.wait(wait_s):
+            return None, built_s, 0.0
+        if "error" in outcome:
+            raise outcome["error"]
+        solution: OcpSolution = outcome["solution"]
+        return solution, built_s, float(outcome["cpu"])
+
+    def _stall_limit(self, shape: ProblemShape, solver_deadline: float | None) -> float:
+        """How long a solve may take before it counts as stalled: past the deadline by a margin of
+        two iterations (IPOPT stops after the iteration that passes it), or without one, four
+        times its iteration cap at the learnt time per iteration, and at least a second."""
+        rate = self._rate(shape)
+        if solver_deadline is not None:
+            return max(0.0, solver_deadline - time.perf_counter()) + max(STALL_MARGIN_S, 2 * rate)
+        return max(1.0, 4 * shape.max_iterations * rate)
 
     # --- fitting solves into a deadline ---------------------------------------------------
 
@@ -300,17 +369,51 @@ class Planner:
 DEADLINE_CAPS = (10, 20, 40, 80, 160)
 RATE_SAFETY = 1.3
 VERIFY_RESERVE_S = 0.002
+STALL_MARGIN_S = 0.003
+
+
+class _SolverThread:
+    """A thread that runs solves handed to it, one at a time. The threads are shared by every
+    planner and kept between solves: a fresh thread per solve cost about 1 ms of a 17 ms plan."""
+
+    _idle: list[_SolverThread] = []
+    _lock = threading.Lock()
+
+    def __init__(self) -> None:
+        self._jobs: queue.SimpleQueue[tuple[Callable[[], None], Callable[[], None]]] = queue.SimpleQueue()
+        threading.Thread(target=self._serve, name="fsto-solver", daemon=True).start()
+
+    @classmethod
+    def run_soon(cls, job: Callable[[], None], then: Callable[[], None]) -> None:
+        """Runs ``job`` on an idle thread, or a new one when all are busy (or stuck), and ``then``
+        once the thread is idle again, so that a caller woken by ``then`` finds it idle."""
+        with cls._lock:
+            thread = cls._idle.pop() if cls._idle else None
+        (thread or cls())._jobs.put((job, then))
+
+    def _serve(self) -> None:
+        while True:
+            job, then = self._jobs.get()
+            job()
+            with self._lock:
+                self._idle.append(self)
+            then()
 
 
 class _Clock:
-    """Wall time and this thread's CPU time since creation (the thread runs the Rust search and
-    the solver itself, so its CPU time is the plan's)."""
+    """Wall time and CPU time since creation: this thread's (it runs the Rust search), plus what
+    :meth:`add_cpu` counts for the solver's worker thread."""
 
     def __init__(self) -> None:
         self.wall, self.cpu = time.perf_counter(), time.thread_time()
+        self.other_cpu = 0.0
+
+    def add_cpu(self, seconds: float) -> None:
+        """Counts CPU time the plan spent on another thread (the watched solver's)."""
+        self.other_cpu += seconds
 
     def read(self) -> tuple[float, float]:
-        return time.perf_counter() - self.wall, time.thread_time() - self.cpu
+        return time.perf_counter() - self.wall, time.thread_time() - self.cpu + self.other_cpu
 
 
 _DEFAULT_PLANNERS: dict[PlannerSettings, Planner] = {}

@@ -1,0 +1,75 @@
+"""A solver that does not return: the plan goes on without it, within its budget, and the solver
+rejoins the pool if it ever returns."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from fsto import OcpSettings, Planner, PlannerSettings, PlanStatus
+from fsto.ocp import ProblemShape, TrajectoryProblem
+from fsto.scenarios import paper_example
+
+HERE = Path(__file__).parent
+
+# fatrop never returns on this fuzzed scenario (3600 s horizon, h = 45 s): its search-direction
+# loop keeps failing to factorize. The child process is ended after the test, stuck thread and all.
+CHILD = """
+import json, sys, time
+from fsto import Planner
+from fsto.scenario_file import load
+scenario = load(sys.argv[1])
+report = {}
+for name, budget in (("budget", 0.5), ("none", None)):
+    began = time.perf_counter()
+    result = Planner().plan(scenario, budget_s=budget)
+    report[name] = [result.status.value, result.stage2.status, result.stage2.solver, result.stage2.attempts,
+                    result.stage2.return_status, time.perf_counter() - began, result.stage2.build_time_s]
+print(json.dumps(report))
+"""
+
+
+def test_a_fatrop_stall_ends_in_the_budget_or_falls_back_to_ipopt() -> None:
+    run = subprocess.run([sys.executable, "-c", CHILD, str(HERE / "data" / "fatrop_stall.json")], capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    status, stage2, solver, attempts, why, wall, build = report["budget"]
+    assert (status, stage2, attempts) == ("deadline", "stalled", 1) and "fatrop did not return" in why
+    assert wall - build < 0.5 + 0.05  # the budget, with its solver build outside it
+    status, stage2, solver, attempts, why, wall, build = report["none"]
+    assert (status, stage2, solver, attempts) == ("success", "converged", "ipopt", 2)
+
+
+def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pytest.MonkeyPatch) -> None:
+    release = threading.Event()
+    original = TrajectoryProblem.solve
+
+    def held(self: TrajectoryProblem, *args: object, **kwargs: object) -> object:
+        assert release.wait(30)
+        return original(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    planner = Planner(PlannerSettings(ocp=OcpSettings(fallback=()), retry_waits=()))
+    scenario = paper_example()
+    assert planner.plan(scenario).success
+    shape = ProblemShape.of(scenario, planner.settings.ocp)
+    assert planner.solver_count(shape) == 1
+    monkeypatch.setattr(TrajectoryProblem, "solve", held)
+    # Without a budget a solve may take four times its iteration cap at the learnt rate, and at
+    # least a second, before the plan goes on without it.
+    result = planner.plan(scenario)
+    assert result.status is PlanStatus.NLP_FAILED and result.stage2.status == "stalled" and result.trajectory is None
+    assert "fatrop did not return within 1 s" in result.stage2.return_status
+    assert planner.solver_count(shape) == 0  # still with its thread
+    release.set()
+    deadline = time.perf_counter() + 30
+    while planner.solver_count(shape) == 0 and time.perf_counter() < deadline:
+        time.sleep(0.01)
+    assert planner.solver_count(shape) == 1
+    monkeypatch.undo()
+    assert planner.plan(scenario).success
