@@ -117,7 +117,8 @@ class Stage1Report:
 @dataclass(frozen=True)
 class Stage2Report:
     """``status``: converged, not_converged, infeasible (no solver ran: ``return_status`` says which
-    constraint no motion from the start can meet) or skipped; ``return_status`` is the solver's own word.
+    constraint no motion from the start can meet), stalled (no solver returned in time, and the plan
+    went on without it) or skipped; ``return_status`` is the solver's own word.
     ``solver``, ``iterations`` and ``return_status`` are those of the last of ``attempts`` solves
     (the first solver, then its fallbacks until one converges); the times cover all of them.
     ``time_s`` covers the whole stage (warm start, parameters, solve); ``build_time_s`` is the part
