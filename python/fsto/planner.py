@@ -317,13 +317,14 @@ class Planner:
         return solution, built_s, float(outcome["cpu"])
 
     def _stall_limit(self, shape: ProblemShape, solver_deadline: float | None) -> float:
-        """How long a solve may take before it counts as stalled: past the deadline by a margin of
-        two iterations (IPOPT stops after the iteration that passes it), or without one, four
-        times its iteration cap at the learnt time per iteration, and at least a second."""
-        rate = self._rate(shape)
-        if solver_deadline is not None:
-            return max(0.0, solver_deadline - time.perf_counter()) + max(STALL_MARGIN_S, 2 * rate)
-        return max(1.0, 4 * shape.max_iterations * rate)
+        """How long a solve may take before it counts as stalled: four times its iteration cap at
+        the learnt time per iteration, and at least a second; with a deadline, until the deadline
+        and then that long again but at least 50 ms. A solve that merely runs late keeps its
+        solver and its result this way; only a stuck one is left behind."""
+        expected = 4 * shape.max_iterations * self._rate(shape)
+        if solver_deadline is None:
+            return max(STALL_FLOOR_S, expected)
+        return max(0.0, solver_deadline - time.perf_counter()) + max(STALL_FLOOR_PAST_DEADLINE_S, expected)
 
     # --- fitting solves into a deadline ---------------------------------------------------
 
@@ -369,7 +370,8 @@ class Planner:
 DEADLINE_CAPS = (10, 20, 40, 80, 160)
 RATE_SAFETY = 1.3
 VERIFY_RESERVE_S = 0.002
-STALL_MARGIN_S = 0.003
+STALL_FLOOR_S = 1.0
+STALL_FLOOR_PAST_DEADLINE_S = 0.05
 
 
 class _SolverThread:
