@@ -41,7 +41,8 @@ def test_a_fatrop_stall_ends_in_the_budget_or_falls_back_to_ipopt() -> None:
     report = json.loads(run.stdout)
     status, stage2, solver, attempts, why, wall, build = report["budget"]
     assert (status, stage2, attempts) == ("deadline", "stalled", 1) and "fatrop did not return" in why
-    assert wall - build < 0.5 + 0.05  # the budget, with its solver build outside it
+    # The budget and a quarter of it, the time a late solve keeps its solver; the build is outside.
+    assert wall - build < 0.5 * 1.25 + 0.05
     status, stage2, solver, attempts, why, wall, build = report["none"]
     assert (status, stage2, solver, attempts) == ("success", "converged", "ipopt", 2)
 

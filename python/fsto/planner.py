@@ -319,12 +319,12 @@ class Planner:
     def _stall_limit(self, shape: ProblemShape, solver_deadline: float | None) -> float:
         """How long a solve may take before it counts as stalled: four times its iteration cap at
         the learnt time per iteration, and at least a second; with a deadline, until the deadline
-        and then that long again but at least 50 ms. A solve that merely runs late keeps its
-        solver and its result this way; only a stuck one is left behind."""
-        expected = 4 * shape.max_iterations * self._rate(shape)
+        and then a quarter of that time more, at least 50 ms. A solve that merely runs late keeps
+        its solver and its result this way; only a stuck one is left behind."""
         if solver_deadline is None:
-            return max(STALL_FLOOR_S, expected)
-        return max(0.0, solver_deadline - time.perf_counter()) + max(STALL_FLOOR_PAST_DEADLINE_S, expected)
+            return max(STALL_FLOOR_S, 4 * shape.max_iterations * self._rate(shape))
+        remaining = max(0.0, solver_deadline - time.perf_counter())
+        return remaining + max(STALL_FLOOR_PAST_DEADLINE_S, remaining / 4)
 
     # --- fitting solves into a deadline ---------------------------------------------------
 
