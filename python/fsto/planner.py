@@ -7,8 +7,7 @@ import math
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -87,20 +86,20 @@ class Planner:
         with self._lock:
             return len(self._idle.get(shape, []))
 
-    @contextmanager
-    def _borrow(self, shape: ProblemShape) -> Iterator[tuple[TrajectoryProblem, bool]]:
+    def _checkout(self, shape: ProblemShape) -> tuple[TrajectoryProblem, float]:
+        """An idle solver of ``shape``, or a new one; and the seconds spent building it."""
         with self._lock:
             idle = self._idle.setdefault(shape, [])
             problem = idle.pop() if idle else None
-        built = problem is None
-        if problem is None:
-            with _BUILD_LOCK:
-                problem = TrajectoryProblem(shape)
-        try:
-            yield problem, built
-        finally:
-            with self._lock:
-                self._idle[shape].append(problem)
+        if problem is not None:
+            return problem, 0.0
+        with _BUILD_LOCK:
+            problem = TrajectoryProblem(shape)
+        return problem, problem.build_time_s
+
+    def _give_back(self, shape: ProblemShape, problem: TrajectoryProblem) -> None:
+        with self._lock:
+            self._idle[shape].append(problem)
 
     def prepare(self, obstacle_counts: Iterable[int], discs: int = 1, warm: bool = False) -> int:
         """Builds, ahead of time, every solver plans with these obstacle counts (and a vehicle of
@@ -115,8 +114,8 @@ class Planner:
                 shapes = [replace(base, max_iterations=cap) for cap in self._caps(base)] if base.solver == "fatrop" else [base]
                 for shape in shapes:
                     if not self.solver_count(shape):
-                        with self._borrow(shape):
-                            built += 1
+                        self._give_back(shape, self._checkout(shape)[0])
+                        built += 1
         return built
 
     def plan(self, scenario: Scenario, *, budget_s: float | None = None, warm_start: Guess | None = None) -> PlanResult:
@@ -286,14 +285,7 @@ class Planner:
         solver and the worker's CPU time. fatrop's search-direction loop has no exit of its own
         (a fuzzed 3600 s horizon never left it); a solver that does not return is left to its
         thread, which gives it back to the pool if it ever does, and the plan goes on without it."""
-        with self._lock:
-            idle = self._idle.setdefault(shape, [])
-            problem = idle.pop() if idle else None
-        built_s = 0.0
-        if problem is None:
-            with _BUILD_LOCK:
-                problem = TrajectoryProblem(shape)
-            built_s = problem.build_time_s
+        problem, built_s = self._checkout(shape)
         outcome: dict[str, Any] = {}
         finished = threading.Event()
 
@@ -305,8 +297,7 @@ class Planner:
                 outcome["error"] = err
             finally:
                 outcome["cpu"] = time.thread_time() - started
-                with self._lock:
-                    self._idle[shape].append(problem)
+                self._give_back(shape, problem)
 
         _SolverThread.run_soon(work, finished.set)
         if not finished.wait(wait_s):
