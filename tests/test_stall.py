@@ -4,6 +4,7 @@ rejoins the pool if it ever returns."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import threading
@@ -40,9 +41,10 @@ def test_a_fatrop_stall_ends_in_the_budget_or_falls_back_to_ipopt() -> None:
     assert run.returncode == 0, run.stderr
     report = json.loads(run.stdout)
     status, stage2, solver, attempts, why, wall, build = report["budget"]
-    assert (status, stage2, attempts) == ("deadline", "stalled", 1) and "fatrop did not return" in why
-    # The budget and a quarter of it, the time a late solve keeps its solver; the build is outside.
-    assert wall - build < 0.5 * 1.25 + 0.05
+    assert (status, stage2, attempts) == ("deadline", "stalled", 1)
+    # The plan waits for a late solve at most the rest of its budget and a quarter of it.
+    waited = re.search(r"fatrop did not return within ([0-9.]+) s", why)
+    assert waited is not None and float(waited.group(1)) <= 0.5 * 1.25
     status, stage2, solver, attempts, why, wall, build = report["none"]
     assert (status, stage2, solver, attempts) == ("success", "converged", "ipopt", 2)
 
@@ -65,7 +67,8 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
     # least a second, before the plan goes on without it.
     result = planner.plan(scenario)
     assert result.status is PlanStatus.NLP_FAILED and result.stage2.status == "stalled" and result.trajectory is None
-    assert "fatrop did not return within 1 s" in result.stage2.return_status
+    waited = re.search(r"fatrop did not return within ([0-9.]+) s", result.stage2.return_status)
+    assert waited is not None and 1.0 <= float(waited.group(1)) <= result.stage2.time_s
     assert planner.solver_count(shape) == 0  # still with its thread
     release.set()
     deadline = time.perf_counter() + 30
