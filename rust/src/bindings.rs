@@ -4,7 +4,7 @@
 use std::panic::{self, AssertUnwindSafe};
 use std::time::Duration;
 
-use numpy::ndarray::{Array2, Array3};
+use numpy::ndarray::{Array2, Array3, Ix2};
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
@@ -53,7 +53,15 @@ fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, Al
     if shape.len() != ndim {
         return Err(core_error(py, Error::invalid(field, format!("must be a {ndim}-D array, got shape {shape:?}"))));
     }
-    Ok((array.as_array().iter().copied().collect(), shape))
+    let view = array.as_array();
+    // Element by element through a dynamic-dimension view costs several times a copy of the
+    // rows, so strided 2-D input goes row by row.
+    let values = match (view.as_slice(), view.view().into_dimensionality::<Ix2>()) {
+        (Some(contiguous), _) => contiguous.to_vec(),
+        (None, Ok(rows)) => rows.rows().into_iter().flat_map(|row| row.into_iter().copied()).collect(),
+        (None, Err(_)) => view.iter().copied().collect(),
+    };
+    Ok((values, shape))
 }
 
 fn coords(py: Python<'_>, axis: Axis) -> Bound<'_, PyArray1<f64>> {

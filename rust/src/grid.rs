@@ -1,6 +1,7 @@
 //! The uniform x-y-t grid and its flat bit-grid occupancy.
 
 use crate::error::{finite, positive, Error, Result};
+use crate::heuristic::SWEEP_UP_TO;
 
 /// Bytes of search state per node: one byte for the parent move and closed flag, eight for g,
 /// and on large grids up to one more for the hash map the search starts with (`visits`).
@@ -102,11 +103,13 @@ impl Grid {
     }
 
     /// Bytes that rasterization and search allocate for this grid (without the OPEN heap, which
-    /// grows with the search frontier only).
+    /// grows with the search frontier only): the bits, the search state, and on small grids the
+    /// cost-to-go table of the sweep.
     pub fn memory_bytes(&self) -> u64 {
         let rows = self.y.count as u64 * self.t.count as u64;
         let nodes = self.x.count as u64 * rows;
-        rows * words_per_row(self.x.count) as u64 * 8 + nodes * SEARCH_BYTES_PER_NODE
+        let sweep = if nodes <= SWEEP_UP_TO as u64 { nodes * 8 } else { 0 };
+        rows * words_per_row(self.x.count) as u64 * 8 + nodes * SEARCH_BYTES_PER_NODE + sweep
     }
 
     /// Flat node index, time-major so that a time layer is contiguous.
@@ -165,6 +168,27 @@ impl Occupancy {
             let mask = (u64::MAX >> (63 - hi)) & (u64::MAX << lo);
             self.bits[row + word] |= mask;
         }
+    }
+
+    /// The bits of row `(j, k)`: node `i` is bit `i % 64` of word `i / 64`; bits past the
+    /// row's last node are 0.
+    pub fn row_words(&self, j: usize, k: usize) -> &[u64] {
+        let row = (k * self.grid.y.count + j) * self.words_per_row;
+        &self.bits[row..row + self.words_per_row]
+    }
+
+    /// The indices `i` of the occupied nodes of row `(j, k)`, in increasing order.
+    pub fn occupied_in_row(&self, j: usize, k: usize) -> impl Iterator<Item = usize> + '_ {
+        self.row_words(j, k).iter().enumerate().flat_map(|(w, &word)| {
+            let mut rest = word;
+            std::iter::from_fn(move || {
+                (rest != 0).then(|| {
+                    let bit = rest.trailing_zeros() as usize;
+                    rest &= rest - 1;
+                    w * 64 + bit
+                })
+            })
+        })
     }
 
     pub fn count_occupied(&self) -> u64 {

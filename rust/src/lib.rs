@@ -4,6 +4,7 @@
 
 pub mod error;
 pub mod grid;
+mod heuristic;
 pub mod raster;
 pub mod search;
 mod visits;

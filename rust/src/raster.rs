@@ -155,6 +155,8 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
     let dt = grid.t.step;
     let horizon = grid.t.max();
     let mut breakpoints: Vec<(Sample, f64)> = Vec::new();
+    let mut chain: Vec<(Point, f64)> = Vec::new();
+    let mut sweep = Sweep::default();
     for k in 0..grid.t.count {
         let t_k = grid.t.coord(k);
         breakpoints.clear();
@@ -183,16 +185,9 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
         }
         for obstacle in 0..obstacles.count() {
             let base = ego.radius + ego.offset + obstacles.radius(obstacle);
-            let disc = |&(sample, extra): &(Sample, f64)| (obstacles.at(obstacle, sample), base + extra);
-            let mut previous = disc(&breakpoints[0]);
-            if breakpoints.len() == 1 {
-                fill_hull(&mut occupancy, k, previous, previous);
-            }
-            for breakpoint in &breakpoints[1..] {
-                let current = disc(breakpoint);
-                fill_hull(&mut occupancy, k, previous, current);
-                previous = current;
-            }
+            chain.clear();
+            chain.extend(breakpoints.iter().map(|&(sample, extra)| (obstacles.at(obstacle, sample), base + extra)));
+            sweep.fill(&mut occupancy, k, &chain);
         }
     }
     Ok(occupancy)
@@ -202,37 +197,168 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
 /// conservative under floating-point rounding.
 const SLACK: f64 = 1e-9;
 
-/// Marks every node of layer `k` inside the convex hull of two discs.
-fn fill_hull(occupancy: &mut Occupancy, k: usize, (c0, r0): (Point, f64), (c1, r1): (Point, f64)) {
-    let grid = *occupancy.grid();
-    let (x_axis, y_axis) = (grid.x, grid.y);
-    let low = (c0.y - r0).min(c1.y - r1);
-    let high = (c0.y + r0).max(c1.y + r1);
-    let Some((first_row, last_row)) = index_range(low, high, y_axis.min, y_axis.step, y_axis.count) else {
-        return;
-    };
-    let tangents = outer_tangents((c0, r0), (c1, r1));
-    for j in first_row..=last_row {
-        let y = y_axis.coord(j);
-        let mut span = Span::EMPTY;
-        span.add_disc(c0, r0, y, SLACK * y_axis.step);
-        span.add_disc(c1, r1, y, SLACK * y_axis.step);
-        for (p0, p1) in tangents.iter().flatten() {
-            span.add_segment(*p0, *p1, y);
-        }
-        if span.lo <= span.hi {
-            if let Some((first, last)) = index_range(span.lo, span.hi, x_axis.min, x_axis.step, x_axis.count) {
-                occupancy.fill_row(j, k, first, last);
+/// Rasterizes a chain of discs: the union of the convex hulls of consecutive discs, which is
+/// the set swept by a disc whose centre and radius are piecewise linear in time. Buffers are kept
+/// between calls.
+#[derive(Default)]
+struct Sweep {
+    chords: Vec<Chord>,
+    /// The outer tangents of each consecutive pair of discs.
+    edges: Vec<[Option<Edge>; 2]>,
+}
+
+impl Sweep {
+    /// Marks every node of layer `k` inside the swept set of `chain`.
+    fn fill(&mut self, occupancy: &mut Occupancy, k: usize, chain: &[(Point, f64)]) {
+        let grid = *occupancy.grid();
+        let y_axis = grid.y;
+        let low = chain.iter().map(|&(c, r)| c.y - r).fold(f64::INFINITY, f64::min);
+        let high = chain.iter().map(|&(c, r)| c.y + r).fold(f64::NEG_INFINITY, f64::max);
+        let Some((first_row, last_row)) = index_range(low, high, y_axis.min, y_axis.step, y_axis.count) else {
+            return;
+        };
+        let tolerance = SLACK * y_axis.step;
+        self.chords.clear();
+        self.chords.extend(chain.iter().map(|&(c, r)| Chord::new(c, r, tolerance)));
+        self.edges.clear();
+        self.edges.extend(chain.windows(2).map(|pair| outer_tangents(pair[0], pair[1]).map(|t| t.and_then(Edge::new))));
+        for j in first_row..=last_row {
+            let y = y_axis.coord(j);
+            // A row meets a hull's boundary only on its discs' circles and its tangents (whose end
+            // points lie on the circles, so the discs cover them). Consecutive hulls share a
+            // disc, so their spans usually overlap and one fill serves both.
+            let mut pending = Span::EMPTY;
+            let mut previous = self.chords[0].at(y);
+            if self.chords.len() == 1 {
+                pending = previous;
             }
+            for (chord, edges) in self.chords[1..].iter().zip(&self.edges) {
+                let current = chord.at(y);
+                let mut span = previous.union(current);
+                for edge in edges.iter().flatten() {
+                    span = span.with(edge.at(y));
+                }
+                previous = current;
+                if span.is_empty() {
+                    continue;
+                }
+                if !pending.is_empty() && (span.lo > pending.hi || span.hi < pending.lo) {
+                    fill_span(occupancy, j, k, pending);
+                    pending = span;
+                } else {
+                    pending = pending.union(span);
+                }
+            }
+            fill_span(occupancy, j, k, pending);
         }
     }
 }
 
-/// Indices of the nodes `min + i * step` (`i < count`) that lie in `[low, high]`, widened by [`SLACK`].
+fn fill_span(occupancy: &mut Occupancy, j: usize, k: usize, span: Span) {
+    let x_axis = occupancy.grid().x;
+    if let Some((first, last)) = index_range(span.lo, span.hi, x_axis.min, x_axis.step, x_axis.count) {
+        occupancy.fill_row(j, k, first, last);
+    }
+}
+
+/// An interval of x on one row; empty when `lo > hi`.
+#[derive(Clone, Copy)]
+struct Span {
+    lo: f64,
+    hi: f64,
+}
+
+impl Span {
+    const EMPTY: Span = Span { lo: f64::INFINITY, hi: f64::NEG_INFINITY };
+
+    fn is_empty(self) -> bool {
+        self.lo > self.hi
+    }
+
+    /// Plain comparisons rather than `f64::min`, whose NaN rules cost instructions: no NaN gets
+    /// here (the inputs are checked finite).
+    #[inline]
+    fn union(self, other: Span) -> Span {
+        Span { lo: if other.lo < self.lo { other.lo } else { self.lo }, hi: if other.hi > self.hi { other.hi } else { self.hi } }
+    }
+
+    #[inline]
+    fn with(self, x: Option<f64>) -> Span {
+        match x {
+            Some(x) => self.union(Span { lo: x, hi: x }),
+            None => self,
+        }
+    }
+}
+
+/// A disc, ready to give its chord on horizontal rows.
+struct Chord {
+    centre: Point,
+    radius: f64,
+    /// A row within this distance of the disc touches it.
+    reach: f64,
+}
+
+impl Chord {
+    fn new(centre: Point, radius: f64, tolerance: f64) -> Chord {
+        Chord { centre, radius, reach: radius + tolerance }
+    }
+
+    #[inline]
+    fn at(&self, y: f64) -> Span {
+        let dy = y - self.centre.y;
+        if dy.abs() <= self.reach {
+            let half = (self.radius * self.radius - dy * dy).max(0.0).sqrt();
+            Span { lo: self.centre.x - half, hi: self.centre.x + half }
+        } else {
+            Span::EMPTY
+        }
+    }
+}
+
+/// A non-horizontal segment as `x = x0 + slope * (y - y0)` for `y` in `[y0, y1]`.
+struct Edge {
+    y0: f64,
+    y1: f64,
+    x0: f64,
+    slope: f64,
+}
+
+impl Edge {
+    /// `None` for a horizontal segment: a row meets it only at its end points.
+    fn new((p0, p1): (Point, Point)) -> Option<Edge> {
+        let (low, high) = if p0.y <= p1.y { (p0, p1) } else { (p1, p0) };
+        (high.y > low.y).then(|| Edge { y0: low.y, y1: high.y, x0: low.x, slope: (high.x - low.x) / (high.y - low.y) })
+    }
+
+    #[inline]
+    fn at(&self, y: f64) -> Option<f64> {
+        (y >= self.y0 && y <= self.y1).then_some(self.x0 + self.slope * (y - self.y0))
+    }
+}
+
+/// Indices of the nodes `min + i * step` (`i < count`) that lie in `[low, high]`, widened by
+/// [`SLACK`]. Rounds by hand: `f64::ceil` and `floor` are library calls on baseline x86-64.
+#[inline]
 fn index_range(low: f64, high: f64, min: f64, step: f64, count: usize) -> Option<(usize, usize)> {
-    let first = ((low - min) / step - SLACK).ceil().max(0.0);
-    let last = ((high - min) / step + SLACK).floor().min(count as f64 - 1.0);
-    (first <= last).then(|| (first as usize, last as usize))
+    let top = (count - 1) as f64;
+    // A product is cheaper than a quotient; the slack covers the difference in rounding.
+    let per_metre = 1.0 / step;
+    let a = (low - min) * per_metre - SLACK;
+    let b = (high - min) * per_metre + SLACK;
+    // Also rejects NaN, and keeps the casts below within range.
+    if !(b >= 0.0 && a <= top && a <= b) {
+        return None;
+    }
+    // Signed casts: baseline x86-64 converts between f64 and i64 in one instruction, not usize.
+    let first = if a <= 0.0 {
+        0
+    } else {
+        let truncated = a as i64;
+        (truncated + i64::from((truncated as f64) < a)) as usize
+    };
+    let last = if b >= top { count - 1 } else { b as i64 as usize };
+    (first <= last).then_some((first, last))
 }
 
 /// The two outer common tangent segments of two discs, or `None` when one disc contains the other
@@ -252,45 +378,6 @@ fn outer_tangents((c0, r0): (Point, f64), (c1, r1): (Point, f64)) -> [Option<(Po
         let normal = along * cos + across * (sign * sin);
         Some((c0 + normal * r0, c1 + normal * r1))
     })
-}
-
-/// The x-extent of a convex set's intersection with a horizontal line, built from pieces of its
-/// boundary.
-struct Span {
-    lo: f64,
-    hi: f64,
-}
-
-impl Span {
-    const EMPTY: Span = Span { lo: f64::INFINITY, hi: f64::NEG_INFINITY };
-
-    fn include(&mut self, x: f64) {
-        self.lo = self.lo.min(x);
-        self.hi = self.hi.max(x);
-    }
-
-    /// The disc's chord on row `y`; a row within `tolerance` of the disc touches it.
-    fn add_disc(&mut self, centre: Point, radius: f64, y: f64, tolerance: f64) {
-        let dy = y - centre.y;
-        if dy.abs() <= radius + tolerance {
-            let half = (radius * radius - dy * dy).max(0.0).sqrt();
-            self.include(centre.x - half);
-            self.include(centre.x + half);
-        }
-    }
-
-    fn add_segment(&mut self, p0: Point, p1: Point, y: f64) {
-        let (d0, d1) = (p0.y - y, p1.y - y);
-        if d0 * d1 > 0.0 {
-            return;
-        }
-        if d0 == d1 {
-            self.include(p0.x);
-            self.include(p1.x);
-        } else {
-            self.include(p0.x + (p1.x - p0.x) * (d0 / (d0 - d1)));
-        }
-    }
 }
 
 #[cfg(test)]
@@ -355,7 +442,7 @@ mod tests {
         let grid = Grid::new(-5.0, 5.0, -5.0, 5.0, 1.0, 0.2, 0.2, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
         let mut occupancy = Occupancy::empty(grid, None);
         let (c0, r0, c1, r1) = (Point::new(-2.0, -1.0), 0.5, Point::new(2.5, 1.5), 1.5);
-        fill_hull(&mut occupancy, 0, (c0, r0), (c1, r1));
+        Sweep::default().fill(&mut occupancy, 0, &[(c0, r0), (c1, r1)]);
         for j in 0..grid.y.count {
             for i in 0..grid.x.count {
                 let p = Point::new(grid.x.coord(i), grid.y.coord(j));

@@ -6,16 +6,9 @@
 //!
 //! `J = sum |p_{k+1} - p_k| + goal_weight * |p_end - goal|`.
 //!
-//! The heuristic of a node `s` at layer `k`, with `r` layers left, is
-//!
-//! `h(s) = min(1, w) |goal - s| + max(0, w - 1) dist(goal, B(s))`
-//!
-//! where `B(s)` is the box of positions reachable from `s` in `r` moves (the move set's per-axis
-//! extremes times `r`, clipped to the map). By the triangle inequality any completion costs at
-//! least `h(s)`, so `h` is admissible; `B` shrinks along every move, so `h` is also consistent, and
-//! the first last-layer node taken from OPEN ends an optimal path (at the last layer `h` equals the
-//! terminal term exactly). Ties in `f` go to the deeper node, which keeps the search narrow on
-//! open maps.
+//! The heuristic (module `heuristic`) is consistent, so the first last-layer node taken from OPEN
+//! ends an optimal path. Ties in `f` go to the deeper node, which keeps the search narrow on open
+//! maps.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -23,6 +16,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::{finite, Error, Result};
 use crate::grid::{Grid, Occupancy};
+use crate::heuristic::{CostToGo, Estimate, FreeSpace, SWEEP_UP_TO};
 use crate::visits::{Arrays, MapThenArrays, Visits, ARRAYS_UP_TO};
 
 /// Moves as node steps `(di, dj)`; each also advances one time layer.
@@ -165,75 +159,36 @@ impl Ord for Entry {
     }
 }
 
-struct Heuristic {
-    goal: (f64, f64),
-    near: f64,
-    far: f64,
-    lowest: (f64, f64),
-    highest: (f64, f64),
-    x_range: (f64, f64),
-    y_range: (f64, f64),
-    last_layer: usize,
-}
-
-impl Heuristic {
-    fn new(grid: &Grid, moves: &MoveSet, goal: (f64, f64), weight: f64) -> Heuristic {
-        let extreme = |pick: fn(&(i32, i32)) -> i32, step: f64| {
-            let values = moves.steps.iter().map(pick);
-            (values.clone().min().unwrap_or(0) as f64 * step, values.max().unwrap_or(0) as f64 * step)
-        };
-        let (x_lo, x_hi) = extreme(|s| s.0, grid.x.step);
-        let (y_lo, y_hi) = extreme(|s| s.1, grid.y.step);
-        Heuristic {
-            goal,
-            near: weight.min(1.0),
-            far: (weight - 1.0).max(0.0),
-            lowest: (x_lo, y_lo),
-            highest: (x_hi, y_hi),
-            x_range: (grid.x.min, grid.x.max()),
-            y_range: (grid.y.min, grid.y.max()),
-            last_layer: grid.t.count - 1,
-        }
-    }
-
-    #[inline]
-    fn at(&self, x: f64, y: f64, layer: usize) -> f64 {
-        let (gx, gy) = self.goal;
-        // sqrt of the sum rather than hypot: the values are small and hypot is several times slower.
-        let direct = ((gx - x) * (gx - x) + (gy - y) * (gy - y)).sqrt();
-        if self.far == 0.0 {
-            return self.near * direct;
-        }
-        let left = (self.last_layer - layer) as f64;
-        let gap = |g: f64, p: f64, lo: f64, hi: f64, (min, max): (f64, f64)| {
-            let (a, b) = ((p + left * lo).max(min), (p + left * hi).min(max));
-            (a - g).max(g - b).max(0.0)
-        };
-        let ex = gap(gx, x, self.lowest.0, self.highest.0, self.x_range);
-        let ey = gap(gy, y, self.lowest.1, self.highest.1, self.y_range);
-        self.near * direct + self.far * (ex * ex + ey * ey).sqrt()
-    }
-}
-
 /// Runs the 3D A* from the node nearest to `start` at t = 0.
 pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Result<Outcome> {
-    let nodes = occupancy.grid().nodes();
-    if nodes <= ARRAYS_UP_TO {
-        search_with(occupancy, moves, start, goal, params, Arrays::new(nodes))
-    } else {
-        search_with(occupancy, moves, start, goal, params, MapThenArrays::new(nodes))
+    let began = Instant::now();
+    let start = validate(occupancy, moves, start, goal, params)?;
+    let grid = occupancy.grid();
+    let nodes = grid.nodes();
+    let lengths = moves.lengths(grid);
+    let free_space = FreeSpace::new(grid, &moves.steps, goal, params.goal_weight);
+    let start_f = free_space.at(grid.node_index(start[0], start[1], start[2]), start[0], start[1], start[2]);
+    if nodes <= SWEEP_UP_TO {
+        let deadline = params.time_limit.and_then(|limit| began.checked_add(limit));
+        let Some(cost_to_go) = CostToGo::sweep(occupancy, &moves.steps, &lengths, &free_space, start[2], deadline) else {
+            return Ok(Outcome { status: Status::TimeLimit, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer: start[2], elapsed: began.elapsed() });
+        };
+        if !leaves(occupancy, moves, &lengths, params, start, &cost_to_go) {
+            let deepest_layer = deepest_reachable_layer(occupancy, moves, params, start);
+            return Ok(Outcome { status: Status::NoPath, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer, elapsed: began.elapsed() });
+        }
+        // It reaches a few nodes per layer only: a map holds them without touching the arrays.
+        return Ok(astar(occupancy, moves, &lengths, params, start, MapThenArrays::new(nodes), &cost_to_go, start_f, began));
     }
+    Ok(if nodes <= ARRAYS_UP_TO {
+        astar(occupancy, moves, &lengths, params, start, Arrays::new(nodes), &free_space, start_f, began)
+    } else {
+        astar(occupancy, moves, &lengths, params, start, MapThenArrays::new(nodes), &free_space, start_f, began)
+    })
 }
 
-fn search_with<V: Visits>(
-    occupancy: &Occupancy,
-    moves: &MoveSet,
-    start: (f64, f64),
-    goal: (f64, f64),
-    params: &SearchParams,
-    mut visits: V,
-) -> Result<Outcome> {
-    let began = Instant::now();
+/// Checks the inputs and returns the start node `[i, j, k]`.
+fn validate(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Result<[usize; 3]> {
     let grid = occupancy.grid();
     if let Some(reach) = occupancy.swept_reach() {
         let longest = moves.reach(grid);
@@ -277,15 +232,99 @@ fn search_with<V: Visits>(
     } else if occupancy.is_occupied(i0, j0, k0) {
         return Err(Error::StartBlocked { x: grid.x.coord(i0), y: grid.y.coord(j0), t: grid.t.coord(k0) });
     }
+    Ok([i0, j0, k0])
+}
 
-    let (nx, ny, nt) = (grid.x.count, grid.y.count, grid.t.count);
-    let layer_size = nx * ny;
-    let lengths = moves.lengths(grid);
-    let heuristic = Heuristic::new(grid, moves, goal, weight);
+/// Whether some path leaves the start: a start at the last layer, or an allowed first move into a
+/// node with a finite cost-to-go.
+fn leaves(occupancy: &Occupancy, moves: &MoveSet, lengths: &[f64], params: &SearchParams, [i, j, k]: [usize; 3], cost_to_go: &CostToGo) -> bool {
+    let grid = occupancy.grid();
+    k + 1 == grid.t.count
+        || moves.steps.iter().zip(lengths).enumerate().any(|(m, (&(di, dj), _))| {
+            params.start_moves.as_ref().is_none_or(|allowed| allowed[m])
+                && matches!((step(i, di, grid.x.count), step(j, dj, grid.y.count)),
+                    (Some(ni), Some(nj)) if cost_to_go.at(grid.node_index(ni, nj, k + 1), ni, nj, k + 1).is_finite())
+        })
+}
+
+/// The last layer that a path from the start reaches through free nodes, found by spreading the
+/// reached set forward one layer at a time, a row of bits per operation. An exhaustive search
+/// without a path expands exactly these nodes, so this is the layer its deepest expansion reports.
+fn deepest_reachable_layer(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, [i0, j0, k0]: [usize; 3]) -> usize {
+    let grid = occupancy.grid();
+    let (nx, ny) = (grid.x.count, grid.y.count);
+    let width = nx.div_ceil(64);
+    let mut reached = vec![0u64; width * ny];
+    reached[j0 * width + i0 / 64] = 1 << (i0 % 64);
+    let mut next = vec![0u64; width * ny];
+    for k in k0..grid.t.count - 1 {
+        next.fill(0);
+        for (m, &(di, dj)) in moves.steps.iter().enumerate() {
+            if k == k0 && params.start_moves.as_ref().is_some_and(|allowed| !allowed[m]) {
+                continue;
+            }
+            for j in 0..ny {
+                let Some(nj) = step(j, dj, ny) else { continue };
+                let from = &reached[j * width..(j + 1) * width];
+                shift_or(&mut next[nj * width..(nj + 1) * width], from, di as isize);
+            }
+        }
+        let mut any = false;
+        for j in 0..ny {
+            let row = &mut next[j * width..(j + 1) * width];
+            for (word, &blocked) in row.iter_mut().zip(occupancy.row_words(j, k + 1)) {
+                *word &= !blocked;
+            }
+            if nx % 64 != 0 {
+                row[width - 1] &= (1u64 << (nx % 64)) - 1;
+            }
+            any |= row.iter().any(|&word| word != 0);
+        }
+        if !any {
+            return k;
+        }
+        std::mem::swap(&mut reached, &mut next);
+    }
+    grid.t.count - 1
+}
+
+/// `target |= source` moved `shift` bits towards higher indices (lower when negative); bits
+/// moved past either end are dropped.
+fn shift_or(target: &mut [u64], source: &[u64], shift: isize) {
+    let width = target.len() as isize;
+    let (words, bits) = (shift.div_euclid(64), shift.rem_euclid(64) as u32);
+    for (index, word) in target.iter_mut().enumerate() {
+        // Bit b of target word w comes from bit b - shift: word w - words, carried from below.
+        let from = index as isize - words;
+        let at = |w: isize| if (0..width).contains(&w) { source[w as usize] } else { 0 };
+        let low = if bits == 0 { 0 } else { at(from - 1) >> (64 - bits) };
+        *word |= (at(from) << bits) | low;
+    }
+}
+
+/// The A* loop from the validated start node. The start is taken first whatever `start_f`, but
+/// at the last layer `f` is the cost, so there it must be the terminal term: the free-space
+/// estimate gives it even for a start node the caller vouched for.
+#[allow(clippy::too_many_arguments)]
+fn astar<V: Visits, E: Estimate>(
+    occupancy: &Occupancy,
+    moves: &MoveSet,
+    lengths: &[f64],
+    params: &SearchParams,
+    [i0, j0, k0]: [usize; 3],
+    mut visits: V,
+    estimate: &E,
+    start_f: f64,
+    began: Instant,
+) -> Outcome {
+    let grid = occupancy.grid();
+    let (nx, nt) = (grid.x.count, grid.t.count);
+    let layer_size = nx * grid.y.count;
+    let ny = grid.y.count;
     let mut open = BinaryHeap::new();
     let start_node = grid.node_index(i0, j0, k0);
     visits.set(start_node, START, 0.0);
-    open.push(Entry { f: heuristic.at(grid.x.coord(i0), grid.y.coord(j0), k0), layer: k0 as u32, node: start_node as u32 });
+    open.push(Entry { f: start_f, layer: k0 as u32, node: start_node as u32 });
 
     let mut expanded = 0u64;
     let mut deepest_layer = k0;
@@ -296,10 +335,10 @@ fn search_with<V: Visits>(
             continue;
         }
         if params.max_expansions.is_some_and(|limit| expanded >= limit) {
-            return Ok(finish(Status::ExpansionLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer));
+            return finish(Status::ExpansionLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer);
         }
         if expanded % CLOCK_EVERY == 0 && params.time_limit.is_some_and(|limit| began.elapsed() >= limit) {
-            return Ok(finish(Status::TimeLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer));
+            return finish(Status::TimeLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer);
         }
         visits.mark(node, CLOSED);
         expanded += 1;
@@ -308,7 +347,7 @@ fn search_with<V: Visits>(
         let (j, i) = ((node - k * layer_size) / nx, (node - k * layer_size) % nx);
         if k == nt - 1 {
             let path = backtrack(&visits, grid, moves, [i, j, k]);
-            return Ok(finish(Status::Found, path, f, expanded, deepest_layer));
+            return finish(Status::Found, path, f, expanded, deepest_layer);
         }
         for (m, &(di, dj)) in moves.steps.iter().enumerate() {
             if node == start_node && params.start_moves.as_ref().is_some_and(|allowed| !allowed[m]) {
@@ -325,13 +364,16 @@ fn search_with<V: Visits>(
             }
             let cost = visits.cost(node) + lengths[m];
             if reached == 0 || cost < visits.cost(next) {
+                let rest = estimate.at(next, ni, nj, k + 1);
+                if rest == f64::INFINITY {
+                    continue;
+                }
                 visits.set(next, m as u8 + 1, cost);
-                let f = cost + heuristic.at(grid.x.coord(ni), grid.y.coord(nj), k + 1);
-                open.push(Entry { f, layer: layer + 1, node: next as u32 });
+                open.push(Entry { f: cost + rest, layer: layer + 1, node: next as u32 });
             }
         }
     }
-    Ok(finish(Status::NoPath, Vec::new(), f64::INFINITY, expanded, deepest_layer))
+    finish(Status::NoPath, Vec::new(), f64::INFINITY, expanded, deepest_layer)
 }
 
 #[inline]
@@ -385,10 +427,70 @@ mod tests {
         let occupancy = rasterize(&grid, &obstacles, Ego::new(2.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept).unwrap();
         let params = SearchParams::default();
         let mapped = search(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
-        let reference = search_with(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params, Arrays::new(grid.nodes())).unwrap();
+        let start = validate(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
+        let free_space = FreeSpace::new(&grid, moves.steps(), (200.0, 25.0), params.goal_weight);
+        let lengths = moves.lengths(&grid);
+        let reference = astar(&occupancy, &moves, &lengths, &params, start, Arrays::new(grid.nodes()), &free_space, 0.0, Instant::now());
         assert_eq!(mapped.status, Status::Found);
         assert!(mapped.path.iter().any(|node| node[1] != 25), "the obstacles force a detour");
         assert_eq!((mapped.path, mapped.cost, mapped.expanded), (reference.path, reference.cost, reference.expanded));
+    }
+
+    /// The free-space A* on the same inputs, without the sweep.
+    fn free_space_search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Outcome {
+        let grid = occupancy.grid();
+        let start = validate(occupancy, moves, start, goal, params).unwrap();
+        let free_space = FreeSpace::new(grid, moves.steps(), goal, params.goal_weight);
+        let start_f = free_space.at(0, start[0], start[1], start[2]);
+        astar(occupancy, moves, &moves.lengths(grid), params, start, Arrays::new(grid.nodes()), &free_space, start_f, Instant::now())
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn the_swept_search_finds_what_the_free_space_search_finds(
+            (nx, ny, nt) in (2usize..140, 2usize..8, 2usize..12),
+            blocks in proptest::collection::vec((0.0..1.0f64, 0.0..1.0f64, 0.0..1.0f64, 0.0..0.6f64), 0..30),
+            steps in proptest::collection::hash_set((-2..=2i32, -1..=1i32), 1..6),
+            start in (0.0..1.0f64, 0.0..1.0f64),
+            goal in (-0.2..1.2f64, -0.2..1.2f64),
+            weight in 0.0..15.0f64,
+            start_layer in 0usize..4,
+            start_moves in proptest::option::of(proptest::collection::vec(proptest::prelude::any::<bool>(), 6)),
+        ) {
+            let grid = Grid::new(0.0, (nx - 1) as f64, 0.0, (ny - 1) as f64, (nt - 1) as f64, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+            let mut occupancy = Occupancy::empty(grid, None);
+            for (x, y, t, length) in blocks {
+                let (i, j, k) = ((x * nx as f64) as usize, (y * ny as f64) as usize, (t * nt as f64) as usize);
+                occupancy.fill_row(j, k, i, (i + (length * nx as f64) as usize).min(nx - 1));
+            }
+            let moves = MoveSet::new(steps.into_iter().collect()).unwrap();
+            let start_moves = start_moves.map(|flags| flags[..moves.steps().len()].to_vec());
+            let params = SearchParams { goal_weight: weight, start_layer: start_layer.min(nt - 1), start_moves, ..SearchParams::default() };
+            let (start, goal) = ((start.0 * (nx - 1) as f64, start.1 * (ny - 1) as f64), (goal.0 * nx as f64, goal.1 * ny as f64));
+            let Ok(swept) = search(&occupancy, &moves, start, goal, &params) else { return Ok(()) };
+            let reference = free_space_search(&occupancy, &moves, start, goal, &params);
+            proptest::prop_assert_eq!(swept.status, reference.status);
+            if swept.status == Status::Found {
+                proptest::prop_assert!((swept.cost - reference.cost).abs() <= 1e-9 * reference.cost.max(1.0), "{} vs {}", swept.cost, reference.cost);
+                proptest::prop_assert!(swept.expanded <= reference.expanded);
+            } else {
+                proptest::prop_assert_eq!(swept.deepest_layer, reference.deepest_layer);
+            }
+        }
+
+        #[test]
+        fn shifting_bit_rows_moves_every_bit(words in proptest::collection::vec(proptest::prelude::any::<u64>(), 1..4), shift in -300isize..300) {
+            let mut shifted = vec![0u64; words.len()];
+            shift_or(&mut shifted, &words, shift);
+            let bits = 64 * words.len() as isize;
+            for bit in 0..bits {
+                let from = bit - shift;
+                let expected = (0..bits).contains(&from) && words[from as usize / 64] >> (from % 64) & 1 == 1;
+                proptest::prop_assert_eq!(shifted[bit as usize / 64] >> (bit % 64) & 1 == 1, expected, "bit {}", bit);
+            }
+        }
     }
 
     #[test]
