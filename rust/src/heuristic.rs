@@ -102,14 +102,16 @@ pub(crate) struct CostToGo {
 }
 
 impl CostToGo {
-    /// Sweeps the layers backward from the last to `first_layer`. `None` when `deadline` passes
-    /// first (checked once per layer).
+    /// Sweeps the layers backward from the last to the start's. Only nodes a path from `start`
+    /// can reach get a value: at layer `k`, the start's box grown by the moves' per-axis extremes
+    /// times the layers since the start (half the grid for the paper's forward moves). `None`
+    /// when `deadline` passes first (checked once per layer).
     pub(crate) fn sweep(
         occupancy: &Occupancy,
         steps: &[(i32, i32)],
         lengths: &[f64],
         terminal: &FreeSpace,
-        first_layer: usize,
+        [i0, j0, k0]: [usize; 3],
         deadline: Option<Instant>,
     ) -> Option<CostToGo> {
         let grid = occupancy.grid();
@@ -118,27 +120,42 @@ impl CostToGo {
         let mut values = TABLE.take();
         values.clear();
         values.resize(layer_size * nt, f64::INFINITY);
+        let extremes = |pick: fn(&(i32, i32)) -> i32| {
+            let values = steps.iter().map(pick);
+            (values.clone().min().unwrap_or(0) as i64, values.max().unwrap_or(0) as i64)
+        };
+        let (di_range, dj_range) = (extremes(|s| s.0), extremes(|s| s.1));
+        // The reachable index range along an axis after `layers` moves, possibly empty.
+        let span = |origin: usize, (lo, hi): (i64, i64), layers: usize, count: usize| {
+            let layers = layers as i64;
+            let first = (origin as i64 + lo * layers).max(0);
+            let last = (origin as i64 + hi * layers).min(count as i64 - 1);
+            (first as usize, (last + 1).max(first) as usize)
+        };
         let last = nt - 1;
-        for j in 0..ny {
-            for i in 0..nx {
+        let (xs, ys) = (span(i0, di_range, last - k0, nx), span(j0, dj_range, last - k0, ny));
+        for j in ys.0..ys.1 {
+            for i in xs.0..xs.1 {
                 if !occupancy.is_occupied(i, j, last) {
                     values[grid.node_index(i, j, last)] = terminal.at(0, i, j, last);
                 }
             }
         }
-        for k in (first_layer..last).rev() {
+        for k in (k0..last).rev() {
             if deadline.is_some_and(|deadline| Instant::now() >= deadline) {
                 return None;
             }
+            let (xs, ys) = (span(i0, di_range, k - k0, nx), span(j0, dj_range, k - k0, ny));
             let (here, next) = values[k * layer_size..(k + 2) * layer_size].split_at_mut(layer_size);
-            for j in 0..ny {
+            for j in ys.0..ys.1 {
                 let row = &mut here[j * nx..(j + 1) * nx];
                 for (&(di, dj), &length) in steps.iter().zip(lengths) {
                     let Some(nj) = j.checked_add_signed(dj as isize).filter(|&nj| nj < ny) else { continue };
                     let next_row = &next[nj * nx..(nj + 1) * nx];
                     // Node i moves to i + di: pair row[from..to] with next_row[from + di..to + di].
                     let (shift, width) = (di as isize, nx as isize);
-                    let (from, to) = ((-shift).clamp(0, width), (width - shift).clamp(0, width));
+                    let from = (-shift).clamp(0, width).max(xs.0 as isize);
+                    let to = (width - shift).clamp(0, width).min(xs.1 as isize);
                     if from >= to {
                         continue;
                     }

@@ -170,7 +170,7 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
     let start_f = free_space.at(grid.node_index(start[0], start[1], start[2]), start[0], start[1], start[2]);
     if nodes <= SWEEP_UP_TO {
         let deadline = params.time_limit.and_then(|limit| began.checked_add(limit));
-        let Some(cost_to_go) = CostToGo::sweep(occupancy, &moves.steps, &lengths, &free_space, start[2], deadline) else {
+        let Some(cost_to_go) = CostToGo::sweep(occupancy, &moves.steps, &lengths, &free_space, start, deadline) else {
             return Ok(Outcome { status: Status::TimeLimit, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer: start[2], elapsed: began.elapsed() });
         };
         if !leaves(occupancy, moves, &lengths, params, start, &cost_to_go) {
