@@ -21,6 +21,7 @@ from fsto import (
     PlannerSettings,
     PlanningFailedError,
     PlanStatus,
+    SearchSettings,
     plan,
     verify,
 )
@@ -220,3 +221,15 @@ def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
     path = result.stage1.path
     assert path is not None and path.t[np.argmax(path.x != path.x[0])] == 3.0  # waits 2 s, leaves at the third layer
     assert fsto.PlanResult.from_json(result.to_json()) == result
+
+
+def test_a_swept_search_without_a_path_falls_back_to_the_point_test() -> None:
+    # Table II case (10, 166): the conservative swept occupancy closes every gap, the paper's
+    # point test leaves one, and Stage 2 turns that rough path into a verified trajectory.
+    scenario = table2_case(10, 166)
+    strict = Planner(PlannerSettings(search=SearchSettings(point_fallback=False))).plan(scenario)
+    assert strict.status is PlanStatus.SEARCH_FAILED and strict.stage1.status == "no_path"
+    result = FSTO.plan(scenario)
+    assert result.status is PlanStatus.SUCCESS and result.verification is not None and result.verification.passed
+    assert (result.stage1.status, result.stage1.mode) == ("found", "point")
+    assert PlanResult.from_dict(result.to_dict()).stage1.mode == "point"

@@ -13,6 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from fsto._core import SearchStatus
 from fsto.errors import InvalidInputError, StartBlockedError
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
@@ -185,12 +186,20 @@ class Planner:
         except StartBlockedError:
             wall, cpu = clock.read()
             return Stage1Report("start_blocked", wall, cpu), None
-        rough = plan.result
+        rough, mode = plan.result, search.mode
+        if rough.status == SearchStatus.NO_PATH and search.mode == "swept" and search.point_fallback:
+            time_limit = None if deadline is None else max(0.0, deadline - time.perf_counter())
+            try:
+                point = rough_plan(scenario, replace(search, mode="point"), time_limit_s=time_limit).result
+            except StartBlockedError:
+                point = None
+            if point is not None and point.found:
+                rough, mode = point, "point"
         path = Path(rough.t, rough.x, rough.y, search.node_point)
         status = str(rough.status).rsplit(".", 1)[-1].lower()
         guess = guess_from_path(scenario, times, path.t, path.x, path.y, search.node_point) if rough.found else None
         wall, cpu = clock.read()
-        return Stage1Report(status, wall, cpu, rough.expanded, path), guess
+        return Stage1Report(status, wall, cpu, rough.expanded, path, mode=mode), guess
 
     def _optimize(
         self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock, deadline: float | None,

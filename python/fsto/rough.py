@@ -34,6 +34,11 @@ class SearchSettings:
     covering circle at rest against the true obstacle trajectories) instead of in the grid. When
     the search is stuck right after the start, it runs again with the wait one layer longer, up to
     ``max_extra_wait`` seconds more, as long as the waiting vehicle stays clear.
+
+    ``point_fallback``: when the swept search finds no path, the planner searches again with the
+    paper's point test. The swept occupancy is conservative, so it blocks gaps the vehicle can
+    still pass; a rough path is only Stage 2's warm start, and the verifier, not Stage 1, decides
+    whether the trajectory is safe.
     """
 
     dx: float = 1.0
@@ -48,6 +53,7 @@ class SearchSettings:
     node_point: Literal["centre", "rear_axle"] = "centre"
     start_wait: int | None = None
     max_extra_wait: float = 10.0
+    point_fallback: bool = True
 
     def move_set(self) -> MoveSet:
         return MoveSet.forward() if self.moves == "forward" else MoveSet.omni()
