@@ -136,9 +136,27 @@ const START: u8 = 0x7f;
 
 #[derive(Debug, Clone, Copy)]
 struct Entry {
-    f: f64,
+    /// `f` rounded down to a multiple of [`F_QUANTUM`] (see [`Entry::new`]).
+    key: f64,
     layer: u32,
     node: u32,
+}
+
+/// Paths of equal cost reach the same node with `f` values that differ in the last bits, since
+/// their sums run in different orders. Rounding `f` down to this quantum lets such ties go to the
+/// deeper node, as exact ties do: with the exact cost-to-go, A* then walks down one optimal path
+/// instead of expanding every order of the same moves. The returned path may cost up to this much
+/// more than the optimum.
+const F_QUANTUM: f64 = 1.0 / (1u64 << 32) as f64;
+
+impl Entry {
+    fn new(f: f64, layer: u32, node: u32) -> Entry {
+        let scaled = f / F_QUANTUM;
+        // Truncation is monotone, which is all the order needs; values too large to scale keep
+        // their own.
+        let key = if scaled.abs() < 9.0e18 { (scaled as i64) as f64 * F_QUANTUM } else { f };
+        Entry { key, layer, node }
+    }
 }
 
 impl PartialEq for Entry {
@@ -155,7 +173,7 @@ impl PartialOrd for Entry {
 impl Ord for Entry {
     /// The max-heap pops the smallest `f`, then the deepest layer, then the smallest node.
     fn cmp(&self, other: &Self) -> Ordering {
-        other.f.total_cmp(&self.f).then(self.layer.cmp(&other.layer)).then(other.node.cmp(&self.node))
+        other.key.total_cmp(&self.key).then(self.layer.cmp(&other.layer)).then(other.node.cmp(&self.node))
     }
 }
 
@@ -324,12 +342,12 @@ fn astar<V: Visits, E: Estimate>(
     let mut open = BinaryHeap::new();
     let start_node = grid.node_index(i0, j0, k0);
     visits.set(start_node, START, 0.0);
-    open.push(Entry { f: start_f, layer: k0 as u32, node: start_node as u32 });
+    open.push(Entry::new(start_f, k0 as u32, start_node as u32));
 
     let mut expanded = 0u64;
     let mut deepest_layer = k0;
     let finish = |status, path, cost, expanded, deepest_layer| Outcome { status, path, cost, expanded, deepest_layer, elapsed: began.elapsed() };
-    while let Some(Entry { f, layer, node }) = open.pop() {
+    while let Some(Entry { layer, node, .. }) = open.pop() {
         let node = node as usize;
         if visits.state(node) & CLOSED != 0 {
             continue;
@@ -346,8 +364,11 @@ fn astar<V: Visits, E: Estimate>(
         deepest_layer = deepest_layer.max(k);
         let (j, i) = ((node - k * layer_size) / nx, (node - k * layer_size) % nx);
         if k == nt - 1 {
+            // At the last layer every estimate is the terminal term (the start's too).
+            let rest = if node == start_node { start_f } else { estimate.at(node, i, j, k) };
+            let cost = visits.cost(node) + rest;
             let path = backtrack(&visits, grid, moves, [i, j, k]);
-            return finish(Status::Found, path, f, expanded, deepest_layer);
+            return finish(Status::Found, path, cost, expanded, deepest_layer);
         }
         for (m, &(di, dj)) in moves.steps.iter().enumerate() {
             if node == start_node && params.start_moves.as_ref().is_some_and(|allowed| !allowed[m]) {
@@ -369,7 +390,7 @@ fn astar<V: Visits, E: Estimate>(
                     continue;
                 }
                 visits.set(next, m as u8 + 1, cost);
-                open.push(Entry { f: cost + rest, layer: layer + 1, node: next as u32 });
+                open.push(Entry::new(cost + rest, layer + 1, next as u32));
             }
         }
     }
