@@ -1,7 +1,7 @@
 """End-to-end Stage 1 latency from Python: rasterization + search on Table II cases, the
 pure-Python reference on the same cases, and the 401 x 101 x 401 grid with its peak memory.
 
-    python benches/stage1_latency.py [--cases 300] [--obstacles 10] [--reference-cases 10]
+    python benches/stage1_latency.py [--cases 300] [--obstacles 10] [--reference-cases 30]
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=300)
     parser.add_argument("--obstacles", type=int, default=10)
-    parser.add_argument("--reference-cases", type=int, default=10)
+    parser.add_argument("--reference-cases", type=int, default=30)
     parser.add_argument("--large-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.large_only:
@@ -115,9 +115,12 @@ def main() -> None:
         if not occupancy.is_occupied(0, 5, 0):
             fsto.search(occupancy, forward, (0.0, 5.0), (40.0, 5.0))
         fast_times.append(time.perf_counter() - began)
-    ratio = np.median(ref_times) / np.median(fast_times)
-    print(f"pure-Python reference on {args.reference_cases} of the cases: median {np.median(ref_times) * 1e3:.1f} ms, "
-          f"fsto {np.median(fast_times) * 1e3:.4f} ms: {ratio:.0f}x faster")
+    # Right after a reference run fsto starts with cold caches; in the loop above the same cases
+    # ran back to back, as in a service that plans many times a second. Both are printed.
+    warm = np.median(core_times[: args.reference_cases])
+    print(f"pure-Python reference on {args.reference_cases} of the cases: median {np.median(ref_times) * 1e3:.1f} ms; "
+          f"fsto on the same cases {warm * 1e3:.4f} ms back to back ({np.median(ref_times) / warm:.0f}x faster), "
+          f"{np.median(fast_times) * 1e3:.4f} ms right after each reference run ({np.median(ref_times) / np.median(fast_times):.0f}x)")
     subprocess.run([sys.executable, __file__, "--large-only"], check=True)
     released_gil()
 
