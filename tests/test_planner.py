@@ -27,7 +27,7 @@ from fsto import (
 )
 from fsto.guess import guess_from_path
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import ProblemShape, node_times
+from fsto.ocp import ProblemShape, TrajectoryProblem, node_times
 from fsto.scenarios import paper_example, table2_case
 from test_verify import dense_clearance
 
@@ -233,3 +233,19 @@ def test_a_swept_search_without_a_path_falls_back_to_the_point_test() -> None:
     assert result.status is PlanStatus.SUCCESS and result.verification is not None and result.verification.passed
     assert (result.stage1.status, result.stage1.mode) == ("found", "point")
     assert PlanResult.from_dict(result.to_dict()).stage1.mode == "point"
+
+
+def test_prepare_solves_once_with_each_solver_a_plan_without_budget_uses(monkeypatch: pytest.MonkeyPatch) -> None:
+    solved: list[str] = []
+    original = TrajectoryProblem.solve
+
+    def counted(self: TrajectoryProblem, *args: object, **kwargs: object) -> object:
+        solved.append(self.shape.solver)
+        return original(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(TrajectoryProblem, "solve", counted)
+    planner = Planner()
+    # Six fatrop caps and the IPOPT fallback are built; the full-cap fatrop and IPOPT solve once,
+    # so their first-solve allocations happen here and not in a plan.
+    assert planner.prepare([2]) == 7 and sorted(solved) == ["fatrop", "ipopt"]
+    assert planner.prepare([2]) == 0 and len(solved) == 2

@@ -16,11 +16,12 @@ import numpy as np
 from fsto._core import SearchStatus
 from fsto.errors import InvalidInputError, StartBlockedError
 from fsto.guess import guess_from_path, straight_line_guess
-from fsto.model import FloatArray, Scenario
+from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, map_inset, node_times, required_distances, terminal_requirements
 from fsto.reach import first_conflict
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
 from fsto.rough import SearchSettings, rough_plan, start_wait_layers
+from fsto.scenarios import table2_case
 from fsto.verify import verify
 
 Init = Literal["search", "straight"]
@@ -105,17 +106,36 @@ class Planner:
     def prepare(self, obstacle_counts: Iterable[int], discs: int = 1, warm: bool = False) -> int:
         """Builds, ahead of time, every solver plans with these obstacle counts (and a vehicle of
         this many footprint discs) may need, deadline caps included, so that no plan pays for a
-        build; with ``warm``, those of warm-started plans too. Returns how many were built."""
+        build; with ``warm``, those of warm-started plans too. Each new solver without a deadline
+        cap also solves a Table II case once: a solver allocates its working memory on its first
+        solve (IPOPT about 1 MB), which would otherwise land in whichever plan first falls back
+        to it, as a step in resident memory. Returns how many were built."""
         built = 0
         for count in obstacle_counts:
-            attempts = [ProblemShape.for_obstacles(count, ocp, discs) for ocp in self.settings.ocp.attempts()]
-            if warm:
-                attempts.append(replace(attempts[0], warm=True))
-            for base in attempts:
-                shapes = [replace(base, max_iterations=cap) for cap in self._caps(base)] if base.solver == "fatrop" else [base]
-                for shape in shapes:
-                    if not self.solver_count(shape):
-                        self._give_back(shape, self._checkout(shape)[0])
+            scenario = table2_case(count, seed=0, vehicle=Vehicle(discs=discs))
+            times = node_times(scenario, self.settings.ocp.elements)
+            guess = straight_line_guess(scenario, times)
+            positions = scenario.obstacle_positions(times)
+            for ocp in self.settings.ocp.attempts():
+                base = ProblemShape.for_obstacles(count, ocp, discs)
+                distances = required_distances(scenario, times, ocp)
+                terminal = terminal_requirements(scenario, ocp) if ocp.terminal_safety > 0 else None
+                kinds = [base, replace(base, warm=True)] if warm and ocp == self.settings.ocp else [base]
+                for kind in kinds:
+                    shapes = [replace(kind, max_iterations=cap) for cap in self._caps(kind)] if kind.solver == "fatrop" else [kind]
+                    for shape in shapes:
+                        if self.solver_count(shape):
+                            continue
+
+                        def first_solve(problem: TrajectoryProblem, ocp: OcpSettings = ocp, terminal: Any = terminal, distances: Any = distances) -> OcpSolution:
+                            return problem.solve(scenario, ocp, guess, positions, distances, None, terminal)
+
+                        if shape == kind:
+                            self._watched_solve(shape, self._stall_limit(shape, None), first_solve)
+                        else:
+                            # Deadline caps serve budgeted plans only; a first solve of each would
+                            # hold about 4.5 MB per cap in every process, budgeted or not.
+                            self._give_back(shape, self._checkout(shape)[0])
                         built += 1
         return built
 
