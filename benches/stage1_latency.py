@@ -7,12 +7,14 @@ pure-Python reference on the same cases, and the 401 x 101 x 401 grid with its p
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import resource
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -125,37 +127,52 @@ def main() -> None:
     released_gil()
 
 
+def two_thread_ratio(jobs: list[Callable[[], None]], repeats: int = 7) -> tuple[float, float, float]:
+    """Median over ``repeats`` of the jobs run one after the other and on one thread each, and
+    the median of the ratios."""
+    for job in jobs:
+        job()
+    sequential, parallel, ratios = [], [], []
+    for _ in range(repeats):
+        began = time.perf_counter()
+        for job in jobs:
+            job()
+        sequential.append(time.perf_counter() - began)
+        threads = [threading.Thread(target=job) for job in jobs]
+        began = time.perf_counter()
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        parallel.append(time.perf_counter() - began)
+        ratios.append(parallel[-1] / sequential[-1])
+    return float(np.median(sequential)), float(np.median(parallel)), float(np.median(ratios))
+
+
 def released_gil() -> None:
     """Rasterization and search of two large grids one after the other and on two threads at once:
-    with the GIL released around the Rust work, the threads take about half the time."""
-    jobs = []
-    for seed in (1, 2):
+    with the GIL released around the Rust work, the threads take about half the time. The same
+    measurement of SHA-256 over 64 MiB (hashlib releases the GIL too) shows what the machine's two
+    cores give a job that shares nothing."""
+    def stage1_job(seed: int) -> Callable[[], None]:
         big = large_scenario(seed)
         grid = fsto.Grid(0, 400, 0, 100, 400, 1, 1, 1)
         t, positions, radii = obstacle_samples(big, grid, 2)
-        jobs.append((grid, t, positions, radii))
+        x, y = np.ascontiguousarray(positions[..., 0]), np.ascontiguousarray(positions[..., 1])
 
-    def run(job: tuple[fsto.Grid, np.ndarray, np.ndarray, list[float]]) -> None:
-        grid, t, positions, radii = job
-        for _ in range(10):
-            occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0, moves=fsto.MoveSet.forward())
-            fsto.search(occupancy, fsto.MoveSet.forward(), (0.0, 50.0), (400.0, 50.0))
+        def run() -> None:
+            for _ in range(20):
+                occupancy = fsto.rasterize(grid, t, x, y, radii, ego_radius=2.0, moves=fsto.MoveSet.forward())
+                fsto.search(occupancy, fsto.MoveSet.forward(), (0.0, 50.0), (400.0, 50.0))
 
-    for job in jobs:
-        run(job)
-    began = time.perf_counter()
-    for job in jobs:
-        run(job)
-    sequential = time.perf_counter() - began
-    threads = [threading.Thread(target=run, args=(job,)) for job in jobs]
-    began = time.perf_counter()
-    for thread in threads:
-        thread.start()
-    for thread in threads:
-        thread.join()
-    parallel = time.perf_counter() - began
-    print(f"two threads of ten large-grid rasterize + search calls each: sequential {sequential * 1e3:.1f} ms, two threads "
-          f"{parallel * 1e3:.1f} ms (ratio {parallel / sequential:.2f})")
+        return run
+
+    data = bytes(64 << 20)
+    for label, jobs in (("large-grid rasterize + search, 20 calls a thread", [stage1_job(1), stage1_job(2)]),
+                        ("sha256 of 64 MiB, twice a thread", [lambda: [hashlib.sha256(data).digest() for _ in range(2)]] * 2)):
+        sequential, parallel, ratio = two_thread_ratio(jobs)
+        print(f"two threads, {label}: sequential {sequential * 1e3:.1f} ms, two threads {parallel * 1e3:.1f} ms "
+              f"(median ratio of 7 runs {ratio:.2f})")
 
 
 if __name__ == "__main__":
