@@ -9,6 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, verify
+from fsto.verify import Tolerances
 from fsto.model import FloatArray
 
 
@@ -128,3 +129,7 @@ def test_certified_clearance_never_exceeds_the_true_minimum(
     assert report.certified_clearance <= report.min_clearance
     assert report.node_clearance is not None and report.min_clearance <= report.node_clearance + 1e-12
     assert ("collision" in report.failures) == (report.certified_clearance < 0.0)
+    # Fewer samples than nodes and pieces (as on long horizons) loosen the figure, never break it.
+    coarse = verify(scenario, t, states, np.zeros((len(nodes) - 1, 2)), tolerances=Tolerances(max_samples=3))
+    assert coarse.samples <= len(nodes) + 3 < report.samples
+    assert coarse.certified_clearance is not None and coarse.certified_clearance <= truth + 1e-9

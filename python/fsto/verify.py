@@ -22,11 +22,17 @@ from fsto.model import FloatArray, Scenario
 
 @dataclass(frozen=True)
 class Tolerances:
+    """``sample_step`` (s) is the spacing of the collision samples, widened where the horizon
+    would need more than ``max_samples``: the certified clearance stays a lower bound at any
+    spacing, only looser, and an hour-long horizon then costs milliseconds instead of 180,000
+    samples (0.1 s and more)."""
+
     dynamics: float = 1e-6
     bounds: float = 1e-7
     boundary: float = 1e-6
     clearance: float = 0.0
     sample_step: float = 0.02
+    max_samples: int = 20_000
 
 
 @dataclass(frozen=True)
@@ -130,7 +136,8 @@ def verify(
     if boundary > tolerances.boundary:
         failures.append("boundary conditions")
 
-    times, mixed = dense_states(t, states, tolerances.sample_step)
+    step = max(tolerances.sample_step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
+    times, mixed = dense_states(t, states, step)
     offsets, radius = vehicle.footprint()
     bounds = scenario.map
     gx, gy = _disc_centre(mixed, vehicle.centre_offset)
