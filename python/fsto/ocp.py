@@ -386,7 +386,7 @@ class TrajectoryProblem:
         slack_guess = [np.zeros((ne, 1))] if self.shape.elastic else []
         initial = np.concatenate([np.hstack([guess.states[:-1], guess.controls, *slack_guess]).ravel(), guess.states[-1]])
         if self._stopper is not None:
-            self._stopper.deadline = math.inf if deadline is None else deadline
+            self._stopper.arm(deadline)
         started = time.perf_counter()
         try:
             solution = self.solver(x0=initial, p=parameters, lbx=lower, ubx=upper, lbg=lower_g, ubg=upper_g)
@@ -433,11 +433,14 @@ def _interleave(positions: FloatArray) -> FloatArray:
 
 
 class _DeadlineStop(ca.Callback):
-    """CasADi iteration callback: returns 1 (stop) once ``deadline`` has passed."""
+    """CasADi iteration callback: returns 1 (stop) once another iteration as long as the last one
+    would end past ``deadline``, so that the solve stops before the deadline rather than one
+    iteration (several ms at N_obs = 10) after it. :meth:`arm` sets it for a solve."""
 
     def __init__(self, n_variables: int, n_rows: int, n_parameters: int) -> None:
         ca.Callback.__init__(self)
         self.deadline = math.inf
+        self._last: float | None = None
         self._sizes = {"x": n_variables, "lam_x": n_variables, "g": n_rows, "lam_g": n_rows, "f": 1, "lam_p": n_parameters}
         self.construct("deadline_stop", {})
 
@@ -456,8 +459,15 @@ class _DeadlineStop(ca.Callback):
     def get_sparsity_in(self, index: int) -> ca.Sparsity:
         return ca.Sparsity.dense(self._sizes.get(ca.nlpsol_out(index), 0), 1)
 
+    def arm(self, deadline: float | None) -> None:
+        self.deadline = math.inf if deadline is None else deadline
+        self._last = None
+
     def eval(self, arguments: Sequence[ca.DM]) -> list[int]:
-        return [1 if time.perf_counter() > self.deadline else 0]
+        now = time.perf_counter()
+        iteration = 0.0 if self._last is None else now - self._last
+        self._last = now
+        return [1 if now + iteration > self.deadline else 0]
 
 
 def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]:

@@ -376,7 +376,10 @@ class Planner:
         return (3e-4 + per_obstacle * rows) * shape.elements / 80
 
     def _learn_rate(self, shape: ProblemShape, solution: OcpSolution) -> None:
-        if solution.iterations <= 0:
+        # A solve's fixed cost (setting parameters, the first evaluations) divided by a handful of
+        # iterations overstates the time per iteration, and one such figure would keep every cap
+        # from fitting for many plans after it.
+        if solution.iterations < LEARN_MIN_ITERATIONS:
             return
         observed = solution.time_s / solution.iterations
         key = self._rate_key(shape)
@@ -389,6 +392,7 @@ class Planner:
 # solver, built by Planner.prepare) from the learnt time per iteration.
 DEADLINE_CAPS = (10, 20, 40, 80, 160)
 RATE_SAFETY = 1.3
+LEARN_MIN_ITERATIONS = 5
 VERIFY_RESERVE_S = 0.002
 STALL_FLOOR_S = 1.0
 STALL_FLOOR_PAST_DEADLINE_S = 0.05
