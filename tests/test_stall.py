@@ -4,6 +4,7 @@ rejoins the pool if it ever returns."""
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import pytest
 
 from fsto import OcpSettings, Planner, PlannerSettings, PlanStatus
 from fsto.ocp import ProblemShape, TrajectoryProblem
+from fsto.planner import STALLED_NICENESS
 from fsto.scenarios import paper_example
 
 HERE = Path(__file__).parent
@@ -53,7 +55,10 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
     release = threading.Event()
     original = TrajectoryProblem.solve
 
+    held_on: list[int] = []
+
     def held(self: TrajectoryProblem, *args: object, **kwargs: object) -> object:
+        held_on.append(threading.get_native_id())
         assert release.wait(30)
         return original(self, *args, **kwargs)  # type: ignore[arg-type]
 
@@ -70,10 +75,17 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
     waited = re.search(r"fatrop did not return within ([0-9.]+) s", result.stage2.return_status)
     assert waited is not None and 1.0 <= float(waited.group(1)) <= result.stage2.time_s
     assert planner.solver_count(shape) == 0  # still with its thread
+    # The stuck thread spins at the lowest priority, off the cores other work needs.
+    assert os.getpriority(os.PRIO_PROCESS, held_on[0]) == STALLED_NICENESS
     release.set()
     deadline = time.perf_counter() + 30
-    while planner.solver_count(shape) == 0 and time.perf_counter() < deadline:
+    while (planner.solver_count(shape) == 0 or held_on[0] in alive()) and time.perf_counter() < deadline:
         time.sleep(0.01)
-    assert planner.solver_count(shape) == 1
+    # The solver rejoins the pool; its demoted thread retires instead.
+    assert planner.solver_count(shape) == 1 and held_on[0] not in alive()
     monkeypatch.undo()
     assert planner.plan(scenario).success
+
+
+def alive() -> set[int | None]:
+    return {thread.native_id for thread in threading.enumerate()}

@@ -4,6 +4,7 @@ verifier, wired together. A :class:`Planner` builds each NLP solver once and reu
 from __future__ import annotations
 
 import math
+import os
 import queue
 import threading
 import time
@@ -313,12 +314,16 @@ class Planner:
         Returns the solution (None if the solver had not returned), the time spent building the
         solver and the worker's CPU time. fatrop's search-direction loop has no exit of its own
         (a fuzzed 3600 s horizon never left it); a solver that does not return is left to its
-        thread, which gives it back to the pool if it ever does, and the plan goes on without it."""
+        thread, which gives it back to the pool if it ever does, and the plan goes on without it.
+        That thread drops to the lowest CPU priority and retires once its solve returns."""
         problem, built_s = self._checkout(shape)
         outcome: dict[str, Any] = {}
         finished = threading.Event()
+        # Decides, between the waiter giving up and the worker returning, which came first.
+        verdict = threading.Lock()
 
-        def work() -> None:
+        def work() -> bool:
+            outcome["thread"] = threading.get_native_id()
             started = time.thread_time()
             try:
                 outcome["solution"] = call(problem)
@@ -327,9 +332,16 @@ class Planner:
             finally:
                 outcome["cpu"] = time.thread_time() - started
                 self._give_back(shape, problem)
+            with verdict:
+                outcome["returned"] = True
+                return not outcome.get("demoted", False)
 
         _SolverThread.run_soon(work, finished.set)
         if not finished.wait(wait_s):
+            with verdict:
+                if not outcome.get("returned") and "thread" in outcome:
+                    # A solver that does not return spins: keep it off the cores other work needs.
+                    outcome["demoted"] = _demote(outcome["thread"])
             return None, built_s, 0.0
         if "error" in outcome:
             raise outcome["error"]
@@ -406,13 +418,14 @@ class _SolverThread:
     _lock = threading.Lock()
 
     def __init__(self) -> None:
-        self._jobs: queue.SimpleQueue[tuple[Callable[[], None], Callable[[], None]]] = queue.SimpleQueue()
+        self._jobs: queue.SimpleQueue[tuple[Callable[[], bool], Callable[[], None]]] = queue.SimpleQueue()
         threading.Thread(target=self._serve, name="fsto-solver", daemon=True).start()
 
     @classmethod
-    def run_soon(cls, job: Callable[[], None], then: Callable[[], None]) -> None:
+    def run_soon(cls, job: Callable[[], bool], then: Callable[[], None]) -> None:
         """Runs ``job`` on an idle thread, or a new one when all are busy (or stuck), and ``then``
-        once the thread is idle again, so that a caller woken by ``then`` finds it idle."""
+        once the thread is idle again, so that a caller woken by ``then`` finds it idle. A job
+        that returns False retires its thread instead (see :func:`_demote`)."""
         with cls._lock:
             thread = cls._idle.pop() if cls._idle else None
         (thread or cls())._jobs.put((job, then))
@@ -420,10 +433,28 @@ class _SolverThread:
     def _serve(self) -> None:
         while True:
             job, then = self._jobs.get()
-            job()
-            with self._lock:
-                self._idle.append(self)
+            keep = job()
+            if keep:
+                with self._lock:
+                    self._idle.append(self)
             then()
+            if not keep:
+                return
+
+
+# The niceness a stalled solver's thread gets: it then runs only on CPU time nothing else wants.
+STALLED_NICENESS = 19
+
+
+def _demote(native_id: int) -> bool:
+    """Gives the thread ``native_id`` the lowest CPU priority, where the OS allows it (Linux
+    schedules threads apart, so this touches that thread alone). An unprivileged process cannot
+    raise a priority again, so a demoted thread never rejoins the pool. Returns whether it took."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, native_id, STALLED_NICENESS)
+    except (AttributeError, OSError):
+        return False
+    return True
 
 
 class _Clock:
