@@ -21,7 +21,7 @@ from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, map_inset, node_times, required_distances, terminal_requirements
 from fsto.reach import first_conflict
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
-from fsto.rough import SearchSettings, rough_plan, start_wait_layers
+from fsto.rough import RoughPlan, SearchSettings, rough_plan, start_wait_layers
 from fsto.scenarios import table2_case
 from fsto.verify import verify
 
@@ -121,16 +121,16 @@ class Planner:
                 base = ProblemShape.for_obstacles(count, ocp, discs)
                 distances = required_distances(scenario, times, ocp)
                 terminal = terminal_requirements(scenario, ocp) if ocp.terminal_safety > 0 else None
+
+                def first_solve(problem: TrajectoryProblem, ocp: OcpSettings = ocp, terminal: Any = terminal, distances: Any = distances) -> OcpSolution:
+                    return problem.solve(scenario, ocp, guess, positions, distances, None, terminal)
+
                 kinds = [base, replace(base, warm=True)] if warm and ocp == self.settings.ocp else [base]
                 for kind in kinds:
                     shapes = [replace(kind, max_iterations=cap) for cap in self._caps(kind)] if kind.solver == "fatrop" else [kind]
                     for shape in shapes:
                         if self.solver_count(shape):
                             continue
-
-                        def first_solve(problem: TrajectoryProblem, ocp: OcpSettings = ocp, terminal: Any = terminal, distances: Any = distances) -> OcpSolution:
-                            return problem.solve(scenario, ocp, guess, positions, distances, None, terminal)
-
                         if shape == kind:
                             self._watched_solve(shape, self._stall_limit(shape, None), first_solve)
                         else:
@@ -201,17 +201,19 @@ class Planner:
 
     def _search(self, scenario: Scenario, times: FloatArray, search: SearchSettings, deadline: float | None) -> tuple[Stage1Report, Guess | None]:
         clock = _Clock()
-        time_limit = None if deadline is None else max(0.0, deadline - time.perf_counter())
+
+        def in_time(settings: SearchSettings) -> RoughPlan:
+            return rough_plan(scenario, settings, time_limit_s=None if deadline is None else max(0.0, deadline - time.perf_counter()))
+
         try:
-            plan = rough_plan(scenario, search, time_limit_s=time_limit)
+            plan = in_time(search)
         except StartBlockedError:
             wall, cpu = clock.read()
             return Stage1Report("start_blocked", wall, cpu), None
         rough, mode = plan.result, search.mode
         if rough.status == SearchStatus.NO_PATH and search.mode == "swept" and search.point_fallback:
-            time_limit = None if deadline is None else max(0.0, deadline - time.perf_counter())
             try:
-                point = rough_plan(scenario, replace(search, mode="point"), time_limit_s=time_limit).result
+                point = in_time(replace(search, mode="point")).result
             except StartBlockedError:
                 point = None
             if point is not None and point.found:

@@ -37,6 +37,12 @@ pub(crate) trait Estimate {
     fn at(&self, node: usize, i: usize, j: usize, k: usize) -> f64;
 }
 
+/// The smallest and largest step of the moves along x and along y, in nodes.
+fn step_ranges(steps: &[(i32, i32)]) -> ((i32, i32), (i32, i32)) {
+    let range = |pick: fn(&(i32, i32)) -> i32| (steps.iter().map(pick).min().unwrap_or(0), steps.iter().map(pick).max().unwrap_or(0));
+    (range(|s| s.0), range(|s| s.1))
+}
+
 /// The free-space bound of the module docs.
 pub(crate) struct FreeSpace {
     goal: (f64, f64),
@@ -53,12 +59,9 @@ pub(crate) struct FreeSpace {
 
 impl FreeSpace {
     pub(crate) fn new(grid: &Grid, steps: &[(i32, i32)], goal: (f64, f64), weight: f64) -> FreeSpace {
-        let extreme = |pick: fn(&(i32, i32)) -> i32, step: f64| {
-            let values = steps.iter().map(pick);
-            (values.clone().min().unwrap_or(0) as f64 * step, values.max().unwrap_or(0) as f64 * step)
-        };
-        let (x_lo, x_hi) = extreme(|s| s.0, grid.x.step);
-        let (y_lo, y_hi) = extreme(|s| s.1, grid.y.step);
+        let ((di_lo, di_hi), (dj_lo, dj_hi)) = step_ranges(steps);
+        let (x_lo, x_hi) = (di_lo as f64 * grid.x.step, di_hi as f64 * grid.x.step);
+        let (y_lo, y_hi) = (dj_lo as f64 * grid.y.step, dj_hi as f64 * grid.y.step);
         FreeSpace {
             goal,
             near: weight.min(1.0),
@@ -120,16 +123,12 @@ impl CostToGo {
         let mut values = TABLE.take();
         values.clear();
         values.resize(layer_size * nt, f64::INFINITY);
-        let extremes = |pick: fn(&(i32, i32)) -> i32| {
-            let values = steps.iter().map(pick);
-            (values.clone().min().unwrap_or(0) as i64, values.max().unwrap_or(0) as i64)
-        };
-        let (di_range, dj_range) = (extremes(|s| s.0), extremes(|s| s.1));
+        let (di_range, dj_range) = step_ranges(steps);
         // The reachable index range along an axis after `layers` moves, possibly empty.
-        let span = |origin: usize, (lo, hi): (i64, i64), layers: usize, count: usize| {
+        let span = |origin: usize, (lo, hi): (i32, i32), layers: usize, count: usize| {
             let layers = layers as i64;
-            let first = (origin as i64 + lo * layers).max(0);
-            let last = (origin as i64 + hi * layers).min(count as i64 - 1);
+            let first = (origin as i64 + lo as i64 * layers).max(0);
+            let last = (origin as i64 + hi as i64 * layers).min(count as i64 - 1);
             (first as usize, (last + 1).max(first) as usize)
         };
         let last = nt - 1;

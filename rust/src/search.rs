@@ -191,7 +191,7 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
         let Some(cost_to_go) = CostToGo::sweep(occupancy, &moves.steps, &lengths, &free_space, start, deadline) else {
             return Ok(Outcome { status: Status::TimeLimit, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer: start[2], elapsed: began.elapsed() });
         };
-        if !leaves(occupancy, moves, &lengths, params, start, &cost_to_go) {
+        if !leaves(occupancy, moves, params, start, &cost_to_go) {
             let deepest_layer = deepest_reachable_layer(occupancy, moves, params, start);
             return Ok(Outcome { status: Status::NoPath, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer, elapsed: began.elapsed() });
         }
@@ -255,10 +255,10 @@ fn validate(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f6
 
 /// Whether some path leaves the start: a start at the last layer, or an allowed first move into a
 /// node with a finite cost-to-go.
-fn leaves(occupancy: &Occupancy, moves: &MoveSet, lengths: &[f64], params: &SearchParams, [i, j, k]: [usize; 3], cost_to_go: &CostToGo) -> bool {
+fn leaves(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, [i, j, k]: [usize; 3], cost_to_go: &CostToGo) -> bool {
     let grid = occupancy.grid();
     k + 1 == grid.t.count
-        || moves.steps.iter().zip(lengths).enumerate().any(|(m, (&(di, dj), _))| {
+        || moves.steps.iter().enumerate().any(|(m, &(di, dj))| {
             params.start_moves.as_ref().is_none_or(|allowed| allowed[m])
                 && matches!((step(i, di, grid.x.count), step(j, dj, grid.y.count)),
                     (Some(ni), Some(nj)) if cost_to_go.at(grid.node_index(ni, nj, k + 1), ni, nj, k + 1).is_finite())
@@ -336,9 +336,8 @@ fn astar<V: Visits, E: Estimate>(
     began: Instant,
 ) -> Outcome {
     let grid = occupancy.grid();
-    let (nx, nt) = (grid.x.count, grid.t.count);
-    let layer_size = nx * grid.y.count;
-    let ny = grid.y.count;
+    let (nx, ny, nt) = (grid.x.count, grid.y.count, grid.t.count);
+    let layer_size = nx * ny;
     let mut open = BinaryHeap::new();
     let start_node = grid.node_index(i0, j0, k0);
     visits.set(start_node, START, 0.0);
