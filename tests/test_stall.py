@@ -73,7 +73,8 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
     result = planner.plan(scenario)
     assert result.status is PlanStatus.NLP_FAILED and result.stage2.status == "stalled" and result.trajectory is None
     waited = re.search(r"fatrop did not return within ([0-9.]+) s", result.stage2.return_status)
-    assert waited is not None and 1.0 <= float(waited.group(1)) <= result.stage2.time_s
+    # The message gives three digits: 1.17 s for a wait of 1.166 s, as CI once printed.
+    assert waited is not None and 1.0 <= float(waited.group(1)) <= result.stage2.time_s + 0.005
     assert planner.solver_count(shape) == 0  # still with its thread
     # The stuck thread spins at the lowest priority, off the cores other work needs.
     assert os.getpriority(os.PRIO_PROCESS, held_on[0]) == STALLED_NICENESS
