@@ -47,8 +47,10 @@ def test_memory_limit_gives_a_clear_error() -> None:
         fsto.Grid(0.0, 400.0, 0.0, 100.0, 400.0, 0.05, 0.05, 0.05)
     with pytest.raises(fsto.GridTooLargeError):
         fsto.Grid(*PAPER, max_memory_bytes=1000)
-    # 41 x 11 x 41 nodes: a word of bits per row, 10 bytes of search state and 8 of cost-to-go per node.
-    assert fsto.Grid(*PAPER).memory_bytes == 11 * 41 * 8 + 41 * 11 * 41 * 18
+    # 41 x 11 x 41 nodes: a word of occupancy bits and one of reach bits per row, 10 bytes of search
+    # state per node, and 8 bytes per cell of the cost-to-go table: per layer 41 columns with 2 border
+    # columns on each side and a lead column, each of 11 cells and 2 border cells.
+    assert fsto.Grid(*PAPER).memory_bytes == 2 * 11 * 41 * 8 + 41 * 11 * 41 * 10 + 46 * 13 * 41 * 8
 
 
 def test_paper_grid_shape() -> None:

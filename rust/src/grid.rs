@@ -1,7 +1,7 @@
 //! The uniform x-y-t grid and its flat bit-grid occupancy.
 
 use crate::error::{finite, positive, Error, Result};
-use crate::heuristic::SWEEP_UP_TO;
+use crate::heuristic::{sweep_cells, SWEEP_BORDER, SWEEP_UP_TO};
 
 /// Bytes of search state per node: one byte for the parent move and closed flag, eight for g,
 /// and on large grids up to one more for the hash map the search starts with (`visits`).
@@ -104,12 +104,13 @@ impl Grid {
 
     /// Bytes that rasterization and search allocate for this grid (without the OPEN heap, which
     /// grows with the search frontier only): the bits, the search state, and on small grids the
-    /// cost-to-go table of the sweep.
+    /// reach bits and the cost-to-go table of the sweep.
     pub fn memory_bytes(&self) -> u64 {
-        let rows = self.y.count as u64 * self.t.count as u64;
-        let nodes = self.x.count as u64 * rows;
-        let sweep = if nodes <= SWEEP_UP_TO as u64 { nodes * 8 } else { 0 };
-        rows * words_per_row(self.x.count) as u64 * 8 + nodes * SEARCH_BYTES_PER_NODE + sweep
+        let (nx, ny, nt) = (self.x.count, self.y.count, self.t.count);
+        let bits = (ny * nt * words_per_row(nx)) as u64 * 8;
+        let nodes = self.nodes() as u64;
+        let sweep = if self.nodes() <= SWEEP_UP_TO { bits + sweep_cells(nx, ny, nt, SWEEP_BORDER, SWEEP_BORDER) as u64 * 8 } else { 0 };
+        bits + nodes * SEARCH_BYTES_PER_NODE + sweep
     }
 
     /// Flat node index, time-major so that a time layer is contiguous.
@@ -175,6 +176,12 @@ impl Occupancy {
     pub fn row_words(&self, j: usize, k: usize) -> &[u64] {
         let row = (k * self.grid.y.count + j) * self.words_per_row;
         &self.bits[row..row + self.words_per_row]
+    }
+
+    /// The bits of layer `k`, row after row as [`Occupancy::row_words`] gives them.
+    pub fn layer_words(&self, k: usize) -> &[u64] {
+        let layer = self.grid.y.count * self.words_per_row;
+        &self.bits[k * layer..(k + 1) * layer]
     }
 
     /// The indices `i` of the occupied nodes of row `(j, k)`, in increasing order.

@@ -1,4 +1,5 @@
-//! The A* heuristics: a free-space bound for any grid, and on small grids the exact cost-to-go.
+//! The search's bounds on the cost to go: a free-space bound for any grid, and on small grids the
+//! exact cost-to-go.
 //!
 //! The free-space bound of a node `s` at layer `k`, with `r` layers left, is
 //!
@@ -11,30 +12,49 @@
 //!
 //! The layers form a DAG (every move advances one layer), so the exact cost-to-go of every node
 //! follows from one backward sweep: the terminal term at the last layer, and at layer `k` the
-//! cheapest move into a free node of layer `k + 1` plus that node's cost-to-go. It costs one pass
-//! over the grid per move, vectorized along the rows, instead of a visit per expanded node, and
-//! A* with it expands the nodes of one optimal path only, skipping dead ends entirely (their
-//! cost-to-go is infinite). A sweep touches every node, so it pays on small grids only
-//! ([`SWEEP_UP_TO`]); the searched fraction of large grids is small.
+//! cheapest move into a free node of layer `k + 1` plus that node's cost-to-go. The sweep covers
+//! the nodes a path from the start can reach only ([`Reach`]). Each layer is stored column by
+//! column with a border of blocked cells, so that every move is one fixed offset and a layer is
+//! relaxed in one vectorized pass, without a check per row or per node. A sweep touches every
+//! reachable node, so it pays on small grids only ([`SWEEP_UP_TO`]); the searched fraction of
+//! large grids is small.
 
 use std::cell::Cell;
 use std::time::Instant;
 
 use crate::grid::{Grid, Occupancy};
 
-/// Grids up to this many nodes (512 KiB of cost-to-go) are swept before the search.
+/// Grids up to this many nodes are swept before the search.
 pub const SWEEP_UP_TO: usize = 1 << 16;
 
-thread_local! {
-    /// The last sweep's table, kept per thread: a fresh one of more than glibc's mmap threshold
-    /// would cost a page fault per 4 KiB on every search.
-    static TABLE: Cell<Vec<f64>> = const { Cell::new(Vec::new()) };
+/// The widest border of the sweep's table, in cells: move sets with a longer step along an axis
+/// are searched without the sweep.
+pub const SWEEP_BORDER: usize = 2;
+
+/// Cells of the sweep's table for a grid of `nx * ny * nt` nodes and moves of up to `px` and `py`
+/// nodes per axis: per layer, `nx` columns between `px` border columns on each side and a lead
+/// column, each of `ny` cells and `py` border cells.
+pub const fn sweep_cells(nx: usize, ny: usize, nt: usize, px: usize, py: usize) -> usize {
+    (nx + 2 * px + 1) * (ny + py) * nt
 }
 
-/// A lower bound on the cost from a node to the end of a path, consistent along moves.
-pub(crate) trait Estimate {
-    /// The bound at node `node` = `(i, j, k)`; infinite when no path goes on from it.
-    fn at(&self, node: usize, i: usize, j: usize, k: usize) -> f64;
+/// The longest step of the moves along x and along y, in nodes.
+fn longest_steps(steps: &[(i32, i32)]) -> (usize, usize) {
+    steps.iter().fold((0, 0), |(px, py), &(di, dj)| (px.max(di.unsigned_abs() as usize), py.max(dj.unsigned_abs() as usize)))
+}
+
+/// Whether the search sweeps the exact cost-to-go on `grid` with these moves: grids of up to
+/// [`SWEEP_UP_TO`] nodes and moves of up to [`SWEEP_BORDER`] nodes along each axis.
+pub(crate) fn sweeps(grid: &Grid, steps: &[(i32, i32)]) -> bool {
+    let (px, py) = longest_steps(steps);
+    grid.nodes() <= SWEEP_UP_TO && px <= SWEEP_BORDER && py <= SWEEP_BORDER
+}
+
+thread_local! {
+    /// The last sweep's table and its shape, kept per thread: a fresh one of more than glibc's
+    /// mmap threshold would cost a page fault per 4 KiB on every search, and with the same shape
+    /// its border is still blocked.
+    static TABLE: Cell<(Vec<f64>, Shape)> = const { Cell::new((Vec::new(), Shape { columns: 0, height: 0, border: 0, layers: 0 })) };
 }
 
 /// The smallest and largest step of the moves along x and along y, in nodes.
@@ -77,9 +97,10 @@ impl FreeSpace {
     }
 }
 
-impl Estimate for FreeSpace {
+impl FreeSpace {
+    /// The bound at node `(i, j, layer)`.
     #[inline]
-    fn at(&self, _node: usize, i: usize, j: usize, layer: usize) -> f64 {
+    pub(crate) fn at(&self, i: usize, j: usize, layer: usize) -> f64 {
         let (x, y) = (self.x_axis.0 + i as f64 * self.x_axis.1, self.y_axis.0 + j as f64 * self.y_axis.1);
         let (gx, gy) = self.goal;
         // sqrt of the sum rather than hypot: the values are small and hypot is several times slower.
@@ -98,90 +119,307 @@ impl Estimate for FreeSpace {
     }
 }
 
-/// The exact cost-to-go of every free node from `first_layer` on (module docs); infinite at
-/// occupied nodes and at nodes from which every path is blocked.
+/// The nodes a path from the start can reach, found by spreading bit rows forward one layer at a
+/// time, and with them the nodes that a move from a reached node lands on, free or not: the
+/// sweep needs the cost-to-go there only.
+pub(crate) struct Reach {
+    /// Words per row of bits.
+    width: usize,
+    /// Per layer and row, the nodes a move from a reached node of the previous layer lands on, and
+    /// the start alone at the start layer; empty before it and past the deepest layer.
+    touched: Vec<u64>,
+    first_layer: usize,
+    deepest_layer: usize,
+}
+
+impl Reach {
+    /// Spreads from `[i0, j0, k0]`, leaving it by the moves `start_moves` allows only. The start
+    /// counts as reached even when occupied: callers that pass `start_moves` vouch for it.
+    pub(crate) fn spread(occupancy: &Occupancy, steps: &[(i32, i32)], start_moves: Option<&[bool]>, [i0, j0, k0]: [usize; 3]) -> Reach {
+        let grid = occupancy.grid();
+        let (nx, ny, nt) = (grid.x.count, grid.y.count, grid.t.count);
+        let width = nx.div_ceil(64);
+        let layer_words = width * ny;
+        let mut touched = vec![0u64; layer_words * nt];
+        touched[k0 * layer_words + j0 * width + i0 / 64] = 1 << (i0 % 64);
+        let mut reached = touched[k0 * layer_words..(k0 + 1) * layer_words].to_vec();
+        // Bits a right shift moves past the row's last node.
+        let tail = if nx % 64 == 0 { u64::MAX } else { (1u64 << (nx % 64)) - 1 };
+        for k in k0..nt - 1 {
+            let next = &mut touched[(k + 1) * layer_words..(k + 2) * layer_words];
+            for (m, &(di, dj)) in steps.iter().enumerate() {
+                if k == k0 && start_moves.is_some_and(|allowed| !allowed[m]) {
+                    continue;
+                }
+                // Rows j whose j + dj lies in the grid.
+                let (from, to) = ((-dj).max(0) as usize, (ny as i64 - dj.max(0) as i64).max(0) as usize);
+                if from >= to {
+                    continue;
+                }
+                let targets = next[(from as isize + dj as isize) as usize * width..].chunks_exact_mut(width);
+                for (target, source) in targets.zip(reached[from * width..to * width].chunks_exact(width)) {
+                    shift_or(target, source, di as isize);
+                }
+            }
+            let mut any = 0;
+            for (row, (reached, blocked)) in next.chunks_exact_mut(width).zip(reached.chunks_exact_mut(width).zip(occupancy.layer_words(k + 1).chunks_exact(width))) {
+                row[width - 1] &= tail;
+                for ((reached, &touched), &blocked) in reached.iter_mut().zip(row.iter()).zip(blocked) {
+                    *reached = touched & !blocked;
+                    any |= *reached;
+                }
+            }
+            if any == 0 {
+                return Reach { width, touched, first_layer: k0, deepest_layer: k };
+            }
+        }
+        Reach { width, touched, first_layer: k0, deepest_layer: nt - 1 }
+    }
+
+    /// The last layer that a path from the start reaches through free nodes. An exhaustive search
+    /// without a path expands exactly the reached nodes, so this is where its deepest expansion
+    /// stops.
+    pub(crate) fn deepest_layer(&self) -> usize {
+        self.deepest_layer
+    }
+
+    /// The first and last column that hold touched nodes of layer `k`, if any.
+    fn touched_columns(&self, k: usize, ny: usize) -> Option<(usize, usize)> {
+        (0..ny).filter_map(|j| bit_range(self.touched_row(j, k, ny))).reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+    }
+
+    fn touched_row(&self, j: usize, k: usize, ny: usize) -> &[u64] {
+        let row = (k * ny + j) * self.width;
+        &self.touched[row..row + self.width]
+    }
+}
+
+/// `target |= source` moved `shift` bits towards higher indices (lower when negative); bits
+/// moved past either end are dropped.
+#[inline]
+fn shift_or(target: &mut [u64], source: &[u64], shift: isize) {
+    // Rows of up to 64 nodes, the common case, take one shift.
+    if let ([target], [source]) = (&mut *target, source) {
+        *target |= match shift {
+            0..64 => source << shift,
+            -63..0 => source >> -shift,
+            _ => 0,
+        };
+        return;
+    }
+    let width = target.len() as isize;
+    let (words, bits) = (shift.div_euclid(64), shift.rem_euclid(64) as u32);
+    for (index, word) in target.iter_mut().enumerate() {
+        // Bit b of target word w comes from bit b - shift: word w - words, carried from below.
+        let from = index as isize - words;
+        let at = |w: isize| if (0..width).contains(&w) { source[w as usize] } else { 0 };
+        let low = if bits == 0 { 0 } else { at(from - 1) >> (64 - bits) };
+        *word |= (at(from) << bits) | low;
+    }
+}
+
+/// The first and last set bit of a row of bits, if any.
+fn bit_range(words: &[u64]) -> Option<(usize, usize)> {
+    let first = words.iter().position(|&w| w != 0)?;
+    let last = words.iter().rposition(|&w| w != 0)?;
+    Some((first * 64 + words[first].trailing_zeros() as usize, last * 64 + 63 - words[last].leading_zeros() as usize))
+}
+
+/// Cells relaxed together: eight lanes let the compiler keep the running minimum of every move
+/// in registers.
+const LANES: usize = 8;
+
+/// The layout of the sweep's table: per layer `columns` columns of `height` cells, node `(i, j)`
+/// at column `i + border + 1`, cell `j`; the cells past the nodes are blocked (infinite).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Shape {
+    columns: usize,
+    height: usize,
+    border: usize,
+    layers: usize,
+}
+
+impl Shape {
+    fn cell(&self, i: usize, j: usize) -> usize {
+        (i + self.border + 1) * self.height + j
+    }
+
+    fn layer(&self) -> usize {
+        self.columns * self.height
+    }
+}
+
+/// `layer[c] = min over moves of next[c + offset] + length` for the cells `c` in `lo..hi`, where
+/// each move is a fixed `offset` in the layout.
+fn relax(layer: &mut [f64], next: &[f64], moves: &[(isize, f64)], lo: usize, hi: usize) {
+    let cell = |c: usize| {
+        moves.iter().fold(f64::INFINITY, |best, &(offset, length)| {
+            let through = next[c.wrapping_add_signed(offset)] + length;
+            if through < best { through } else { best }
+        })
+    };
+    if hi - lo < LANES {
+        for (c, value) in layer.iter_mut().enumerate().take(hi).skip(lo) {
+            *value = cell(c);
+        }
+        return;
+    }
+    let mut chunk = lo;
+    loop {
+        // The last chunk ends at `hi` and may overlap the one before: a cell's value depends on
+        // the next layer only, so computing it twice gives the same value.
+        let at = chunk.min(hi - LANES);
+        let mut best = [f64::INFINITY; LANES];
+        for &(offset, length) in moves {
+            let targets = &next[at.wrapping_add_signed(offset)..][..LANES];
+            for (best, &target) in best.iter_mut().zip(targets) {
+                let through = target + length;
+                *best = if through < *best { through } else { *best };
+            }
+        }
+        layer[at..at + LANES].copy_from_slice(&best);
+        if at + LANES >= hi {
+            break;
+        }
+        chunk += LANES;
+    }
+}
+
+/// The exact cost-to-go at every node a move from a reached node lands on (module docs):
+/// infinite at occupied nodes and at nodes from which every path is blocked.
 pub(crate) struct CostToGo {
     values: Vec<f64>,
+    shape: Shape,
 }
 
 impl CostToGo {
-    /// Sweeps the layers backward from the last to the start's. Only nodes a path from `start`
-    /// can reach get a value: at layer `k`, the start's box grown by the moves' per-axis extremes
-    /// times the layers since the start (half the grid for the paper's forward moves). `None`
-    /// when `deadline` passes first (checked once per layer).
+    /// Sweeps the layers backward from the last to the one after the start's, relaxing at each
+    /// layer the columns that hold touched nodes. Values of other nodes are whatever the
+    /// relaxation or an earlier sweep left: a touched free node reads only nodes that a move from
+    /// it lands on, which are touched themselves. For grids and moves that [`sweeps`] accepts;
+    /// `None` when `deadline` passes first (checked once per layer).
     pub(crate) fn sweep(
         occupancy: &Occupancy,
         steps: &[(i32, i32)],
         lengths: &[f64],
         terminal: &FreeSpace,
-        [i0, j0, k0]: [usize; 3],
+        reach: &Reach,
         deadline: Option<Instant>,
     ) -> Option<CostToGo> {
         let grid = occupancy.grid();
         let (nx, ny, nt) = (grid.x.count, grid.y.count, grid.t.count);
-        let layer_size = nx * ny;
-        let mut values = TABLE.take();
-        values.clear();
-        values.resize(layer_size * nt, f64::INFINITY);
-        let (di_range, dj_range) = step_ranges(steps);
-        // The reachable index range along an axis after `layers` moves, possibly empty.
-        let span = |origin: usize, (lo, hi): (i32, i32), layers: usize, count: usize| {
-            let layers = layers as i64;
-            let first = (origin as i64 + lo as i64 * layers).max(0);
-            let last = (origin as i64 + hi as i64 * layers).min(count as i64 - 1);
-            (first as usize, (last + 1).max(first) as usize)
-        };
+        let (px, py) = longest_steps(steps);
+        debug_assert!(sweeps(grid, steps));
+        let shape = Shape { columns: nx + 2 * px + 1, height: ny + py, border: px, layers: nt };
+        let (mut values, kept) = TABLE.take();
+        if kept != shape {
+            values.clear();
+            values.resize(shape.layer() * nt, f64::INFINITY);
+        }
+        let mut cost_to_go = CostToGo { values, shape };
+        let layer_size = shape.layer();
+        let moves: Vec<(isize, f64)> = steps.iter().zip(lengths).map(|(&(di, dj), &length)| (di as isize * shape.height as isize + dj as isize, length)).collect();
         let last = nt - 1;
-        let (xs, ys) = (span(i0, di_range, last - k0, nx), span(j0, dj_range, last - k0, ny));
-        for j in ys.0..ys.1 {
-            for i in xs.0..xs.1 {
-                if !occupancy.is_occupied(i, j, last) {
-                    values[grid.node_index(i, j, last)] = terminal.at(0, i, j, last);
+        // Occupied touched nodes must read as blocked; free ones got their value.
+        let block = |layer: &mut [f64], k: usize| {
+            for j in 0..ny {
+                for (w, (&touched, &occupied)) in reach.touched_row(j, k, ny).iter().zip(occupancy.row_words(j, k)).enumerate() {
+                    let mut bits = touched & occupied;
+                    while bits != 0 {
+                        layer[shape.cell(w * 64 + bits.trailing_zeros() as usize, j)] = f64::INFINITY;
+                        bits &= bits - 1;
+                    }
                 }
             }
+        };
+        if reach.first_layer < last {
+            let layer = &mut cost_to_go.values[last * layer_size..nt * layer_size];
+            for j in 0..ny {
+                for (w, &touched) in reach.touched_row(j, last, ny).iter().enumerate() {
+                    let mut bits = touched;
+                    while bits != 0 {
+                        let i = w * 64 + bits.trailing_zeros() as usize;
+                        layer[shape.cell(i, j)] = terminal.at(i, j, last);
+                        bits &= bits - 1;
+                    }
+                }
+            }
+            block(layer, last);
         }
-        for k in (k0..last).rev() {
+        for k in (reach.first_layer + 1..last).rev() {
             if deadline.is_some_and(|deadline| Instant::now() >= deadline) {
                 return None;
             }
-            let (xs, ys) = (span(i0, di_range, k - k0, nx), span(j0, dj_range, k - k0, ny));
-            let (here, next) = values[k * layer_size..(k + 2) * layer_size].split_at_mut(layer_size);
-            for j in ys.0..ys.1 {
-                let row = &mut here[j * nx..(j + 1) * nx];
-                for (&(di, dj), &length) in steps.iter().zip(lengths) {
-                    let Some(nj) = j.checked_add_signed(dj as isize).filter(|&nj| nj < ny) else { continue };
-                    let next_row = &next[nj * nx..(nj + 1) * nx];
-                    // Node i moves to i + di: pair row[from..to] with next_row[from + di..to + di].
-                    let (shift, width) = (di as isize, nx as isize);
-                    let from = (-shift).clamp(0, width).max(xs.0 as isize);
-                    let to = (width - shift).clamp(0, width).min(xs.1 as isize);
-                    if from >= to {
-                        continue;
-                    }
-                    let targets = &next_row[(from + shift) as usize..(to + shift) as usize];
-                    for (value, &target) in row[from as usize..to as usize].iter_mut().zip(targets) {
-                        let through = target + length;
-                        *value = if through < *value { through } else { *value };
-                    }
-                }
-                for i in occupancy.occupied_in_row(j, k) {
-                    row[i] = f64::INFINITY;
-                }
+            let Some((first, last_column)) = reach.touched_columns(k, ny) else { continue };
+            let (layer, next) = cost_to_go.values[k * layer_size..(k + 2) * layer_size].split_at_mut(layer_size);
+            relax(layer, next, &moves, shape.cell(first, 0), shape.cell(last_column, ny));
+            // The relaxation wrote the border cells between the columns: block them again.
+            for i in first..last_column {
+                layer[shape.cell(i, ny)..shape.cell(i + 1, 0)].fill(f64::INFINITY);
             }
+            block(layer, k);
         }
-        Some(CostToGo { values })
+        Some(cost_to_go)
+    }
+
+    /// The cost-to-go of node `(i, j, k)`: exact at the nodes a move from a reached node lands
+    /// on, meaningless elsewhere.
+    #[inline]
+    pub(crate) fn at(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.values[k * self.shape.layer() + self.shape.cell(i, j)]
     }
 }
 
 impl Drop for CostToGo {
     fn drop(&mut self) {
-        TABLE.set(std::mem::take(&mut self.values));
+        TABLE.set((std::mem::take(&mut self.values), self.shape));
     }
 }
 
-impl Estimate for CostToGo {
-    #[inline]
-    fn at(&self, node: usize, _i: usize, _j: usize, _k: usize) -> f64 {
-        self.values[node]
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        #[test]
+        fn shifting_bit_rows_moves_every_bit(words in proptest::collection::vec(proptest::prelude::any::<u64>(), 1..4), shift in -300isize..300) {
+            let mut shifted = vec![0u64; words.len()];
+            shift_or(&mut shifted, &words, shift);
+            let bits = 64 * words.len() as isize;
+            for bit in 0..bits {
+                let from = bit - shift;
+                let expected = (0..bits).contains(&from) && words[from as usize / 64] >> (from % 64) & 1 == 1;
+                proptest::prop_assert_eq!(shifted[bit as usize / 64] >> (bit % 64) & 1 == 1, expected, "bit {}", bit);
+            }
+        }
+    }
+
+    #[test]
+    fn bit_range_finds_the_first_and_last_set_bit() {
+        assert_eq!(bit_range(&[0, 0]), None);
+        assert_eq!(bit_range(&[0b1010_0000, 0]), Some((5, 7)));
+        assert_eq!(bit_range(&[1 << 63, 1 << 2]), Some((63, 66)));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn relaxing_takes_the_cheapest_move(
+            next in proptest::collection::vec(proptest::option::of(0.0..50.0f64), 80),
+            moves in proptest::collection::vec((-10isize..=10, 0.0..3.0f64), 1..5),
+            range in (10usize..70, 10usize..70),
+        ) {
+            let next: Vec<f64> = next.iter().map(|v| v.unwrap_or(f64::INFINITY)).collect();
+            let (lo, hi) = (range.0.min(range.1), range.0.max(range.1));
+            let mut layer = vec![-1.0; next.len()];
+            relax(&mut layer, &next, &moves, lo, hi);
+            for (c, &value) in layer.iter().enumerate() {
+                let expected = if (lo..hi).contains(&c) {
+                    moves.iter().map(|&(offset, length)| next[(c as isize + offset) as usize] + length).fold(f64::INFINITY, f64::min)
+                } else {
+                    -1.0
+                };
+                proptest::prop_assert_eq!(value, expected, "cell {}", c);
+            }
+        }
     }
 }

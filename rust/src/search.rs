@@ -8,7 +8,9 @@
 //!
 //! The heuristic (module `heuristic`) is consistent, so the first last-layer node taken from OPEN
 //! ends an optimal path. Ties in `f` go to the deeper node, which keeps the search narrow on open
-//! maps.
+//! maps. On small grids the heuristic is the exact cost-to-go, and A* with it would expand one
+//! optimal path only: the search walks that path directly, and a forward spread of the reachable
+//! nodes answers "no path" before any sweep.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -16,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::{finite, Error, Result};
 use crate::grid::{Grid, Occupancy};
-use crate::heuristic::{CostToGo, Estimate, FreeSpace, SWEEP_UP_TO};
+use crate::heuristic::{sweeps, CostToGo, FreeSpace, Reach};
 use crate::visits::{Arrays, MapThenArrays, Visits, ARRAYS_UP_TO};
 
 /// Moves as node steps `(di, dj)`; each also advances one time layer.
@@ -185,18 +187,17 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
     let nodes = grid.nodes();
     let lengths = moves.lengths(grid);
     let free_space = FreeSpace::new(grid, &moves.steps, goal, params.goal_weight);
-    let start_f = free_space.at(grid.node_index(start[0], start[1], start[2]), start[0], start[1], start[2]);
-    if nodes <= SWEEP_UP_TO {
+    let start_f = free_space.at(start[0], start[1], start[2]);
+    if sweeps(grid, &moves.steps) {
+        let reach = Reach::spread(occupancy, &moves.steps, params.start_moves.as_deref(), start);
+        if reach.deepest_layer() < grid.t.count - 1 {
+            return Ok(Outcome { status: Status::NoPath, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer: reach.deepest_layer(), elapsed: began.elapsed() });
+        }
         let deadline = params.time_limit.and_then(|limit| began.checked_add(limit));
-        let Some(cost_to_go) = CostToGo::sweep(occupancy, &moves.steps, &lengths, &free_space, start, deadline) else {
+        let Some(cost_to_go) = CostToGo::sweep(occupancy, &moves.steps, &lengths, &free_space, &reach, deadline) else {
             return Ok(Outcome { status: Status::TimeLimit, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer: start[2], elapsed: began.elapsed() });
         };
-        if !leaves(occupancy, moves, params, start, &cost_to_go) {
-            let deepest_layer = deepest_reachable_layer(occupancy, moves, params, start);
-            return Ok(Outcome { status: Status::NoPath, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer, elapsed: began.elapsed() });
-        }
-        // It reaches a few nodes per layer only: a map holds them without touching the arrays.
-        return Ok(astar(occupancy, moves, &lengths, params, start, MapThenArrays::new(nodes), &cost_to_go, start_f, began));
+        return Ok(descend(occupancy, moves, &lengths, params, start, &cost_to_go, start_f, began));
     }
     Ok(if nodes <= ARRAYS_UP_TO {
         astar(occupancy, moves, &lengths, params, start, Arrays::new(nodes), &free_space, start_f, began)
@@ -253,70 +254,54 @@ fn validate(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f6
     Ok([i0, j0, k0])
 }
 
-/// Whether some path leaves the start: a start at the last layer, or an allowed first move into a
-/// node with a finite cost-to-go.
-fn leaves(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, [i, j, k]: [usize; 3], cost_to_go: &CostToGo) -> bool {
+/// A* with the exact cost-to-go expands the nodes of one optimal path only, so this walks that
+/// path directly: each step takes the move with the least length plus cost-to-go, ties broken as
+/// OPEN breaks them (by the rounded `f`, then the smallest node). A path is known to exist.
+#[allow(clippy::too_many_arguments)]
+fn descend(
+    occupancy: &Occupancy,
+    moves: &MoveSet,
+    lengths: &[f64],
+    params: &SearchParams,
+    start: [usize; 3],
+    cost_to_go: &CostToGo,
+    start_f: f64,
+    began: Instant,
+) -> Outcome {
     let grid = occupancy.grid();
-    k + 1 == grid.t.count
-        || moves.steps.iter().enumerate().any(|(m, &(di, dj))| {
-            params.start_moves.as_ref().is_none_or(|allowed| allowed[m])
-                && matches!((step(i, di, grid.x.count), step(j, dj, grid.y.count)),
-                    (Some(ni), Some(nj)) if cost_to_go.at(grid.node_index(ni, nj, k + 1), ni, nj, k + 1).is_finite())
-        })
-}
-
-/// The last layer that a path from the start reaches through free nodes, found by spreading the
-/// reached set forward one layer at a time, a row of bits per operation. An exhaustive search
-/// without a path expands exactly these nodes, so this is the layer its deepest expansion reports.
-fn deepest_reachable_layer(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, [i0, j0, k0]: [usize; 3]) -> usize {
-    let grid = occupancy.grid();
-    let (nx, ny) = (grid.x.count, grid.y.count);
-    let width = nx.div_ceil(64);
-    let mut reached = vec![0u64; width * ny];
-    reached[j0 * width + i0 / 64] = 1 << (i0 % 64);
-    let mut next = vec![0u64; width * ny];
-    for k in k0..grid.t.count - 1 {
-        next.fill(0);
-        for (m, &(di, dj)) in moves.steps.iter().enumerate() {
-            if k == k0 && params.start_moves.as_ref().is_some_and(|allowed| !allowed[m]) {
-                continue;
-            }
-            for j in 0..ny {
-                let Some(nj) = step(j, dj, ny) else { continue };
-                let from = &reached[j * width..(j + 1) * width];
-                shift_or(&mut next[nj * width..(nj + 1) * width], from, di as isize);
-            }
+    let last = grid.t.count - 1;
+    let [i0, j0, k0] = start;
+    let mut path: Vec<[usize; 3]> = (0..k0).map(|layer| [i0, j0, layer]).collect();
+    let (mut node, mut cost) = (start, 0.0);
+    let finish = |status, path, cost, expanded, deepest_layer| Outcome { status, path, cost, expanded, deepest_layer, elapsed: began.elapsed() };
+    loop {
+        let [i, j, k] = node;
+        let expanded = (k - k0) as u64;
+        if params.max_expansions.is_some_and(|limit| expanded >= limit) {
+            return finish(Status::ExpansionLimit, Vec::new(), f64::INFINITY, expanded, k.saturating_sub(1).max(k0));
         }
-        let mut any = false;
-        for j in 0..ny {
-            let row = &mut next[j * width..(j + 1) * width];
-            for (word, &blocked) in row.iter_mut().zip(occupancy.row_words(j, k + 1)) {
-                *word &= !blocked;
-            }
-            if nx % 64 != 0 {
-                row[width - 1] &= (1u64 << (nx % 64)) - 1;
-            }
-            any |= row.iter().any(|&word| word != 0);
+        path.push(node);
+        if k == last {
+            // At the last layer every estimate is the terminal term (the start's too).
+            let rest = if node == start { start_f } else { cost_to_go.at(i, j, k) };
+            return finish(Status::Found, path, cost + rest, expanded + 1, k);
         }
-        if !any {
-            return k;
-        }
-        std::mem::swap(&mut reached, &mut next);
-    }
-    grid.t.count - 1
-}
-
-/// `target |= source` moved `shift` bits towards higher indices (lower when negative); bits
-/// moved past either end are dropped.
-fn shift_or(target: &mut [u64], source: &[u64], shift: isize) {
-    let width = target.len() as isize;
-    let (words, bits) = (shift.div_euclid(64), shift.rem_euclid(64) as u32);
-    for (index, word) in target.iter_mut().enumerate() {
-        // Bit b of target word w comes from bit b - shift: word w - words, carried from below.
-        let from = index as isize - words;
-        let at = |w: isize| if (0..width).contains(&w) { source[w as usize] } else { 0 };
-        let low = if bits == 0 { 0 } else { at(from - 1) >> (64 - bits) };
-        *word |= (at(from) << bits) | low;
+        // Occupied nodes and dead ends have an infinite cost-to-go.
+        let best = moves.steps.iter().zip(lengths).enumerate().filter_map(|(m, (&(di, dj), &length))| {
+            if node == start && params.start_moves.as_ref().is_some_and(|allowed| !allowed[m]) {
+                return None;
+            }
+            let (ni, nj) = (step(i, di, grid.x.count)?, step(j, dj, grid.y.count)?);
+            let next = grid.node_index(ni, nj, k + 1);
+            let rest = cost_to_go.at(ni, nj, k + 1);
+            rest.is_finite().then(|| (Entry::new(cost + length + rest, k as u32 + 1, next as u32), length, [ni, nj, k + 1]))
+        });
+        // `Entry` orders as OPEN pops, the greatest first.
+        let Some((_, length, next)) = best.max_by(|a, b| a.0.cmp(&b.0)) else {
+            return finish(Status::NoPath, Vec::new(), f64::INFINITY, expanded + 1, k);
+        };
+        cost += length;
+        node = next;
     }
 }
 
@@ -324,14 +309,14 @@ fn shift_or(target: &mut [u64], source: &[u64], shift: isize) {
 /// at the last layer `f` is the cost, so there it must be the terminal term: the free-space
 /// estimate gives it even for a start node the caller vouched for.
 #[allow(clippy::too_many_arguments)]
-fn astar<V: Visits, E: Estimate>(
+fn astar<V: Visits>(
     occupancy: &Occupancy,
     moves: &MoveSet,
     lengths: &[f64],
     params: &SearchParams,
     [i0, j0, k0]: [usize; 3],
     mut visits: V,
-    estimate: &E,
+    estimate: &FreeSpace,
     start_f: f64,
     began: Instant,
 ) -> Outcome {
@@ -364,7 +349,7 @@ fn astar<V: Visits, E: Estimate>(
         let (j, i) = ((node - k * layer_size) / nx, (node - k * layer_size) % nx);
         if k == nt - 1 {
             // At the last layer every estimate is the terminal term (the start's too).
-            let rest = if node == start_node { start_f } else { estimate.at(node, i, j, k) };
+            let rest = if node == start_node { start_f } else { estimate.at(i, j, k) };
             let cost = visits.cost(node) + rest;
             let path = backtrack(&visits, grid, moves, [i, j, k]);
             return finish(Status::Found, path, cost, expanded, deepest_layer);
@@ -384,7 +369,7 @@ fn astar<V: Visits, E: Estimate>(
             }
             let cost = visits.cost(node) + lengths[m];
             if reached == 0 || cost < visits.cost(next) {
-                let rest = estimate.at(next, ni, nj, k + 1);
+                let rest = estimate.at(ni, nj, k + 1);
                 if rest == f64::INFINITY {
                     continue;
                 }
@@ -461,7 +446,7 @@ mod tests {
         let grid = occupancy.grid();
         let start = validate(occupancy, moves, start, goal, params).unwrap();
         let free_space = FreeSpace::new(grid, moves.steps(), goal, params.goal_weight);
-        let start_f = free_space.at(0, start[0], start[1], start[2]);
+        let start_f = free_space.at(start[0], start[1], start[2]);
         astar(occupancy, moves, &moves.lengths(grid), params, start, Arrays::new(grid.nodes()), &free_space, start_f, Instant::now())
     }
 
@@ -497,18 +482,6 @@ mod tests {
                 proptest::prop_assert!(swept.expanded <= reference.expanded);
             } else {
                 proptest::prop_assert_eq!(swept.deepest_layer, reference.deepest_layer);
-            }
-        }
-
-        #[test]
-        fn shifting_bit_rows_moves_every_bit(words in proptest::collection::vec(proptest::prelude::any::<u64>(), 1..4), shift in -300isize..300) {
-            let mut shifted = vec![0u64; words.len()];
-            shift_or(&mut shifted, &words, shift);
-            let bits = 64 * words.len() as isize;
-            for bit in 0..bits {
-                let from = bit - shift;
-                let expected = (0..bits).contains(&from) && words[from as usize / 64] >> (from % 64) & 1 == 1;
-                proptest::prop_assert_eq!(shifted[bit as usize / 64] >> (bit % 64) & 1 == 1, expected, "bit {}", bit);
             }
         }
     }
