@@ -1,6 +1,7 @@
 """Scenario model, file format and generators."""
 
 import copy
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -13,7 +14,7 @@ from hypothesis import strategies as st
 import jsonschema
 
 import fsto.scenario_file as scenario_file
-from fsto.model import Bezier, ConstantVelocity, MapBounds, Obstacle, Samples, Scenario, ScenarioError, State, Vehicle, Waypoints
+from fsto.model import Bezier, ConstantVelocity, MapBounds, Obstacle, Samples, Scenario, ScenarioError, Shifted, State, Vehicle, Waypoints
 from fsto.scenarios import paper_example, table2_case
 
 SCHEMA = json.loads((Path(scenario_file.__file__).parent / "scenario.schema.json").read_text())
@@ -171,6 +172,21 @@ def scenarios(draw: st.DrawFn) -> Scenario:
     gx, gy = draw(st.floats(bounds.x_min + 1e-6, bounds.x_max - 1e-6)), draw(st.floats(bounds.y_min + 1e-6, bounds.y_max - 1e-6))
     start = State(gx - vehicle.centre_offset * math.cos(theta), gy - vehicle.centre_offset * math.sin(theta), theta)
     return Scenario(bounds, horizon, start, State(draw(number), draw(number)), tuple(obstacles), vehicle)
+
+
+@given(scenarios(), st.lists(st.tuples(st.booleans(), st.sampled_from([0.0, 2.5]), st.floats(-1, 1)), min_size=4, max_size=4),
+       st.lists(st.floats(-10, 1100), max_size=6))
+def test_obstacle_positions_are_each_obstacles_own(scenario: Scenario, shifts: list[tuple[bool, float, float]], times: list[float]) -> None:
+    # Bézier curves of one degree and duration seen from one clock share a basis: the positions
+    # must still be each trajectory's own, bit for bit.
+    obstacles = tuple(
+        Obstacle(o.radius, Shifted(o.trajectory, start, (drift, 0.0)) if shifted else o.trajectory)
+        for o, (shifted, start, drift) in zip(scenario.obstacles, shifts)
+    )
+    scenario = dataclasses.replace(scenario, obstacles=obstacles)
+    for t in (np.array(times), np.array(times[:1] or [3.0]).reshape(()), np.array(times).reshape(-1, 1)):
+        expected = np.stack([o.trajectory.positions(t) for o in obstacles]) if obstacles else np.empty((0, *t.shape, 2))
+        assert np.array_equal(scenario.obstacle_positions(t), expected)
 
 
 @given(scenarios())

@@ -155,17 +155,28 @@ class Bezier:
     __hash__ = None  # type: ignore[assignment]
 
     def positions(self, t: npt.ArrayLike) -> FloatArray:
-        s = np.clip(np.asarray(t, dtype=np.float64) / self.duration, 0.0, 1.0)[..., None]
-        binomial, powers = self._basis_terms
-        basis = binomial * s**powers * (1.0 - s) ** powers[::-1]
-        positions: FloatArray = basis @ self.points
+        positions: FloatArray = self.basis(t) @ self.points
         return positions
 
+    def basis(self, t: npt.ArrayLike) -> FloatArray:
+        """The Bernstein basis at times ``t``, shape ``(*t.shape, len(points))``: the same for
+        every curve of this degree and duration."""
+        s = np.clip(np.asarray(t, dtype=np.float64) / self.duration, 0.0, 1.0)
+        # Powers by repeated products: np.power takes several times longer on the 20,000 samples
+        # the verifier asks for.
+        count = len(self.points)
+        rising, falling = np.empty((*s.shape, count)), np.empty((*s.shape, count))
+        rising[..., 0] = falling[..., 0] = 1.0
+        for i in range(1, count):
+            rising[..., i] = rising[..., i - 1] * s
+            falling[..., i] = falling[..., i - 1] * (1.0 - s)
+        basis: FloatArray = self._binomial * rising * falling[..., ::-1]
+        return basis
+
     @cached_property
-    def _basis_terms(self) -> tuple[FloatArray, FloatArray]:
+    def _binomial(self) -> FloatArray:
         degree = len(self.points) - 1
-        binomial = np.array([math.comb(degree, i) for i in range(degree + 1)], dtype=np.float64)
-        return binomial, np.arange(degree + 1, dtype=np.float64)
+        return np.array([math.comb(degree, i) for i in range(degree + 1)], dtype=np.float64)
 
     @cached_property
     def _speed_bound(self) -> float:
@@ -291,6 +302,15 @@ class Shifted:
 Trajectory = Union[Bezier, Waypoints, ConstantVelocity, Shifted]
 
 
+def _bezier_form(trajectory: Trajectory) -> tuple[Bezier, float, tuple[float, float]] | None:
+    """The Bézier curve, clock shift and drift that make up ``trajectory``, when it is one."""
+    if isinstance(trajectory, Bezier):
+        return trajectory, 0.0, (0.0, 0.0)
+    if isinstance(trajectory, Shifted) and isinstance(trajectory.base, Bezier):
+        return trajectory.base, trajectory.start, trajectory.drift
+    return None
+
+
 @dataclass(frozen=True)
 class Obstacle:
     radius: float
@@ -375,8 +395,21 @@ class Scenario:
         save(self, path)
 
     def obstacle_positions(self, t: npt.ArrayLike) -> FloatArray:
-        """Positions of every obstacle at times ``t``: shape (obstacles, len(t), 2)."""
+        """Positions of every obstacle at times ``t``: shape (obstacles, len(t), 2). Bézier
+        obstacles of one degree and duration, seen from one clock, share the basis."""
         t = np.asarray(t, dtype=np.float64)
-        if not self.obstacles:
-            return np.empty((0, *t.shape, 2))
-        return np.stack([o.trajectory.positions(t) for o in self.obstacles])
+        positions = np.empty((len(self.obstacles), *t.shape, 2))
+        bases: dict[tuple[int, float, float], FloatArray] = {}
+        for index, obstacle in enumerate(self.obstacles):
+            form = _bezier_form(obstacle.trajectory)
+            if form is None:
+                positions[index] = obstacle.trajectory.positions(t)
+                continue
+            curve, start, drift = form
+            key = (len(curve.points), curve.duration, start)
+            if key not in bases:
+                bases[key] = curve.basis(t + start)
+            positions[index] = bases[key] @ curve.points
+            if drift != (0.0, 0.0):
+                positions[index] += t[..., None] * np.asarray(drift)
+        return positions
