@@ -214,13 +214,30 @@ def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
     # Table II case (2, 55): from the 1 s wait the rough path threads a gap the vehicle, still
     # accelerating, reaches too late; Stage 2 converges with slack, which the verifier rejects.
     scenario = table2_case(2, 55)
-    once = Planner(PlannerSettings(retry_waits=())).plan(scenario)
+    once = Planner(PlannerSettings(retry_waits=(), retry_moves=())).plan(scenario)
     assert once.status is PlanStatus.VERIFICATION_FAILED and once.stage1.retries == 0
     result = FSTO.plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
     path = result.stage1.path
     assert path is not None and path.t[np.argmax(path.x != path.x[0])] == 3.0  # waits 2 s, leaves at the third layer
     assert fsto.PlanResult.from_json(result.to_json()) == result
+
+
+def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -> None:
+    # Table II case (10, 484): from every forward rough path, whatever the start wait, Stage 2
+    # converges with slack left inside an obstacle; a rough path that steps sideways in place
+    # (move (0, 1)) leads it to a verified trajectory.
+    scenario = table2_case(10, 484)
+    forward = Planner(PlannerSettings(retry_moves=())).plan(scenario)
+    assert forward.status is PlanStatus.VERIFICATION_FAILED and forward.stage1.retries == 3, forward.summary()
+    result = FSTO.plan(scenario)
+    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 4, result.summary()
+    path = result.stage1.path
+    assert path is not None
+    steps = set(zip(np.diff(path.x).round(9).tolist(), np.diff(path.y).round(9).tolist()))
+    assert steps - {(1.0, -1.0), (1.0, 1.0), (1.0, 0.0), (0.0, 0.0)}, f"only forward moves: {steps}"
+    with pytest.raises(ValueError, match="retry_moves"):
+        PlannerSettings(retry_moves=("sideways",))  # type: ignore[arg-type]
 
 
 def test_a_swept_search_without_a_path_falls_back_to_the_point_test() -> None:

@@ -41,24 +41,33 @@ class PlannerSettings:
     Stage 2 starts over from that path, within what is left of any budget. A vehicle at rest lags
     a path that leaves early, and the warm start then threads a gap the vehicle cannot reach in
     time: of 10 Table II cases that failed to verify, 9 planned verified with a 2 s wait.
+
+    ``retry_moves``: then, while the plan still does not verify, Stage 1 runs with each of these
+    move sets in turn (with the start wait of ``search``). The paper's forward moves never turn
+    back or step aside in place, and a warm start that cannot either may lead Stage 2 into an
+    obstacle it cannot leave; with the eight neighbours 4 of the 7 Table II cases at N_obs = 10
+    that the waits left unverified planned verified.
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
     ocp: OcpSettings = field(default_factory=OcpSettings)
     init: Init = "search"
-    retry_waits: tuple[float, ...] = (2.0,)
+    retry_waits: tuple[float, ...] = (2.0, 4.0, 6.0)
+    retry_moves: tuple[Literal["forward", "omni"], ...] = ("omni",)
 
     def __post_init__(self) -> None:
         if self.init not in ("search", "straight"):
             raise ValueError(f"init must be 'search' or 'straight', got {self.init!r}")
         if not all(math.isfinite(w) and w >= 0 for w in self.retry_waits):
             raise ValueError(f"retry_waits must be finite seconds >= 0, got {self.retry_waits!r}")
+        if not all(moves in ("forward", "omni") for moves in self.retry_moves):
+            raise ValueError(f"retry_moves must name move sets 'forward' or 'omni', got {self.retry_moves!r}")
 
     @classmethod
     def paper(cls, init: Init = "search") -> PlannerSettings:
         """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
         only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`."""
-        return cls(search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=())
+        return cls(search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=())
 
 
 class Planner:
@@ -172,14 +181,21 @@ class Planner:
         search = settings.search
         waited = start_wait_layers(scenario, search)
         result = self._search_then_optimize(scenario, times, search, clock, deadline)
-        retries = 0
+        # Stage 1 variants tried in turn while the plan fails in Stage 2: longer waits at the
+        # start, then other move sets.
+        variants = []
         for seconds in settings.retry_waits:
             layers = math.ceil(seconds / search.dt - 1e-9)
-            retry = result.status in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED) and layers > waited
-            if not retry or (deadline is not None and time.perf_counter() >= deadline):
-                continue
-            retries, waited = retries + 1, layers
-            again = self._search_then_optimize(scenario, times, replace(search, start_wait=layers), clock, deadline)
+            if layers > waited:
+                variants.append(replace(search, start_wait=layers))
+                waited = layers
+        variants += [replace(search, moves=moves) for moves in settings.retry_moves if moves != search.moves]
+        retries = 0
+        for variant in variants:
+            if result.status not in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED) or (deadline is not None and time.perf_counter() >= deadline):
+                break
+            retries += 1
+            again = self._search_then_optimize(scenario, times, variant, clock, deadline)
             # A search that finds nothing says less than the failed plan before it.
             if again.status is not PlanStatus.SEARCH_FAILED:
                 result = again
