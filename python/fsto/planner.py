@@ -45,8 +45,8 @@ class PlannerSettings:
     ``retry_moves``: then, while the plan still does not verify, Stage 1 runs with each of these
     move sets in turn (with the start wait of ``search``). The paper's forward moves never turn
     back or step aside in place, and a warm start that cannot either may lead Stage 2 into an
-    obstacle it cannot leave; with the eight neighbours 4 of the 7 Table II cases at N_obs = 10
-    that the waits left unverified planned verified.
+    obstacle it cannot leave. Of the 7 cases of 500 at N_obs = 10 on the Table II generator that a
+    2 s wait left unverified, waits of 4 and 6 s verified 3 and the eight neighbours 2 more.
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
