@@ -103,8 +103,9 @@ class Trajectory:
 class Stage1Report:
     """``status``: found, no_path, expansion_limit, start_blocked, or skipped (straight-line start).
     ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time. ``retries``: how many times
-    the plan ran Stage 1 again with a longer start wait (``PlannerSettings.retry_waits``); the
-    report, path and Stage 2 report are those of the last run. ``mode``: the occupancy test of the
+    the plan ran Stage 1 again, with a longer start wait (``PlannerSettings.retry_waits``) or
+    other moves (``PlannerSettings.retry_moves``); the report, path and Stage 2 report are those
+    of the last run. ``mode``: the occupancy test of the
     search that gave the path, "point" when the swept search found none
     (``SearchSettings.point_fallback``)."""
 

@@ -40,7 +40,9 @@ pub const fn sweep_cells(nx: usize, ny: usize, nt: usize, px: usize, py: usize) 
 
 /// The longest step of the moves along x and along y, in nodes.
 fn longest_steps(steps: &[(i32, i32)]) -> (usize, usize) {
-    steps.iter().fold((0, 0), |(px, py), &(di, dj)| (px.max(di.unsigned_abs() as usize), py.max(dj.unsigned_abs() as usize)))
+    let ((di_lo, di_hi), (dj_lo, dj_hi)) = step_ranges(steps);
+    let longest = |lo: i32, hi: i32| lo.unsigned_abs().max(hi.unsigned_abs()) as usize;
+    (longest(di_lo, di_hi), longest(dj_lo, dj_hi))
 }
 
 /// Whether the search sweeps the exact cost-to-go on `grid` with these moves: grids of up to

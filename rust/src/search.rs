@@ -131,6 +131,17 @@ pub struct Outcome {
     pub elapsed: Duration,
 }
 
+impl Outcome {
+    fn found(path: Vec<[usize; 3]>, cost: f64, expanded: u64, deepest_layer: usize, began: Instant) -> Outcome {
+        Outcome { status: Status::Found, path, cost, expanded, deepest_layer, elapsed: began.elapsed() }
+    }
+
+    /// An outcome without a path.
+    fn pathless(status: Status, expanded: u64, deepest_layer: usize, began: Instant) -> Outcome {
+        Outcome { status, path: Vec::new(), cost: f64::INFINITY, expanded, deepest_layer, elapsed: began.elapsed() }
+    }
+}
+
 /// Search state per node: 0 when unreached, else the move that reached it plus one (or
 /// `START`), with `CLOSED` set once expanded.
 const CLOSED: u8 = 0x80;
@@ -191,11 +202,11 @@ pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (
     if sweeps(grid, &moves.steps) {
         let reach = Reach::spread(occupancy, &moves.steps, params.start_moves.as_deref(), start);
         if reach.deepest_layer() < grid.t.count - 1 {
-            return Ok(Outcome { status: Status::NoPath, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer: reach.deepest_layer(), elapsed: began.elapsed() });
+            return Ok(Outcome::pathless(Status::NoPath, 0, reach.deepest_layer(), began));
         }
         let deadline = params.time_limit.and_then(|limit| began.checked_add(limit));
         let Some(cost_to_go) = CostToGo::sweep(occupancy, &moves.steps, &lengths, &free_space, &reach, deadline) else {
-            return Ok(Outcome { status: Status::TimeLimit, path: Vec::new(), cost: f64::INFINITY, expanded: 0, deepest_layer: start[2], elapsed: began.elapsed() });
+            return Ok(Outcome::pathless(Status::TimeLimit, 0, start[2], began));
         };
         return Ok(descend(occupancy, moves, &lengths, params, start, &cost_to_go, start_f, began));
     }
@@ -273,18 +284,17 @@ fn descend(
     let [i0, j0, k0] = start;
     let mut path: Vec<[usize; 3]> = (0..k0).map(|layer| [i0, j0, layer]).collect();
     let (mut node, mut cost) = (start, 0.0);
-    let finish = |status, path, cost, expanded, deepest_layer| Outcome { status, path, cost, expanded, deepest_layer, elapsed: began.elapsed() };
     loop {
         let [i, j, k] = node;
         let expanded = (k - k0) as u64;
         if params.max_expansions.is_some_and(|limit| expanded >= limit) {
-            return finish(Status::ExpansionLimit, Vec::new(), f64::INFINITY, expanded, k.saturating_sub(1).max(k0));
+            return Outcome::pathless(Status::ExpansionLimit, expanded, k.saturating_sub(1).max(k0), began);
         }
         path.push(node);
         if k == last {
             // At the last layer every estimate is the terminal term (the start's too).
             let rest = if node == start { start_f } else { cost_to_go.at(i, j, k) };
-            return finish(Status::Found, path, cost + rest, expanded + 1, k);
+            return Outcome::found(path, cost + rest, expanded + 1, k, began);
         }
         // Occupied nodes and dead ends have an infinite cost-to-go.
         let best = moves.steps.iter().zip(lengths).enumerate().filter_map(|(m, (&(di, dj), &length))| {
@@ -298,7 +308,7 @@ fn descend(
         });
         // `Entry` orders as OPEN pops, the greatest first.
         let Some((_, length, next)) = best.max_by(|a, b| a.0.cmp(&b.0)) else {
-            return finish(Status::NoPath, Vec::new(), f64::INFINITY, expanded + 1, k);
+            return Outcome::pathless(Status::NoPath, expanded + 1, k, began);
         };
         cost += length;
         node = next;
@@ -330,17 +340,16 @@ fn astar<V: Visits>(
 
     let mut expanded = 0u64;
     let mut deepest_layer = k0;
-    let finish = |status, path, cost, expanded, deepest_layer| Outcome { status, path, cost, expanded, deepest_layer, elapsed: began.elapsed() };
     while let Some(Entry { layer, node, .. }) = open.pop() {
         let node = node as usize;
         if visits.state(node) & CLOSED != 0 {
             continue;
         }
         if params.max_expansions.is_some_and(|limit| expanded >= limit) {
-            return finish(Status::ExpansionLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer);
+            return Outcome::pathless(Status::ExpansionLimit, expanded, deepest_layer, began);
         }
         if expanded % CLOCK_EVERY == 0 && params.time_limit.is_some_and(|limit| began.elapsed() >= limit) {
-            return finish(Status::TimeLimit, Vec::new(), f64::INFINITY, expanded, deepest_layer);
+            return Outcome::pathless(Status::TimeLimit, expanded, deepest_layer, began);
         }
         visits.mark(node, CLOSED);
         expanded += 1;
@@ -352,7 +361,7 @@ fn astar<V: Visits>(
             let rest = if node == start_node { start_f } else { estimate.at(i, j, k) };
             let cost = visits.cost(node) + rest;
             let path = backtrack(&visits, grid, moves, [i, j, k]);
-            return finish(Status::Found, path, cost, expanded, deepest_layer);
+            return Outcome::found(path, cost, expanded, deepest_layer, began);
         }
         for (m, &(di, dj)) in moves.steps.iter().enumerate() {
             if node == start_node && params.start_moves.as_ref().is_some_and(|allowed| !allowed[m]) {
@@ -378,7 +387,7 @@ fn astar<V: Visits>(
             }
         }
     }
-    finish(Status::NoPath, Vec::new(), f64::INFINITY, expanded, deepest_layer)
+    Outcome::pathless(Status::NoPath, expanded, deepest_layer, began)
 }
 
 #[inline]
