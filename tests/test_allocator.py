@@ -10,7 +10,9 @@ import pytest
 
 import fsto
 
-# Frees one 256 KiB block and allocates another, then prints how many mmapped blocks glibc holds.
+# Frees one 4 MiB block and allocates another, then prints how many mmapped blocks glibc holds. The
+# blocks are larger than any free chunk importing fsto leaves in the heap, which would serve a
+# smaller request whatever the thresholds (256 KiB blocks did, depending on the import).
 PROBE = """
 import ctypes, sys
 import fsto
@@ -23,9 +25,9 @@ class Info(ctypes.Structure):
     _fields_ = [(name, ctypes.c_size_t) for name in
                 ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
 libc.mallinfo2.restype = Info
-libc.free(libc.malloc(256 * 1024))
+libc.free(libc.malloc(4 << 20))
 before = libc.mallinfo2().hblks
-block = libc.malloc(256 * 1024)
+block = libc.malloc(4 << 20)
 print(libc.mallinfo2().hblks - before)
 libc.free(block)
 """
