@@ -195,7 +195,8 @@ def test_guess_respects_bounds_and_starts_at_the_start(steps: list[tuple[float, 
 
 def test_budgets_cut_plans_short_honestly() -> None:
     planner = Planner()
-    assert planner.prepare([3]) == 7 and planner.prepare([3]) == 0  # 6 fatrop caps and the IPOPT fallback
+    # 6 fatrop caps, the IPOPT fallback and fatrop on the retry's 160 elements
+    assert planner.prepare([3]) == 8 and planner.prepare([3]) == 0
     scenario = table2_case(3, 1)
     unhurried = planner.plan(scenario, budget_s=30.0)
     reference = planner.plan(scenario)
@@ -214,7 +215,7 @@ def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
     # Table II case (2, 55): from the 1 s wait the rough path threads a gap the vehicle, still
     # accelerating, reaches too late; Stage 2 converges with slack, which the verifier rejects.
     scenario = table2_case(2, 55)
-    once = Planner(PlannerSettings(retry_waits=(), retry_moves=())).plan(scenario)
+    once = Planner(PlannerSettings(retry_waits=(), retry_moves=(), retry_elements=())).plan(scenario)
     assert once.status is PlanStatus.VERIFICATION_FAILED and once.stage1.retries == 0
     result = FSTO.plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
@@ -228,7 +229,7 @@ def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -
     # converges with slack left inside an obstacle; a rough path that steps sideways in place
     # (move (0, 1)) leads it to a verified trajectory.
     scenario = table2_case(10, 484)
-    forward = Planner(PlannerSettings(retry_moves=())).plan(scenario)
+    forward = Planner(PlannerSettings(retry_moves=(), retry_elements=())).plan(scenario)
     assert forward.status is PlanStatus.VERIFICATION_FAILED and forward.stage1.retries == 3, forward.summary()
     result = FSTO.plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 4, result.summary()
@@ -238,6 +239,24 @@ def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -
     assert steps - {(1.0, -1.0), (1.0, 1.0), (1.0, 0.0), (0.0, 0.0)}, f"only forward moves: {steps}"
     with pytest.raises(ValueError, match="retry_moves"):
         PlannerSettings(retry_moves=("sideways",))  # type: ignore[arg-type]
+
+
+def test_a_plan_no_rough_path_verifies_retries_on_twice_the_elements() -> None:
+    # Table II case (1, 279): the obstacle comes down onto the start while the vehicle gets going;
+    # on 80 elements every retry ends 1.7 cm inside it, on 160 the vehicle dodges in time.
+    scenario = table2_case(1, 279)
+    coarse = Planner(PlannerSettings(retry_elements=())).plan(scenario)
+    assert coarse.status is PlanStatus.VERIFICATION_FAILED and coarse.stage1.retries == 4, coarse.summary()
+    assert coarse.verification is not None and -0.02 < coarse.verification.min_clearance < 0.0
+    result = FSTO.plan(scenario)
+    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 5, result.summary()
+    assert result.stage2.elements == 160 and result.trajectory is not None and len(result.trajectory.t) == 161
+    assert coarse.stage2.elements == 80 and fsto.PlanResult.from_json(result.to_json()) == result
+    # A budgeted plan has no deadline caps for 160 elements and stops at the other retries.
+    assert Planner().plan(scenario, budget_s=30.0).stage1.retries == 4
+    for bad in ((1,), (80.0,)):
+        with pytest.raises(ValueError, match="retry_elements"):
+            PlannerSettings(retry_elements=bad)  # type: ignore[arg-type]
 
 
 def test_a_swept_search_without_a_path_falls_back_to_the_point_test() -> None:
@@ -262,7 +281,7 @@ def test_prepare_solves_once_with_each_solver_a_plan_without_budget_uses(monkeyp
 
     monkeypatch.setattr(TrajectoryProblem, "solve", counted)
     planner = Planner()
-    # Six fatrop caps and the IPOPT fallback are built; the full-cap fatrop and IPOPT solve once,
-    # so their first-solve allocations happen here and not in a plan.
-    assert planner.prepare([2]) == 7 and sorted(solved) == ["fatrop", "ipopt"]
-    assert planner.prepare([2]) == 0 and len(solved) == 2
+    # Six fatrop caps, the IPOPT fallback and fatrop on 160 elements are built; the uncapped ones
+    # solve once, so their first-solve allocations happen here and not in a plan.
+    assert planner.prepare([2]) == 8 and sorted(solved) == ["fatrop", "fatrop", "ipopt"]
+    assert planner.prepare([2]) == 0 and len(solved) == 3

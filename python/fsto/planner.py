@@ -47,6 +47,15 @@ class PlannerSettings:
     back or step aside in place, and a warm start that cannot either may lead Stage 2 into an
     obstacle it cannot leave. Of the 7 cases of 500 at N_obs = 10 on the Table II generator that a
     2 s wait left unverified, waits of 4 and 6 s verified 3 and the eight neighbours 2 more.
+
+    ``retry_elements``: last, while the plan still does not verify, Stage 2 runs again from the
+    first Stage 1 path on each of these element counts NE in turn, with the first solver alone;
+    the trajectory then has that many elements (``stage2.elements``). Shorter elements shrink the
+    margin each node keeps for the motion between nodes and let the Euler model turn sooner, which
+    decides marginal cases where an obstacle closes in on the start: of the 22 plans of 5000
+    Table II cases (500 per N_obs) that no other retry verified, twice the elements verified 13.
+    Plans with a budget skip this retry, whose solvers have no deadline caps. Its solvers are
+    the largest a plan holds (about 22 MiB each once solved, one per obstacle count).
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
@@ -54,6 +63,7 @@ class PlannerSettings:
     init: Init = "search"
     retry_waits: tuple[float, ...] = (2.0, 4.0, 6.0)
     retry_moves: tuple[Literal["forward", "omni"], ...] = ("omni",)
+    retry_elements: tuple[int, ...] = (160,)
 
     def __post_init__(self) -> None:
         if self.init not in ("search", "straight"):
@@ -62,12 +72,22 @@ class PlannerSettings:
             raise ValueError(f"retry_waits must be finite seconds >= 0, got {self.retry_waits!r}")
         if not all(moves in ("forward", "omni") for moves in self.retry_moves):
             raise ValueError(f"retry_moves must name move sets 'forward' or 'omni', got {self.retry_moves!r}")
+        if not all(isinstance(n, int) and n >= 2 for n in self.retry_elements):
+            raise ValueError(f"retry_elements must be element counts >= 2, got {self.retry_elements!r}")
 
     @classmethod
     def paper(cls, init: Init = "search") -> PlannerSettings:
         """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
         only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`."""
-        return cls(search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=())
+        return cls(
+            search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=(), retry_elements=()
+        )
+
+    def solve_settings(self) -> list[OcpSettings]:
+        """Every discretization and solver a plan may run Stage 2 with: the chain of
+        :meth:`OcpSettings.attempts`, then the first solver on each of ``retry_elements``."""
+        ocp = self.ocp
+        return [*ocp.attempts(), *(replace(ocp, elements=n, fallback=()) for n in self.retry_elements if n != ocp.elements)]
 
 
 class Planner:
@@ -123,20 +143,25 @@ class Planner:
         built = 0
         for count in obstacle_counts:
             scenario = table2_case(count, seed=0, vehicle=Vehicle(discs=discs))
-            times = node_times(scenario, self.settings.ocp.elements)
-            guess = straight_line_guess(scenario, times)
-            positions = scenario.obstacle_positions(times)
-            for ocp in self.settings.ocp.attempts():
+            for ocp in self.settings.solve_settings():
+                times = node_times(scenario, ocp.elements)
+                guess = straight_line_guess(scenario, times)
+                positions = scenario.obstacle_positions(times)
                 base = ProblemShape.for_obstacles(count, ocp, discs)
                 distances = required_distances(scenario, times, ocp)
                 terminal = terminal_requirements(scenario, ocp) if ocp.terminal_safety > 0 else None
 
-                def first_solve(problem: TrajectoryProblem, ocp: OcpSettings = ocp, terminal: Any = terminal, distances: Any = distances) -> OcpSolution:
+                def first_solve(
+                    problem: TrajectoryProblem, ocp: OcpSettings = ocp, terminal: Any = terminal, distances: Any = distances,
+                    guess: Guess = guess, positions: FloatArray = positions,
+                ) -> OcpSolution:
                     return problem.solve(scenario, ocp, guess, positions, distances, None, terminal)
 
                 kinds = [base, replace(base, warm=True)] if warm and ocp == self.settings.ocp else [base]
+                # Budgeted plans skip the retries on other element counts: those need no caps.
+                capped = ocp.elements == self.settings.ocp.elements
                 for kind in kinds:
-                    shapes = [replace(kind, max_iterations=cap) for cap in self._caps(kind)] if kind.solver == "fatrop" else [kind]
+                    shapes = [replace(kind, max_iterations=cap) for cap in self._caps(kind)] if kind.solver == "fatrop" and capped else [kind]
                     for shape in shapes:
                         if self.solver_count(shape):
                             continue
@@ -173,29 +198,31 @@ class Planner:
                     f"warm_start: states {warm_start.states.shape} and controls {warm_start.controls.shape} do not fit "
                     f"NE = {settings.ocp.elements}, which needs {expected[0]} and {expected[1]}"
                 )
-            warm = self._optimize(scenario, times, warm_start, Stage1Report("skipped", 0.0), clock, deadline, warm=True)
+            warm = self._optimize(scenario, settings.ocp, times, warm_start, Stage1Report("skipped", 0.0), clock, deadline, warm=True)
             if warm.status in (PlanStatus.SUCCESS, PlanStatus.INFEASIBLE) or (deadline is not None and time.perf_counter() >= deadline):
                 return warm
         if settings.init == "straight":
-            return self._optimize(scenario, times, straight_line_guess(scenario, times), Stage1Report("skipped", 0.0), clock, deadline)
+            return self._optimize(scenario, settings.ocp, times, straight_line_guess(scenario, times), Stage1Report("skipped", 0.0), clock, deadline)
         search = settings.search
         waited = start_wait_layers(scenario, search)
-        result = self._search_then_optimize(scenario, times, search, clock, deadline)
-        # Stage 1 variants tried in turn while the plan fails in Stage 2: longer waits at the
-        # start, then other move sets.
+        result = self._search_then_optimize(scenario, search, settings.ocp, clock, deadline)
+        # Retries tried in turn while the plan fails in Stage 2: longer waits at the start, other
+        # move sets, then (without a budget) finer discretizations.
         variants = []
         for seconds in settings.retry_waits:
             layers = math.ceil(seconds / search.dt - 1e-9)
             if layers > waited:
-                variants.append(replace(search, start_wait=layers))
+                variants.append((replace(search, start_wait=layers), settings.ocp))
                 waited = layers
-        variants += [replace(search, moves=moves) for moves in settings.retry_moves if moves != search.moves]
+        variants += [(replace(search, moves=moves), settings.ocp) for moves in settings.retry_moves if moves != search.moves]
+        if deadline is None:
+            variants += [(search, ocp) for ocp in settings.solve_settings() if ocp.elements != settings.ocp.elements]
         retries = 0
-        for variant in variants:
+        for variant, ocp in variants:
             if result.status not in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED) or (deadline is not None and time.perf_counter() >= deadline):
                 break
             retries += 1
-            again = self._search_then_optimize(scenario, times, variant, clock, deadline)
+            again = self._search_then_optimize(scenario, variant, ocp, clock, deadline)
             # A search that finds nothing says less than the failed plan before it.
             if again.status is not PlanStatus.SEARCH_FAILED:
                 result = again
@@ -206,14 +233,15 @@ class Planner:
         return replace(result, stage1=replace(result.stage1, retries=retries), time_s=wall, cpu_s=cpu)
 
     def _search_then_optimize(
-        self, scenario: Scenario, times: FloatArray, search: SearchSettings, clock: _Clock, deadline: float | None
+        self, scenario: Scenario, search: SearchSettings, ocp: OcpSettings, clock: _Clock, deadline: float | None
     ) -> PlanResult:
+        times = node_times(scenario, ocp.elements)
         stage1, guess = self._search(scenario, times, search, deadline)
         if guess is None:
-            skipped = Stage2Report("skipped", 0.0, self.settings.ocp.solver, self.settings.init)
+            skipped = Stage2Report("skipped", 0.0, ocp.solver, self.settings.init)
             status = PlanStatus.DEADLINE if stage1.status == "time_limit" else PlanStatus.SEARCH_FAILED
             return PlanResult(status, stage1, skipped, *(None, None), *clock.read())
-        return self._optimize(scenario, times, guess, stage1, clock, deadline)
+        return self._optimize(scenario, ocp, times, guess, stage1, clock, deadline)
 
     def _search(self, scenario: Scenario, times: FloatArray, search: SearchSettings, deadline: float | None) -> tuple[Stage1Report, Guess | None]:
         clock = _Clock()
@@ -241,10 +269,10 @@ class Planner:
         return Stage1Report(status, wall, cpu, rough.expanded, path, mode=mode), guess
 
     def _optimize(
-        self, scenario: Scenario, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock, deadline: float | None,
-        warm: bool = False,
+        self, scenario: Scenario, first: OcpSettings, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock,
+        deadline: float | None, warm: bool = False,
     ) -> PlanResult:
-        first = self.settings.ocp
+        """Stage 2 with ``first`` and its fallback chain on the nodes ``times``, then the verifier."""
         clock = _Clock()
         positions = scenario.obstacle_positions(times)
         distances = required_distances(scenario, times, first)
@@ -253,7 +281,7 @@ class Planner:
         conflict = first_conflict(scenario, times, positions, distances, terminal, first.terminal_safety, inset, first.elastic)
         if conflict is not None:
             wall, cpu = clock.read()
-            proof = Stage2Report("infeasible", wall, first.solver, "warm" if warm else self.settings.init, return_status=conflict, cpu_s=cpu)
+            proof = Stage2Report("infeasible", wall, first.solver, "warm" if warm else self.settings.init, return_status=conflict, cpu_s=cpu, elements=first.elements)
             return PlanResult(PlanStatus.INFEASIBLE, stage1, proof, None, None, *total.read())
         # Room kept for the verifier and the result after the solver returns.
         solver_deadline = None if deadline is None else deadline - VERIFY_RESERVE_S
@@ -295,17 +323,17 @@ class Planner:
         init = "warm" if warm else self.settings.init
         if solution is None:
             if not stalled:
-                skipped = Stage2Report("skipped", wall, first.solver, init, cpu_s=cpu)
+                skipped = Stage2Report("skipped", wall, first.solver, init, cpu_s=cpu, elements=first.elements)
                 return PlanResult(PlanStatus.DEADLINE, stage1, skipped, None, None, *total.read())
             lost = Stage2Report(
                 "stalled", wall, first.solver, init, return_status="; ".join(stalled) + " (its thread was left to it)",
-                build_time_s=build_time, cpu_s=cpu, attempts=attempt,
+                build_time_s=build_time, cpu_s=cpu, attempts=attempt, elements=first.elements,
             )
             return PlanResult(PlanStatus.DEADLINE if ran_out else PlanStatus.NLP_FAILED, stage1, lost, None, None, *total.read())
         stage2 = Stage2Report(
             "converged" if solution.converged else "not_converged", wall, solved_by.solver, init,
             iterations=solution.iterations, cost=solution.cost, return_status=solution.return_status,
-            solve_time_s=solve_time, build_time_s=build_time, cpu_s=cpu, attempts=attempt,
+            solve_time_s=solve_time, build_time_s=build_time, cpu_s=cpu, attempts=attempt, elements=first.elements,
         )
         states, controls = solution.states, solution.controls
         goal = scenario.goal

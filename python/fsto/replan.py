@@ -131,7 +131,8 @@ class Simulation:
 
 class Replanner:
     """Runs scenarios in closed loop with one :class:`fsto.Planner`, whose solvers every cycle
-    reuses.
+    reuses. Its plans keep the settings' NE, by whose elements the cycles advance: the planner
+    runs without ``PlannerSettings.retry_elements``.
 
     >>> from fsto import Replanner, ReplanSettings
     >>> from fsto.scenarios import paper_example
@@ -141,7 +142,7 @@ class Replanner:
     """
 
     def __init__(self, settings: PlannerSettings | None = None, replan: ReplanSettings | None = None) -> None:
-        self.planner = Planner(settings)
+        self.planner = Planner(replace(settings or PlannerSettings(), retry_elements=()))
         self.replan = replan or ReplanSettings()
 
     def run(self, scenario: Scenario) -> Simulation:

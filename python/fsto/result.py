@@ -103,8 +103,9 @@ class Trajectory:
 class Stage1Report:
     """``status``: found, no_path, expansion_limit, start_blocked, or skipped (straight-line start).
     ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time. ``retries``: how many times
-    the plan ran Stage 1 again, with a longer start wait (``PlannerSettings.retry_waits``) or
-    other moves (``PlannerSettings.retry_moves``); the report, path and Stage 2 report are those
+    the plan ran Stage 1 again, with a longer start wait (``PlannerSettings.retry_waits``), other
+    moves (``PlannerSettings.retry_moves``) or for another discretization of Stage 2
+    (``PlannerSettings.retry_elements``); the report, path and Stage 2 report are those
     of the last run. ``mode``: the occupancy test of the
     search that gave the path, "point" when the swept search found none
     (``SearchSettings.point_fallback``)."""
@@ -126,7 +127,9 @@ class Stage2Report:
     ``solver``, ``iterations`` and ``return_status`` are those of the last of ``attempts`` solves
     (the first solver, then its fallbacks until one converges); the times cover all of them.
     ``time_s`` covers the whole stage (warm start, parameters, solve); ``build_time_s`` is the part
-    spent building the solver, non-zero only on a planner's first plan of a problem shape."""
+    spent building the solver, non-zero only on a planner's first plan of a problem shape.
+    ``elements``: NE of the discretization the solves ran on (``PlannerSettings.retry_elements``
+    may change it from ``OcpSettings.elements``); 0 when no Stage 2 was set up."""
 
     status: str
     time_s: float
@@ -139,6 +142,7 @@ class Stage2Report:
     build_time_s: float = 0.0
     cpu_s: float = 0.0
     attempts: int = 0
+    elements: int = 0
 
 
 @dataclass(frozen=True)
