@@ -159,6 +159,7 @@ impl Occupancy {
     }
 
     /// Marks nodes `first..=last` of row `(j, k)` occupied.
+    #[inline]
     pub fn fill_row(&mut self, j: usize, k: usize, first: usize, last: usize) {
         debug_assert!(first <= last && last < self.grid.x.count);
         let row = (k * self.grid.y.count + j) * self.words_per_row;
@@ -169,6 +170,13 @@ impl Occupancy {
             let mask = (u64::MAX >> (63 - hi)) & (u64::MAX << lo);
             self.bits[row + word] |= mask;
         }
+    }
+
+    /// ORs `bits` into the first word of row `(j, k)`, which holds nodes 0 to 63.
+    #[inline]
+    pub fn mark_first_word(&mut self, j: usize, k: usize, bits: u64) {
+        debug_assert!(self.grid.x.count >= 64 || bits >> self.grid.x.count == 0);
+        self.bits[(k * self.grid.y.count + j) * self.words_per_row] |= bits;
     }
 
     /// The bits of row `(j, k)`: node `i` is bit `i % 64` of word `i / 64`; bits past the

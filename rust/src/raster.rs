@@ -197,6 +197,13 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
 /// conservative under floating-point rounding.
 const SLACK: f64 = 1e-9;
 
+/// Rows whose spans are computed together, one row per lane: the loops over a block compile to
+/// vector instructions.
+const ROWS: usize = 8;
+
+/// One value per row of a block.
+type Lanes = [f64; ROWS];
+
 /// Rasterizes a chain of discs: the union of the convex hulls of consecutive discs, which is
 /// the set swept by a disc whose centre and radius are piecewise linear in time. Buffers are kept
 /// between calls.
@@ -204,91 +211,167 @@ const SLACK: f64 = 1e-9;
 struct Sweep {
     chords: Vec<Chord>,
     /// The outer tangents of each consecutive pair of discs.
-    edges: Vec<[Option<Edge>; 2]>,
+    edges: Vec<[Edge; 2]>,
+    /// Per disc, its chord on the rows of the current block.
+    lows: Vec<Lanes>,
+    highs: Vec<Lanes>,
 }
 
 impl Sweep {
     /// Marks every node of layer `k` inside the swept set of `chain`.
     fn fill(&mut self, occupancy: &mut Occupancy, k: usize, chain: &[(Point, f64)]) {
-        let grid = *occupancy.grid();
-        let y_axis = grid.y;
+        let y_axis = occupancy.grid().y;
         let low = chain.iter().map(|&(c, r)| c.y - r).fold(f64::INFINITY, f64::min);
         let high = chain.iter().map(|&(c, r)| c.y + r).fold(f64::NEG_INFINITY, f64::max);
-        let Some((first_row, last_row)) = index_range(low, high, y_axis.min, y_axis.step, y_axis.count) else {
+        let Some((first_row, last_row)) = NodeRange::new(y_axis.min, y_axis.step, y_axis.count).of(low, high) else {
             return;
         };
         let tolerance = SLACK * y_axis.step;
         self.chords.clear();
         self.chords.extend(chain.iter().map(|&(c, r)| Chord::new(c, r, tolerance)));
         self.edges.clear();
-        self.edges.extend(chain.windows(2).map(|pair| outer_tangents(pair[0], pair[1]).map(|t| t.and_then(Edge::new))));
-        for j in first_row..=last_row {
-            let y = y_axis.coord(j);
-            // A row meets a hull's boundary only on its discs' circles and its tangents (whose end
-            // points lie on the circles, so the discs cover them). Consecutive hulls share a
-            // disc, so their spans usually overlap and one fill serves both.
-            let mut pending = Span::EMPTY;
-            let mut previous = self.chords[0].at(y);
-            if self.chords.len() == 1 {
-                pending = previous;
+        self.edges.extend(chain.windows(2).map(|pair| outer_tangents(pair[0], pair[1]).map(|t| t.and_then(Edge::new).unwrap_or(Edge::NONE))));
+        self.lows.resize(chain.len(), [0.0; ROWS]);
+        self.highs.resize(chain.len(), [0.0; ROWS]);
+        fill_rows(occupancy, k, first_row, last_row, &self.chords, &self.edges, &mut self.lows, &mut self.highs);
+    }
+}
+
+/// Marks the nodes of rows `first_row..=last_row` of layer `k` inside the hull of each pair of
+/// consecutive discs (inside the disc, for a chain of one). A row meets a hull's boundary only on
+/// its discs' circles and its tangents, whose end points lie on the circles, so the hull's span on
+/// a row runs from the least to the greatest of those crossings. Each hull's span is filled on its
+/// own: the nodes filled are the same as for the union of overlapping spans. Compiled also for
+/// wider vector units, chosen at run time.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx512f+avx512vl"))]
+#[allow(clippy::too_many_arguments)]
+fn fill_rows(
+    occupancy: &mut Occupancy, k: usize, first_row: usize, last_row: usize, chords: &[Chord], edges: &[[Edge; 2]], lows: &mut [Lanes],
+    highs: &mut [Lanes],
+) {
+    let grid = *occupancy.grid();
+    let columns = NodeRange::new(grid.x.min, grid.x.step, grid.x.count);
+    for j in (first_row..=last_row).step_by(ROWS) {
+        let rows = ROWS.min(last_row + 1 - j);
+        let y: Lanes = std::array::from_fn(|lane| grid.y.coord(j + lane));
+        for ((chord, lo), hi) in chords.iter().zip(lows.iter_mut()).zip(highs.iter_mut()) {
+            chord.at(&y, lo, hi);
+        }
+        if chords.len() == 1 {
+            fill_block(occupancy, &columns, j, k, &lows[0], &highs[0], rows);
+            continue;
+        }
+        for (pair, hull_edges) in edges.iter().enumerate() {
+            let mut lo: Lanes = std::array::from_fn(|lane| lower(lows[pair][lane], lows[pair + 1][lane]));
+            let mut hi: Lanes = std::array::from_fn(|lane| upper(highs[pair][lane], highs[pair + 1][lane]));
+            for edge in hull_edges {
+                edge.widen(&y, &mut lo, &mut hi);
             }
-            for (chord, edges) in self.chords[1..].iter().zip(&self.edges) {
-                let current = chord.at(y);
-                let mut span = previous.union(current);
-                for edge in edges.iter().flatten() {
-                    span = span.with(edge.at(y));
-                }
-                previous = current;
-                if span.is_empty() {
-                    continue;
-                }
-                if !pending.is_empty() && (span.lo > pending.hi || span.hi < pending.lo) {
-                    fill_span(occupancy, j, k, pending);
-                    pending = span;
-                } else {
-                    pending = pending.union(span);
-                }
-            }
-            fill_span(occupancy, j, k, pending);
+            fill_block(occupancy, &columns, j, k, &lo, &hi, rows);
         }
     }
 }
 
-fn fill_span(occupancy: &mut Occupancy, j: usize, k: usize, span: Span) {
-    let x_axis = occupancy.grid().x;
-    if let Some((first, last)) = index_range(span.lo, span.hi, x_axis.min, x_axis.step, x_axis.count) {
-        occupancy.fill_row(j, k, first, last);
-    }
-}
-
-/// An interval of x on one row; empty when `lo > hi`.
-#[derive(Clone, Copy)]
-struct Span {
-    lo: f64,
-    hi: f64,
-}
-
-impl Span {
-    const EMPTY: Span = Span { lo: f64::INFINITY, hi: f64::NEG_INFINITY };
-
-    fn is_empty(self) -> bool {
-        self.lo > self.hi
-    }
-
-    /// Plain comparisons rather than `f64::min`, whose NaN rules cost instructions: no NaN gets
-    /// here (the inputs are checked finite).
-    #[inline]
-    fn union(self, other: Span) -> Span {
-        Span { lo: if other.lo < self.lo { other.lo } else { self.lo }, hi: if other.hi > self.hi { other.hi } else { self.hi } }
-    }
-
-    #[inline]
-    fn with(self, x: Option<f64>) -> Span {
-        match x {
-            Some(x) => self.union(Span { lo: x, hi: x }),
-            None => self,
+/// Marks the nodes in each lane's span on the `rows` rows of layer `k` from row `j` on.
+#[inline(always)]
+fn fill_block(occupancy: &mut Occupancy, columns: &NodeRange, j: usize, k: usize, lo: &Lanes, hi: &Lanes, rows: usize) {
+    let (first, last) = columns.of_lanes(lo, hi);
+    if occupancy.grid().x.count <= 64 {
+        // Rows of one word take their bits as masks, lane by lane; (1, 0), no nodes, masks none.
+        let mut masks = [0u64; ROWS];
+        for lane in 0..ROWS {
+            masks[lane] = (u64::MAX >> (63 - last[lane])) & (u64::MAX << first[lane]);
+        }
+        for (lane, &mask) in masks.iter().enumerate().take(rows) {
+            occupancy.mark_first_word(j + lane, k, mask);
+        }
+    } else {
+        for lane in 0..rows {
+            if first[lane] <= last[lane] {
+                occupancy.fill_row(j + lane, k, first[lane], last[lane]);
+            }
         }
     }
+}
+
+/// Plain comparisons rather than `f64::min` and `max`, whose NaN rules cost instructions: no NaN
+/// gets here (the inputs are checked finite).
+#[inline(always)]
+fn lower(a: f64, b: f64) -> f64 {
+    if b < a { b } else { a }
+}
+
+#[inline(always)]
+fn upper(a: f64, b: f64) -> f64 {
+    if b > a { b } else { a }
+}
+
+/// Adding 2^52 to a non-negative double below 2^52 and subtracting it again rounds it to an
+/// integer without a library call (`f64::floor` and `ceil` are calls on baseline x86-64).
+const ROUNDING: f64 = 4_503_599_627_370_496.0;
+
+/// The nodes `min + i * step` (`i < count`) of one axis that lie in an interval, widened by
+/// [`SLACK`]. Two ways to the same indices: [`NodeRange::of`] one interval at a time, whose
+/// branches are cheap there, and [`NodeRange::of_lanes`] a block of them with selects, which
+/// vectorize.
+struct NodeRange {
+    min: f64,
+    per_metre: f64,
+    top: f64,
+}
+
+impl NodeRange {
+    fn new(min: f64, step: f64, count: usize) -> NodeRange {
+        // A product is cheaper than a quotient; the slack covers the difference in rounding.
+        NodeRange { min, per_metre: 1.0 / step, top: (count - 1) as f64 }
+    }
+
+    /// The first and last index of the nodes in `[low, high]`, or `None`.
+    #[inline]
+    fn of(&self, low: f64, high: f64) -> Option<(usize, usize)> {
+        let a = (low - self.min) * self.per_metre - SLACK;
+        let b = (high - self.min) * self.per_metre + SLACK;
+        // Also rejects NaN, and keeps the casts below within range.
+        if !(b >= 0.0 && a <= self.top && a <= b) {
+            return None;
+        }
+        // Signed casts: baseline x86-64 converts between f64 and i64 in one instruction, not usize.
+        let first = if a <= 0.0 {
+            0
+        } else {
+            let truncated = a as i64;
+            (truncated + i64::from((truncated as f64) < a)) as usize
+        };
+        let last = if b >= self.top { self.top as usize } else { b as i64 as usize };
+        (first <= last).then_some((first, last))
+    }
+
+    /// Per lane what [`NodeRange::of`] gives, `(1, 0)` where it gives `None`.
+    #[inline(always)]
+    fn of_lanes(&self, lo: &Lanes, hi: &Lanes) -> ([usize; ROWS], [usize; ROWS]) {
+        let mut first = [0.0; ROWS];
+        let mut last = [0.0; ROWS];
+        for lane in 0..ROWS {
+            let a = (lo[lane] - self.min) * self.per_metre - SLACK;
+            let b = (hi[lane] - self.min) * self.per_metre + SLACK;
+            // Exact where used: a in (0, top] and b in [0, top).
+            let near_a = (a + ROUNDING) - ROUNDING;
+            let near_b = (b + ROUNDING) - ROUNDING;
+            let up = if a <= 0.0 { 0.0 } else if near_a < a { near_a + 1.0 } else { near_a };
+            let down = if b >= self.top { self.top } else if near_b > b { near_b - 1.0 } else { near_b };
+            let some = b >= 0.0 && a <= self.top && a <= b && up <= down;
+            first[lane] = if some { up } else { 1.0 };
+            last[lane] = if some { down } else { 0.0 };
+        }
+        (first.map(index), last.map(index))
+    }
+}
+
+/// An integer-valued double in `[0, 2^52)` as an index. Such a number plus 2^52 carries it in the
+/// low bits of its mantissa: a conversion without the range checks of `as`.
+#[inline(always)]
+fn index(value: f64) -> usize {
+    ((value + ROUNDING).to_bits() - ROUNDING.to_bits()) as usize
 }
 
 /// A disc, ready to give its chord on horizontal rows.
@@ -304,14 +387,16 @@ impl Chord {
         Chord { centre, radius, reach: radius + tolerance }
     }
 
-    #[inline]
-    fn at(&self, y: f64) -> Span {
-        let dy = y - self.centre.y;
-        if dy.abs() <= self.reach {
-            let half = (self.radius * self.radius - dy * dy).max(0.0).sqrt();
-            Span { lo: self.centre.x - half, hi: self.centre.x + half }
-        } else {
-            Span::EMPTY
+    /// The chord on each row `y` as `lo..=hi`; empty (`lo > hi`) on rows that miss the disc.
+    #[inline(always)]
+    fn at(&self, y: &Lanes, lo: &mut Lanes, hi: &mut Lanes) {
+        for lane in 0..ROWS {
+            let dy = y[lane] - self.centre.y;
+            let half = upper(0.0, self.radius * self.radius - dy * dy).sqrt();
+            // Infinities added rather than chosen: the loop then compiles to vector instructions.
+            let outside = if dy.abs() <= self.reach { 0.0 } else { f64::INFINITY };
+            lo[lane] = (self.centre.x - half) + outside;
+            hi[lane] = (self.centre.x + half) - outside;
         }
     }
 }
@@ -325,40 +410,25 @@ struct Edge {
 }
 
 impl Edge {
+    /// No segment: no row meets it.
+    const NONE: Edge = Edge { y0: f64::MAX, y1: f64::MIN, x0: 0.0, slope: 0.0 };
+
     /// `None` for a horizontal segment: a row meets it only at its end points.
     fn new((p0, p1): (Point, Point)) -> Option<Edge> {
         let (low, high) = if p0.y <= p1.y { (p0, p1) } else { (p1, p0) };
         (high.y > low.y).then(|| Edge { y0: low.y, y1: high.y, x0: low.x, slope: (high.x - low.x) / (high.y - low.y) })
     }
 
-    #[inline]
-    fn at(&self, y: f64) -> Option<f64> {
-        (y >= self.y0 && y <= self.y1).then_some(self.x0 + self.slope * (y - self.y0))
+    /// Widens each row's span to where the row crosses the segment.
+    #[inline(always)]
+    fn widen(&self, y: &Lanes, lo: &mut Lanes, hi: &mut Lanes) {
+        for lane in 0..ROWS {
+            let x = self.x0 + self.slope * (y[lane] - self.y0);
+            let outside = if y[lane] >= self.y0 && y[lane] <= self.y1 { 0.0 } else { f64::INFINITY };
+            lo[lane] = lower(lo[lane], x + outside);
+            hi[lane] = upper(hi[lane], x - outside);
+        }
     }
-}
-
-/// Indices of the nodes `min + i * step` (`i < count`) that lie in `[low, high]`, widened by
-/// [`SLACK`]. Rounds by hand: `f64::ceil` and `floor` are library calls on baseline x86-64.
-#[inline]
-fn index_range(low: f64, high: f64, min: f64, step: f64, count: usize) -> Option<(usize, usize)> {
-    let top = (count - 1) as f64;
-    // A product is cheaper than a quotient; the slack covers the difference in rounding.
-    let per_metre = 1.0 / step;
-    let a = (low - min) * per_metre - SLACK;
-    let b = (high - min) * per_metre + SLACK;
-    // Also rejects NaN, and keeps the casts below within range.
-    if !(b >= 0.0 && a <= top && a <= b) {
-        return None;
-    }
-    // Signed casts: baseline x86-64 converts between f64 and i64 in one instruction, not usize.
-    let first = if a <= 0.0 {
-        0
-    } else {
-        let truncated = a as i64;
-        (truncated + i64::from((truncated as f64) < a)) as usize
-    };
-    let last = if b >= top { count - 1 } else { b as i64 as usize };
-    (first <= last).then_some((first, last))
 }
 
 /// The two outer common tangent segments of two discs, or `None` when one disc contains the other
@@ -457,6 +527,43 @@ mod tests {
                 let marked = occupancy.is_occupied(i, j, 0);
                 assert!(!strictly || marked, "node {p:?} inside the hull is not marked");
                 assert!(!marked || inside, "node {p:?} outside the hull is marked");
+            }
+        }
+    }
+
+    #[test]
+    fn node_ranges_count_nodes_on_the_ends() {
+        // Ends exactly on nodes 0..69 once the slack is taken off: both ways must keep them.
+        let axis = NodeRange::new(0.0, 1.0, 70);
+        for n in 1..60 {
+            let lo: Lanes = [n as f64 + SLACK; ROWS];
+            let hi: Lanes = std::array::from_fn(|lane| (n + lane) as f64 - SLACK);
+            let (first, last) = axis.of_lanes(&lo, &hi);
+            for lane in 0..ROWS {
+                if (n as f64 + SLACK) - SLACK == n as f64 {
+                    assert_eq!(axis.of(lo[lane], hi[lane]), Some((n, n + lane)), "[{}, {}]", lo[lane], hi[lane]);
+                }
+                assert_eq!((first[lane], last[lane]), axis.of(lo[lane], hi[lane]).unwrap(), "lane {lane} from node {n}");
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn node_ranges_lane_by_lane_match_one_at_a_time(
+            bounds in proptest::collection::vec((-30.0..60.0f64, 0.0..20.0f64), ROWS),
+            min in -5.0..5.0f64, step in 0.1..3.0f64, count in 1usize..70,
+        ) {
+            let axis = NodeRange::new(min, step, count);
+            // Intervals from empty ones (high < low) to ones wider than the axis, with ends on
+            // nodes (and a hair off them) where the rounding decides.
+            let lo: Lanes = std::array::from_fn(|lane| bounds[lane].0);
+            let hi: Lanes = std::array::from_fn(|lane| if lane % 3 == 0 { min + (bounds[lane].1 * 3.0).round() * step } else { bounds[lane].0 + bounds[lane].1 - 2.0 });
+            let (first, last) = axis.of_lanes(&lo, &hi);
+            for lane in 0..ROWS {
+                let expected = axis.of(lo[lane], hi[lane]);
+                let got = (first[lane] <= last[lane]).then_some((first[lane], last[lane]));
+                proptest::prop_assert_eq!(got, expected, "lane {} [{}, {}]", lane, lo[lane], hi[lane]);
             }
         }
     }
