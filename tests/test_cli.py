@@ -13,9 +13,9 @@ from PIL import Image
 
 from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanResult, PlanStatus
 from fsto import plot
-from fsto.cli import EXIT_CODES, main
+from fsto.cli import EXIT_CODES, describe, main
 from fsto.scenario_file import to_dict
-from fsto.scenarios import paper_example
+from fsto.scenarios import paper_example, table2_case
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +40,16 @@ def test_demo_writes_scenario_result_and_figures(demo_dir: Path, capsys: pytest.
         assert image_size(demo_dir / name) == size, name
     assert main(["demo", "--seed", "0"]) == 0
     out = capsys.readouterr().out
-    for phrase in ("status: success", "stage 1: found", "iterations", "m from the goal", "minimum clearance", "verifier: passed"):
+    for phrase in ("status: success", "stage 1: found", "iterations on 80 elements", "m from the goal", "minimum clearance", "verifier: passed"):
         assert phrase in out
+    assert "runs," not in out  # no retry
+
+
+def test_the_summary_says_how_many_runs_a_plan_took_and_on_how_many_elements() -> None:
+    # Table II case (1, 279) verifies only on the last retry, on 160 elements (test_planner.py).
+    scenario = table2_case(1, 279)
+    text = describe(scenario, Planner().plan(scenario))
+    assert "status: success" in text and "; the last of 6 runs, " in text and "iterations on 160 elements" in text, text
 
 
 def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -44,10 +44,14 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     """A few lines a person reads: status, stage times, iterations, distance to goal, clearance."""
     lines = [f"status: {result.status.value}"]
     s1, s2 = result.stage1, result.stage2
-    lines.append(f"stage 1: {s1.status} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded)")
+    retried = f"; the last of {s1.retries + 1} runs, {result.time_s * 1e3:.1f} ms in all" if s1.retries else ""
+    lines.append(f"stage 1: {s1.status} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded){retried}")
     if s2.status != "skipped":
         built = f", of which {s2.build_time_s * 1e3:.0f} ms building the solver" if s2.build_time_s else ""
-        lines.append(f"stage 2: {s2.status} ({s2.solver}: {s2.return_status}) after {s2.iterations} iterations in {s2.time_s * 1e3:.1f} ms{built}")
+        lines.append(
+            f"stage 2: {s2.status} ({s2.solver}: {s2.return_status}) after {s2.iterations} iterations on {s2.elements} elements "
+            f"in {s2.time_s * 1e3:.1f} ms{built}"
+        )
     if result.trajectory is not None:
         end = result.trajectory
         gap = math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y)
