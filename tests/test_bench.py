@@ -69,7 +69,9 @@ def test_the_paper_pipeline_runs_apart(tmp_path: Path) -> None:
 
 def synthetic(n_obs: int, seed: int, found: bool, verified: bool, node: bool, straight: bool, cost: float = 1.0) -> dict[str, object]:
     def method(stage1: str, ok: bool, node_ok: bool, cpu: float) -> dict[str, object]:
-        return {"verified": ok, "node_feasible": node_ok, "stage1": {"status": stage1, "cpu_s": 0.001, "wall_s": 0.001},
+        # The whole plan took 2 ms more than its stages: a retry whose Stage 2 the report drops.
+        return {"verified": ok, "node_feasible": node_ok, "cpu_s": cpu + 0.003, "wall_s": cpu + 0.003,
+                "stage1": {"status": stage1, "cpu_s": 0.001, "wall_s": 0.001},
                 "stage2": {"status": "converged", "cpu_s": cpu, "wall_s": cpu, "cost": cost}, "final_distance": cost**0.5}
     return {"n_obs": n_obs, "seed": seed, "pipeline": "fsto", "fsto": method("found" if found else "no_path", verified, node, 0.010),
             "straight": method("skipped", straight, straight, 0.030)}
@@ -91,6 +93,8 @@ def test_table_counts_success_both_ways_beside_the_paper() -> None:
     text = bench.render({3: row}, "test machine")
     assert "| 3 | 4 | 75.0 % / 99.3 % | 1.0 / 35 |" in text
     assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 | 1.00 | 50.0 % |" in text
+    # S2 wall median and p99 (the last Stage 2), then the whole plan's, then the competitor's.
+    assert "| 3 | 1.0 | 10.0 | 30.0 | 10.0 | 10.0 | 13.0 | 13.0 | 30.0 |" in text
 
 
 def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:

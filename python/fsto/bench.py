@@ -299,6 +299,7 @@ def summarize(records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
         row["stage1_wall"] = _stats(r["fsto"]["stage1"]["wall_s"] for r in rows)
         row["stage2"] = _stats(r["fsto"]["stage2"]["cpu_s"] for r in found)
         row["stage2_wall"] = _stats(r["fsto"]["stage2"]["wall_s"] for r in found)
+        row["plan_wall"] = _stats(r["fsto"]["wall_s"] for r in found)
         row["straight"] = _stats(r["straight"]["stage2"]["cpu_s"] for r in rows)
         row["straight_wall"] = _stats(r["straight"]["stage2"]["wall_s"] for r in rows)
         row["stage1_success"] = len(found) / len(rows)
@@ -382,19 +383,21 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
-        "Beside it: medians (CPU ms), wall-time medians and p99 (ms), success counted two ways (node-only = the paper's",
+        "Beside it: medians (CPU ms), wall-time medians and p99 (ms; S2 is the last Stage 2 of a plan, plan the whole",
+        "plan() call with every retry), success counted two ways (node-only = the paper's",
         "test at the NLP nodes; verified = fsto's continuous-time verifier), and the ratio of FSTO's average time",
         "(Stage 1 + Stage 2) to the competitor's, the median cost (5) of FSTO's verified plans, and the share of those",
         f"that end where braking at a_max runs into an obstacle within {BRAKING_CHECK_S:g} s after t_f (ends unsafe).",
         "",
-        "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | comp. wall median "
+        "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | plan wall median | plan wall p99 | comp. wall median "
         "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time | S2 cost median | S2 ends unsafe |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, row in table.items():
         lines.append("| " + " | ".join([
             str(n), _ms(row["stage1"]["median"]), _ms(row["stage2"]["median"]), _ms(row["straight"]["median"]),
-            _ms(row["stage2_wall"]["median"]), _ms(row["stage2_wall"]["p99"]), _ms(row["straight_wall"]["median"]),
+            _ms(row["stage2_wall"]["median"]), _ms(row["stage2_wall"]["p99"]), _ms(row["plan_wall"]["median"]), _ms(row["plan_wall"]["p99"]),
+            _ms(row["straight_wall"]["median"]),
             _pct(row["stage2_node"]), _pct(row["stage2_verified"]), _pct(row["straight_node"]), _pct(row["straight_verified"]),
             f"{row['ratio']:.2f}", "-" if math.isnan(row["cost"]["median"]) else f"{row['cost']['median']:.2f}", _pct(row["braking_unsafe"]),
         ]) + " |")
