@@ -83,11 +83,14 @@ class PlannerSettings:
             search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=(), retry_elements=()
         )
 
+    def element_retries(self) -> list[OcpSettings]:
+        """Stage 2 of the ``retry_elements`` retries: the first solver alone on each other NE."""
+        return [replace(self.ocp, elements=n, fallback=()) for n in self.retry_elements if n != self.ocp.elements]
+
     def solve_settings(self) -> list[OcpSettings]:
         """Every discretization and solver a plan may run Stage 2 with: the chain of
-        :meth:`OcpSettings.attempts`, then the first solver on each of ``retry_elements``."""
-        ocp = self.ocp
-        return [*ocp.attempts(), *(replace(ocp, elements=n, fallback=()) for n in self.retry_elements if n != ocp.elements)]
+        :meth:`OcpSettings.attempts`, then :meth:`element_retries`."""
+        return [*self.ocp.attempts(), *self.element_retries()]
 
 
 class Planner:
@@ -216,7 +219,7 @@ class Planner:
                 waited = layers
         variants += [(replace(search, moves=moves), settings.ocp) for moves in settings.retry_moves if moves != search.moves]
         if deadline is None:
-            variants += [(search, ocp) for ocp in settings.solve_settings() if ocp.elements != settings.ocp.elements]
+            variants += [(search, ocp) for ocp in settings.element_retries()]
         retries = 0
         for variant, ocp in variants:
             if result.status not in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED) or (deadline is not None and time.perf_counter() >= deadline):

@@ -230,7 +230,7 @@ impl Sweep {
         self.chords.clear();
         self.chords.extend(chain.iter().map(|&(c, r)| Chord::new(c, r, tolerance)));
         self.edges.clear();
-        self.edges.extend(chain.windows(2).map(|pair| outer_tangents(pair[0], pair[1]).map(|t| t.and_then(Edge::new).unwrap_or(Edge::NONE))));
+        self.edges.extend(chain.windows(2).map(|pair| outer_tangents(pair[0], pair[1]).map(|t| t.map_or(Edge::NONE, Edge::new))));
         self.lows.resize(chain.len(), [0.0; ROWS]);
         self.highs.resize(chain.len(), [0.0; ROWS]);
         fill_rows(occupancy, k, first_row, last_row, &self.chords, &self.edges, &mut self.lows, &mut self.highs);
@@ -326,11 +326,16 @@ impl NodeRange {
         NodeRange { min, per_metre: 1.0 / step, top: (count - 1) as f64 }
     }
 
+    /// `[low, high]` in node units from the first node, widened by the slack.
+    #[inline(always)]
+    fn scaled(&self, low: f64, high: f64) -> (f64, f64) {
+        ((low - self.min) * self.per_metre - SLACK, (high - self.min) * self.per_metre + SLACK)
+    }
+
     /// The first and last index of the nodes in `[low, high]`, or `None`.
     #[inline]
     fn of(&self, low: f64, high: f64) -> Option<(usize, usize)> {
-        let a = (low - self.min) * self.per_metre - SLACK;
-        let b = (high - self.min) * self.per_metre + SLACK;
+        let (a, b) = self.scaled(low, high);
         // Also rejects NaN, and keeps the casts below within range.
         if !(b >= 0.0 && a <= self.top && a <= b) {
             return None;
@@ -352,8 +357,7 @@ impl NodeRange {
         let mut first = [0.0; ROWS];
         let mut last = [0.0; ROWS];
         for lane in 0..ROWS {
-            let a = (lo[lane] - self.min) * self.per_metre - SLACK;
-            let b = (hi[lane] - self.min) * self.per_metre + SLACK;
+            let (a, b) = self.scaled(lo[lane], hi[lane]);
             // Exact where used: a in (0, top] and b in [0, top).
             let near_a = (a + ROUNDING) - ROUNDING;
             let near_b = (b + ROUNDING) - ROUNDING;
@@ -413,10 +417,10 @@ impl Edge {
     /// No segment: no row meets it.
     const NONE: Edge = Edge { y0: f64::MAX, y1: f64::MIN, x0: 0.0, slope: 0.0 };
 
-    /// `None` for a horizontal segment: a row meets it only at its end points.
-    fn new((p0, p1): (Point, Point)) -> Option<Edge> {
+    /// [`Edge::NONE`] for a horizontal segment: a row meets it only at its end points.
+    fn new((p0, p1): (Point, Point)) -> Edge {
         let (low, high) = if p0.y <= p1.y { (p0, p1) } else { (p1, p0) };
-        (high.y > low.y).then(|| Edge { y0: low.y, y1: high.y, x0: low.x, slope: (high.x - low.x) / (high.y - low.y) })
+        if high.y > low.y { Edge { y0: low.y, y1: high.y, x0: low.x, slope: (high.x - low.x) / (high.y - low.y) } } else { Edge::NONE }
     }
 
     /// Widens each row's span to where the row crosses the segment.
