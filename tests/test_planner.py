@@ -95,6 +95,23 @@ def test_paper_formulation_is_reported_when_it_cuts_corners() -> None:
     assert FSTO.plan(table2_case(10, 39)).success
 
 
+def test_distance_rows_are_the_squared_rows_in_fewer_iterations() -> None:
+    # The same constraint set in two forms: from the same warm start both reach the same optimum,
+    # the distance rows with fewer iterations where the squared rows' long gradients slow fatrop.
+    plans = {
+        form: Planner(PlannerSettings(ocp=OcpSettings(collision_rows=form))).plan(table2_case(10, 2)) for form in ("distance", "squared")
+    }
+    distance, squared = plans["distance"], plans["squared"]
+    assert distance.success and squared.success
+    assert distance.stage2.cost == pytest.approx(squared.stage2.cost, rel=1e-6)
+    assert distance.verification is not None and squared.verification is not None
+    assert distance.verification.min_clearance == pytest.approx(squared.verification.min_clearance, abs=1e-5)
+    assert distance.stage2.iterations < squared.stage2.iterations
+    assert PlannerSettings.paper().ocp.collision_rows == "squared"
+    with pytest.raises(ValueError, match="collision_rows"):
+        OcpSettings(collision_rows="cubed")  # type: ignore[arg-type]
+
+
 def test_search_failure_is_a_status() -> None:
     scenario = paper_example()
     blocked = replace(scenario, obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),))

@@ -21,17 +21,19 @@ from fsto.scenarios import paper_example
 
 HERE = Path(__file__).parent
 
-# fatrop never returns on this fuzzed scenario (3600 s horizon, h = 45 s): its search-direction
-# loop keeps failing to factorize. The child process is ended after the test, stuck thread and all.
+# fatrop never returns on this fuzzed scenario (3600 s horizon, h = 45 s) with the paper's squared
+# collision rows: its search-direction loop keeps failing to factorize (with distance rows it
+# converges). The child process is ended after the test, stuck thread and all.
 CHILD = """
 import json, sys, time
-from fsto import Planner
+from fsto import OcpSettings, Planner, PlannerSettings
 from fsto.scenario_file import load
 scenario = load(sys.argv[1])
+settings = PlannerSettings(ocp=OcpSettings(collision_rows="squared"))
 report = {}
 for name, budget in (("budget", 0.5), ("none", None)):
     began = time.perf_counter()
-    result = Planner().plan(scenario, budget_s=budget)
+    result = Planner(settings).plan(scenario, budget_s=budget)
     report[name] = [result.status.value, result.stage2.status, result.stage2.solver, result.stage2.attempts,
                     result.stage2.return_status, time.perf_counter() - began, result.stage2.build_time_s]
 print(json.dumps(report))

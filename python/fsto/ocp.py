@@ -33,6 +33,11 @@ NX, NU = len(STATE_NAMES), len(CONTROL_NAMES)
 INF = math.inf
 
 Solver = Literal["ipopt", "fatrop"]
+CollisionRows = Literal["distance", "squared"]
+
+# Added under the square roots of the distance rows (m^2): keeps their derivatives finite where an
+# iterate puts a disc centre on an obstacle's; on both sides, so the row is exactly |c - o| >= d.
+ROOT_SMOOTHING = 1e-6
 
 # fatrop's initial barrier parameter. Warm starts from a rough path are far from the dynamics, and a
 # larger start keeps the iterates central: on 40 Table II cases per N_obs this cut the median
@@ -62,7 +67,15 @@ class OcpSettings:
     stays inside the map at every node (the paper does not ask for it). ``regularization``: weight of
     ``h * sum(a^2 + omega^2)`` added to the cost (5); zero in the paper.
 
-    ``elastic``: each stage's collision rows share a slack ``s_k >= 0`` (m^2) priced at
+    ``collision_rows``: ``"distance"`` imposes ``|G - o_i| >= d`` as
+    ``sqrt(|G - o_i|^2 + e) - sqrt(d^2 + e) >= 0``, ``"squared"`` as the paper's (2),
+    ``|G - o_i|^2 - d^2 >= 0``: the same set, but the squared rows' gradients grow with the
+    distance, 2 |G - o_i|, up to 80 across the map, while the distance rows' stay 1. On 300 Table II
+    cases at N_obs = 10 (fatrop alone, no retries) distance rows verified 97.0 % against 92.6 %, at a
+    median of 41 against 49 iterations and a p90 of 79 against 172; 0.7 % against 5.4 % reached the
+    300-iteration cap.
+
+    ``elastic``: each stage's collision rows share a slack ``s_k >= 0`` (m, m^2 with squared rows) priced at
     ``elastic_penalty * sum(s_k)`` in the cost, so that the NLP stays feasible while the iterates
     pass through obstacles; an exact penalty, so a solution with zero slack solves the hard
     problem, and any slack left shows up in the verifier as a collision. The last node keeps hard
@@ -87,6 +100,7 @@ class OcpSettings:
     regularization: float = 0.0
     max_iterations: int = 300
     tolerance: float = 1e-6
+    collision_rows: CollisionRows = "distance"
     elastic: bool = True
     elastic_penalty: float = 1e3
     fallback: tuple[Solver, ...] = ("ipopt",)
@@ -105,6 +119,8 @@ class OcpSettings:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if self.max_iterations < 1 or self.fallback_iterations < 1 or not self.tolerance > 0:
             raise ValueError("max_iterations and fallback_iterations must be >= 1 and tolerance > 0")
+        if self.collision_rows not in ("distance", "squared"):
+            raise ValueError(f"collision_rows must be 'distance' or 'squared', got {self.collision_rows!r}")
         if not all(name in ("ipopt", "fatrop") for name in self.fallback):
             raise ValueError(f"fallback solvers must be 'ipopt' or 'fatrop', got {self.fallback!r}")
         if not isinstance(self.terminal_samples, int) or self.terminal_samples < 2:
@@ -120,7 +136,9 @@ class OcpSettings:
     @classmethod
     def paper(cls, solver: Solver = "ipopt") -> OcpSettings:
         """The formulation exactly as published: node-only collision constraints, no extras."""
-        return cls(solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False, elastic=False, fallback=())
+        return cls(
+            solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False, collision_rows="squared", elastic=False, fallback=()
+        )
 
 
 @dataclass(frozen=True)
@@ -134,6 +152,7 @@ class ProblemShape:
     solver: Solver
     max_iterations: int
     tolerance: float
+    collision_rows: CollisionRows = "distance"
     elastic: bool = False
     discs: int = 1
     terminal_samples: int = 0
@@ -146,7 +165,10 @@ class ProblemShape:
     @classmethod
     def for_obstacles(cls, count: int, settings: OcpSettings, discs: int = 1) -> ProblemShape:
         terminal = settings.terminal_samples if settings.terminal_safety > 0 else 0
-        return cls(settings.elements, count, settings.solver, settings.max_iterations, settings.tolerance, settings.elastic, discs, terminal)
+        return cls(
+            settings.elements, count, settings.solver, settings.max_iterations, settings.tolerance, settings.collision_rows, settings.elastic, discs,
+            terminal,
+        )
 
 
 @dataclass(frozen=True)
@@ -301,7 +323,10 @@ class TrajectoryProblem:
             ox, oy = positions[0::2], positions[1::2]
             for j in range(n_discs):
                 gap = (centres[j, 0] - ox) ** 2 + (centres[j, 1] - oy) ** 2
-                add(gap - required[j * n_obs : (j + 1) * n_obs] ** 2 + slack, "collision")
+                keep = required[j * n_obs : (j + 1) * n_obs] ** 2
+                if shape.collision_rows == "distance":
+                    gap, keep = ca.sqrt(gap + ROOT_SMOOTHING), ca.sqrt(keep + ROOT_SMOOTHING)
+                add(gap - keep + slack, "collision")
 
         def path_rows(k: int, slack: ca.SX | float) -> None:
             centres = discs(states[k], offsets)
