@@ -41,7 +41,9 @@ ROOT_SMOOTHING = 1e-6
 
 # fatrop's initial barrier parameter. Warm starts from a rough path are far from the dynamics, and a
 # larger start keeps the iterates central: on 40 Table II cases per N_obs this cut the median
-# iteration count from 74 to 43 at N_obs = 10 and changed little at N_obs = 1 (21 against 20).
+# iteration count from 74 to 43 at N_obs = 10 and changed little at N_obs = 1 (21 against 20). With
+# distance rows, 0.1 took the median on 300 cases at N_obs = 10 from 41 to 35 iterations but left
+# more solves at the cap: the Table II bench's plan p99 at N_obs = 10 rose from 299 to 458 ms.
 FATROP_MU_INIT = 3.0
 # fatrop's initial barrier parameter for warm starts (a previous solution shifted in time). In
 # closed loop on 10 Table II runs at N_obs = 10 (benches/replan_latency.py, 390 replans each), the
