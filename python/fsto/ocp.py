@@ -48,9 +48,11 @@ FATROP_MU_INIT = 3.0
 # fatrop's initial barrier parameter for warm starts (a previous solution shifted in time). In
 # closed loop on 10 Table II runs at N_obs = 10 (benches/replan_latency.py, 390 replans each), the
 # warm solve ended verified in 93.1 % of the replans from 0.1, 95.4 % from 0.01, 98.7 % from 0.001
-# and 99.2 % from 0.0001, at a median of 31-34 iterations in every case (p90 116, 93, 69, 67 ms).
+# and 99.2 % from 0.0001, at a median of 31-34 iterations in every case (p90 116, 93, 69, 67 ms),
+# with squared rows. With distance rows, on 30 runs (1170 replans): 96.2 % from 0.01, 99.2 % from
+# 0.001 and 99.7 % from 0.0001, median 22.1 / 24.4 / 23.2 ms, p90 67.4 / 63.0 / 48.9 ms.
 # CasADi's fatrop interface takes primal values only, no multipliers.
-WARM_MU_INIT = 0.001
+WARM_MU_INIT = 0.0001
 
 
 @dataclass(frozen=True)
