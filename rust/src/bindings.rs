@@ -334,6 +334,7 @@ impl PySearchResult {
 /// node of the last layer. `start_moves` (one flag per move) lets the caller vouch for the start
 /// node and restrict the moves out of it.
 #[pyfunction]
+#[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (occupancy, moves, start, goal, *, goal_weight = SearchParams::default().goal_weight, max_expansions = None, start_layer = 0, start_moves = None, time_limit_s = None))]
 fn search(
     py: Python<'_>,

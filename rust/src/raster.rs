@@ -36,16 +36,16 @@ impl Obstacles {
         if times.is_empty() {
             return Err(Error::invalid("times", "needs at least one sample time"));
         }
+        for &t in &times {
+            finite("times", t)?;
+        }
         for (index, pair) in times.windows(2).enumerate() {
-            if !(pair[1] > pair[0]) {
+            if pair[1] <= pair[0] {
                 return Err(Error::invalid(
                     "times",
                     format!("must be strictly increasing, but times[{}] = {} follows {}", index + 1, pair[1], pair[0]),
                 ));
             }
-        }
-        for &t in &times {
-            finite("times", t)?;
         }
         let expected = radii.len() * times.len();
         if x.len() != expected || y.len() != expected {
@@ -128,7 +128,7 @@ pub struct Ego {
 impl Ego {
     pub fn new(radius: f64, offset: f64) -> Result<Ego> {
         for (field, value) in [("ego_radius", radius), ("ego_offset", offset)] {
-            if !(finite(field, value)? >= 0.0) {
+            if finite(field, value)? < 0.0 {
                 return Err(Error::invalid(field, format!("must be >= 0, got {value}")));
             }
         }
@@ -148,7 +148,7 @@ pub enum Mode {
 /// Rasterizes the obstacles into an occupancy of `grid`, safe in swept mode for moves of at most
 /// `reach` metres per time step.
 pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode) -> Result<Occupancy> {
-    if !(finite("reach", reach)? >= 0.0) {
+    if finite("reach", reach)? < 0.0 {
         return Err(Error::invalid("reach", format!("must be >= 0, got {reach}")));
     }
     let mut occupancy = Occupancy::empty(*grid, if mode == Mode::Swept { Some(reach) } else { None });
