@@ -79,9 +79,9 @@ class OcpSettings:
     median of 41 against 49 iterations and a p90 of 79 against 172; 0.7 % against 5.4 % reached the
     300-iteration cap.
 
-    ``elastic``: each stage's collision rows share a slack ``s_k >= 0`` (m, m^2 with squared rows) priced at
-    ``elastic_penalty * sum(s_k)`` in the cost, so that the NLP stays feasible while the iterates
-    pass through obstacles; an exact penalty, so a solution with zero slack solves the hard
+    ``elastic``: each stage's collision rows share a slack ``s_k >= 0`` (m; m^2 with squared rows)
+    priced at ``elastic_penalty * sum(s_k)`` in the cost, so that the NLP stays feasible while the
+    iterates pass through obstacles; an exact penalty, so a solution with zero slack solves the hard
     problem, and any slack left shows up in the verifier as a collision. The last node keeps hard
     rows. ``fallback``: solvers tried in turn, from the same warm start and with up to
     ``fallback_iterations`` iterations, when the first does not converge: the cases fatrop leaves
