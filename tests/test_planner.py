@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import threading
 from dataclasses import replace
 
@@ -27,7 +28,7 @@ from fsto import (
 )
 from fsto.guess import guess_from_path
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import ProblemShape, TrajectoryProblem, node_times
+from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, collision_row, node_times
 from fsto.scenarios import paper_example, table2_case
 from test_verify import dense_clearance
 
@@ -110,6 +111,17 @@ def test_distance_rows_are_the_squared_rows_in_fewer_iterations() -> None:
     assert PlannerSettings.paper().ocp.collision_rows == "squared"
     with pytest.raises(ValueError, match="collision_rows"):
         OcpSettings(collision_rows="cubed")  # type: ignore[arg-type]
+
+
+@given(st.floats(0.0, 1e4), st.floats(0.01, 50.0))
+def test_distance_rows_keep_the_sign_of_the_squared_rows(squared_gap: float, distance: float) -> None:
+    # Both sides carry the smoothing, so the distance row is a monotone image of the squared one:
+    # it never lets a centre closer than the squared row would, nor forbids one it would allow.
+    squared = collision_row(squared_gap, distance, "squared")
+    rooted = collision_row(squared_gap, distance, "distance")
+    assert (squared > 0) <= (rooted >= 0) and (squared < 0) <= (rooted <= 0)
+    # And it measures metres: the clearance, up to the smoothing's square root.
+    assert abs(rooted - (math.sqrt(squared_gap) - distance)) <= math.sqrt(ROOT_SMOOTHING)
 
 
 def test_search_failure_is_a_status() -> None:

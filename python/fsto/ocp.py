@@ -194,6 +194,15 @@ class OcpSolution:
     time_s: float
 
 
+def collision_row(squared_gap: Any, distance: Any, form: CollisionRows) -> Any:
+    """The row that is >= 0 exactly when a centre ``sqrt(squared_gap)`` away from an obstacle keeps
+    ``distance`` from it, in either form of :attr:`OcpSettings.collision_rows`; for CasADi
+    expressions and plain numbers alike."""
+    if form == "distance":
+        return ca.sqrt(squared_gap + ROOT_SMOOTHING) - ca.sqrt(distance**2 + ROOT_SMOOTHING)
+    return squared_gap - distance**2
+
+
 def node_times(scenario: Scenario, elements: int) -> FloatArray:
     return np.linspace(0.0, scenario.horizon, elements + 1)
 
@@ -327,10 +336,7 @@ class TrajectoryProblem:
             ox, oy = positions[0::2], positions[1::2]
             for j in range(n_discs):
                 gap = (centres[j, 0] - ox) ** 2 + (centres[j, 1] - oy) ** 2
-                keep = required[j * n_obs : (j + 1) * n_obs] ** 2
-                if shape.collision_rows == "distance":
-                    gap, keep = ca.sqrt(gap + ROOT_SMOOTHING), ca.sqrt(keep + ROOT_SMOOTHING)
-                add(gap - keep + slack, "collision")
+                add(collision_row(gap, required[j * n_obs : (j + 1) * n_obs], shape.collision_rows) + slack, "collision")
 
         def path_rows(k: int, slack: ca.SX | float) -> None:
             centres = discs(states[k], offsets)
