@@ -172,11 +172,16 @@ impl Occupancy {
         }
     }
 
-    /// ORs `bits` into the first word of row `(j, k)`, which holds nodes 0 to 63.
+    /// ORs `masks[n]` into row `j + n` of layer `k`, for a grid whose rows fit one word (at most
+    /// 64 nodes along x).
     #[inline]
-    pub fn mark_first_word(&mut self, j: usize, k: usize, bits: u64) {
-        debug_assert!(self.grid.x.count >= 64 || bits >> self.grid.x.count == 0);
-        self.bits[(k * self.grid.y.count + j) * self.words_per_row] |= bits;
+    pub fn mark_single_word_rows(&mut self, j: usize, k: usize, masks: &[u64]) {
+        debug_assert!(self.words_per_row == 1 && j + masks.len() <= self.grid.y.count);
+        debug_assert!(self.grid.x.count == 64 || masks.iter().all(|&bits| bits >> self.grid.x.count == 0));
+        let first = k * self.grid.y.count + j;
+        for (word, &bits) in self.bits[first..first + masks.len()].iter_mut().zip(masks) {
+            *word |= bits;
+        }
     }
 
     /// The bits of row `(j, k)`: node `i` is bit `i % 64` of word `i / 64`; bits past the

@@ -152,6 +152,16 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
         return Err(Error::invalid("reach", format!("must be >= 0, got {reach}")));
     }
     let mut occupancy = Occupancy::empty(*grid, if mode == Mode::Swept { Some(reach) } else { None });
+    fill_layers(&mut occupancy, obstacles, ego, reach, mode);
+    Ok(occupancy)
+}
+
+/// Marks every layer of `occupancy`. One call for the whole grid, compiled also for wider vector
+/// units and chosen at run time: the choice is paid once, and the code around the row blocks
+/// uses the wider units too.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx512f+avx512vl"))]
+fn fill_layers(occupancy: &mut Occupancy, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode) {
+    let grid = *occupancy.grid();
     let dt = grid.t.step;
     let horizon = grid.t.max();
     let mut breakpoints: Vec<(Sample, f64)> = Vec::new();
@@ -187,10 +197,9 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
             let base = ego.radius + ego.offset + obstacles.radius(obstacle);
             chain.clear();
             chain.extend(breakpoints.iter().map(|&(sample, extra)| (obstacles.at(obstacle, sample), base + extra)));
-            sweep.fill(&mut occupancy, k, &chain);
+            sweep.fill(occupancy, k, &chain);
         }
     }
-    Ok(occupancy)
 }
 
 /// Slack, in node spacings, by which a boundary node counts as covered: keeps the occupancy
@@ -219,6 +228,7 @@ struct Sweep {
 
 impl Sweep {
     /// Marks every node of layer `k` inside the swept set of `chain`.
+    #[inline(always)]
     fn fill(&mut self, occupancy: &mut Occupancy, k: usize, chain: &[(Point, f64)]) {
         let y_axis = occupancy.grid().y;
         let low = chain.iter().map(|&(c, r)| c.y - r).fold(f64::INFINITY, f64::min);
@@ -240,10 +250,8 @@ impl Sweep {
 /// Marks the nodes of rows `first_row..=last_row` of layer `k` inside the hull of each pair of
 /// consecutive discs (inside the disc, for a chain of one). A row meets a hull's boundary only on
 /// its discs' circles and its tangents, whose end points lie on the circles, so the hull's span on
-/// a row runs from the least to the greatest of those crossings. Each hull's span is filled on its
-/// own: the nodes filled are the same as for the union of overlapping spans. Compiled also for
-/// wider vector units, chosen at run time.
-#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx512f+avx512vl"))]
+/// a row runs from the least to the greatest of those crossings.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn fill_rows(
     occupancy: &mut Occupancy, k: usize, first_row: usize, last_row: usize, chords: &[Chord], edges: &[[Edge; 2]], lows: &mut [Lanes],
@@ -261,15 +269,42 @@ fn fill_rows(
             fill_block(occupancy, &columns, j, k, &lows[0], &highs[0], rows);
             continue;
         }
-        for (pair, hull_edges) in edges.iter().enumerate() {
-            let mut lo: Lanes = std::array::from_fn(|lane| lower(lows[pair][lane], lows[pair + 1][lane]));
-            let mut hi: Lanes = std::array::from_fn(|lane| upper(highs[pair][lane], highs[pair + 1][lane]));
-            for edge in hull_edges {
-                edge.widen(&y, &mut lo, &mut hi);
+        // Each lane's spans of consecutive hulls usually overlap, and the union of overlapping
+        // intervals is one interval: one fill for the chain. Where some lane's spans come apart
+        // the block fills hull by hull.
+        let mut union_lo = [f64::INFINITY; ROWS];
+        let mut union_hi = [f64::NEG_INFINITY; ROWS];
+        let mut gaps = [0u64; ROWS];
+        for pair in 0..edges.len() {
+            let (lo, hi) = hull_span(&y, lows, highs, edges, pair);
+            for lane in 0..ROWS {
+                // Empty spans are (inf, -inf) and come apart from nothing.
+                let gap = ((lo[lane] > union_hi[lane]) | (union_lo[lane] > hi[lane])) & (hi[lane] != f64::NEG_INFINITY) & (union_hi[lane] != f64::NEG_INFINITY);
+                gaps[lane] |= u64::from(gap);
+                union_lo[lane] = lower(union_lo[lane], lo[lane]);
+                union_hi[lane] = upper(union_hi[lane], hi[lane]);
             }
-            fill_block(occupancy, &columns, j, k, &lo, &hi, rows);
+        }
+        if gaps.iter().fold(0, |a, &b| a | b) != 0 {
+            for pair in 0..edges.len() {
+                let (lo, hi) = hull_span(&y, lows, highs, edges, pair);
+                fill_block(occupancy, &columns, j, k, &lo, &hi, rows);
+            }
+        } else {
+            fill_block(occupancy, &columns, j, k, &union_lo, &union_hi, rows);
         }
     }
+}
+
+/// The span of hull `pair` (of discs `pair` and `pair + 1`) on each row of the block.
+#[inline(always)]
+fn hull_span(y: &Lanes, lows: &[Lanes], highs: &[Lanes], edges: &[[Edge; 2]], pair: usize) -> (Lanes, Lanes) {
+    let mut lo: Lanes = std::array::from_fn(|lane| lower(lows[pair][lane], lows[pair + 1][lane]));
+    let mut hi: Lanes = std::array::from_fn(|lane| upper(highs[pair][lane], highs[pair + 1][lane]));
+    for edge in &edges[pair] {
+        edge.widen(y, &mut lo, &mut hi);
+    }
+    (lo, hi)
 }
 
 /// Marks the nodes in each lane's span on the `rows` rows of layer `k` from row `j` on.
@@ -278,13 +313,8 @@ fn fill_block(occupancy: &mut Occupancy, columns: &NodeRange, j: usize, k: usize
     let (first, last) = columns.of_lanes(lo, hi);
     if occupancy.grid().x.count <= 64 {
         // Rows of one word take their bits as masks, lane by lane; (1, 0), no nodes, masks none.
-        let mut masks = [0u64; ROWS];
-        for lane in 0..ROWS {
-            masks[lane] = (u64::MAX >> (63 - last[lane])) & (u64::MAX << first[lane]);
-        }
-        for (lane, &mask) in masks.iter().enumerate().take(rows) {
-            occupancy.mark_first_word(j + lane, k, mask);
-        }
+        let masks: [u64; ROWS] = std::array::from_fn(|lane| (u64::MAX >> (63 - last[lane])) & (u64::MAX << first[lane]));
+        occupancy.mark_single_word_rows(j, k, &masks[..rows]);
     } else {
         for lane in 0..rows {
             if first[lane] <= last[lane] {
@@ -511,28 +541,48 @@ mod tests {
         assert_eq!(row, (34..=38).collect::<Vec<_>>(), "layer 9 sweeps x in [34, 38]");
     }
 
-    #[test]
-    fn hull_of_discs_matches_brute_force() {
-        let grid = Grid::new(-5.0, 5.0, -5.0, 5.0, 1.0, 0.2, 0.2, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+    /// Marks of a chain of discs against dense sampling of its motion: no node strictly inside
+    /// the swept set may stay free, and no node clearly outside it may be marked.
+    fn assert_chain_matches_brute_force(grid: Grid, chain: &[(Point, f64)]) -> Occupancy {
         let mut occupancy = Occupancy::empty(grid, None);
-        let (c0, r0, c1, r1) = (Point::new(-2.0, -1.0), 0.5, Point::new(2.5, 1.5), 1.5);
-        Sweep::default().fill(&mut occupancy, 0, &[(c0, r0), (c1, r1)]);
+        Sweep::default().fill(&mut occupancy, 0, chain);
         for j in 0..grid.y.count {
             for i in 0..grid.x.count {
                 let p = Point::new(grid.x.coord(i), grid.y.coord(j));
-                let inside = (0..=1000).any(|s| {
-                    let s = s as f64 / 1000.0;
-                    (p - (c0 + (c1 - c0) * s)).norm() <= r0 + (r1 - r0) * s + 1e-3
-                });
-                let strictly = (0..=1000).any(|s| {
-                    let s = s as f64 / 1000.0;
-                    (p - (c0 + (c1 - c0) * s)).norm() <= r0 + (r1 - r0) * s - 1e-3
-                });
+                let gap = |margin: f64| {
+                    chain.windows(2).any(|pair| {
+                        let ((c0, r0), (c1, r1)) = (pair[0], pair[1]);
+                        (0..=1000).any(|s| {
+                            let s = s as f64 / 1000.0;
+                            (p - (c0 + (c1 - c0) * s)).norm() <= r0 + (r1 - r0) * s + margin
+                        })
+                    })
+                };
                 let marked = occupancy.is_occupied(i, j, 0);
-                assert!(!strictly || marked, "node {p:?} inside the hull is not marked");
-                assert!(!marked || inside, "node {p:?} outside the hull is marked");
+                assert!(!gap(-1e-3) || marked, "node {p:?} inside the chain is not marked");
+                assert!(!marked || gap(1e-3), "node {p:?} outside the chain is marked");
             }
         }
+        occupancy
+    }
+
+    #[test]
+    fn hull_of_discs_matches_brute_force() {
+        let grid = Grid::new(-5.0, 5.0, -5.0, 5.0, 1.0, 0.2, 0.2, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        assert_chain_matches_brute_force(grid, &[(Point::new(-2.0, -1.0), 0.5), (Point::new(2.5, 1.5), 1.5)]);
+    }
+
+    #[test]
+    fn a_chain_whose_hulls_part_on_a_row_marks_both_pieces() {
+        // A V: down-right, then up-right. Rows below the vertex cross the two arms apart, where
+        // one span per row would fill the gap between them.
+        let grid = Grid::new(-6.0, 6.0, -3.0, 5.0, 1.0, 0.25, 0.25, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        let chain = [(Point::new(-5.0, 4.0), 0.5), (Point::new(0.0, -2.0), 0.5), (Point::new(5.0, 4.0), 0.5)];
+        let occupancy = assert_chain_matches_brute_force(grid, &chain);
+        let row = grid.y.nearest(3.0).unwrap();
+        let marked: Vec<usize> = occupancy.occupied_in_row(row, 0).collect();
+        let runs = 1 + marked.windows(2).filter(|pair| pair[1] > pair[0] + 1).count();
+        assert_eq!(runs, 2, "y = 3 crosses both arms apart: {marked:?}");
     }
 
     #[test]
