@@ -57,14 +57,14 @@ fn stage1(c: &mut Criterion) {
             let obstacles = (1..)
                 .map(|seed| bezier_obstacles(count, width, height, horizon, seed))
                 .find(|obstacles| {
-                    let occupancy = rasterize(&grid, obstacles, ego, reach, Mode::Swept).unwrap();
+                    let occupancy = rasterize(&grid, obstacles, ego, reach, Mode::Swept, None).unwrap();
                     search(&occupancy, &moves, start, goal, &SearchParams::default()).is_ok()
                 })
                 .unwrap();
             group.bench_with_input(BenchmarkId::new("rasterize", count), &obstacles, |b, obstacles| {
-                b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept).unwrap())
+                b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept, None).unwrap())
             });
-            let occupancy = rasterize(&grid, &obstacles, ego, reach, Mode::Swept).unwrap();
+            let occupancy = rasterize(&grid, &obstacles, ego, reach, Mode::Swept, None).unwrap();
             group.bench_with_input(BenchmarkId::new("search", count), &occupancy, |b, occupancy| {
                 b.iter(|| search(black_box(occupancy), &moves, start, goal, &SearchParams::default()).unwrap())
             });

@@ -43,7 +43,7 @@ class Case:
         grid = self.grid()
         return float(grid.xs()[self.start_node[0]]), float(grid.ys()[self.start_node[1]])
 
-    def rasterize(self) -> fsto.Occupancy:
+    def rasterize(self, reachable_from: tuple[float, float] | None = None) -> fsto.Occupancy:
         shape = (len(self.radii), len(self.times))
         return fsto.rasterize(
             self.grid(),
@@ -55,6 +55,7 @@ class Case:
             ego_offset=self.ego_offset,
             moves=self.move_set(),
             mode=self.mode,
+            reachable_from=reachable_from,
         )
 
 

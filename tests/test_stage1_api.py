@@ -119,6 +119,28 @@ def test_bad_search_input_is_rejected() -> None:
     assert issubclass(fsto.StartBlockedError, ValueError) and issubclass(fsto.GridTooLargeError, fsto.FstoError)
 
 
+def test_occupancy_reachable_from_a_start() -> None:
+    x, y, r = moving_obstacles()
+    grid = fsto.Grid(*PAPER)
+    reachable = fsto.rasterize(grid, TIMES, x, y, r, ego_radius=2.0, moves=FORWARD, reachable_from=(0.2, 4.9))
+    assert reachable.reachable_from == (0.0, 5.0)
+    assert "reachable_from=(0, 5)" in repr(reachable)
+    whole = paper_occupancy()
+    within, occupied = reachable.to_numpy(), whole.to_numpy()
+    # At layer k the forward moves reach x <= k and |y - 5| <= k.
+    k, j, i = np.indices(within.shape)
+    inside = (i <= k) & (np.abs(j - 5) <= k)
+    assert (within[inside] == occupied[inside]).all() and within[~inside].all()
+    assert fsto.search(reachable, FORWARD, (0.0, 5.0), (40.0, 5.0)).cost == fsto.search(whole, FORWARD, (0.0, 5.0), (40.0, 5.0)).cost
+    with pytest.raises(fsto.InvalidInputError, match=r"start: .*only for paths from \(0, 5\).*without reachable_from"):
+        fsto.search(reachable, FORWARD, (1.0, 5.0), (40.0, 5.0))
+    with pytest.raises(fsto.InvalidInputError, match=r"start: .*may leave"):
+        fsto.search(reachable, fsto.MoveSet.omni(), (0.0, 5.0), (40.0, 5.0))
+    for bad in ((-1.0, 5.0), (0.0, float("nan"))):
+        with pytest.raises(fsto.InvalidInputError, match="reachable_from: .* outside the grid"):
+            fsto.rasterize(grid, TIMES, x, y, r, ego_radius=2.0, moves=FORWARD, reachable_from=bad)
+
+
 def test_any_numeric_layout_gives_the_same_occupancy() -> None:
     x, y, r = moving_obstacles()
     grid = fsto.Grid(*PAPER)

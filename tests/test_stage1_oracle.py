@@ -30,6 +30,24 @@ def test_occupancy_matches_reference(case: Case) -> None:
     assert occupancy.count_occupied() == int(expected.sum())
 
 
+def search_outcome(case: Case, occupancy: fsto.Occupancy) -> tuple[object, ...]:
+    try:
+        result = fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight, start_layer=case.start_layer)
+    except fsto.StartBlockedError as err:
+        return ("blocked", str(err))
+    return (result.status, result.cost, result.nodes.tolist(), result.deepest_layer)
+
+
+@given(cases())
+def test_occupancy_reachable_from_the_start_searches_as_the_whole_one(case: Case) -> None:
+    whole = case.rasterize()
+    reachable = case.rasterize(reachable_from=case.start())
+    assert reachable.reachable_from == case.start() and whole.reachable_from is None
+    occupied, within = whole.to_numpy(), reachable.to_numpy()
+    assert (within >= occupied).all(), "nodes outside the cone read as occupied, those inside as before"
+    assert search_outcome(case, reachable) == search_outcome(case, whole)
+
+
 @given(cases())
 def test_search_cost_matches_reference(case: Case) -> None:
     occupancy = case.rasterize()

@@ -163,14 +163,18 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     return allowed
 
 
-def occupancy_of(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> Occupancy:
+def occupancy_of(
+    scenario: Scenario, settings: SearchSettings = SearchSettings(), reachable_from: tuple[float, float] | None = None
+) -> Occupancy:
+    """The scenario's occupancy; with ``reachable_from``, only of the nodes a search from there can
+    reach (all others read as occupied), which is all a search from there needs."""
     grid = grid_of(scenario, settings)
     times, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
     return rasterize(
         grid, times, positions[..., 0], positions[..., 1], radii,
         ego_radius=scenario.vehicle.radius,
         ego_offset=scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0,
-        moves=settings.move_set(), mode=settings.mode,
+        moves=settings.move_set(), mode=settings.mode, reachable_from=reachable_from,
     )
 
 
@@ -179,11 +183,11 @@ def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings(), 
     during its wait at the start or every move out of it. With ``time_limit_s`` the search stops
     with ``TIME_LIMIT`` once that much time has passed since the call."""
     began = time.perf_counter()
-    occupancy = occupancy_of(scenario, settings)
+    start, goal = searched_point(scenario, settings, scenario.start), searched_point(scenario, settings, scenario.goal)
+    occupancy = occupancy_of(scenario, settings, reachable_from=start)
     grid = occupancy.grid
     first = min(start_wait_layers(scenario, settings), grid.nt - 1)
     last = first if settings.mode == "point" else min(grid.nt - 1, first + math.floor(settings.max_extra_wait / grid.dt + 1e-9))
-    start, goal = searched_point(scenario, settings, scenario.start), searched_point(scenario, settings, scenario.goal)
     for wait in range(first, last + 1):
         # The paper's point mode keeps its own start test; the swept grid's is conservative for
         # any move at once, so the start is checked exactly, move by move.

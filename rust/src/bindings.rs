@@ -10,7 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyType;
 
 use crate::error::Error;
-use crate::grid::{Axis, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
+use crate::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
 use crate::raster::{self, Ego, Mode, Obstacles};
 use crate::search::{MoveSet, SearchParams, Status};
 
@@ -210,6 +210,13 @@ impl PyOccupancy {
     fn swept_reach(&self) -> Option<f64> {
         self.inner.swept_reach()
     }
+    /// The start node (x, y) the occupancy was rasterized for, or None: with it, only nodes that
+    /// paths from there can reach were rasterized, and all others read as occupied.
+    #[getter]
+    fn reachable_from(&self) -> Option<(f64, f64)> {
+        let grid = self.inner.grid();
+        self.inner.cone().map(|cone| (grid.x.coord(cone.apex[0]), grid.y.coord(cone.apex[1])))
+    }
     fn is_occupied(&self, py: Python<'_>, i: usize, j: usize, k: usize) -> PyResult<bool> {
         let grid = self.inner.grid();
         if i >= grid.x.count || j >= grid.y.count || k >= grid.t.count {
@@ -232,13 +239,15 @@ impl PyOccupancy {
     fn __repr__(&self) -> String {
         let grid = self.inner.grid();
         let reach = self.inner.swept_reach().map_or("None".to_string(), |r| r.to_string());
-        format!("Occupancy({} of {} nodes occupied, swept_reach={reach})", self.inner.count_occupied(), grid.nodes())
+        let from = self.reachable_from().map_or("None".to_string(), |(x, y)| format!("({x}, {y})"));
+        format!("Occupancy({} of {} nodes occupied, swept_reach={reach}, reachable_from={from})", self.inner.count_occupied(), grid.nodes())
     }
 }
 
-/// Rasterizes obstacle circles, sampled at shared times and linear between samples, into a grid.
+/// Rasterizes obstacle circles, sampled at shared times and linear between samples, into a grid;
+/// with `reachable_from`, only the nodes that paths from that start can reach with `moves`.
 #[pyfunction]
-#[pyo3(signature = (grid, times, obstacle_x, obstacle_y, radii, *, ego_radius, ego_offset = 0.0, moves, mode = "swept"))]
+#[pyo3(signature = (grid, times, obstacle_x, obstacle_y, radii, *, ego_radius, ego_offset = 0.0, moves, mode = "swept", reachable_from = None))]
 #[allow(clippy::too_many_arguments)]
 fn rasterize(
     py: Python<'_>,
@@ -251,6 +260,7 @@ fn rasterize(
     ego_offset: f64,
     moves: &PyMoveSet,
     mode: &str,
+    reachable_from: Option<(f64, f64)>,
 ) -> PyResult<PyOccupancy> {
     let mode = match mode {
         "swept" => Mode::Swept,
@@ -269,10 +279,20 @@ fn rasterize(
     }
     let grid = grid.inner;
     let reach = moves.inner.reach(&grid);
+    let cone = match reachable_from {
+        None => None,
+        Some((x, y)) => match (grid.x.nearest(x), grid.y.nearest(y)) {
+            (Some(i), Some(j)) => Some(Cone::new([i, j], moves.inner.steps())),
+            _ => {
+                let bounds = format!("x in [{}, {}], y in [{}, {}]", grid.x.min, grid.x.max(), grid.y.min, grid.y.max());
+                return Err(core_error(py, Error::invalid("reachable_from", format!("({x}, {y}) lies outside the grid {bounds}"))));
+            }
+        },
+    };
     detached(py, move || {
         let obstacles = Obstacles::new(times, x, y, radii)?;
         let ego = Ego::new(ego_radius, ego_offset)?;
-        raster::rasterize(&grid, &obstacles, ego, reach, mode)
+        raster::rasterize(&grid, &obstacles, ego, reach, mode, cone)
     })
     .map(|inner| PyOccupancy { inner })
 }

@@ -104,7 +104,7 @@ proptest! {
         let Ok(moves) = MoveSet::new(steps.clone()) else { return Ok(()) };
         // Usually swept for the moves searched, as the bindings' callers do; sometimes not.
         let reach = reach.unwrap_or_else(|| moves.reach(&grid));
-        let Ok(occupancy) = rasterize(&grid, &obstacles, ego, reach, mode) else { return Ok(()) };
+        let Ok(occupancy) = rasterize(&grid, &obstacles, ego, reach, mode, None) else { return Ok(()) };
         let params = SearchParams { goal_weight: weight, max_expansions, start_layer, start_moves: start_moves.clone(), time_limit: None };
         let start = (start.0.map_or(f64::NAN, |f| f * size.0), start.1.map_or(f64::NAN, |f| f * size.1));
         if let Ok(outcome) = search(&occupancy, &moves, start, goal, &params) {

@@ -124,12 +124,51 @@ fn words_per_row(nx: usize) -> usize {
     nx.div_ceil(64)
 }
 
+/// The nodes that paths from one start node can reach, whatever the layer they leave it at: at
+/// layer `k`, the apex widened by `k` times the least and the greatest step of the moves along
+/// each axis (0 among them, for the wait at the start), clipped to the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Cone {
+    pub apex: [usize; 2],
+    x_steps: (i64, i64),
+    y_steps: (i64, i64),
+}
+
+impl Cone {
+    pub fn new(apex: [usize; 2], steps: &[(i32, i32)]) -> Cone {
+        let extremes = |pick: fn(&(i32, i32)) -> i32| {
+            steps.iter().map(|s| i64::from(pick(s))).fold((0, 0), |(lo, hi), step| (lo.min(step), hi.max(step)))
+        };
+        Cone { apex, x_steps: extremes(|s| s.0), y_steps: extremes(|s| s.1) }
+    }
+
+    /// The first and last column, and the first and last row, of the cone at layer `k`.
+    pub fn bounds(&self, grid: &Grid, k: usize) -> ([usize; 2], [usize; 2]) {
+        let k = k as i64;
+        let clip = |apex: usize, (lo, hi): (i64, i64), count: usize| {
+            let top = count as i64 - 1;
+            [(apex as i64 + k * lo).clamp(0, top) as usize, (apex as i64 + k * hi).clamp(0, top) as usize]
+        };
+        (clip(self.apex[0], self.x_steps, grid.x.count), clip(self.apex[1], self.y_steps, grid.y.count))
+    }
+
+    /// Whether paths from node `(i, j)` at layer `k` with these moves stay inside the cone.
+    pub fn holds(&self, grid: &Grid, steps: &[(i32, i32)], [i, j]: [usize; 2], k: usize) -> bool {
+        let other = Cone::new(self.apex, steps);
+        let ([i_lo, i_hi], [j_lo, j_hi]) = self.bounds(grid, k);
+        let within = |(lo, hi): (i64, i64), (outer_lo, outer_hi): (i64, i64)| lo >= outer_lo && hi <= outer_hi;
+        (i_lo..=i_hi).contains(&i) && (j_lo..=j_hi).contains(&j) && within(other.x_steps, self.x_steps) && within(other.y_steps, self.y_steps)
+    }
+}
+
 /// One bit per node. Rows (fixed y and t) start on a word boundary so that rasterization fills a
 /// row interval with a few word operations.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Occupancy {
     grid: Grid,
     swept_reach: Option<f64>,
+    /// Set when only the nodes of this cone were rasterized: all others read as occupied.
+    cone: Option<Cone>,
     words_per_row: usize,
     bits: Vec<u64>,
 }
@@ -141,7 +180,33 @@ impl Occupancy {
     pub fn empty(grid: Grid, swept_reach: Option<f64>) -> Occupancy {
         let words_per_row = words_per_row(grid.x.count);
         let bits = vec![0u64; words_per_row * grid.y.count * grid.t.count];
-        Occupancy { grid, swept_reach, words_per_row, bits }
+        Occupancy { grid, swept_reach, cone: None, words_per_row, bits }
+    }
+
+    /// Marks every node outside `cone` occupied and records that only the nodes inside it hold.
+    pub fn restrict_to(&mut self, cone: Cone) {
+        let (nx, ny) = (self.grid.x.count, self.grid.y.count);
+        for k in 0..self.grid.t.count {
+            let ([i_lo, i_hi], [j_lo, j_hi]) = cone.bounds(&self.grid, k);
+            for j in 0..ny {
+                if !(j_lo..=j_hi).contains(&j) {
+                    self.fill_row(j, k, 0, nx - 1);
+                    continue;
+                }
+                if i_lo > 0 {
+                    self.fill_row(j, k, 0, i_lo - 1);
+                }
+                if i_hi + 1 < nx {
+                    self.fill_row(j, k, i_hi + 1, nx - 1);
+                }
+            }
+        }
+        self.cone = Some(cone);
+    }
+
+    /// The cone the occupancy was restricted to, if any.
+    pub fn cone(&self) -> Option<Cone> {
+        self.cone
     }
 
     pub fn grid(&self) -> &Grid {

@@ -13,7 +13,7 @@ mod visits;
 mod bindings;
 
 pub use error::{Error, Result};
-pub use grid::{Axis, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
+pub use grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
 pub use raster::{rasterize, Ego, Mode, Obstacles};
 pub use search::{search, MoveSet, Outcome, SearchParams, Status};
 

@@ -16,7 +16,7 @@
 use nalgebra::Vector2;
 
 use crate::error::{finite, Error, Result};
-use crate::grid::{Grid, Occupancy};
+use crate::grid::{Cone, Grid, Occupancy};
 
 type Point = Vector2<f64>;
 
@@ -146,13 +146,23 @@ pub enum Mode {
 }
 
 /// Rasterizes the obstacles into an occupancy of `grid`, safe in swept mode for moves of at most
-/// `reach` metres per time step.
-pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode) -> Result<Occupancy> {
+/// `reach` metres per time step. With a `cone`, only the nodes inside it are rasterized and all
+/// others marked occupied: a search from its apex cannot leave it, so it finds the same paths in
+/// a fraction of the work.
+pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode, cone: Option<Cone>) -> Result<Occupancy> {
     if finite("reach", reach)? < 0.0 {
         return Err(Error::invalid("reach", format!("must be >= 0, got {reach}")));
     }
+    if let Some(Cone { apex: [i, j], .. }) = cone {
+        if i >= grid.x.count || j >= grid.y.count {
+            return Err(Error::invalid("cone", format!("apex node ({i}, {j}) lies outside the grid of {} x {} nodes", grid.x.count, grid.y.count)));
+        }
+    }
     let mut occupancy = Occupancy::empty(*grid, if mode == Mode::Swept { Some(reach) } else { None });
-    fill_layers(&mut occupancy, obstacles, ego, reach, mode);
+    fill_layers(&mut occupancy, obstacles, ego, reach, mode, cone);
+    if let Some(cone) = cone {
+        occupancy.restrict_to(cone);
+    }
     Ok(occupancy)
 }
 
@@ -160,7 +170,7 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
 /// units and chosen at run time: the choice is paid once, and the code around the row blocks
 /// uses the wider units too.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx512f+avx512vl"))]
-fn fill_layers(occupancy: &mut Occupancy, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode) {
+fn fill_layers(occupancy: &mut Occupancy, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode, cone: Option<Cone>) {
     let grid = *occupancy.grid();
     let dt = grid.t.step;
     let horizon = grid.t.max();
@@ -193,11 +203,12 @@ fn fill_layers(occupancy: &mut Occupancy, obstacles: &Obstacles, ego: Ego, reach
                 }
             }
         }
+        let within = cone.map_or(([0, grid.x.count - 1], [0, grid.y.count - 1]), |cone| cone.bounds(&grid, k));
         for obstacle in 0..obstacles.count() {
             let base = ego.radius + ego.offset + obstacles.radius(obstacle);
             chain.clear();
             chain.extend(breakpoints.iter().map(|&(sample, extra)| (obstacles.at(obstacle, sample), base + extra)));
-            sweep.fill(occupancy, k, &chain);
+            sweep.fill(occupancy, k, &chain, within);
         }
     }
 }
@@ -227,15 +238,24 @@ struct Sweep {
 }
 
 impl Sweep {
-    /// Marks every node of layer `k` inside the swept set of `chain`.
+    /// Marks the nodes of layer `k` inside the swept set of `chain`, at least those within
+    /// `within` (first and last column, first and last row).
     #[inline(always)]
-    fn fill(&mut self, occupancy: &mut Occupancy, k: usize, chain: &[(Point, f64)]) {
-        let y_axis = occupancy.grid().y;
-        let low = chain.iter().map(|&(c, r)| c.y - r).fold(f64::INFINITY, f64::min);
-        let high = chain.iter().map(|&(c, r)| c.y + r).fold(f64::NEG_INFINITY, f64::max);
+    fn fill(&mut self, occupancy: &mut Occupancy, k: usize, chain: &[(Point, f64)], ([first_column, last_column], [first, last]): ([usize; 2], [usize; 2])) {
+        let grid = occupancy.grid();
+        let (x_axis, y_axis) = (grid.x, grid.y);
+        let extent = |axis: fn(&Point) -> f64| {
+            chain.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (c, r)| (lo.min(axis(c) - r), hi.max(axis(c) + r)))
+        };
+        let ((left, right), (low, high)) = (extent(|c| c.x), extent(|c| c.y));
         let Some((first_row, last_row)) = NodeRange::new(y_axis.min, y_axis.step, y_axis.count).of(low, high) else {
             return;
         };
+        let (first_row, last_row) = (first_row.max(first), last_row.min(last));
+        let columns = NodeRange::new(x_axis.min, x_axis.step, x_axis.count).of(left, right);
+        if first_row > last_row || columns.is_none_or(|(a, b)| b < first_column || a > last_column) {
+            return;
+        }
         let tolerance = SLACK * y_axis.step;
         self.chords.clear();
         self.chords.extend(chain.iter().map(|&(c, r)| Chord::new(c, r, tolerance)));
@@ -500,7 +520,7 @@ mod tests {
     #[test]
     fn point_mode_marks_the_disc_at_each_layer() {
         let grid = grid();
-        let occupancy = rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.5, 0.0).unwrap(), 0.0, Mode::Point).unwrap();
+        let occupancy = rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.5, 0.0).unwrap(), 0.0, Mode::Point, None).unwrap();
         for k in [0, 17, 40] {
             for j in 0..grid.y.count {
                 for i in 0..grid.x.count {
@@ -517,7 +537,7 @@ mod tests {
         // the index range does.
         let grid = Grid::new(0.0, 2.0, 1e-77, 1.0, 1.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
         let obstacles = static_obstacle(0.0, 0.0, 0.0);
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 1.0, Mode::Point).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 1.0, Mode::Point, None).unwrap();
         assert!(occupancy.is_occupied(0, 0, 0) && occupancy.is_occupied(0, 0, 1));
         assert!(!occupancy.is_occupied(1, 0, 0));
     }
@@ -525,7 +545,7 @@ mod tests {
     #[test]
     fn swept_mode_grows_the_disc_by_half_the_reach() {
         let grid = grid();
-        let occupancy = rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.0, 0.5).unwrap(), 2.0, Mode::Swept).unwrap();
+        let occupancy = rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.0, 0.5).unwrap(), 2.0, Mode::Swept, None).unwrap();
         assert!(occupancy.is_occupied(23, 5, 10), "3 m from the centre lies within 2 + 1");
         assert!(!occupancy.is_occupied(24, 5, 10));
         assert!(!occupancy.is_occupied(23, 7, 10), "sqrt(13) > 3");
@@ -536,7 +556,7 @@ mod tests {
         // One obstacle moving along x at 4 m/s: during the window of layer 9 (t in [8.5, 9.5])
         // it travels from x = 34 to x = 38.
         let obstacles = Obstacles::new(vec![0.0, 40.0], vec![0.0, 160.0], vec![5.0, 5.0], vec![0.0]).unwrap();
-        let occupancy = rasterize(&grid(), &obstacles, Ego::new(0.4, 0.0).unwrap(), 0.0, Mode::Swept).unwrap();
+        let occupancy = rasterize(&grid(), &obstacles, Ego::new(0.4, 0.0).unwrap(), 0.0, Mode::Swept, None).unwrap();
         let row: Vec<usize> = (0..41).filter(|&i| occupancy.is_occupied(i, 5, 9)).collect();
         assert_eq!(row, (34..=38).collect::<Vec<_>>(), "layer 9 sweeps x in [34, 38]");
     }
@@ -545,7 +565,7 @@ mod tests {
     /// the swept set may stay free, and no node clearly outside it may be marked.
     fn assert_chain_matches_brute_force(grid: Grid, chain: &[(Point, f64)]) -> Occupancy {
         let mut occupancy = Occupancy::empty(grid, None);
-        Sweep::default().fill(&mut occupancy, 0, chain);
+        Sweep::default().fill(&mut occupancy, 0, chain, ([0, grid.x.count - 1], [0, grid.y.count - 1]));
         for j in 0..grid.y.count {
             for i in 0..grid.x.count {
                 let p = Point::new(grid.x.coord(i), grid.y.coord(j));

@@ -255,6 +255,21 @@ fn validate(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f6
     if k0 >= grid.t.count {
         return Err(Error::invalid("start_layer", format!("must be below the {} time layers, got {k0}", grid.t.count)));
     }
+    if let Some(cone) = occupancy.cone() {
+        if !cone.holds(grid, &moves.steps, [i0, j0], k0) {
+            let [ai, aj] = cone.apex;
+            return Err(Error::invalid(
+                "start",
+                format!(
+                    "the occupancy holds only for paths from ({}, {}) with the moves it was rasterized for, and paths from ({}, {}) at layer {k0} with these moves may leave that cone; rasterize from this start or without reachable_from",
+                    grid.x.coord(ai),
+                    grid.y.coord(aj),
+                    grid.x.coord(i0),
+                    grid.y.coord(j0)
+                ),
+            ));
+        }
+    }
     if let Some(allowed) = &params.start_moves {
         if allowed.len() != moves.steps.len() {
             return Err(Error::invalid("start_moves", format!("needs one flag per move ({}), got {}", moves.steps.len(), allowed.len())));
@@ -419,7 +434,7 @@ fn backtrack(visits: &impl Visits, grid: &Grid, moves: &MoveSet, end: [usize; 3]
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::DEFAULT_MAX_MEMORY_BYTES;
+    use crate::grid::{Cone, DEFAULT_MAX_MEMORY_BYTES};
     use crate::raster::{rasterize, Ego, Mode, Obstacles};
 
     fn paper_grid() -> Grid {
@@ -438,7 +453,7 @@ mod tests {
         }
         let obstacles = Obstacles::new(times, x, y, vec![12.0, 15.0, 10.0]).unwrap();
         let moves = MoveSet::forward();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(2.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(2.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept, None).unwrap();
         let params = SearchParams::default();
         let mapped = search(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
         let start = validate(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
@@ -495,6 +510,75 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn a_cone_occupancy_is_the_full_one_inside_blocked_outside_and_searched_alike(
+            (nx, ny, nt) in (2usize..90, 2usize..14, 2usize..16),
+            obstacles in proptest::collection::vec((0.0..1.0f64, 0.0..1.0f64, -1.5..1.5f64, -1.5..1.5f64, 0.0..2.0f64), 0..8),
+            steps in proptest::collection::hash_set((-2..=2i32, -2..=2i32), 1..6),
+            apex in (0.0..1.0f64, 0.0..1.0f64),
+            goal in (0.0..1.0f64, 0.0..1.0f64),
+            start_layer in 0usize..4,
+            point_mode in proptest::prelude::any::<bool>(),
+        ) {
+            let grid = Grid::new(0.0, (nx - 1) as f64, 0.0, (ny - 1) as f64, (nt - 1) as f64, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+            let times = vec![0.0, grid.t.max()];
+            let (x, y): (Vec<f64>, Vec<f64>) = obstacles
+                .iter()
+                .flat_map(|&(x, y, vx, vy, _)| {
+                    let (x, y) = (x * grid.x.max(), y * grid.y.max());
+                    [(x, y), (x + vx * grid.t.max(), y + vy * grid.t.max())]
+                })
+                .unzip();
+            let obstacles = Obstacles::new(times, x, y, obstacles.iter().map(|o| o.4).collect()).unwrap();
+            let moves = MoveSet::new(steps.into_iter().collect()).unwrap();
+            let (ego, reach, mode) = (Ego::new(0.5, 0.2).unwrap(), moves.reach(&grid), if point_mode { Mode::Point } else { Mode::Swept });
+            let full = rasterize(&grid, &obstacles, ego, reach, mode, None).unwrap();
+            let start = (apex.0 * grid.x.max(), apex.1 * grid.y.max());
+            let cone = Cone::new([grid.x.nearest(start.0).unwrap(), grid.y.nearest(start.1).unwrap()], moves.steps());
+            let within = rasterize(&grid, &obstacles, ego, reach, mode, Some(cone)).unwrap();
+            for k in 0..nt {
+                let ([i_lo, i_hi], [j_lo, j_hi]) = cone.bounds(&grid, k);
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let inside = (i_lo..=i_hi).contains(&i) && (j_lo..=j_hi).contains(&j);
+                        proptest::prop_assert_eq!(within.is_occupied(i, j, k), !inside || full.is_occupied(i, j, k), "node {} {} {}", i, j, k);
+                    }
+                }
+            }
+            let goal = (goal.0 * grid.x.max(), goal.1 * grid.y.max());
+            let params = SearchParams { start_layer: start_layer.min(nt - 1), ..SearchParams::default() };
+            match (search(&full, &moves, start, goal, &params), search(&within, &moves, start, goal, &params)) {
+                (Ok(a), Ok(b)) => proptest::prop_assert_eq!((a.status, a.path, a.cost, a.deepest_layer), (b.status, b.path, b.cost, b.deepest_layer)),
+                (Err(a), Err(b)) => proptest::prop_assert_eq!(a.to_string(), b.to_string()),
+                (a, b) => proptest::prop_assert!(false, "{:?} against {:?}", a.map(|o| o.status), b.map(|o| o.status)),
+            }
+        }
+    }
+
+    #[test]
+    fn a_cone_occupancy_refuses_searches_that_may_leave_it() {
+        let grid = paper_grid();
+        let cone = Cone::new([0, 5], MoveSet::forward().steps());
+        let obstacles = Obstacles::new(vec![0.0], vec![20.0], vec![5.0], vec![1.0]).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, Some(cone)).unwrap();
+        let params = SearchParams::default();
+        assert!(search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &params).is_ok());
+        // At layer 3 the cone spans x in [0, 3] and y in [2, 8]: a start there stays inside.
+        let later = SearchParams { start_layer: 3, ..SearchParams::default() };
+        assert!(search(&occupancy, &MoveSet::forward(), (3.0, 2.0), (40.0, 5.0), &later).is_ok());
+        for (moves, start, params) in [
+            (MoveSet::forward(), (5.0, 5.0), &params),
+            (MoveSet::omni(), (0.0, 5.0), &params),
+            (MoveSet::forward(), (3.0, 1.0), &later),
+        ] {
+            let err = search(&occupancy, &moves, start, (40.0, 5.0), params).unwrap_err().to_string();
+            assert!(err.contains("reachable_from") && err.contains("(0, 5)"), "{err}");
+        }
+    }
+
     #[test]
     fn open_map_goes_straight_to_the_goal() {
         let grid = paper_grid();
@@ -512,7 +596,7 @@ mod tests {
         // A static disc of radius 50 centred at (60, 5) walls off x >= 10 at y = 5.
         let grid = paper_grid();
         let obstacles = Obstacles::new(vec![0.0], vec![60.0], vec![5.0], vec![50.0]).unwrap();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 0.0, Mode::Point).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 0.0, Mode::Point, None).unwrap();
         let outcome = search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
         assert_eq!(outcome.status, Status::Found, "waiting before the wall reaches the last layer");
         // Best end: (10, 4) or (10, 6), one diagonal and nine straight moves, 30.02 m short.
@@ -533,7 +617,7 @@ mod tests {
         let grid = paper_grid();
         let obstacles = Obstacles::new(vec![0.0], vec![20.0], vec![5.0], vec![1.0]).unwrap();
         let moves = MoveSet::omni();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept, None).unwrap();
         let outcome = search(&occupancy, &moves, (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
         assert_eq!(outcome.status, Status::Found);
         for node in &outcome.path {
@@ -571,7 +655,7 @@ mod tests {
         assert!(MoveSet::new(vec![]).is_err());
         assert!(MoveSet::new(vec![(1, 0), (1, 0)]).is_err());
         let obstacles = Obstacles::new(vec![0.0], vec![0.0], vec![5.0], vec![1.0]).unwrap();
-        let blocked = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept).unwrap();
+        let blocked = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept, None).unwrap();
         assert!(matches!(search(&blocked, &straight, (0.0, 5.0), (40.0, 5.0), &params), Err(Error::StartBlocked { .. })));
         let too_late = SearchParams { start_layer: 41, ..params.clone() };
         let wrong_flags = SearchParams { start_moves: Some(vec![true]), ..params.clone() };
@@ -586,7 +670,7 @@ mod tests {
         let grid = paper_grid();
         let obstacles = Obstacles::new(vec![0.0, 2.0, 2.0 + 1e-9], vec![0.0, 0.0, 100.0], vec![5.0, 5.0, 5.0], vec![1.0]).unwrap();
         let straight = MoveSet::new(vec![(1, 0), (0, 0)]).unwrap();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept, None).unwrap();
         let from = |layer| search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &SearchParams { start_layer: layer, ..SearchParams::default() });
         assert!(matches!(from(2), Err(Error::StartBlocked { t, .. }) if t == 2.0));
         let outcome = from(3).unwrap();
