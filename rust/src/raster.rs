@@ -87,8 +87,12 @@ impl Obstacles {
     }
 
     fn locate(&self, t: f64) -> Sample {
+        self.sample(self.times.partition_point(|&s| s <= t), t)
+    }
+
+    /// Where `t` falls, given `after`, the index of the first sample later than `t`.
+    fn sample(&self, after: usize, t: f64) -> Sample {
         let n = self.times.len();
-        let after = self.times.partition_point(|&s| s <= t);
         if after == 0 {
             Sample { index: 0, weight: 0.0 }
         } else if after == n {
@@ -107,6 +111,26 @@ impl Obstacles {
         }
         let p1 = Point::new(self.x[base + 1], self.y[base + 1]);
         p0 + (p1 - p0) * sample.weight
+    }
+}
+
+/// Finds the first sample later than a time by walking from where the last call left off: the
+/// times rasterization asks for increase, so a layer's walk is a step or two, not a search.
+struct Cursor<'a> {
+    times: &'a [f64],
+    after: usize,
+}
+
+impl Cursor<'_> {
+    /// The index of the first sample later than `t`.
+    fn seek(&mut self, t: f64) -> usize {
+        while self.after > 0 && self.times[self.after - 1] > t {
+            self.after -= 1;
+        }
+        while self.after < self.times.len() && self.times[self.after] <= t {
+            self.after += 1;
+        }
+        self.after
     }
 }
 
@@ -177,27 +201,33 @@ fn fill_layers(occupancy: &mut Occupancy, obstacles: &Obstacles, ego: Ego, reach
     let mut breakpoints: Vec<(Sample, f64)> = Vec::new();
     let mut chain: Vec<(Point, f64)> = Vec::new();
     let mut sweep = Sweep::default();
+    let times = &obstacles.times;
+    let mut cursor = Cursor { times, after: 0 };
     for k in 0..grid.t.count {
         let t_k = grid.t.coord(k);
         breakpoints.clear();
         match mode {
-            Mode::Point => breakpoints.push((obstacles.locate(t_k), 0.0)),
+            Mode::Point => breakpoints.push((obstacles.sample(cursor.seek(t_k), t_k), 0.0)),
             Mode::Swept => {
                 let start = (t_k - 0.5 * dt).max(0.0);
                 let end = (t_k + 0.5 * dt).min(horizon);
                 let growth = reach / dt;
-                let mut push = |t: f64| breakpoints.push((obstacles.locate(t), growth * (t - t_k).abs()));
-                let times = &obstacles.times;
-                let inside = |lo: f64, hi: f64| {
-                    let first = times.partition_point(|&s| s <= lo);
-                    &times[first..times.partition_point(|&s| s < hi).max(first)]
+                let mut push = |t: f64| {
+                    let after = cursor.seek(t);
+                    breakpoints.push((obstacles.sample(after, t), growth * (t - t_k).abs()));
+                    after
                 };
-                push(start);
-                inside(start, t_k).iter().for_each(|&s| push(s));
-                if t_k > start {
-                    push(t_k);
+                // Each breakpoint's `after` is the first sample past it: the next candidate.
+                let mut after = push(start);
+                while after < times.len() && times[after] < t_k {
+                    after = push(times[after]);
                 }
-                inside(t_k, end).iter().for_each(|&s| push(s));
+                if t_k > start {
+                    after = push(t_k);
+                }
+                while after < times.len() && times[after] < end {
+                    after = push(times[after]);
+                }
                 if end > t_k {
                     push(end);
                 }
