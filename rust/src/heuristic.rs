@@ -158,17 +158,36 @@ impl Reach {
                 if from >= to {
                     continue;
                 }
-                let targets = next[(from as isize + dj as isize) as usize * width..].chunks_exact_mut(width);
+                let first_target = (from as isize + dj as isize) as usize;
+                if width == 1 {
+                    // Rows of one word: one shift per row, the same for all rows, which vectorizes.
+                    let targets = next[first_target..first_target + (to - from)].iter_mut().zip(&reached[from..to]);
+                    match di {
+                        0..64 => targets.for_each(|(target, &source)| *target |= source << di),
+                        -63..0 => targets.for_each(|(target, &source)| *target |= source >> -di),
+                        _ => {}
+                    }
+                    continue;
+                }
+                let targets = next[first_target * width..].chunks_exact_mut(width);
                 for (target, source) in targets.zip(reached[from * width..to * width].chunks_exact(width)) {
                     shift_or(target, source, di as isize);
                 }
             }
             let mut any = 0;
-            for (row, (reached, blocked)) in next.chunks_exact_mut(width).zip(reached.chunks_exact_mut(width).zip(occupancy.layer_words(k + 1).chunks_exact(width))) {
-                row[width - 1] &= tail;
-                for ((reached, &touched), &blocked) in reached.iter_mut().zip(row.iter()).zip(blocked) {
-                    *reached = touched & !blocked;
+            if width == 1 {
+                for ((touched, reached), &blocked) in next.iter_mut().zip(reached.iter_mut()).zip(occupancy.layer_words(k + 1)) {
+                    *touched &= tail;
+                    *reached = *touched & !blocked;
                     any |= *reached;
+                }
+            } else {
+                for (row, (reached, blocked)) in next.chunks_exact_mut(width).zip(reached.chunks_exact_mut(width).zip(occupancy.layer_words(k + 1).chunks_exact(width))) {
+                    row[width - 1] &= tail;
+                    for ((reached, &touched), &blocked) in reached.iter_mut().zip(row.iter()).zip(blocked) {
+                        *reached = touched & !blocked;
+                        any |= *reached;
+                    }
                 }
             }
             if any == 0 {
