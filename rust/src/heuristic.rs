@@ -206,6 +206,9 @@ impl Reach {
 
     /// The first and last column that hold touched nodes of layer `k`, if any.
     fn touched_columns(&self, k: usize, ny: usize) -> Option<(usize, usize)> {
+        if self.width == 1 {
+            return bit_range(&[self.touched[k * ny..(k + 1) * ny].iter().fold(0, |a, &b| a | b)]);
+        }
         (0..ny).filter_map(|j| bit_range(self.touched_row(j, k, ny))).reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
     }
 
