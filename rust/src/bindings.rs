@@ -58,7 +58,11 @@ fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, Al
     // rows, so strided 2-D input goes row by row.
     let values = match (view.as_slice(), view.view().into_dimensionality::<Ix2>()) {
         (Some(contiguous), _) => contiguous.to_vec(),
-        (None, Ok(rows)) => rows.rows().into_iter().flat_map(|row| row.into_iter().copied()).collect(),
+        (None, Ok(rows)) => {
+            let mut copy = Array2::zeros(rows.raw_dim());
+            copy.assign(&rows);
+            copy.into_raw_vec_and_offset().0
+        }
         (None, Err(_)) => view.iter().copied().collect(),
     };
     Ok((values, shape))

@@ -282,8 +282,9 @@ impl Sweep {
             return;
         };
         let (first_row, last_row) = (first_row.max(first), last_row.min(last));
-        let columns = NodeRange::new(x_axis.min, x_axis.step, x_axis.count).of(left, right);
-        if first_row > last_row || columns.is_none_or(|(a, b)| b < first_column || a > last_column) {
+        // Half a step of margin: a chain that ends that close to the columns is filled anyway.
+        let margin = 0.5 * x_axis.step;
+        if first_row > last_row || right < x_axis.coord(first_column) - margin || left > x_axis.coord(last_column) + margin {
             return;
         }
         let tolerance = SLACK * y_axis.step;
