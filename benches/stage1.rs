@@ -1,10 +1,11 @@
-//! Criterion benches of Stage 1: rasterization and search on the paper's 41 x 11 x 41 grid with
-//! 1, 5 and 10 obstacles on cubic Bézier paths, and on a 401 x 101 x 401 grid.
+//! Criterion benches of Stage 1: rasterization (of the whole grid, and of the nodes reachable from
+//! the start) and search on the paper's 41 x 11 x 41 grid with 1, 5 and 10 obstacles on cubic
+//! Bézier paths, and on a 401 x 101 x 401 grid.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use std::hint::black_box;
 
-use fsto::{rasterize, search, Ego, Grid, Mode, MoveSet, Obstacles, SearchParams, DEFAULT_MAX_MEMORY_BYTES};
+use fsto::{rasterize, search, Cone, Ego, Grid, Mode, MoveSet, Obstacles, SearchParams, DEFAULT_MAX_MEMORY_BYTES};
 
 /// A small deterministic generator, so the benches need no random-number crate.
 struct Lcg(u64);
@@ -63,6 +64,11 @@ fn stage1(c: &mut Criterion) {
                 .unwrap();
             group.bench_with_input(BenchmarkId::new("rasterize", count), &obstacles, |b, obstacles| {
                 b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept, None).unwrap())
+            });
+            // As the planner rasterizes: only the nodes a search from the start can reach.
+            let cone = Cone::new([grid.x.nearest(start.0).unwrap(), grid.y.nearest(start.1).unwrap()], moves.steps());
+            group.bench_with_input(BenchmarkId::new("rasterize_reachable", count), &obstacles, |b, obstacles| {
+                b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept, Some(cone)).unwrap())
             });
             let occupancy = rasterize(&grid, &obstacles, ego, reach, Mode::Swept, None).unwrap();
             group.bench_with_input(BenchmarkId::new("search", count), &occupancy, |b, occupancy| {

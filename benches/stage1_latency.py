@@ -78,31 +78,50 @@ def main() -> None:
         stage1(scenario, settings)
     grid = fsto.Grid(0, 40, 0, 10, 40, 1, 1, 1)
     forward = fsto.MoveSet.forward()
-    core_times, full_times, found, blocked = [], [], 0, 0
-    for scenario in scenarios:
-        t, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
+    samples = [obstacle_samples(scenario, grid, settings.samples_per_step) for scenario in scenarios]
+
+    def core(scenario: fsto.model.Scenario, sample: tuple[np.ndarray, np.ndarray, list[float]],
+             reachable_from: tuple[float, float] | None) -> tuple[float, fsto.SearchResult | None]:
+        t, positions, radii = sample
         began = time.perf_counter()
         occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0,
-                                   ego_offset=scenario.vehicle.centre_offset, moves=forward)
+                                   ego_offset=scenario.vehicle.centre_offset, moves=forward, reachable_from=reachable_from)
         try:
-            found += fsto.search(occupancy, forward, (0.0, 5.0), (40.0, 5.0)).found
+            result = fsto.search(occupancy, forward, (0.0, 5.0), (40.0, 5.0))
         except fsto.StartBlockedError:
-            blocked += 1
-        core_times.append(time.perf_counter() - began)
-        began = time.perf_counter()
-        stage1(scenario, settings)
-        full_times.append(time.perf_counter() - began)
-    for label, values in (("rasterize + search calls", core_times), ("scenario to path (with sampling)", full_times)):
-        ms = np.array(values) * 1e3
-        print(f"{label}, paper grid, {args.obstacles} obstacles, {args.cases} cases: median {np.median(ms):.4f} ms, "
-              f"p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms")
+            result = None
+        return time.perf_counter() - began, result
+
+    # Rasterization of the nodes reachable from the start, as the planner calls it, and of the
+    # whole grid; each right after the planner's Stage 1 of the case (caches as in a planning
+    # loop) and once more back to back (caches warm).
+    full_times, results = [], []
+    for label, reachable_from in (("reachable from the start", (0.0, 5.0)), ("whole grid", None)):
+        after_stage1, back_to_back = [], []
+        for scenario, sample in zip(scenarios, samples):
+            began = time.perf_counter()
+            stage1(scenario, settings)
+            full_times.append(time.perf_counter() - began)
+            elapsed, result = core(scenario, sample, reachable_from)
+            after_stage1.append(elapsed)
+            back_to_back.append(core(scenario, sample, reachable_from)[0])
+            results.append(result)
+        for when, values in (("after Stage 1", after_stage1), ("back to back", back_to_back)):
+            ms = np.array(values) * 1e3
+            print(f"rasterize ({label}) + search calls {when}, paper grid, {args.obstacles} obstacles, {args.cases} cases: "
+                  f"median {np.median(ms):.4f} ms, p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms")
+    ms = np.array(full_times) * 1e3
+    print(f"scenario to path (with sampling), paper grid, {args.obstacles} obstacles, {len(ms)} runs: median {np.median(ms):.4f} ms, "
+          f"p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms")
+    found = sum(result is not None and result.found for result in results[: args.cases])
+    blocked = sum(result is None for result in results[: args.cases])
     print(f"found {found}, start blocked {blocked} of {args.cases}")
 
-    ref_times, fast_times = [], []
+    ref_times, fast_times, warm_times = [], [], []
     ref_grid = reference.RefGrid.of(0, 40, 0, 10, 40, 1, 1, 1)
     moves = fsto.MoveSet.forward().steps
-    for scenario in scenarios[: args.reference_cases]:
-        t, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
+    for scenario, sample in list(zip(scenarios, samples))[: args.reference_cases]:
+        t, positions, radii = sample
         began = time.perf_counter()
         occupied = reference.rasterize(
             ref_grid, t.tolist(), positions[..., 0].tolist(), positions[..., 1].tolist(), radii,
@@ -111,15 +130,10 @@ def main() -> None:
         if not occupied[0, 5, 0]:
             reference.search(ref_grid, occupied, moves, (0.0, 5.0), (40.0, 5.0), fsto.DEFAULT_GOAL_WEIGHT)
         ref_times.append(time.perf_counter() - began)
-        began = time.perf_counter()
-        occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0,
-                                   ego_offset=scenario.vehicle.centre_offset, moves=forward)
-        if not occupancy.is_occupied(0, 5, 0):
-            fsto.search(occupancy, forward, (0.0, 5.0), (40.0, 5.0))
-        fast_times.append(time.perf_counter() - began)
-    # Right after a reference run fsto starts with cold caches; in the loop above the same cases
-    # ran back to back, as in a service that plans many times a second. Both are printed.
-    warm = np.median(core_times[: args.reference_cases])
+        # Right after a reference run fsto starts with cold caches; then again back to back.
+        fast_times.append(core(scenario, sample, (0.0, 5.0))[0])
+        warm_times.append(core(scenario, sample, (0.0, 5.0))[0])
+    warm = np.median(warm_times)
     print(f"pure-Python reference on {args.reference_cases} of the cases: median {np.median(ref_times) * 1e3:.1f} ms; "
           f"fsto on the same cases {warm * 1e3:.4f} ms back to back ({np.median(ref_times) / warm:.0f}x faster), "
           f"{np.median(fast_times) * 1e3:.4f} ms right after each reference run ({np.median(ref_times) / np.median(fast_times):.0f}x)")
