@@ -348,13 +348,15 @@ impl CostToGo {
         let last = nt - 1;
         // Occupied touched nodes must read as blocked; free ones got their value.
         let block = |layer: &mut [f64], k: usize| {
-            for j in 0..ny {
-                for (w, (&touched, &occupied)) in reach.touched_row(j, k, ny).iter().zip(occupancy.row_words(j, k)).enumerate() {
-                    let mut bits = touched & occupied;
-                    while bits != 0 {
-                        layer[shape.cell(w * 64 + bits.trailing_zeros() as usize, j)] = f64::INFINITY;
-                        bits &= bits - 1;
-                    }
+            let width = reach.width;
+            let rows = reach.touched[k * ny * width..(k + 1) * ny * width].iter().zip(occupancy.layer_words(k));
+            for (n, (&touched, &occupied)) in rows.enumerate() {
+                // Rows of one word, the common case, need no division.
+                let (j, w) = if width == 1 { (n, 0) } else { (n / width, n % width) };
+                let mut bits = touched & occupied;
+                while bits != 0 {
+                    layer[shape.cell(w * 64 + bits.trailing_zeros() as usize, j)] = f64::INFINITY;
+                    bits &= bits - 1;
                 }
             }
         };
