@@ -54,8 +54,8 @@ fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, Al
         return Err(core_error(py, Error::invalid(field, format!("must be a {ndim}-D array, got shape {shape:?}"))));
     }
     let view = array.as_array();
-    // Element by element through a dynamic-dimension view costs several times a copy of the
-    // rows, so strided 2-D input goes row by row.
+    // Element by element through a dynamic-dimension view costs several times a copy, so strided
+    // 2-D input goes through ndarray's assign, which walks it with fixed strides.
     let values = match (view.as_slice(), view.view().into_dimensionality::<Ix2>()) {
         (Some(contiguous), _) => contiguous.to_vec(),
         (None, Ok(rows)) => {
