@@ -61,7 +61,9 @@ impl Obstacles {
             ));
         }
         for (field, values) in [("obstacle x", &x), ("obstacle y", &y)] {
-            if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
+            // A check of all values without an early exit vectorizes; the bad one is looked up after.
+            if !values.iter().fold(true, |all, v| all & v.is_finite()) {
+                let bad = values.iter().find(|v| !v.is_finite()).expect("a value is not finite");
                 return Err(Error::invalid(field, format!("must be finite, got {bad}")));
             }
         }
