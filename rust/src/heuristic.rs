@@ -276,7 +276,7 @@ impl Shape {
 /// `layer[c] = min over moves of next[c + offset] + length` for the cells `c` in `lo..hi`, where
 /// each move is a fixed `offset` in the layout. Compiled also for wider vector units, chosen at
 /// run time.
-#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx512f+avx512vl"))]
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn relax(layer: &mut [f64], next: &[f64], moves: &[(isize, f64)], lo: usize, hi: usize) {
     let cell = |c: usize| {
         moves.iter().fold(f64::INFINITY, |best, &(offset, length)| {

@@ -194,8 +194,8 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
 
 /// Marks every layer of `occupancy`. One call for the whole grid, compiled also for wider vector
 /// units and chosen at run time: the choice is paid once, and the code around the row blocks
-/// uses the wider units too.
-#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx512f+avx512vl"))]
+/// uses the wider units too. AVX-512 goes first: a block's 8 lanes fill one of its registers.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn fill_layers(occupancy: &mut Occupancy, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode, cone: Option<Cone>) {
     let grid = *occupancy.grid();
     let dt = grid.t.step;
