@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 
-use crate::{rasterize, search, Ego, Grid, Mode, MoveSet, Obstacles, SearchParams, Status};
+use crate::{rasterize, search, Cone, Ego, Grid, Mode, MoveSet, Obstacles, SearchParams, Status};
 
 /// Mostly an ordinary value from `usual`, sometimes a hostile one.
 fn mostly(usual: std::ops::Range<f64>) -> impl Strategy<Value = f64> {
@@ -94,6 +94,7 @@ proptest! {
         start_layer in prop_oneof![3 => Just(0usize), 1 => 0usize..30],
         start_moves in prop::option::of(prop::collection::vec(any::<bool>(), 0..6)),
         max_expansions in prop::option::of(0u64..500),
+        cone_apex in prop::option::of((0usize..40, 0usize..15)),
     ) {
         let Ok(grid) = Grid::new(0.0, size.0, 0.0, size.1, size.2, resolution.0, resolution.1, resolution.2, 1 << 24) else {
             return Ok(());
@@ -104,7 +105,9 @@ proptest! {
         let Ok(moves) = MoveSet::new(steps.clone()) else { return Ok(()) };
         // Usually swept for the moves searched, as the bindings' callers do; sometimes not.
         let reach = reach.unwrap_or_else(|| moves.reach(&grid));
-        let Ok(occupancy) = rasterize(&grid, &obstacles, ego, reach, mode, None) else { return Ok(()) };
+        // Sometimes only the cone of an apex node, which may lie outside the grid.
+        let cone = cone_apex.map(|(i, j)| Cone::new([i, j], moves.steps()));
+        let Ok(occupancy) = rasterize(&grid, &obstacles, ego, reach, mode, cone) else { return Ok(()) };
         let params = SearchParams { goal_weight: weight, max_expansions, start_layer, start_moves: start_moves.clone(), time_limit: None };
         let start = (start.0.map_or(f64::NAN, |f| f * size.0), start.1.map_or(f64::NAN, |f| f * size.1));
         if let Ok(outcome) = search(&occupancy, &moves, start, goal, &params) {
