@@ -132,7 +132,7 @@ def test_occupancy_reachable_from_a_start() -> None:
     inside = (i <= k) & (np.abs(j - 5) <= k)
     assert (within[inside] == occupied[inside]).all() and within[~inside].all()
     assert fsto.search(reachable, FORWARD, (0.0, 5.0), (40.0, 5.0)).cost == fsto.search(whole, FORWARD, (0.0, 5.0), (40.0, 5.0)).cost
-    with pytest.raises(fsto.InvalidInputError, match=r"start: .*only for paths from \(0, 5\).*without reachable_from"):
+    with pytest.raises(fsto.InvalidInputError, match=r"start: .*only for paths from \(0, 5\).*or the whole grid"):
         fsto.search(reachable, FORWARD, (1.0, 5.0), (40.0, 5.0))
     with pytest.raises(fsto.InvalidInputError, match=r"start: .*may leave"):
         fsto.search(reachable, fsto.MoveSet.omni(), (0.0, 5.0), (40.0, 5.0))

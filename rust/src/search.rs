@@ -261,7 +261,7 @@ fn validate(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f6
             return Err(Error::invalid(
                 "start",
                 format!(
-                    "the occupancy holds only for paths from ({}, {}) with the moves it was rasterized for, and paths from ({}, {}) at layer {k0} with these moves may leave that cone; rasterize from this start or without reachable_from",
+                    "the occupancy holds only for paths from ({}, {}) with the moves it was rasterized for, and paths from ({}, {}) at layer {k0} with these moves may leave that cone; rasterize from this start, or the whole grid",
                     grid.x.coord(ai),
                     grid.y.coord(aj),
                     grid.x.coord(i0),
@@ -575,7 +575,7 @@ mod tests {
             (MoveSet::forward(), (3.0, 1.0), &later),
         ] {
             let err = search(&occupancy, &moves, start, (40.0, 5.0), params).unwrap_err().to_string();
-            assert!(err.contains("reachable_from") && err.contains("(0, 5)"), "{err}");
+            assert!(err.contains("the whole grid") && err.contains("(0, 5)"), "{err}");
         }
     }
 
