@@ -219,18 +219,10 @@ impl Reach {
 }
 
 /// `target |= source` moved `shift` bits towards higher indices (lower when negative); bits
-/// moved past either end are dropped.
+/// moved past either end are dropped. For rows of several words: the spread shifts rows of one
+/// word itself, all rows of a layer at once.
 #[inline]
 fn shift_or(target: &mut [u64], source: &[u64], shift: isize) {
-    // Rows of up to 64 nodes, the common case, take one shift.
-    if let ([target], [source]) = (&mut *target, source) {
-        *target |= match shift {
-            0..64 => source << shift,
-            -63..0 => source >> -shift,
-            _ => 0,
-        };
-        return;
-    }
     let width = target.len() as isize;
     let (words, bits) = (shift.div_euclid(64), shift.rem_euclid(64) as u32);
     for (index, word) in target.iter_mut().enumerate() {
