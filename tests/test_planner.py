@@ -23,12 +23,14 @@ from fsto import (
     PlanningFailedError,
     PlanStatus,
     SearchSettings,
+    StartBlockedError,
     plan,
     verify,
 )
 from fsto.guess import guess_from_path
 from fsto.model import FloatArray, Scenario
 from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, collision_row, node_times
+from fsto.rough import rough_plan, start_hold_layers
 from fsto.scenarios import paper_example, table2_case
 from test_verify import dense_clearance
 
@@ -244,7 +246,7 @@ def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
     # Table II case (2, 55): from the 1 s wait the rough path threads a gap the vehicle, still
     # accelerating, reaches too late; Stage 2 converges with slack, which the verifier rejects.
     scenario = table2_case(2, 55)
-    once = Planner(PlannerSettings(retry_waits=(), retry_moves=(), retry_elements=())).plan(scenario)
+    once = Planner(PlannerSettings(retry_waits=(), retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
     assert once.status is PlanStatus.VERIFICATION_FAILED and once.stage1.retries == 0
     result = FSTO.plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
@@ -258,7 +260,7 @@ def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -
     # converges with slack left inside an obstacle; a rough path that steps sideways in place
     # (move (0, 1)) leads it to a verified trajectory.
     scenario = table2_case(10, 484)
-    forward = Planner(PlannerSettings(retry_moves=(), retry_elements=())).plan(scenario)
+    forward = Planner(PlannerSettings(retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
     assert forward.status is PlanStatus.VERIFICATION_FAILED and forward.stage1.retries == 3, forward.summary()
     result = FSTO.plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 4, result.summary()
@@ -274,18 +276,40 @@ def test_a_plan_no_rough_path_verifies_retries_on_twice_the_elements() -> None:
     # Table II case (1, 279): the obstacle comes down onto the start while the vehicle gets going;
     # on 80 elements every retry ends 1.7 cm inside it, on 160 the vehicle dodges in time.
     scenario = table2_case(1, 279)
-    coarse = Planner(PlannerSettings(retry_elements=())).plan(scenario)
+    coarse = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
     assert coarse.status is PlanStatus.VERIFICATION_FAILED and coarse.stage1.retries == 4, coarse.summary()
     assert coarse.verification is not None and -0.02 < coarse.verification.min_clearance < 0.0
-    result = FSTO.plan(scenario)
+    fine = Planner(PlannerSettings(retry_hold=False))
+    result = fine.plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 5, result.summary()
     assert result.stage2.elements == 160 and result.trajectory is not None and len(result.trajectory.t) == 161
     assert coarse.stage2.elements == 80 and fsto.PlanResult.from_json(result.to_json()) == result
     # A budgeted plan has no deadline caps for 160 elements and stops at the other retries.
-    assert Planner().plan(scenario, budget_s=30.0).stage1.retries == 4
+    assert fine.plan(scenario, budget_s=30.0).stage1.retries == 4
     for bad in ((1,), (80.0,)):
         with pytest.raises(ValueError, match="retry_elements"):
             PlannerSettings(retry_elements=bad)  # type: ignore[arg-type]
+
+
+def test_a_plan_the_other_retries_leave_unverified_holds_at_the_start_through_the_obstacle() -> None:
+    # Table II case (2, 298): an obstacle comes up from below onto the vehicle at rest from
+    # t = 2.6 s to 7.3 s. Every rough path that leaves early leads Stage 2 into it, on 80 or 160
+    # elements; the grid calls a longer wait hit, yet the vehicle backing off by 0.7 m lets the
+    # obstacle pass.
+    scenario = table2_case(2, 298)
+    assert start_hold_layers(scenario, SearchSettings()) == 8
+    with pytest.raises(StartBlockedError, match="waiting at the start"):
+        rough_plan(scenario, SearchSettings(start_wait=8))
+    others = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
+    assert others.status is PlanStatus.VERIFICATION_FAILED and others.stage1.retries == 4, others.summary()
+    result = FSTO.plan(scenario)
+    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 6 and result.stage2.elements == 80, result.summary()
+    path, trajectory = result.stage1.path, result.trajectory
+    assert path is not None and trajectory is not None
+    assert np.all(path.x[path.t <= 8.0] == path.x[0]) and np.all(path.y[path.t <= 8.0] == path.y[0])
+    assert trajectory.v.min() < -0.5 and trajectory.x.min() < -0.5, "backs off towards the map's edge"
+    # Without an obstacle on the start there is nothing to hold through.
+    assert start_hold_layers(table2_case(10, 5), SearchSettings()) == 0
 
 
 def test_a_swept_search_without_a_path_falls_back_to_the_point_test() -> None:

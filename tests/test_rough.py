@@ -1,5 +1,6 @@
 """Stage 1 on scenarios: the grid aligned with the covering circle, the wait at the start, the
-exact start check, and the continuous-time safety of the rough path."""
+exact start check, the hold through an obstacle at the start, and the continuous-time safety of
+the rough path."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 
 from fsto import ConstantVelocity, Obstacle, SearchSettings, SearchStatus, StartBlockedError, State, Waypoints
 from fsto.model import Scenario
-from fsto.rough import grid_of, rough_plan, searched_point, start_wait_layers
+from fsto.rough import grid_of, rough_plan, searched_point, start_hold_layers, start_wait_layers
 from fsto.scenarios import paper_example, table2_case
 from test_verify import centre_clearance
 
@@ -61,6 +62,20 @@ def test_an_obstacle_running_over_the_waiting_vehicle_blocks_the_start() -> None
     # the nodes they reach are swept by the obstacle.
     hasty = rough_plan(scenario, SearchSettings(start_wait=0)).result
     assert hasty.status == SearchStatus.NO_PATH and hasty.deepest_layer == 0
+    # Holding through it: the obstacle has passed by t = 2 s. A hold from layer 1, which the
+    # obstacle still covers, leaves from the first layer it does not.
+    assert start_hold_layers(scenario, SearchSettings()) == 2
+    for hold in (1, 2):
+        held = rough_plan(scenario, SearchSettings(start_wait=hold, check_wait=False)).result
+        assert held.found and held.x[:4] == pytest.approx([0.707, 0.707, 0.707, 1.707])
+
+
+def test_a_hold_at_the_start_ends_once_the_vehicle_can_leave() -> None:
+    parked = Obstacle(0.5, ConstantVelocity((0.707, 5.0)))
+    scenario = replace(paper_example(), obstacles=(parked,))
+    assert start_hold_layers(scenario, SearchSettings()) == 0, "an obstacle that never leaves is not held through"
+    with pytest.raises(StartBlockedError, match=r"holding at the start from t = 3 s to 13 s"):
+        rough_plan(scenario, SearchSettings(start_wait=3, check_wait=False))
 
 
 def test_a_longer_wait_lets_an_obstacle_beside_the_start_pass() -> None:

@@ -64,7 +64,7 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
         assert release.wait(30)
         return original(self, *args, **kwargs)  # type: ignore[arg-type]
 
-    planner = Planner(PlannerSettings(ocp=OcpSettings(fallback=()), retry_waits=(), retry_moves=(), retry_elements=()))
+    planner = Planner(PlannerSettings(ocp=OcpSettings(fallback=()), retry_waits=(), retry_moves=(), retry_hold=False, retry_elements=()))
     scenario = paper_example()
     assert planner.plan(scenario).success
     shape = ProblemShape.of(scenario, planner.settings.ocp)

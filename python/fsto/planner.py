@@ -21,7 +21,7 @@ from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, map_inset, node_times, required_distances, terminal_requirements
 from fsto.reach import first_conflict
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
-from fsto.rough import RoughPlan, SearchSettings, rough_plan, start_wait_layers
+from fsto.rough import RoughPlan, SearchSettings, rough_plan, start_hold_layers, start_wait_layers
 from fsto.scenarios import table2_case
 from fsto.verify import verify
 
@@ -48,7 +48,7 @@ class PlannerSettings:
     obstacle it cannot leave. Of the 7 cases of 500 at N_obs = 10 on the Table II generator that a
     2 s wait left unverified, waits of 4 and 6 s verified 3 and the eight neighbours 2 more.
 
-    ``retry_elements``: last, while the plan still does not verify, Stage 2 runs again from the
+    ``retry_elements``: then, while the plan still does not verify, Stage 2 runs again from the
     first Stage 1 path on each of these element counts NE in turn, with the first solver alone;
     the trajectory then has that many elements (``stage2.elements``). Shorter elements shrink the
     margin each node keeps for the motion between nodes and let the Euler model turn sooner, which
@@ -56,6 +56,13 @@ class PlannerSettings:
     Table II cases (500 per N_obs) that no other retry verified, twice the elements verified 13.
     Plans with a budget skip this retry, whose solvers have no deadline caps. Its solvers are
     the largest a plan holds (about 22 MiB each once solved, one per obstacle count).
+
+    ``retry_hold``: last, while the plan still does not verify and an obstacle reaches the vehicle
+    at rest at the start, Stage 1 runs with its path holding at the start through that encounter
+    and leaving once it has passed (:func:`fsto.rough.start_hold_layers`), although the grid
+    calls the waiting vehicle hit: Stage 2 backs off or edges aside to let the obstacle pass,
+    which no grid path expresses at a start on the map's edge. Of the 10 plans of 5000 Table II
+    cases (500 per N_obs) that no other retry verified, it verified all 10.
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
@@ -64,6 +71,7 @@ class PlannerSettings:
     retry_waits: tuple[float, ...] = (2.0, 4.0, 6.0)
     retry_moves: tuple[Literal["forward", "omni"], ...] = ("omni",)
     retry_elements: tuple[int, ...] = (160,)
+    retry_hold: bool = True
 
     def __post_init__(self) -> None:
         if self.init not in ("search", "straight"):
@@ -80,7 +88,8 @@ class PlannerSettings:
         """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
         only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`."""
         return cls(
-            search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=(), retry_elements=()
+            search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=(),
+            retry_elements=(), retry_hold=False,
         )
 
     def element_retries(self) -> list[OcpSettings]:
@@ -209,8 +218,11 @@ class Planner:
         search = settings.search
         waited = start_wait_layers(scenario, search)
         result = self._search_then_optimize(scenario, search, settings.ocp, clock, deadline)
+        if result.status not in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED):
+            return result
         # Retries tried in turn while the plan fails in Stage 2: longer waits at the start, other
-        # move sets, then (without a budget) finer discretizations.
+        # move sets, (without a budget) finer discretizations, then a hold through an obstacle at
+        # the start.
         variants = []
         for seconds in settings.retry_waits:
             layers = math.ceil(seconds / search.dt - 1e-9)
@@ -220,6 +232,9 @@ class Planner:
         variants += [(replace(search, moves=moves), settings.ocp) for moves in settings.retry_moves if moves != search.moves]
         if deadline is None:
             variants += [(search, ocp) for ocp in settings.element_retries()]
+        hold = start_hold_layers(scenario, search) if settings.retry_hold else 0
+        if hold > start_wait_layers(scenario, search):
+            variants.append((replace(search, start_wait=hold, check_wait=False), settings.ocp))
         retries = 0
         for variant, ocp in variants:
             if result.status not in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED) or (deadline is not None and time.perf_counter() >= deadline):

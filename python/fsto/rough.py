@@ -35,6 +35,12 @@ class SearchSettings:
     the search is stuck right after the start, it runs again with the wait one layer longer, up to
     ``max_extra_wait`` seconds more, as long as the waiting vehicle stays clear.
 
+    ``check_wait``: off, the path may wait at the start through instants at which an obstacle
+    reaches the vehicle at rest there, and a layer from which the start cannot be left makes the
+    search try the next one. Stage 2 can often dodge such an obstacle by backing off or edging
+    aside, which no grid path expresses at a start on the map's edge: the planner's hold retry
+    (:attr:`fsto.PlannerSettings.retry_hold`, with :func:`start_hold_layers`) turns it off.
+
     ``point_fallback``: when the swept search finds no path, the planner searches again with the
     paper's point test. The swept occupancy is conservative, so it blocks gaps the vehicle can
     still pass; a rough path is only Stage 2's warm start, and the verifier, not Stage 1, decides
@@ -53,6 +59,7 @@ class SearchSettings:
     node_point: Literal["centre", "rear_axle"] = "centre"
     start_wait: int | None = None
     max_extra_wait: float = 10.0
+    check_wait: bool = True
     point_fallback: bool = True
 
     def move_set(self) -> MoveSet:
@@ -116,16 +123,35 @@ def start_wait_layers(scenario: Scenario, settings: SearchSettings) -> int:
     return max(0, math.ceil(catch_up / settings.dt - 1e-9))
 
 
-def clearance_bounds(
+def start_hold_layers(scenario: Scenario, settings: SearchSettings, step: float = 0.02) -> int:
+    """The first layer after the first time an obstacle reaches the vehicle at rest at the start,
+    from which a path that holds there through it may leave; 0 when no obstacle reaches it, or
+    when one stays on it until the horizon, so that holding cannot help."""
+    if not scenario.obstacles:
+        return 0
+    inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
+    times = np.linspace(0.0, scenario.horizon, max(2, math.ceil(scenario.horizon / step) + 1))
+    still = np.broadcast_to(np.array(searched_point(scenario, settings, scenario.start)), (1, len(times), 2))
+    hit = clearance_profile(scenario, times, still, inflation)[0] < 0.0
+    if not hit.any():
+        return 0
+    first = int(np.argmax(hit))
+    free = np.flatnonzero(~hit[first:])
+    if not len(free):
+        return 0
+    return math.ceil(float(times[first + free[0]]) / settings.dt - 1e-9)
+
+
+def clearance_profile(
     scenario: Scenario, times: FloatArray, centres: FloatArray, inflation: float = 0.0, positions: FloatArray | None = None
 ) -> FloatArray:
-    """Lower bounds on the clearance between the covering circle (radius grown by ``inflation``)
-    and every obstacle on its true trajectory, one per candidate motion of the circle's centre:
-    ``centres`` (motions, samples, 2) at ``times``, linear in between. Each is the least sampled
-    clearance less the most the gap can close in half a sample step. ``positions`` are the
-    obstacles' at ``times`` when already known."""
+    """Lower bounds (motions, samples) on the clearance between the covering circle (radius grown
+    by ``inflation``) and every obstacle on its true trajectory within half a sample step of each
+    sample, for candidate motions of the circle's centre: ``centres`` (motions, samples, 2) at
+    ``times``, linear in between. Each is the sampled clearance less the most the gap can close in
+    half a step. ``positions`` are the obstacles' at ``times`` when already known."""
     if not scenario.obstacles:
-        return np.full(len(centres), math.inf)
+        return np.full(centres.shape[:2], math.inf)
     step = float(np.diff(times).max())
     ego_speed = np.linalg.norm(np.diff(centres, axis=1), axis=2).max(axis=1) / step
     obstacles = scenario.obstacles
@@ -133,15 +159,24 @@ def clearance_bounds(
         positions = scenario.obstacle_positions(times)
     speeds = np.array([o.trajectory.speed_bound() for o in obstacles])
     radii = np.array([o.radius for o in obstacles]) + scenario.vehicle.radius + inflation
-    gaps = np.linalg.norm(centres[:, None] - positions[None], axis=3).min(axis=2)
-    bounds: FloatArray = (gaps - (speeds[None] + ego_speed[:, None]) * step / 2.0 - radii[None]).min(axis=1)
+    gaps = np.linalg.norm(centres[:, None] - positions[None], axis=3)
+    bounds: FloatArray = (gaps - ((speeds[None] + ego_speed[:, None]) * step / 2.0 + radii[None])[..., None]).min(axis=1)
+    return bounds
+
+
+def clearance_bounds(
+    scenario: Scenario, times: FloatArray, centres: FloatArray, inflation: float = 0.0, positions: FloatArray | None = None
+) -> FloatArray:
+    """The least of :func:`clearance_profile` over each motion: a lower bound on its clearance."""
+    bounds: FloatArray = clearance_profile(scenario, times, centres, inflation, positions).min(axis=1)
     return bounds
 
 
 def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: int, step: float = 0.02) -> list[bool]:
     """Checks exactly what the grid would only bound: the wait at the start until layer ``wait``
     and the first half of each move out of it. Raises :class:`StartBlockedError` when the wait
-    itself is hit; returns which moves may leave."""
+    itself is hit (unless ``settings.check_wait`` is off) or no move may leave; returns which
+    moves may leave."""
     inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
     here = np.array(searched_point(scenario, settings, scenario.start))
     until = float(grid.ts()[wait])
@@ -150,7 +185,7 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     leaving = until + half * grid.dt
     # One evaluation of the obstacle paths serves both checks.
     positions = scenario.obstacle_positions(np.concatenate([waiting, leaving]))
-    if wait:
+    if wait and settings.check_wait:
         still = np.broadcast_to(here, (1, len(waiting), 2))
         if clearance_bounds(scenario, waiting, still, inflation, positions[:, : len(waiting)])[0] < 0.0:
             raise StartBlockedError(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
@@ -188,21 +223,29 @@ def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings(), 
     grid = occupancy.grid
     first = min(start_wait_layers(scenario, settings), grid.nt - 1)
     last = first if settings.mode == "point" else min(grid.nt - 1, first + math.floor(settings.max_extra_wait / grid.dt + 1e-9))
+    result: SearchResult | None = None
+    blocked = ""
     for wait in range(first, last + 1):
-        # The paper's point mode keeps its own start test; the swept grid's is conservative for
-        # any move at once, so the start is checked exactly, move by move.
+        left = None if time_limit_s is None else max(0.0, time_limit_s - (time.perf_counter() - began))
         try:
+            # The paper's point mode keeps its own start test; the swept grid's is conservative
+            # for any move at once, so the start is checked exactly, move by move.
             allowed = start_moves(scenario, settings, grid, wait) if settings.mode == "swept" else None
-        except StartBlockedError:
-            if wait == first:
+            result = search(
+                occupancy, settings.move_set(), start, goal, goal_weight=settings.goal_weight,
+                max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed, time_limit_s=left,
+            )
+        except StartBlockedError as err:
+            if not settings.check_wait:
+                blocked = str(err)
+                continue  # holding through: leave from a later layer
+            if result is None:
                 raise
             break  # waiting longer runs into an obstacle: the last search stands
-        left = None if time_limit_s is None else max(0.0, time_limit_s - (time.perf_counter() - began))
-        result = search(
-            occupancy, settings.move_set(), start, goal, goal_weight=settings.goal_weight,
-            max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed, time_limit_s=left,
-        )
         # Stuck right after the start: an obstacle beside it may pass if the vehicle waits longer.
         if result.found or result.deepest_layer > wait + 1:
             break
+    if result is None:
+        held = f"from t = {grid.ts()[first]:g} s to {grid.ts()[last]:g} s"
+        raise StartBlockedError(f"holding at the start {held}, the vehicle can leave it from no layer ({blocked})")
     return RoughPlan(grid, occupancy, result, settings.node_point)
