@@ -312,6 +312,34 @@ def test_a_plan_the_other_retries_leave_unverified_holds_at_the_start_through_th
     assert start_hold_layers(table2_case(10, 5), SearchSettings()) == 0
 
 
+def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies() -> None:
+    # Table II case (3, 139): an obstacle closes in on the start from t = 1 s, so Stage 1 finds no
+    # clear move out of it; holding until it has passed at t = 6 s, Stage 2 lets it pass.
+    scenario = table2_case(3, 139)
+    with pytest.raises(StartBlockedError, match="every move out of the start is hit"):
+        rough_plan(scenario)
+    assert start_hold_layers(scenario, SearchSettings()) == 6
+    without = Planner(PlannerSettings(retry_hold=False)).plan(scenario)
+    assert without.status is PlanStatus.SEARCH_FAILED and without.stage1.status == "start_blocked" and without.stage1.retries == 0
+    result = FSTO.plan(scenario)
+    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
+    assert result.stage1.hold and not without.stage1.hold and PlanResult.from_json(result.to_json()).stage1.hold
+    # Case (1, 306): the hold does not verify either, and the plan reports the blocked start.
+    blocked = FSTO.plan(table2_case(1, 306))
+    assert blocked.status is PlanStatus.SEARCH_FAILED and blocked.stage1.status == "start_blocked" and blocked.stage1.retries == 1
+
+
+def test_the_reported_cost_is_the_papers_without_the_elastic_penalty() -> None:
+    # Case (7, 139) verifies with slack left within the margins of its collision rows, which the
+    # NLP's objective prices at elastic_penalty per metre.
+    for scenario in (table2_case(7, 139), table2_case(5, 1)):
+        result = FSTO.plan(scenario)
+        assert result.success and result.trajectory is not None and result.stage2.cost is not None
+        end, goal = result.trajectory, scenario.goal
+        paper = (end.x[-1] - goal.x) ** 2 + (end.y[-1] - goal.y) ** 2 + (end.theta[-1] - goal.theta) ** 2
+        assert result.stage2.cost == pytest.approx(paper, rel=1e-9, abs=1e-9)
+
+
 def test_a_swept_search_without_a_path_falls_back_to_the_point_test() -> None:
     # Table II case (10, 166): the conservative swept occupancy closes every gap, the paper's
     # point test leaves one, and Stage 2 turns that rough path into a verified trajectory.

@@ -185,6 +185,10 @@ class Guess:
 
 @dataclass(frozen=True)
 class OcpSolution:
+    """A solve's outcome. ``cost``: the objective without the elastic slacks' penalty, that is the
+    paper's cost (5) plus any regularization; a verified trajectory may keep slack within the
+    margins its rows hold beyond the true clearance, which is no collision."""
+
     converged: bool
     return_status: str
     iterations: int
@@ -432,12 +436,13 @@ class TrajectoryProblem:
         values = np.asarray(solution["x"]).ravel()
         stages = values[:-NX].reshape(ne, stage_width)
         states = np.vstack([stages[:, :NX], values[-NX:]])
+        penalty = settings.elastic_penalty * float(stages[:, NX + NU].sum()) if self.shape.elastic else 0.0
         return OcpSolution(
             converged=bool(stats.get("success", False)),
             # fatrop reports a number; CasADi's unified status is the readable word for it.
             return_status=str(stats["return_status"] if isinstance(stats.get("return_status"), str) else stats.get("unified_return_status", "unknown")),
             iterations=int(stats.get("iter_count", -1)),
-            cost=float(solution["f"]),
+            cost=float(solution["f"]) - penalty,
             states=states,
             controls=stages[:, NX : NX + NU].copy(),
             time_s=elapsed,

@@ -27,6 +27,9 @@ from fsto.verify import verify
 
 Init = Literal["search", "straight"]
 
+# Plan outcomes that another rough path may turn into a verified trajectory.
+_STAGE2_FAILURES = (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED)
+
 # CasADi's symbolic core is not thread-safe: one solver is built at a time.
 _BUILD_LOCK = threading.Lock()
 
@@ -57,12 +60,14 @@ class PlannerSettings:
     Plans with a budget skip this retry, whose solvers have no deadline caps. Its solvers are
     the largest a plan holds (about 22 MiB each once solved, one per obstacle count).
 
-    ``retry_hold``: last, while the plan still does not verify and an obstacle reaches the vehicle
-    at rest at the start, Stage 1 runs with its path holding at the start through that encounter
-    and leaving once it has passed (:func:`fsto.rough.start_hold_layers`), although the grid
-    calls the waiting vehicle hit: Stage 2 backs off or edges aside to let the obstacle pass,
-    which no grid path expresses at a start on the map's edge. Of the 10 plans of 5000 Table II
-    cases (500 per N_obs) that no other retry verified, it verified all 10.
+    ``retry_hold``: last, while the plan still does not verify, or at once when Stage 1 calls the
+    start blocked, and an obstacle reaches the vehicle at rest at the start: Stage 1 runs with its
+    path holding at the start through that encounter and leaving once it has passed
+    (:func:`fsto.rough.start_hold_layers`, ``stage1.hold``), although the grid calls the waiting
+    vehicle hit. Stage 2 backs off or edges aside to let the obstacle pass, which no grid path
+    expresses at a start on the map's edge. Of the 10 plans of 5000 Table II cases (500 per
+    N_obs) that no other retry verified, it verified all 10. From a blocked start its plan stands
+    only when it verifies; otherwise the plan reports the blocked start.
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
@@ -216,34 +221,37 @@ class Planner:
         if settings.init == "straight":
             return self._optimize(scenario, settings.ocp, times, straight_line_guess(scenario, times), Stage1Report("skipped", 0.0), clock, deadline)
         search = settings.search
-        waited = start_wait_layers(scenario, search)
+        waited = first_wait = start_wait_layers(scenario, search)
         result = self._search_then_optimize(scenario, search, settings.ocp, clock, deadline)
-        if result.status not in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED):
+        blocked = result.stage1.status == "start_blocked"
+        if not (blocked or result.status in _STAGE2_FAILURES):
             return result
         # Retries tried in turn while the plan fails in Stage 2: longer waits at the start, other
         # move sets, (without a budget) finer discretizations, then a hold through an obstacle at
-        # the start.
+        # the start, the only one that can help a start Stage 1 calls blocked.
         variants = []
-        for seconds in settings.retry_waits:
-            layers = math.ceil(seconds / search.dt - 1e-9)
-            if layers > waited:
-                variants.append((replace(search, start_wait=layers), settings.ocp))
-                waited = layers
-        variants += [(replace(search, moves=moves), settings.ocp) for moves in settings.retry_moves if moves != search.moves]
-        if deadline is None:
-            variants += [(search, ocp) for ocp in settings.element_retries()]
+        if not blocked:
+            for seconds in settings.retry_waits:
+                layers = math.ceil(seconds / search.dt - 1e-9)
+                if layers > waited:
+                    variants.append((replace(search, start_wait=layers), settings.ocp))
+                    waited = layers
+            variants += [(replace(search, moves=moves), settings.ocp) for moves in settings.retry_moves if moves != search.moves]
+            if deadline is None:
+                variants += [(search, ocp) for ocp in settings.element_retries()]
         hold = start_hold_layers(scenario, search) if settings.retry_hold else 0
-        if hold > start_wait_layers(scenario, search):
+        if hold > first_wait:
             variants.append((replace(search, start_wait=hold, check_wait=False), settings.ocp))
         retries = 0
         for variant, ocp in variants:
-            if result.status not in (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED) or (deadline is not None and time.perf_counter() >= deadline):
+            if not (blocked or result.status in _STAGE2_FAILURES) or (deadline is not None and time.perf_counter() >= deadline):
                 break
             retries += 1
             again = self._search_then_optimize(scenario, variant, ocp, clock, deadline)
-            # A search that finds nothing says less than the failed plan before it.
-            if again.status is not PlanStatus.SEARCH_FAILED:
-                result = again
+            # A search that finds nothing says less than the failed plan before it, and a plan
+            # from a start Stage 1 calls blocked stands only where it verified.
+            if again.status is not PlanStatus.SEARCH_FAILED and (not blocked or again.status is PlanStatus.SUCCESS):
+                result, blocked = again, False
         if not retries:
             return result
         # The plan's times cover every run, the ones whose results were dropped too.
@@ -284,7 +292,7 @@ class Planner:
         status = str(rough.status).rsplit(".", 1)[-1].lower()
         guess = guess_from_path(scenario, times, path.t, path.x, path.y, search.node_point) if rough.found else None
         wall, cpu = clock.read()
-        return Stage1Report(status, wall, cpu, rough.expanded, path, mode=mode), guess
+        return Stage1Report(status, wall, cpu, rough.expanded, path, mode=mode, hold=not search.check_wait), guess
 
     def _optimize(
         self, scenario: Scenario, first: OcpSettings, times: FloatArray, guess: Guess, stage1: Stage1Report, total: _Clock,

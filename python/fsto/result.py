@@ -105,10 +105,11 @@ class Stage1Report:
     ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time. ``retries``: how many times
     the plan ran Stage 1 again, with a longer start wait (``PlannerSettings.retry_waits``), other
     moves (``PlannerSettings.retry_moves``) or for another discretization of Stage 2
-    (``PlannerSettings.retry_elements``); the report, path and Stage 2 report are those
-    of the last run. ``mode``: the occupancy test of the
-    search that gave the path, "point" when the swept search found none
-    (``SearchSettings.point_fallback``)."""
+    (``PlannerSettings.retry_elements``) or holding at the start (``PlannerSettings.retry_hold``);
+    the report, path and Stage 2 report are those of the last run. ``mode``: the occupancy test of
+    the search that gave the path, "point" when the swept search found none
+    (``SearchSettings.point_fallback``). ``hold``: the path holds at the start through an obstacle
+    that reaches the vehicle there, so unlike other rough paths it is not clear of the obstacles."""
 
     status: str
     time_s: float
@@ -117,6 +118,7 @@ class Stage1Report:
     path: Path | None = None
     retries: int = 0
     mode: str = "swept"
+    hold: bool = False
 
 
 @dataclass(frozen=True)
