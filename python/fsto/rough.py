@@ -215,7 +215,8 @@ def occupancy_of(
 
 def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings(), time_limit_s: float | None = None) -> RoughPlan:
     """Runs Stage 1. Raises :class:`fsto.StartBlockedError` when an obstacle reaches the vehicle
-    during its wait at the start or every move out of it. With ``time_limit_s`` the search stops
+    during its wait at the start or every move out of it (with ``check_wait`` off, when no layer
+    of the hold lets the vehicle leave). With ``time_limit_s`` the search stops
     with ``TIME_LIMIT`` once that much time has passed since the call."""
     began = time.perf_counter()
     start, goal = searched_point(scenario, settings, scenario.start), searched_point(scenario, settings, scenario.goal)
