@@ -76,6 +76,12 @@ def test_a_hold_at_the_start_ends_once_the_vehicle_can_leave() -> None:
     assert start_hold_layers(scenario, SearchSettings()) == 0, "an obstacle that never leaves is not held through"
     with pytest.raises(StartBlockedError, match=r"holding at the start from t = 3 s to 13 s"):
         rough_plan(scenario, SearchSettings(start_wait=3, check_wait=False))
+    # An hour's horizon: the hit test thins its samples, and a hold of 3002 layers checks no wait.
+    late = Waypoints(np.array([0.0, 3000.0, 3002.0, 3600.0]), np.full(4, 0.707), np.array([-50.0, 0.0, 10.0, 60.0]))
+    hour = replace(paper_example(), horizon=3600.0, obstacles=(Obstacle(0.5, late),))
+    assert start_hold_layers(hour, SearchSettings()) == 3002
+    held = rough_plan(hour, SearchSettings(start_wait=3002, check_wait=False)).result
+    assert held.found and held.t[np.argmax(held.x != held.x[0])] >= 3003.0
 
 
 def test_a_longer_wait_lets_an_obstacle_beside_the_start_pass() -> None:

@@ -123,14 +123,16 @@ def start_wait_layers(scenario: Scenario, settings: SearchSettings) -> int:
     return max(0, math.ceil(catch_up / settings.dt - 1e-9))
 
 
-def start_hold_layers(scenario: Scenario, settings: SearchSettings, step: float = 0.02) -> int:
+def start_hold_layers(scenario: Scenario, settings: SearchSettings, step: float = 0.02, max_samples: int = 20_000) -> int:
     """The first layer after the first time an obstacle reaches the vehicle at rest at the start,
     from which a path that holds there through it may leave; 0 when no obstacle reaches it, or
-    when one stays on it until the horizon, so that holding cannot help."""
+    when one stays on it until the horizon, so that holding cannot help. Samples are ``step``
+    apart, wider where the horizon would need more than ``max_samples``: the hit test stays a
+    bound, only looser."""
     if not scenario.obstacles:
         return 0
     inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
-    times = np.linspace(0.0, scenario.horizon, max(2, math.ceil(scenario.horizon / step) + 1))
+    times = np.linspace(0.0, scenario.horizon, min(max_samples, max(2, math.ceil(scenario.horizon / step) + 1)))
     still = np.broadcast_to(np.array(searched_point(scenario, settings, scenario.start)), (1, len(times), 2))
     hit = clearance_profile(scenario, times, still, inflation)[0] < 0.0
     if not hit.any():
@@ -180,12 +182,13 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
     here = np.array(searched_point(scenario, settings, scenario.start))
     until = float(grid.ts()[wait])
-    waiting = np.linspace(0.0, until, max(2, math.ceil(until / step) + 1))
+    checked = wait > 0 and settings.check_wait
+    waiting = np.linspace(0.0, until, max(2, math.ceil(until / step) + 1)) if checked else np.empty(0)
     half = np.linspace(0.0, 0.5, max(2, math.ceil(0.5 * grid.dt / step) + 1))
     leaving = until + half * grid.dt
     # One evaluation of the obstacle paths serves both checks.
     positions = scenario.obstacle_positions(np.concatenate([waiting, leaving]))
-    if wait and settings.check_wait:
+    if checked:
         still = np.broadcast_to(here, (1, len(waiting), 2))
         if clearance_bounds(scenario, waiting, still, inflation, positions[:, : len(waiting)])[0] < 0.0:
             raise StartBlockedError(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
