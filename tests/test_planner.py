@@ -324,6 +324,11 @@ def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies
     result = FSTO.plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
     assert result.stage1.hold and not without.stage1.hold and PlanResult.from_json(result.to_json()).stage1.hold
+    # Case (5, 308): no obstacle reaches the vehicle at rest after t = 1 s, but every move out of
+    # the start is hit then; unchecked, the search leaves from a later layer.
+    assert start_hold_layers(table2_case(5, 308), SearchSettings()) == 1
+    later = FSTO.plan(table2_case(5, 308))
+    assert later.status is PlanStatus.SUCCESS and later.stage1.hold and later.stage1.retries == 1, later.summary()
     # Case (1, 306): the hold does not verify either, and the plan reports the blocked start.
     blocked = FSTO.plan(table2_case(1, 306))
     assert blocked.status is PlanStatus.SEARCH_FAILED and blocked.stage1.status == "start_blocked" and blocked.stage1.retries == 1

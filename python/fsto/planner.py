@@ -60,14 +60,15 @@ class PlannerSettings:
     Plans with a budget skip this retry, whose solvers have no deadline caps. Its solvers are
     the largest a plan holds (about 22 MiB each once solved, one per obstacle count).
 
-    ``retry_hold``: last, while the plan still does not verify, or at once when Stage 1 calls the
-    start blocked, and an obstacle reaches the vehicle at rest at the start: Stage 1 runs with its
-    path holding at the start through that encounter and leaving once it has passed
-    (:func:`fsto.rough.start_hold_layers`, ``stage1.hold``), although the grid calls the waiting
-    vehicle hit. Stage 2 backs off or edges aside to let the obstacle pass, which no grid path
-    expresses at a start on the map's edge. Of the 10 plans of 5000 Table II cases (500 per
-    N_obs) that no other retry verified, it verified all 10. From a blocked start its plan stands
-    only when it verifies; otherwise the plan reports the blocked start.
+    ``retry_hold``: last, while the plan still does not verify and an obstacle reaches the vehicle
+    at rest at the start, or at once when Stage 1 calls the start blocked: Stage 1 runs with its
+    path holding at the start, unchecked, through the first such encounter
+    (:func:`fsto.rough.start_hold_layers`) and leaving from the first layer after it from which a
+    move leaves (``SearchSettings.check_wait`` off, ``stage1.hold``). Stage 2 backs off or edges
+    aside to let the obstacle pass, which no grid path expresses at a start on the map's edge.
+    Of the 10 plans of 5000 Table II cases (500 per N_obs) that no other retry verified, it
+    verified all 10. From a blocked start its plan stands only when it verifies; otherwise the
+    plan reports the blocked start.
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
@@ -240,8 +241,8 @@ class Planner:
             if deadline is None:
                 variants += [(search, ocp) for ocp in settings.element_retries()]
         hold = start_hold_layers(scenario, search) if settings.retry_hold else 0
-        if hold > first_wait:
-            variants.append((replace(search, start_wait=hold, check_wait=False), settings.ocp))
+        if settings.retry_hold and (blocked or hold > first_wait):
+            variants.append((replace(search, start_wait=max(hold, first_wait), check_wait=False), settings.ocp))
         retries = 0
         for variant, ocp in variants:
             if not (blocked or result.status in _STAGE2_FAILURES) or (deadline is not None and time.perf_counter() >= deadline):

@@ -108,8 +108,9 @@ class Stage1Report:
     (``PlannerSettings.retry_elements``) or holding at the start (``PlannerSettings.retry_hold``);
     the report, path and Stage 2 report are those of the last run. ``mode``: the occupancy test of
     the search that gave the path, "point" when the swept search found none
-    (``SearchSettings.point_fallback``). ``hold``: the path holds at the start through an obstacle
-    that reaches the vehicle there, so unlike other rough paths it is not clear of the obstacles."""
+    (``SearchSettings.point_fallback``). ``hold``: the search did not check the wait at the start
+    (``PlannerSettings.retry_hold``), so unlike other rough paths this one may run through an
+    obstacle there."""
 
     status: str
     time_s: float
