@@ -329,9 +329,12 @@ def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies
     assert start_hold_layers(table2_case(5, 308), SearchSettings()) == 1
     later = FSTO.plan(table2_case(5, 308))
     assert later.status is PlanStatus.SUCCESS and later.stage1.hold and later.stage1.retries == 1, later.summary()
-    # Case (1, 306): the hold does not verify either, and the plan reports the blocked start.
-    blocked = FSTO.plan(table2_case(1, 306))
-    assert blocked.status is PlanStatus.SEARCH_FAILED and blocked.stage1.status == "start_blocked" and blocked.stage1.retries == 1
+    # Case (1, 306): the hold verifies on 160 elements only.
+    finer = FSTO.plan(table2_case(1, 306))
+    assert finer.status is PlanStatus.SUCCESS and finer.stage1.retries == 2 and finer.stage2.elements == 160, finer.summary()
+    # Case (2, 897): the hold does not verify at all, and the plan reports the blocked start.
+    blocked = FSTO.plan(table2_case(2, 897))
+    assert blocked.status is PlanStatus.SEARCH_FAILED and blocked.stage1.status == "start_blocked" and blocked.stage1.retries == 2
 
 
 def test_the_reported_cost_is_the_papers_without_the_elastic_penalty() -> None:

@@ -64,8 +64,9 @@ class PlannerSettings:
     at rest at the start, or at once when Stage 1 calls the start blocked: Stage 1 runs with its
     path holding at the start, unchecked, through the first such encounter
     (:func:`fsto.rough.start_hold_layers`) and leaving from the first layer after it from which a
-    move leaves (``SearchSettings.check_wait`` off, ``stage1.hold``). Stage 2 backs off or edges
-    aside to let the obstacle pass, which no grid path expresses at a start on the map's edge.
+    move leaves (``SearchSettings.check_wait`` off, ``stage1.hold``), and Stage 2 runs on NE and
+    then on each of ``retry_elements``. Stage 2 backs off or edges aside to let the obstacle pass,
+    which no grid path expresses at a start on the map's edge.
     Of the 10 plans of 5000 Table II cases (500 per N_obs) that no other retry verified, it
     verified all 10. From a blocked start its plan stands only when it verifies; otherwise the
     plan reports the blocked start.
@@ -242,7 +243,8 @@ class Planner:
                 variants += [(search, ocp) for ocp in settings.element_retries()]
         hold = start_hold_layers(scenario, search) if settings.retry_hold else 0
         if settings.retry_hold and (blocked or hold > first_wait):
-            variants.append((replace(search, start_wait=max(hold, first_wait), check_wait=False), settings.ocp))
+            held = replace(search, start_wait=max(hold, first_wait), check_wait=False)
+            variants += [(held, ocp) for ocp in [settings.ocp, *(settings.element_retries() if deadline is None else [])]]
         retries = 0
         for variant, ocp in variants:
             if not (blocked or result.status in _STAGE2_FAILURES) or (deadline is not None and time.perf_counter() >= deadline):
