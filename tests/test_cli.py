@@ -50,6 +50,10 @@ def test_the_summary_says_how_many_runs_a_plan_took_and_on_how_many_elements() -
     scenario = table2_case(1, 279)
     text = describe(scenario, Planner().plan(scenario))
     assert "status: success" in text and "; the last of 6 runs, " in text and "iterations on 160 elements" in text, text
+    assert "holding" not in text
+    # Case (2, 298) verifies only from a rough path that holds at the start (test_planner.py).
+    held = table2_case(2, 298)
+    assert "(31 nodes expanded), holding at the start through an obstacle there; the last of 7 runs" in describe(held, Planner().plan(held))
 
 
 def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

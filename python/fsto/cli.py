@@ -45,7 +45,8 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     lines = [f"status: {result.status.value}"]
     s1, s2 = result.stage1, result.stage2
     retried = f"; the last of {s1.retries + 1} runs, {result.time_s * 1e3:.1f} ms in all" if s1.retries else ""
-    lines.append(f"stage 1: {s1.status} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded){retried}")
+    held = ", holding at the start through an obstacle there" if s1.hold else ""
+    lines.append(f"stage 1: {s1.status} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded){held}{retried}")
     if s2.status != "skipped":
         built = f", of which {s2.build_time_s * 1e3:.0f} ms building the solver" if s2.build_time_s else ""
         lines.append(
