@@ -68,8 +68,9 @@ class PlannerSettings:
     then on each of ``retry_elements``. Stage 2 backs off or edges aside to let the obstacle pass,
     which no grid path expresses at a start on the map's edge.
     Of the 10 plans of 5000 Table II cases (500 per N_obs) that no other retry verified, it
-    verified all 10. From a blocked start its plan stands only when it verifies; otherwise the
-    plan reports the blocked start.
+    verified all 10, and of the 92 of 10,000 whose start Stage 1 called blocked, 63. From a
+    blocked start its plan stands only when it verifies; otherwise the plan reports the blocked
+    start.
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
@@ -241,10 +242,11 @@ class Planner:
             variants += [(replace(search, moves=moves), settings.ocp) for moves in settings.retry_moves if moves != search.moves]
             if deadline is None:
                 variants += [(search, ocp) for ocp in settings.element_retries()]
-        hold = start_hold_layers(scenario, search) if settings.retry_hold else 0
-        if settings.retry_hold and (blocked or hold > first_wait):
-            held = replace(search, start_wait=max(hold, first_wait), check_wait=False)
-            variants += [(held, ocp) for ocp in [settings.ocp, *(settings.element_retries() if deadline is None else [])]]
+        if settings.retry_hold:
+            hold = start_hold_layers(scenario, search)
+            if blocked or hold > first_wait:
+                held = replace(search, start_wait=max(hold, first_wait), check_wait=False)
+                variants += [(held, ocp) for ocp in [settings.ocp, *(settings.element_retries() if deadline is None else [])]]
         retries = 0
         for variant, ocp in variants:
             if not (blocked or result.status in _STAGE2_FAILURES) or (deadline is not None and time.perf_counter() >= deadline):
