@@ -64,8 +64,8 @@ class PlannerSettings:
     at rest at the start, or at once when Stage 1 calls the start blocked: Stage 1 runs with its
     path holding at the start, unchecked, through the first such encounter
     (:func:`fsto.rough.start_hold_layers`) and leaving from the first layer after it from which a
-    move leaves (``SearchSettings.check_wait`` off, ``stage1.hold``), and Stage 2 runs on NE and
-    then on each of ``retry_elements``. Stage 2 backs off or edges aside to let the obstacle pass,
+    move leaves (``SearchSettings.check_wait`` off, ``stage1.hold``), and Stage 2 runs with the
+    first solver alone on NE and then on each of ``retry_elements``. Stage 2 backs off or edges aside to let the obstacle pass,
     which no grid path expresses at a start on the map's edge.
     Of the 10 plans of 5000 Table II cases (500 per N_obs) that no other retry verified, it
     verified all 10, and of the 92 of 10,000 whose start Stage 1 called blocked, 63. From a
@@ -246,7 +246,8 @@ class Planner:
             hold = start_hold_layers(scenario, search)
             if blocked or hold > first_wait:
                 held = replace(search, start_wait=max(hold, first_wait), check_wait=False)
-                variants += [(held, ocp) for ocp in [settings.ocp, *(settings.element_retries() if deadline is None else [])]]
+                first_solver = replace(settings.ocp, fallback=())
+                variants += [(held, ocp) for ocp in [first_solver, *(settings.element_retries() if deadline is None else [])]]
         retries = 0
         for variant, ocp in variants:
             if not (blocked or result.status in _STAGE2_FAILURES) or (deadline is not None and time.perf_counter() >= deadline):
