@@ -123,6 +123,13 @@ def start_wait_layers(scenario: Scenario, settings: SearchSettings) -> int:
     return max(0, math.ceil(catch_up / settings.dt - 1e-9))
 
 
+def _start_circle(scenario: Scenario, settings: SearchSettings) -> tuple[FloatArray, float]:
+    """Where the grid's start node puts the covering circle's centre, and by how much the circle
+    grows to cover G from that point (a rear-axle node leaves the heading open)."""
+    inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
+    return np.array(searched_point(scenario, settings, scenario.start)), inflation
+
+
 def start_hold_layers(scenario: Scenario, settings: SearchSettings, step: float = 0.02, max_samples: int = 20_000) -> int:
     """The first layer after the first time an obstacle reaches the vehicle at rest at the start,
     from which a path that holds there through it may leave; 0 when no obstacle reaches it, or
@@ -131,9 +138,9 @@ def start_hold_layers(scenario: Scenario, settings: SearchSettings, step: float 
     bound, only looser."""
     if not scenario.obstacles:
         return 0
-    inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
+    here, inflation = _start_circle(scenario, settings)
     times = np.linspace(0.0, scenario.horizon, min(max_samples, max(2, math.ceil(scenario.horizon / step) + 1)))
-    still = np.broadcast_to(np.array(searched_point(scenario, settings, scenario.start)), (1, len(times), 2))
+    still = np.broadcast_to(here, (1, len(times), 2))
     hit = clearance_profile(scenario, times, still, inflation)[0] < 0.0
     if not hit.any():
         return 0
@@ -179,8 +186,7 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     and the first half of each move out of it. Raises :class:`StartBlockedError` when the wait
     itself is hit (unless ``settings.check_wait`` is off) or no move may leave; returns which
     moves may leave."""
-    inflation = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
-    here = np.array(searched_point(scenario, settings, scenario.start))
+    here, inflation = _start_circle(scenario, settings)
     until = float(grid.ts()[wait])
     checked = wait > 0 and settings.check_wait
     waiting = np.linspace(0.0, until, max(2, math.ceil(until / step) + 1)) if checked else np.empty(0)
