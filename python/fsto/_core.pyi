@@ -16,6 +16,7 @@ __all__ = [
     "SearchStatus",
     "rasterize",
     "search",
+    "solve_trajectory",
 ]
 
 DEFAULT_MAX_MEMORY_BYTES: int
@@ -148,3 +149,29 @@ def search(
     start_moves: Sequence[bool] | None = None,
     time_limit_s: float | None = None,
 ) -> SearchResult: ...
+def solve_trajectory(
+    states: npt.ArrayLike,
+    controls: npt.ArrayLike,
+    *,
+    step: float,
+    wheelbase: float,
+    start: tuple[float, float, float, float, float, float, float],
+    target: tuple[float, float, float, float, float],
+    v_max: float,
+    phi_max: float,
+    a_max: float,
+    omega_max: float,
+    disc_offsets: Sequence[float],
+    centre_offset: float,
+    map: tuple[float, float, float, float] | None,
+    positions: npt.ArrayLike,
+    distances: npt.ArrayLike,
+    terminal_positions: npt.ArrayLike,
+    terminal_distances: npt.ArrayLike,
+    regularization: float,
+    slack_penalty: float | None,
+    max_iterations: int,
+    tolerance: float,
+    mu_init: float,
+    time_limit_s: float | None = None,
+) -> tuple[str, int, float, npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...

@@ -24,6 +24,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
+from fsto._core import solve_trajectory
 from fsto.errors import InvalidInputError, SolverError
 from fsto.model import FloatArray, Scenario
 
@@ -32,7 +33,8 @@ CONTROL_NAMES = ("a", "omega")
 NX, NU = len(STATE_NAMES), len(CONTROL_NAMES)
 INF = math.inf
 
-Solver = Literal["ipopt", "fatrop"]
+Solver = Literal["ipopt", "fatrop", "riccati"]
+SOLVERS: tuple[Solver, ...] = ("ipopt", "fatrop", "riccati")
 CollisionRows = Literal["distance", "squared"]
 
 # Added under the square roots of the distance rows (m^2): keeps their derivatives finite where an
@@ -53,6 +55,7 @@ FATROP_MU_INIT = 3.0
 # 0.001 and 99.7 % from 0.0001, median 22.1 / 24.4 / 23.2 ms, p90 67.4 / 63.0 / 48.9 ms.
 # CasADi's fatrop interface takes primal values only, no multipliers.
 WARM_MU_INIT = 0.0001
+RICCATI_MU_INIT = 0.1
 
 
 @dataclass(frozen=True)
@@ -115,8 +118,8 @@ class OcpSettings:
     def __post_init__(self) -> None:
         if not isinstance(self.elements, int) or self.elements < 2:
             raise ValueError(f"elements must be an integer >= 2, got {self.elements!r}")
-        if self.solver not in ("ipopt", "fatrop"):
-            raise ValueError(f"solver must be 'ipopt' or 'fatrop', got {self.solver!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         for name in ("safety_margin", "regularization", "terminal_safety"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
@@ -125,8 +128,10 @@ class OcpSettings:
             raise ValueError("max_iterations and fallback_iterations must be >= 1 and tolerance > 0")
         if self.collision_rows not in ("distance", "squared"):
             raise ValueError(f"collision_rows must be 'distance' or 'squared', got {self.collision_rows!r}")
-        if not all(name in ("ipopt", "fatrop") for name in self.fallback):
-            raise ValueError(f"fallback solvers must be 'ipopt' or 'fatrop', got {self.fallback!r}")
+        if not all(name in SOLVERS for name in self.fallback):
+            raise ValueError(f"fallback solvers must be among {SOLVERS}, got {self.fallback!r}")
+        if self.collision_rows == "squared" and "riccati" in (self.solver, *self.fallback):
+            raise ValueError("the riccati solver imposes distance collision rows only; use collision_rows='distance' or another solver")
         if not isinstance(self.terminal_samples, int) or self.terminal_samples < 2:
             raise ValueError(f"terminal_samples must be an integer >= 2, got {self.terminal_samples!r}")
         if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:
@@ -298,6 +303,11 @@ class TrajectoryProblem:
     def __init__(self, shape: ProblemShape) -> None:
         started = time.perf_counter()
         self.shape = shape
+        self._stopper: _DeadlineStop | None = None
+        if shape.solver == "riccati":
+            # Built in Rust on plain data at every call: there is nothing to build here.
+            self.build_time_s = time.perf_counter() - started
+            return
         ne, n_obs, n_discs, n_term = shape.elements, shape.obstacles, shape.discs, shape.terminal_samples
         start = ca.SX.sym("start", NX + NU)  # x0..phi0, a0, omega0
         target = ca.SX.sym("target", 5)  # x_f, y_f, theta_f, v_f, phi_f
@@ -377,8 +387,8 @@ class TrajectoryProblem:
         options = _solver_options(shape, equality)
         # IPOPT asks this callback after every iteration and stops when it says so; fatrop does
         # not call it, so a deadline bounds fatrop through the iteration cap of its shape instead.
-        self._stopper = _DeadlineStop(self.n_variables, self.n_rows, int(parameters.numel())) if shape.solver == "ipopt" else None
-        if self._stopper is not None:
+        if shape.solver == "ipopt":
+            self._stopper = _DeadlineStop(self.n_variables, self.n_rows, int(parameters.numel()))
             options["iteration_callback"] = self._stopper
         self.solver = ca.nlpsol("stage2", shape.solver, nlp, options)
         self.build_time_s = time.perf_counter() - started
@@ -403,6 +413,8 @@ class TrajectoryProblem:
             raise ValueError(f"this solver was built for {self.shape}, which the scenario or its terminal rows do not fit")
         h = scenario.horizon / ne
         terminal_positions, terminal_distances = terminal if terminal is not None else (np.zeros((n_obs, 0, 2)), np.zeros((vehicle.discs, n_obs, 0)))
+        if self.shape.solver == "riccati":
+            return self._solve_riccati(scenario, settings, guess, obstacle_positions, distances, deadline, terminal_positions, terminal_distances)
         required = np.zeros((max(vehicle.discs * n_obs, 1), ne + 1))
         required[: vehicle.discs * n_obs] = distances.reshape(-1, ne + 1)
         parameters = np.concatenate([
@@ -448,23 +460,53 @@ class TrajectoryProblem:
             time_s=elapsed,
         )
 
+    def _solve_riccati(
+        self, scenario: Scenario, settings: OcpSettings, guess: Guess, positions: FloatArray, distances: FloatArray, deadline: float | None,
+        terminal_positions: FloatArray, terminal_distances: FloatArray,
+    ) -> OcpSolution:
+        vehicle, start, goal, bounds = scenario.vehicle, scenario.start, scenario.goal, scenario.map
+        area = None
+        if settings.keep_in_map:
+            inset = self._check_inset(scenario, settings)
+            area = (bounds.x_min + inset, bounds.x_max - inset, bounds.y_min + inset, bounds.y_max - inset)
+        started = time.perf_counter()
+        status, iterations, cost, states, controls = solve_trajectory(
+            guess.states, guess.controls,
+            step=scenario.horizon / self.shape.elements, wheelbase=vehicle.wheelbase,
+            start=(start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega), target=(goal.x, goal.y, goal.theta, goal.v, goal.phi),
+            v_max=vehicle.v_max, phi_max=vehicle.phi_max, a_max=vehicle.a_max, omega_max=vehicle.omega_max,
+            disc_offsets=list(vehicle.footprint()[0]), centre_offset=vehicle.centre_offset, map=area,
+            positions=positions.transpose(1, 0, 2), distances=distances.transpose(2, 0, 1),
+            terminal_positions=terminal_positions.transpose(1, 0, 2), terminal_distances=terminal_distances.transpose(2, 0, 1),
+            regularization=settings.regularization, slack_penalty=settings.elastic_penalty if self.shape.elastic else None,
+            max_iterations=self.shape.max_iterations, tolerance=self.shape.tolerance, mu_init=WARM_MU_INIT if self.shape.warm else RICCATI_MU_INIT,
+            time_limit_s=None if deadline is None else max(deadline - started, 0.0),
+        )
+        return OcpSolution(status in ("converged", "acceptable"), status, iterations, cost, states, controls, time.perf_counter() - started)
+
     def _row_bounds(self, scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
         lower, upper = self._lower_g.copy(), self._upper_g.copy()
         x_rows = np.array(self._map_x_rows)
         if settings.keep_in_map:
-            bounds, inset = scenario.map, map_inset(scenario, settings)
-            if 2 * inset > min(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min):
-                raise InvalidInputError(
-                    f"map: the covering circle's centre must keep {inset:.3g} m from the map's edges at every node, "
-                    f"since it may turn while moving over an element of {scenario.horizon / self.shape.elements:.3g} s, "
-                    f"and the {bounds.x_max - bounds.x_min:g} m x {bounds.y_max - bounds.y_min:g} m map leaves no room; "
-                    "use more elements (OcpSettings.elements) or keep_in_map=False"
-                )
+            bounds, inset = scenario.map, self._check_inset(scenario, settings)
             lower[x_rows], upper[x_rows] = bounds.x_min + inset, bounds.x_max - inset
             lower[x_rows + 1], upper[x_rows + 1] = bounds.y_min + inset, bounds.y_max - inset
         else:
             lower[x_rows], lower[x_rows + 1] = -INF, -INF
         return lower, upper
+
+
+    def _check_inset(self, scenario: Scenario, settings: OcpSettings) -> float:
+        """How far inside the map G keeps at the nodes; raises if the map leaves no room."""
+        bounds, inset = scenario.map, map_inset(scenario, settings)
+        if 2 * inset > min(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min):
+            raise InvalidInputError(
+                f"map: the covering circle's centre must keep {inset:.3g} m from the map's edges at every node, "
+                f"since it may turn while moving over an element of {scenario.horizon / self.shape.elements:.3g} s, "
+                f"and the {bounds.x_max - bounds.x_min:g} m x {bounds.y_max - bounds.y_min:g} m map leaves no room; "
+                "use more elements (OcpSettings.elements) or keep_in_map=False"
+            )
+        return inset
 
 
 def _interleave(positions: FloatArray) -> FloatArray:

@@ -2,7 +2,7 @@
 //! with the GIL released, and every error (panics included) becomes an `fsto.errors` exception.
 
 use std::panic::{self, AssertUnwindSafe};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use numpy::ndarray::{Array2, Array3, Ix2};
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
@@ -11,6 +11,7 @@ use pyo3::types::PyType;
 
 use crate::error::Error;
 use crate::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
+use crate::interior_point::{self, Problem};
 use crate::raster::{self, Ego, Mode, Obstacles};
 use crate::search::{MoveSet, SearchParams, Status};
 
@@ -404,6 +405,74 @@ fn search(
     })
 }
 
+/// `(status, iterations, cost, states, controls)` of a Stage 2 solve.
+type TrajectorySolution<'py> = (&'static str, usize, f64, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// Solves Stage 2's problem by the Riccati interior-point method from the guess `states`
+/// ((elements + 1) x 5) and `controls` (elements x 2). Obstacle `positions` are (nodes, obstacles, 2),
+/// `distances` (nodes, discs, obstacles); the terminal ones the same over their samples. Returns
+/// `(status, iterations, cost, states, controls)`, status one of "converged", "acceptable", "max_iterations",
+/// "deadline" and "stalled".
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (states, controls, *, step, wheelbase, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, max_iterations, tolerance, mu_init, time_limit_s = None))]
+fn solve_trajectory<'py>(
+    py: Python<'py>,
+    states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    controls: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    step: f64,
+    wheelbase: f64,
+    start: [f64; 7],
+    target: [f64; 5],
+    v_max: f64,
+    phi_max: f64,
+    a_max: f64,
+    omega_max: f64,
+    disc_offsets: Vec<f64>,
+    centre_offset: f64,
+    map: Option<[f64; 4]>,
+    positions: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    distances: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    terminal_positions: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    terminal_distances: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    regularization: f64,
+    slack_penalty: Option<f64>,
+    max_iterations: usize,
+    tolerance: f64,
+    mu_init: f64,
+    time_limit_s: Option<f64>,
+) -> PyResult<TrajectorySolution<'py>> {
+    let (states, state_shape) = owned(py, "states", &states, 2)?;
+    let (controls, _) = owned(py, "controls", &controls, 2)?;
+    let (positions, position_shape) = owned(py, "positions", &positions, 3)?;
+    let (distances, _) = owned(py, "distances", &distances, 3)?;
+    let (terminal_positions, _) = owned(py, "terminal_positions", &terminal_positions, 3)?;
+    let (terminal_distances, _) = owned(py, "terminal_distances", &terminal_distances, 3)?;
+    let elements = state_shape[0].saturating_sub(1);
+    let deadline = match time_limit_s {
+        Some(seconds) if !(seconds >= 0.0 && seconds.is_finite()) => {
+            return Err(core_error(py, Error::invalid("time_limit_s", format!("must be a finite number >= 0, got {seconds}"))));
+        }
+        limit => limit.map(|seconds| Instant::now() + Duration::from_secs_f64(seconds)),
+    };
+    let problem = Problem {
+        elements, step, wheelbase, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map,
+        obstacles: position_shape[1], positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty,
+    };
+    let settings = interior_point::Settings { max_iterations, tolerance, mu_init, deadline };
+    let solution = detached(py, move || interior_point::solve(&problem, &states, &controls, &settings))?;
+    let status = match solution.status {
+        interior_point::Status::Converged => "converged",
+        interior_point::Status::Acceptable => "acceptable",
+        interior_point::Status::MaxIterations => "max_iterations",
+        interior_point::Status::Deadline => "deadline",
+        interior_point::Status::Stalled => "stalled",
+    };
+    let states = Array2::from_shape_vec((elements + 1, interior_point::NX), solution.states).map_err(|err| raise(py, "FstoError", err.to_string()))?;
+    let controls = Array2::from_shape_vec((elements, 2), solution.controls).map_err(|err| raise(py, "FstoError", err.to_string()))?;
+    Ok((status, solution.iterations, solution.cost, states.into_pyarray(py), controls.into_pyarray(py)))
+}
+
 #[pymodule]
 #[pyo3(name = "_core")]
 fn core_module(module: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -416,5 +485,6 @@ fn core_module(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PySearchResult>()?;
     module.add_function(wrap_pyfunction!(rasterize, module)?)?;
     module.add_function(wrap_pyfunction!(search, module)?)?;
+    module.add_function(wrap_pyfunction!(solve_trajectory, module)?)?;
     Ok(())
 }

@@ -5,6 +5,7 @@
 pub mod error;
 pub mod grid;
 mod heuristic;
+pub mod interior_point;
 pub mod raster;
 pub mod search;
 mod visits;

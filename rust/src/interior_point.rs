@@ -1,0 +1,1049 @@
+//! Stage 2's optimal control problem solved by a primal-dual interior-point method whose Newton
+//! steps come from a Riccati recursion over the elements.
+//!
+//! The problem is the one `fsto.ocp` builds for CasADi with distance collision rows: explicit-Euler
+//! kinematic bicycle, states `[x, y, theta, v, phi]`, controls `[a, omega]` plus, when elastic, one
+//! slack per stage shared by its collision rows. The start fixes `X_0`, `U_0` and so `X_1`; the
+//! decisions are `U_1 .. U_N-1` and `X_2 .. X_N`.
+//!
+//! Each Newton step takes the Hessian of the cost and of the barrier only (a Gauss-Newton step):
+//! every stage's condensed Hessian is positive semidefinite and the controls' bounds make the
+//! Riccati recursion's control blocks definite, so no inertia correction is ever needed, at the
+//! price of a linear rather than quadratic local rate. The step is globalized by a backtracking line
+//! search on an l1 merit function.
+
+use std::time::Instant;
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::error::{Error, Result};
+
+pub const NX: usize = 5;
+/// `a`, `omega` and the stage's elastic slack (fixed at zero without elastic rows).
+pub const NU: usize = 3;
+const NZ: usize = NX + NU;
+
+type Mat5 = SMatrix<f64, NX, NX>;
+type Mat53 = SMatrix<f64, NX, NU>;
+type Mat35 = SMatrix<f64, NU, NX>;
+type Mat3 = SMatrix<f64, NU, NU>;
+type Mat8 = SMatrix<f64, NZ, NZ>;
+type Vec5 = SVector<f64, NX>;
+type Vec3 = SVector<f64, NU>;
+type Vec8 = SVector<f64, NZ>;
+
+/// Added under the square roots of the distance rows, as in `fsto.ocp.ROOT_SMOOTHING`.
+const ROOT_SMOOTHING: f64 = 1e-6;
+
+/// Everything one solve needs, as plain data.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    pub elements: usize,
+    pub step: f64,
+    pub wheelbase: f64,
+    /// `x, y, theta, v, phi, a, omega` at t = 0.
+    pub start: [f64; 7],
+    /// `x, y, theta, v, phi` at t_f; the cost pulls the first three, the last two are imposed.
+    pub target: [f64; 5],
+    pub v_max: f64,
+    pub phi_max: f64,
+    pub a_max: f64,
+    pub omega_max: f64,
+    /// Footprint disc centres ahead of P along the heading.
+    pub disc_offsets: Vec<f64>,
+    /// Where G, the point kept in the map, sits ahead of P.
+    pub centre_offset: f64,
+    /// `x_min, x_max, y_min, y_max` that G keeps to at every node, if any.
+    pub map: Option<[f64; 4]>,
+    pub obstacles: usize,
+    /// Obstacle centres at the nodes, (elements + 1, obstacles, 2) row-major.
+    pub positions: Vec<f64>,
+    /// Distance each disc centre keeps from each obstacle centre, (elements + 1, discs, obstacles).
+    pub distances: Vec<f64>,
+    /// Terminal-safety samples that X_N keeps clear: (samples, obstacles, 2) and (samples, discs, obstacles).
+    pub terminal_positions: Vec<f64>,
+    pub terminal_distances: Vec<f64>,
+    pub regularization: f64,
+    /// Price per metre of the elastic slack; `None` makes the collision rows hard.
+    pub slack_penalty: Option<f64>,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Settings {
+    pub max_iterations: usize,
+    pub tolerance: f64,
+    pub mu_init: f64,
+    pub deadline: Option<Instant>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    Converged,
+    /// The solve stopped early (stalled, at the cap or the deadline) but had passed an iterate
+    /// that is feasible to the tolerance and nearly optimal, which it returns.
+    Acceptable,
+    MaxIterations,
+    Deadline,
+    /// The line search found no acceptable step, or the iterates stopped being finite.
+    Stalled,
+}
+
+#[derive(Clone, Debug)]
+pub struct Solution {
+    pub status: Status,
+    pub iterations: usize,
+    /// The cost without the elastic penalty.
+    pub cost: f64,
+    /// (elements + 1) x 5 and elements x 2, row-major.
+    pub states: Vec<f64>,
+    pub controls: Vec<f64>,
+}
+
+/// Row values `g(z) >= 0` and their gradients over `[X_k, U_k]`, stage after stage.
+struct Rows {
+    value: Vec<f64>,
+    gradient: Vec<Vec8>,
+}
+
+impl Rows {
+    fn with_capacity(count: usize) -> Self {
+        Rows { value: Vec::with_capacity(count), gradient: Vec::with_capacity(count) }
+    }
+    fn push(&mut self, value: f64, gradient: Vec8) {
+        self.value.push(value);
+        self.gradient.push(gradient);
+    }
+}
+
+/// Row counts are the same at every iterate: where each stage's rows start in the flat arrays,
+/// and for each row the one variable it bounds, if it is a bound.
+struct Layout {
+    start: Vec<usize>,
+    bound: Vec<Option<usize>>,
+}
+
+/// The variables a clearance or map row depends on: x, y, theta and the stage's slack.
+const GENERAL_SUPPORT: [usize; 4] = [0, 1, 2, NX + 2];
+
+impl Layout {
+    fn new(problem: &Problem) -> Self {
+        let n = problem.elements;
+        let mut start = vec![0; n + 2];
+        let mut bound = Vec::new();
+        for k in 1..=n {
+            let general = problem.clearances(k).count() + if k > 1 && problem.map.is_some() { 4 } else { 0 };
+            bound.extend(std::iter::repeat_n(None, general));
+            if k > 1 {
+                bound.extend([3, 3, 4, 4].map(Some));
+            }
+            if k < n {
+                bound.extend([NX, NX, NX + 1, NX + 1].map(Some));
+                if problem.elastic() {
+                    bound.push(Some(NX + 2));
+                }
+            }
+            start[k + 1] = bound.len();
+        }
+        start[1] = 0;
+        Layout { start, bound }
+    }
+
+    fn stage(&self, k: usize) -> std::ops::Range<usize> {
+        self.start[k]..self.start[k + 1]
+    }
+}
+
+
+impl Problem {
+    fn discs(&self) -> usize {
+        self.disc_offsets.len()
+    }
+    fn samples(&self) -> usize {
+        if self.obstacles == 0 || self.discs() == 0 {
+            0
+        } else {
+            self.terminal_distances.len() / (self.discs() * self.obstacles)
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let nodes = self.elements + 1;
+        let (discs, obstacles) = (self.discs(), self.obstacles);
+        if self.elements < 2 {
+            return Err(Error::invalid("elements", format!("must be >= 2, got {}", self.elements)));
+        }
+        if self.positions.len() != nodes * obstacles * 2 || self.distances.len() != nodes * discs * obstacles {
+            return Err(Error::invalid(
+                "positions",
+                format!("positions and distances must have shapes ({nodes}, {obstacles}, 2) and ({nodes}, {discs}, {obstacles})"),
+            ));
+        }
+        if self.terminal_positions.len() != self.samples() * obstacles * 2 || self.terminal_distances.len() != self.samples() * discs * obstacles {
+            return Err(Error::invalid("terminal_positions", "terminal positions and distances must describe the same samples"));
+        }
+        let scalars = [self.step, self.wheelbase, self.v_max, self.phi_max, self.a_max, self.omega_max];
+        if scalars.iter().any(|value| !(value.is_finite() && *value > 0.0)) {
+            return Err(Error::invalid("step", "step, wheelbase and the bounds must be finite and > 0"));
+        }
+        let all = self.start.iter().chain(&self.target).chain(&self.disc_offsets).chain(&self.positions).chain(&self.distances);
+        if !all.chain(&self.terminal_positions).chain(&self.terminal_distances).all(|value| value.is_finite()) {
+            return Err(Error::invalid("start", "every number of the problem must be finite"));
+        }
+        Ok(())
+    }
+
+    fn advance(&self, x: &Vec5, u: &Vec3) -> Vec5 {
+        let (theta, v, phi) = (x[2], x[3], x[4]);
+        let rate = Vec5::new(v * theta.cos(), v * theta.sin(), v * phi.tan() / self.wheelbase, u[0], u[1]);
+        x + rate * self.step
+    }
+
+    /// The Jacobians of [`Problem::advance`] over the state and the controls.
+    fn linearize(&self, x: &Vec5) -> (Mat5, Mat53) {
+        let (theta, v, phi) = (x[2], x[3], x[4]);
+        let h = self.step;
+        let mut a = Mat5::identity();
+        a[(0, 2)] = -h * v * theta.sin();
+        a[(0, 3)] = h * theta.cos();
+        a[(1, 2)] = h * v * theta.cos();
+        a[(1, 3)] = h * theta.sin();
+        a[(2, 3)] = h * phi.tan() / self.wheelbase;
+        a[(2, 4)] = h * v / (self.wheelbase * phi.cos().powi(2));
+        let mut b = Mat53::zeros();
+        b[(3, 0)] = h;
+        b[(4, 1)] = h;
+        (a, b)
+    }
+
+    fn elastic(&self) -> bool {
+        self.slack_penalty.is_some()
+    }
+
+    /// The clearances stage k keeps: disc offset, obstacle centre, required distance and whether
+    /// the stage's slack relaxes it. Stage 1's state is fixed, so its clearances are kept only
+    /// when a slack can change them.
+    fn clearances(&self, k: usize) -> impl Iterator<Item = (f64, [f64; 2], f64, bool)> + '_ {
+        let last = k == self.elements;
+        let slacked = self.elastic() && !last;
+        let (discs, obstacles) = (self.discs(), self.obstacles);
+        let nodes = if k > 1 || slacked { discs * obstacles } else { 0 };
+        let samples = if last { self.samples() * discs * obstacles } else { 0 };
+        let node = (0..nodes).map(move |n| {
+            let (j, i) = (n / obstacles, n % obstacles);
+            let at = 2 * (k * obstacles + i);
+            (self.disc_offsets[j], [self.positions[at], self.positions[at + 1]], self.distances[(k * discs + j) * obstacles + i], slacked)
+        });
+        let terminal = (0..samples).map(move |n| {
+            let (sample, j, i) = (n / (discs * obstacles), (n / obstacles) % discs, n % obstacles);
+            let at = 2 * (sample * obstacles + i);
+            (self.disc_offsets[j], [self.terminal_positions[at], self.terminal_positions[at + 1]], self.terminal_distances[(sample * discs + j) * obstacles + i], false)
+        });
+        node.chain(terminal)
+    }
+
+    /// Stage k's rows at `x`, `u` (`u` is `None` at the last node): the clearances, G in the map,
+    /// then the bounds. Stage 1's state is fixed, so only rows its controls can change are kept.
+    fn rows(&self, k: usize, x: &Vec5, u: Option<&Vec3>, rows: &mut Rows) {
+        let s = u.map_or(0.0, |u| u[2]);
+        for (offset, centre, required, slacked) in self.clearances(k) {
+            let (value, gradient) = clearance(x, offset, centre, required);
+            let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
+            if slacked {
+                gradient[NX + 2] = 1.0;
+            }
+            rows.push(value + if slacked { s } else { 0.0 }, gradient);
+        }
+        if k > 1 {
+            if let Some([x_min, x_max, y_min, y_max]) = self.map {
+                let (cos, sin) = (x[2].cos(), x[2].sin());
+                let (gx, gy) = (x[0] + self.centre_offset * cos, x[1] + self.centre_offset * sin);
+                let along_x = Vec8::from_column_slice(&[1.0, 0.0, -self.centre_offset * sin, 0.0, 0.0, 0.0, 0.0, 0.0]);
+                let along_y = Vec8::from_column_slice(&[0.0, 1.0, self.centre_offset * cos, 0.0, 0.0, 0.0, 0.0, 0.0]);
+                rows.push(gx - x_min, along_x);
+                rows.push(x_max - gx, -along_x);
+                rows.push(gy - y_min, along_y);
+                rows.push(y_max - gy, -along_y);
+            }
+            self.bound_rows(x[3], 3, self.v_max, rows);
+            self.bound_rows(x[4], 4, self.phi_max, rows);
+        }
+        if let Some(u) = u {
+            self.bound_rows(u[0], NX, self.a_max, rows);
+            self.bound_rows(u[1], NX + 1, self.omega_max, rows);
+            if self.elastic() {
+                rows.push(u[2], Vec8::ith(NX + 2, 1.0));
+            }
+        }
+    }
+
+    /// `-sum(lambda_r * Hessian of row r)` over stage k's rows, in the order of [`Problem::rows`];
+    /// the bounds are linear and add nothing.
+    fn row_curvature(&self, k: usize, x: &Vec5, lambda: &[f64]) -> SMatrix<f64, 3, 3> {
+        let mut curvature = SMatrix::<f64, 3, 3>::zeros();
+        let mut count = 0;
+        for ((offset, centre, required, _), weight) in self.clearances(k).zip(lambda) {
+            curvature -= clearance_hessian(x, offset, centre, required) * *weight;
+            count += 1;
+        }
+        if k > 1 && self.map.is_some() {
+            let (cos, sin) = (x[2].cos(), x[2].sin());
+            let m = &lambda[count..count + 4];
+            // d2/dtheta2 of G_x - x_min, x_max - G_x, G_y - y_min, y_max - G_y.
+            let second = [-cos, cos, -sin, sin].map(|c| c * self.centre_offset);
+            curvature[(2, 2)] -= m.iter().zip(second).map(|(l, c)| l * c).sum::<f64>();
+        }
+        curvature
+    }
+
+    /// The Hessian of `nu' f(x, u)` over the state (the dynamics are linear in the controls).
+    fn dynamics_curvature(&self, x: &Vec5, nu: &Vec5) -> Mat5 {
+        let (theta, v, phi) = (x[2], x[3], x[4]);
+        let (h, l) = (self.step, self.wheelbase);
+        let (cos, sin, sec2) = (theta.cos(), theta.sin(), 1.0 / phi.cos().powi(2));
+        let mut m = Mat5::zeros();
+        m[(2, 2)] = -h * v * (nu[0] * cos + nu[1] * sin);
+        m[(2, 3)] = h * (-nu[0] * sin + nu[1] * cos);
+        m[(3, 4)] = nu[2] * h * sec2 / l;
+        m[(4, 4)] = nu[2] * 2.0 * h * v * sec2 * phi.tan() / l;
+        m[(3, 2)] = m[(2, 3)];
+        m[(4, 3)] = m[(3, 4)];
+        m
+    }
+
+    fn bound_rows(&self, value: f64, index: usize, bound: f64, rows: &mut Rows) {
+        rows.push(bound - value, -Vec8::ith(index, 1.0));
+        rows.push(bound + value, Vec8::ith(index, 1.0));
+    }
+
+    /// The cost and its gradient and (diagonal) Hessian over stage k's `[X_k, U_k]`.
+    fn stage_cost(&self, k: usize, x: &Vec5, u: Option<&Vec3>) -> (f64, Vec8, Vec8) {
+        let (mut cost, mut gradient, mut hessian) = (0.0, Vec8::zeros(), Vec8::zeros());
+        if k == self.elements {
+            for i in 0..3 {
+                let gap = x[i] - self.target[i];
+                cost += gap * gap;
+                gradient[i] = 2.0 * gap;
+                hessian[i] = 2.0;
+            }
+        }
+        if let Some(u) = u {
+            let weight = self.regularization * self.step;
+            for i in 0..2 {
+                cost += weight * u[i] * u[i];
+                gradient[NX + i] = 2.0 * weight * u[i];
+                hessian[NX + i] = 2.0 * weight;
+            }
+            if let Some(price) = self.slack_penalty {
+                cost += price * u[2];
+                gradient[NX + 2] = price;
+            }
+        }
+        (cost, gradient, hessian)
+    }
+}
+
+/// The clearance `|D - o| - required` (smoothed as in the CasADi rows) of the disc centre D
+/// `offset` ahead of P from `centre`, and its gradient over `x, y, theta`.
+fn clearance(x: &Vec5, offset: f64, centre: [f64; 2], required: f64) -> (f64, [f64; 3]) {
+    let (cos, sin) = (x[2].cos(), x[2].sin());
+    let (dx, dy) = (x[0] + offset * cos - centre[0], x[1] + offset * sin - centre[1]);
+    let root = (dx * dx + dy * dy + ROOT_SMOOTHING).sqrt();
+    let value = root - (required * required + ROOT_SMOOTHING).sqrt();
+    (value, [dx / root, dy / root, offset * (dy * cos - dx * sin) / root])
+}
+
+/// The Hessian of [`clearance`] over `x, y, theta`.
+fn clearance_hessian(x: &Vec5, offset: f64, centre: [f64; 2], required: f64) -> SMatrix<f64, 3, 3> {
+    let (cos, sin) = (x[2].cos(), x[2].sin());
+    let gap = nalgebra::Vector2::new(x[0] + offset * cos - centre[0], x[1] + offset * sin - centre[1]);
+    let root = (gap.norm_squared() + ROOT_SMOOTHING).sqrt();
+    // The gap's Jacobian over x, y, theta, and its second derivative in theta.
+    let jacobian = SMatrix::<f64, 2, 3>::new(1.0, 0.0, -offset * sin, 0.0, 1.0, offset * cos);
+    let (_, gradient) = clearance(x, offset, centre, required);
+    let g = SVector::<f64, 3>::from(gradient);
+    let mut hessian = (jacobian.transpose() * jacobian - g * g.transpose()) / root;
+    hessian[(2, 2)] += gap.dot(&nalgebra::Vector2::new(-offset * cos, -offset * sin)) / root;
+    hessian
+}
+
+/// The iterate: states and controls, and per row its slack `t > 0` and multiplier.
+#[derive(Clone)]
+struct Iterate {
+    x: Vec<Vec5>,
+    u: Vec<Vec3>,
+    t: Vec<f64>,
+    lambda: Vec<f64>,
+}
+
+/// What the filter and the error need at an iterate.
+struct Evaluation {
+    cost: f64,
+    penalty: f64,
+    rows: Rows,
+    /// `X_k+1 - f(X_k, U_k)` for k = 1 .. N-1 (index k).
+    defects: Vec<Vec5>,
+    terminal: [f64; 2],
+}
+
+impl Evaluation {
+    // k indexes the states, the controls and the defects alike.
+    #[allow(clippy::needless_range_loop)]
+    fn new(problem: &Problem, layout: &Layout, iterate: &Iterate) -> Self {
+        let n = problem.elements;
+        let (mut cost, mut penalty) = (0.0, 0.0);
+        let mut rows = Rows::with_capacity(layout.bound.len());
+        let mut defects = vec![Vec5::zeros(); n];
+        for k in 1..=n {
+            let u = (k < n).then(|| &iterate.u[k]);
+            cost += problem.stage_cost(k, &iterate.x[k], u).0;
+            if let Some(u) = u {
+                penalty += problem.slack_penalty.unwrap_or(0.0) * u[2];
+                defects[k] = iterate.x[k + 1] - problem.advance(&iterate.x[k], u);
+            }
+            problem.rows(k, &iterate.x[k], u, &mut rows);
+        }
+        debug_assert_eq!(rows.value.len(), layout.bound.len());
+        let terminal = [iterate.x[n][3] - problem.target[3], iterate.x[n][4] - problem.target[4]];
+        Evaluation { cost, penalty, rows, defects, terminal }
+    }
+
+    fn gaps<'a>(&'a self, iterate: &'a Iterate) -> impl Iterator<Item = f64> + 'a {
+        self.rows.value.iter().zip(&iterate.t).map(|(g, t)| g - t)
+    }
+
+    /// The l1 norm of every equality residual: the dynamics, the terminal rows and `g - t`.
+    fn infeasibility(&self, iterate: &Iterate) -> f64 {
+        let dynamics: f64 = self.defects.iter().map(|d| d.abs().sum()).sum();
+        dynamics + self.gaps(iterate).map(f64::abs).sum::<f64>() + self.terminal[0].abs() + self.terminal[1].abs()
+    }
+
+    fn max_infeasibility(&self, iterate: &Iterate) -> f64 {
+        let dynamics = self.defects.iter().map(|d| d.amax()).fold(0.0, f64::max);
+        let rows = self.gaps(iterate).map(f64::abs).fold(0.0, f64::max);
+        dynamics.max(rows).max(self.terminal[0].abs()).max(self.terminal[1].abs())
+    }
+
+    fn barrier(&self, iterate: &Iterate, mu: f64) -> f64 {
+        self.cost - mu * iterate.t.iter().map(|t| t.ln()).sum::<f64>()
+    }
+}
+
+/// The equality residuals a Newton step drives to zero: the dynamics defects, the terminal rows
+/// and each row's `g - t`.
+#[derive(Clone)]
+struct Residuals {
+    defects: Vec<Vec5>,
+    terminal: [f64; 2],
+    gaps: Vec<f64>,
+}
+
+impl Residuals {
+    fn of(eval: &Evaluation, iterate: &Iterate) -> Self {
+        Residuals { defects: eval.defects.clone(), terminal: eval.terminal, gaps: eval.gaps(iterate).collect() }
+    }
+
+    /// `weight * self + other`: the right-hand side of a second-order correction.
+    fn blend(&self, weight: f64, other: &Residuals) -> Self {
+        Residuals {
+            defects: self.defects.iter().zip(&other.defects).map(|(a, b)| a * weight + b).collect(),
+            terminal: [weight * self.terminal[0] + other.terminal[0], weight * self.terminal[1] + other.terminal[1]],
+            gaps: self.gaps.iter().zip(&other.gaps).map(|(a, b)| weight * a + b).collect(),
+        }
+    }
+}
+
+/// `gradient' z` for a row, using only the variables it depends on.
+fn row_dot(bound: Option<usize>, gradient: &Vec8, z: &Vec8) -> f64 {
+    match bound {
+        Some(i) => gradient[i] * z[i],
+        None => GENERAL_SUPPORT.iter().map(|&i| gradient[i] * z[i]).sum(),
+    }
+}
+
+/// One stage of the Riccati factorization, k = 1 .. N-1.
+struct Factor {
+    a: Mat5,
+    b: Mat53,
+    gain: Mat35,
+    /// Feedforward for the main right-hand side and for each terminal row's unit gradient.
+    feedforward: [Vec3; 3],
+    /// The value function at stage k + 1: its Hessian and its gradients for the three right-hand sides.
+    next_hessian: Mat5,
+    next_gradient: [Vec5; 3],
+}
+
+/// The Newton step and what the line search and the error need from it.
+struct Step {
+    dx: Vec<Vec5>,
+    du: Vec<Vec3>,
+    /// The new multipliers of the dynamics (index k for element k) and of the terminal rows.
+    nu: Vec<Vec5>,
+    eta: [f64; 2],
+    /// The rows' slack and multiplier steps.
+    dt: Vec<f64>,
+    dlambda: Vec<f64>,
+    /// `grad F' dz` summed over the stages.
+    slope: f64,
+}
+
+fn stacked(dx: &Vec5, du: Option<&Vec3>) -> Vec8 {
+    let du = du.copied().unwrap_or_else(Vec3::zeros);
+    Vec8::from_iterator(dx.iter().chain(du.iter()).copied())
+}
+
+/// What a Newton step is computed from: the iterate with its evaluation, the multipliers of the
+/// dynamics, the barrier parameter and the inertia correction.
+struct Linearization<'a> {
+    problem: &'a Problem,
+    layout: &'a Layout,
+    iterate: &'a Iterate,
+    eval: &'a Evaluation,
+    nu: &'a [Vec5],
+    mu: f64,
+    damping: f64,
+}
+
+impl Linearization<'_> {
+    /// Condenses the rows into each stage's Hessian and gradient and solves the Newton system
+    /// for `residuals` by a Riccati recursion; `None` when a control block is not positive definite.
+    fn step(&self, residuals: &Residuals) -> Option<Step> {
+        let (problem, layout, iterate, eval, mu) = (self.problem, self.layout, self.iterate, self.eval, self.mu);
+        let n = problem.elements;
+        let mut hessians = vec![Mat8::zeros(); n + 1];
+        let mut gradients = vec![Vec8::zeros(); n + 1];
+        let mut cost_gradients = vec![Vec8::zeros(); n + 1];
+        for k in 1..=n {
+            let u = (k < n).then(|| &iterate.u[k]);
+            let (_, gradient, diagonal) = problem.stage_cost(k, &iterate.x[k], u);
+            let mut w = Mat8::from_diagonal(&diagonal);
+            let stage = layout.stage(k);
+            let mut curved = w.fixed_view_mut::<3, 3>(0, 0);
+            curved += problem.row_curvature(k, &iterate.x[k], &iterate.lambda[stage.clone()]);
+            if k < n {
+                let mut state = w.fixed_view_mut::<NX, NX>(0, 0);
+                state += problem.dynamics_curvature(&iterate.x[k], &self.nu[k]);
+            }
+            let mut q = gradient;
+            for r in stage {
+                let (t, lambda, grad) = (iterate.t[r], iterate.lambda[r], &eval.rows.gradient[r]);
+                let (sigma, pull) = (lambda / t, (mu - lambda * residuals.gaps[r]) / t);
+                match layout.bound[r] {
+                    Some(i) => {
+                        w[(i, i)] += sigma * grad[i] * grad[i];
+                        q[i] -= grad[i] * pull;
+                    }
+                    None => {
+                        for &i in &GENERAL_SUPPORT {
+                            for &j in &GENERAL_SUPPORT {
+                                w[(i, j)] += sigma * grad[i] * grad[j];
+                            }
+                            q[i] -= grad[i] * pull;
+                        }
+                    }
+                }
+            }
+            // The slack is not a variable without elastic rows, nor anywhere at the last node.
+            if !problem.elastic() || k == n {
+                w[(NX + 2, NX + 2)] += 1.0;
+            }
+            for i in 0..NZ {
+                w[(i, i)] += self.damping + PROXIMAL;
+            }
+            hessians[k] = w;
+            gradients[k] = q;
+            cost_gradients[k] = gradient;
+        }
+        // The terminal rows fix E dx_N, so adding (rho / 2) |E dx_N - r|^2 changes no step; it lets
+        // the recursion's definiteness test see the curvature those rows remove.
+        for i in 0..2 {
+            hessians[n][(3 + i, 3 + i)] += TERMINAL_CURVATURE;
+            gradients[n][3 + i] += TERMINAL_CURVATURE * residuals.terminal[i];
+        }
+        let unit = |i: usize| Vec5::ith(3 + i, 1.0);
+        let mut value_hessian: Mat5 = hessians[n].fixed_view::<NX, NX>(0, 0).into();
+        let mut value_gradient = [gradients[n].fixed_rows::<NX>(0).into_owned(), unit(0), unit(1)];
+        let mut factors: Vec<Factor> = Vec::with_capacity(n);
+        for k in (1..n).rev() {
+            let (a, b) = problem.linearize(&iterate.x[k]);
+            let w = &hessians[k];
+            let q: Mat5 = w.fixed_view::<NX, NX>(0, 0).into();
+            let s: Mat35 = w.fixed_view::<NU, NX>(NX, 0).into();
+            let r: Mat3 = w.fixed_view::<NU, NU>(NX, NX).into();
+            let pb = value_hessian * b;
+            let r_bar = r + b.transpose() * pb;
+            let s_bar = s + pb.transpose() * a;
+            let chol = r_bar.cholesky()?;
+            let gain = -chol.solve(&s_bar);
+            let mut feedforward = [Vec3::zeros(); 3];
+            let mut gradient = [Vec5::zeros(); 3];
+            for i in 0..3 {
+                // X_k+1 = f + A dx + B du - defect: the defect enters the main right-hand side only.
+                let (shifted, r_vec, q_vec) = if i == 0 {
+                    (value_gradient[0] - value_hessian * residuals.defects[k], gradients[k].fixed_rows::<NU>(NX).into_owned(), gradients[k].fixed_rows::<NX>(0).into_owned())
+                } else {
+                    (value_gradient[i], Vec3::zeros(), Vec5::zeros())
+                };
+                feedforward[i] = -chol.solve(&(r_vec + b.transpose() * shifted));
+                gradient[i] = q_vec + a.transpose() * shifted + s_bar.transpose() * feedforward[i];
+            }
+            let hessian = q + a.transpose() * value_hessian * a + s_bar.transpose() * gain;
+            factors.push(Factor { a, b, gain, feedforward, next_hessian: value_hessian, next_gradient: value_gradient });
+            value_hessian = (hessian + hessian.transpose()) * 0.5;
+            value_gradient = gradient;
+        }
+        factors.reverse();
+        let forward = |weights: [f64; 3]| -> (Vec<Vec5>, Vec<Vec3>) {
+            let mut dx = vec![Vec5::zeros(); n + 1];
+            let mut du = vec![Vec3::zeros(); n];
+            for k in 1..n {
+                let f = &factors[k - 1];
+                let feedforward = f.feedforward[0] * weights[0] + f.feedforward[1] * weights[1] + f.feedforward[2] * weights[2];
+                du[k] = f.gain * dx[k] + feedforward;
+                dx[k + 1] = f.a * dx[k] + f.b * du[k] - residuals.defects[k] * weights[0];
+            }
+            (dx, du)
+        };
+        // The step is linear in the terminal rows' multipliers eta: two more sweeps and a 2 x 2
+        // system give the eta whose step satisfies their linearization.
+        let (dx0, _) = forward([1.0, 0.0, 0.0]);
+        let (dx1, _) = forward([0.0, 1.0, 0.0]);
+        let (dx2, _) = forward([0.0, 0.0, 1.0]);
+        let m = nalgebra::Matrix2::new(dx1[n][3], dx2[n][3], dx1[n][4], dx2[n][4]);
+        let rhs = nalgebra::Vector2::new(-residuals.terminal[0] - dx0[n][3], -residuals.terminal[1] - dx0[n][4]);
+        let eta = m.lu().solve(&rhs)?;
+        let (dx, du) = forward([1.0, eta[0], eta[1]]);
+        let mut nu = vec![Vec5::zeros(); n];
+        for k in 1..n {
+            let f = &factors[k - 1];
+            nu[k] = f.next_hessian * dx[k + 1] + f.next_gradient[0] + f.next_gradient[1] * eta[0] + f.next_gradient[2] * eta[1];
+        }
+        let mut slope = 0.0;
+        let mut dt = vec![0.0; layout.bound.len()];
+        let mut dlambda = vec![0.0; layout.bound.len()];
+        for k in 1..=n {
+            let z = stacked(&dx[k], (k < n).then(|| &du[k]));
+            slope += cost_gradients[k].dot(&z);
+            for r in layout.stage(k) {
+                let (t, lambda) = (iterate.t[r], iterate.lambda[r]);
+                let change = row_dot(layout.bound[r], &eval.rows.gradient[r], &z) + residuals.gaps[r];
+                dt[r] = change;
+                dlambda[r] = (mu - lambda * t - lambda * change) / t;
+            }
+        }
+        Some(Step { dx, du, nu, eta: [eta[0], eta[1]], dt, dlambda, slope })
+    }
+}
+
+/// The largest step in (0, 1] that keeps every entry of `values + alpha * steps` at least
+/// `1 - tau` of its value.
+fn fraction_to_boundary(values: &[f64], steps: &[f64], tau: f64) -> f64 {
+    values.iter().zip(steps).filter(|(_, step)| **step < 0.0).fold(1.0, |alpha: f64, (value, step)| alpha.min(-tau * value / step))
+}
+
+/// The stationarity error of the Lagrangian at `iterate` with multipliers `nu`, `eta`.
+fn dual_infeasibility(problem: &Problem, layout: &Layout, iterate: &Iterate, eval: &Evaluation, nu: &[Vec5], eta: [f64; 2]) -> f64 {
+    let n = problem.elements;
+    let mut worst: f64 = 0.0;
+    for k in 1..=n {
+        let u = (k < n).then(|| &iterate.u[k]);
+        let (_, mut gradient, _) = problem.stage_cost(k, &iterate.x[k], u);
+        for r in layout.stage(k) {
+            gradient -= eval.rows.gradient[r] * iterate.lambda[r];
+        }
+        let mut gx: Vec5 = gradient.fixed_rows::<NX>(0).into_owned();
+        if k < n {
+            let (a, b) = problem.linearize(&iterate.x[k]);
+            let gu: Vec3 = gradient.fixed_rows::<NU>(NX) + b.transpose() * nu[k];
+            let free = if problem.elastic() { 3 } else { 2 };
+            worst = gu.iter().take(free).fold(worst, |w, g| w.max(g.abs()));
+            gx += a.transpose() * nu[k];
+        } else {
+            gx[3] += eta[0];
+            gx[4] += eta[1];
+        }
+        if k > 1 {
+            gx -= nu[k - 1];
+            worst = worst.max(gx.amax());
+        }
+    }
+    worst
+}
+
+const TERMINAL_CURVATURE: f64 = 1e3;
+/// Added to every variable's curvature: keeps steps bounded along directions nothing curves,
+/// such as the heading of a vehicle at rest once the barrier's curvature has faded. On 100 Table II
+/// cases at N_obs = 10, 97 converged and verified without it and 100 with it.
+const PROXIMAL: f64 = 1e-6;
+/// Where the guess's speeds, steering angles and controls are put, as a fraction of their bounds.
+const BOUND_PUSH: f64 = 0.99;
+/// How far above a stage's deepest overlap its slack starts, and the least slack `t` a row starts with.
+const SLACK_INIT: f64 = 0.01;
+const SLACK_FLOOR: f64 = 0.01;
+/// What an iterate that meets the primal tolerance needs of complementarity and stationarity to be
+/// returned when the solve stops early, as IPOPT's acceptable level: the verifier still checks it.
+const ACCEPTABLE_COMPLEMENTARITY: f64 = 1e-4;
+const ACCEPTABLE_DUAL: f64 = 1e-2;
+const GAMMA_THETA: f64 = 1e-5;
+const GAMMA_PHI: f64 = 1e-5;
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Acceptance {
+    /// The barrier objective fell enough along a descent direction: the filter stays as it is.
+    Objective,
+    /// The infeasibility or the objective fell enough against the current iterate.
+    Infeasibility,
+}
+
+/// IPOPT's filter test (Wachter and Biegler 2006) for a trial point `(theta, phi)` (infeasibility,
+/// barrier objective) reached with step `alpha` from `current`, whose barrier slope along the step is `slope`.
+fn filter_accepts(
+    filter: &[(f64, f64)], theta_max: f64, theta_min: f64, current: (f64, f64), trial: (f64, f64), alpha: f64, slope: f64,
+) -> Option<Acceptance> {
+    let (theta0, phi0) = current;
+    let (theta, phi) = trial;
+    if !(theta.is_finite() && phi.is_finite()) || theta > theta_max {
+        return None;
+    }
+    if filter.iter().any(|&(t, p)| theta >= t && phi >= p) {
+        return None;
+    }
+    let switching = slope < 0.0 && alpha * (-slope).powf(2.3) > theta0.powf(1.1);
+    if theta0 <= theta_min && switching {
+        return (phi <= phi0 + 1e-4 * alpha * slope).then_some(Acceptance::Objective);
+    }
+    if theta <= (1.0 - GAMMA_THETA) * theta0 || phi <= phi0 - GAMMA_PHI * theta0 {
+        // A descent step that lowered the objective leaves the filter alone, as IPOPT's f-type steps do.
+        return Some(if switching && phi <= phi0 + 1e-4 * alpha * slope { Acceptance::Objective } else { Acceptance::Infeasibility });
+    }
+    None
+}
+
+/// A backtracking filter line search from one iterate along a Newton step, with IPOPT's
+/// second-order corrections when the full step raises the infeasibility.
+struct LineSearch<'a> {
+    linearization: &'a Linearization<'a>,
+    residuals: &'a Residuals,
+    filter: &'a [(f64, f64)],
+    theta_max: f64,
+    theta_min: f64,
+}
+
+impl LineSearch<'_> {
+    fn advanced(&self, step: &Step, alpha: f64) -> (Iterate, Evaluation) {
+        let (problem, iterate) = (self.linearization.problem, self.linearization.iterate);
+        let mut trial = iterate.clone();
+        let n = problem.elements;
+        for k in 1..=n {
+            trial.x[k] += step.dx[k] * alpha;
+            if k < n {
+                trial.u[k] += step.du[k] * alpha;
+            }
+        }
+        for (t, dt) in trial.t.iter_mut().zip(&step.dt) {
+            *t += alpha * dt;
+        }
+        let eval = Evaluation::new(problem, self.linearization.layout, &trial);
+        (trial, eval)
+    }
+
+    fn run(&self, step: Step) -> Option<(Iterate, Evaluation, Step, f64, Acceptance)> {
+        let Linearization { iterate, eval, mu, .. } = *self.linearization;
+        let tau = (1.0 - mu).max(0.99);
+        let current = (eval.infeasibility(iterate), eval.barrier(iterate, mu));
+        let slope = step.slope - mu * iterate.t.iter().zip(&step.dt).map(|(t, dt)| dt / t).sum::<f64>();
+        let test = |trial: &Iterate, eval: &Evaluation, alpha: f64| {
+            let point = (eval.infeasibility(trial), eval.barrier(trial, mu));
+            (filter_accepts(self.filter, self.theta_max, self.theta_min, current, point, alpha, slope), point.0)
+        };
+        let mut alpha = fraction_to_boundary(&iterate.t, &step.dt, tau);
+        let (trial, trial_eval) = self.advanced(&step, alpha);
+        let (verdict, theta) = test(&trial, &trial_eval, alpha);
+        if let Some(kind) = verdict {
+            return Some((trial, trial_eval, step, alpha, kind));
+        }
+        if theta >= current.0 {
+            let mut rhs = self.residuals.blend(alpha, &Residuals::of(&trial_eval, &trial));
+            let mut previous = current.0;
+            for _ in 0..4 {
+                let correction = self.linearization.step(&rhs)?;
+                let reach = fraction_to_boundary(&iterate.t, &correction.dt, tau);
+                let (trial, trial_eval) = self.advanced(&correction, reach);
+                let (verdict, theta) = test(&trial, &trial_eval, alpha);
+                if let Some(kind) = verdict {
+                    return Some((trial, trial_eval, correction, reach, kind));
+                }
+                if theta > 0.99 * previous {
+                    break;
+                }
+                previous = theta;
+                rhs = rhs.blend(reach, &Residuals::of(&trial_eval, &trial));
+            }
+        }
+        while alpha > 1e-12 {
+            alpha *= 0.5;
+            let (trial, trial_eval) = self.advanced(&step, alpha);
+            if let (Some(kind), _) = test(&trial, &trial_eval, alpha) {
+                return Some((trial, trial_eval, step, alpha, kind));
+            }
+        }
+        None
+    }
+}
+
+/// Solves the problem from the guess `states` ((elements + 1) x 5) and `controls` (elements x 2).
+pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Settings) -> Result<Solution> {
+    problem.validate()?;
+    let n = problem.elements;
+    if states.len() != (n + 1) * NX || controls.len() != n * 2 {
+        return Err(Error::invalid("states", format!("the guess must have {} states and {n} controls", n + 1)));
+    }
+    if !states.iter().chain(controls).all(|value| value.is_finite()) {
+        return Err(Error::invalid("states", "the guess must be finite"));
+    }
+    let layout = Layout::new(problem);
+    let push = |value: f64, bound: f64| value.clamp(-BOUND_PUSH * bound, BOUND_PUSH * bound);
+    let start = &problem.start;
+    let mut x: Vec<Vec5> = (0..=n).map(|k| Vec5::from_column_slice(&states[k * NX..(k + 1) * NX])).collect();
+    let mut u: Vec<Vec3> = (0..n).map(|k| Vec3::new(push(controls[2 * k], problem.a_max), push(controls[2 * k + 1], problem.omega_max), 0.0)).collect();
+    x[0] = Vec5::from_column_slice(&start[..NX]);
+    u[0] = Vec3::new(start[5], start[6], 0.0);
+    x[1] = problem.advance(&x[0], &u[0]);
+    for state in x.iter_mut().skip(2) {
+        state[3] = push(state[3], problem.v_max);
+        state[4] = push(state[4], problem.phi_max);
+    }
+    let mut mu = settings.mu_init;
+    let mut iterate = Iterate { x, u, t: Vec::new(), lambda: Vec::new() };
+    let mut eval = Evaluation::new(problem, &layout, &iterate);
+    if problem.elastic() {
+        // Each stage's slack starts just above its deepest overlap, so that its rows start feasible.
+        for k in 1..n {
+            let clearances = problem.clearances(k).count();
+            let deepest = eval.rows.value[layout.start[k]..layout.start[k] + clearances].iter().fold(0.0_f64, |worst, g| worst.min(*g));
+            iterate.u[k][2] = SLACK_INIT - deepest;
+        }
+        eval = Evaluation::new(problem, &layout, &iterate);
+    }
+    iterate.t = eval.rows.value.iter().map(|g| g.max(SLACK_FLOOR)).collect();
+    iterate.lambda = iterate.t.iter().map(|t| mu / t).collect();
+    let mut nu = vec![Vec5::zeros(); n];
+    let mut eta = [0.0; 2];
+    let mut filter: Vec<(f64, f64)> = Vec::new();
+    let first_infeasibility = eval.infeasibility(&iterate).max(1.0);
+    let (theta_max, theta_min) = (1e4 * first_infeasibility, 1e-4 * first_infeasibility);
+    let rows_count = layout.bound.len().max(1);
+    let mut iterations = 0;
+    let mut last_damping: f64 = 0.0;
+    let mut acceptable: Option<(Iterate, f64)> = None;
+    let status = loop {
+        let primal = eval.max_infeasibility(&iterate);
+        let dual = dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta);
+        let multipliers: f64 = iterate.lambda.iter().sum::<f64>() + nu.iter().map(|v| v.abs().sum()).sum::<f64>();
+        let scale = (multipliers / (rows_count + NX * n) as f64).max(100.0) / 100.0;
+        let complementarity = |mu: f64| iterate.t.iter().zip(&iterate.lambda).map(|(t, l)| (t * l - mu).abs()).fold(0.0, f64::max);
+        if (dual / scale).max(primal).max(complementarity(0.0) / scale) <= settings.tolerance {
+            break Status::Converged;
+        }
+        if primal <= settings.tolerance && complementarity(0.0) <= ACCEPTABLE_COMPLEMENTARITY * scale && dual <= ACCEPTABLE_DUAL * scale {
+            acceptable = Some((iterate.clone(), eval.cost - eval.penalty));
+        }
+        // IPOPT's monotone rule: a smaller barrier once the current one's problem is solved well enough.
+        while mu > settings.tolerance / 10.0 && (dual / scale).max(primal).max(complementarity(mu) / scale) <= 10.0 * mu {
+            mu = (0.2 * mu).min(mu.powf(1.5)).max(settings.tolerance / 10.0);
+            filter.clear();
+        }
+        if iterations >= settings.max_iterations {
+            break Status::MaxIterations;
+        }
+        if settings.deadline.is_some_and(|deadline| Instant::now() >= deadline) {
+            break Status::Deadline;
+        }
+        let residuals = Residuals::of(&eval, &iterate);
+        // Inertia correction, as IPOPT's: none if the recursion's control blocks are definite,
+        // else from a third of the last correction up, eightfold each time.
+        let mut linearization = Linearization { problem, layout: &layout, iterate: &iterate, eval: &eval, nu: &nu, mu, damping: 0.0 };
+        let step = loop {
+            match linearization.step(&residuals) {
+                Some(step) => break Some(step),
+                None if linearization.damping < 1e8 => {
+                    let damping = linearization.damping;
+                    linearization.damping = if damping > 0.0 { damping * 8.0 } else if last_damping > 0.0 { (last_damping / 3.0).max(1e-12) } else { 1e-4 };
+                }
+                None => break None,
+            }
+        };
+        if linearization.damping > 0.0 {
+            last_damping = linearization.damping;
+        }
+        let Some(step) = step else { break Status::Stalled };
+        let search = LineSearch { linearization: &linearization, residuals: &residuals, filter: &filter, theta_max, theta_min };
+        let Some((mut trial, trial_eval, step, alpha, kind)) = search.run(step) else { break Status::Stalled };
+        if kind == Acceptance::Infeasibility {
+            let (theta, phi) = (eval.infeasibility(&iterate), eval.barrier(&iterate, mu));
+            filter.push(((1.0 - GAMMA_THETA) * theta, phi - GAMMA_PHI * theta));
+        }
+        let alpha_dual = fraction_to_boundary(&iterate.lambda, &step.dlambda, (1.0 - mu).max(0.99));
+        for ((lambda, dl), t) in trial.lambda.iter_mut().zip(&step.dlambda).zip(&trial.t) {
+            // Keeps each multiplier within a factor of 1e10 of its central value mu / t.
+            *lambda = (*lambda + alpha_dual * dl).clamp(mu / (1e10 * t), 1e10 * mu / t);
+        }
+        for (nu, new) in nu.iter_mut().zip(&step.nu) {
+            *nu += (new - *nu) * alpha;
+        }
+        eta = [eta[0] + alpha * (step.eta[0] - eta[0]), eta[1] + alpha * (step.eta[1] - eta[1])];
+        iterate = trial;
+        eval = trial_eval;
+        iterations += 1;
+    };
+    let (status, iterate, cost) = match (status, acceptable) {
+        (Status::Converged, _) | (_, None) => (status, iterate, eval.cost - eval.penalty),
+        (_, Some((best, cost))) => (Status::Acceptable, best, cost),
+    };
+    let states = iterate.x.iter().flat_map(|x| x.iter().copied()).collect();
+    let controls = iterate.u.iter().flat_map(|u| [u[0], u[1]]).collect();
+    Ok(Solution { status, iterations, cost, states, controls })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A 20 s plan from rest at the origin to rest at `(goal_x, goal_y)`, heading 0, past obstacles
+    /// of radius-sum `reach` parked at `parked`.
+    fn problem(goal: (f64, f64), parked: &[(f64, f64)], reach: f64) -> Problem {
+        let elements = 40;
+        let nodes = elements + 1;
+        let positions = (0..nodes).flat_map(|_| parked.iter().flat_map(|&(x, y)| [x, y])).collect();
+        Problem {
+            elements,
+            step: 20.0 / elements as f64,
+            wheelbase: 2.8,
+            start: [0.0; 7],
+            target: [goal.0, goal.1, 0.0, 0.0, 0.0],
+            v_max: 1.0,
+            phi_max: 0.7,
+            a_max: 0.5,
+            omega_max: 0.5,
+            disc_offsets: vec![1.4],
+            centre_offset: 1.4,
+            map: Some([-10.0, 40.0, -10.0, 10.0]),
+            obstacles: parked.len(),
+            positions,
+            distances: vec![reach; nodes * parked.len()],
+            terminal_positions: Vec::new(),
+            terminal_distances: Vec::new(),
+            regularization: 0.0,
+            slack_penalty: Some(1e3),
+        }
+    }
+
+    /// A straight guess from the start to the goal at constant speed, controls zero.
+    fn guess(problem: &Problem) -> (Vec<f64>, Vec<f64>) {
+        let n = problem.elements;
+        let (gx, gy) = (problem.target[0], problem.target[1]);
+        let states = (0..=n).flat_map(|k| {
+            let s = k as f64 / n as f64;
+            [s * gx, s * gy, 0.0, 0.5, 0.0]
+        });
+        (states.collect(), vec![0.0; 2 * n])
+    }
+
+    fn settings() -> Settings {
+        Settings { max_iterations: 300, tolerance: 1e-6, mu_init: 0.1, deadline: None }
+    }
+
+    /// The largest violation of the dynamics, the bounds and the terminal rows by a solution.
+    fn violation(problem: &Problem, solution: &Solution) -> f64 {
+        let n = problem.elements;
+        let x: Vec<Vec5> = solution.states.chunks(NX).map(Vec5::from_column_slice).collect();
+        let mut worst: f64 = 0.0;
+        for k in 0..n {
+            let u = Vec3::new(solution.controls[2 * k], solution.controls[2 * k + 1], 0.0);
+            worst = worst.max((x[k + 1] - problem.advance(&x[k], &u)).amax());
+            worst = worst.max(u[0].abs() - problem.a_max).max(u[1].abs() - problem.omega_max);
+        }
+        for state in &x {
+            worst = worst.max(state[3].abs() - problem.v_max).max(state[4].abs() - problem.phi_max);
+        }
+        worst.max((x[n][3] - problem.target[3]).abs()).max((x[n][4] - problem.target[4]).abs())
+    }
+
+    fn clearance_at(problem: &Problem, solution: &Solution, k: usize, obstacle: usize) -> f64 {
+        let x = Vec5::from_column_slice(&solution.states[k * NX..(k + 1) * NX]);
+        let at = 2 * (k * problem.obstacles + obstacle);
+        let centre = [problem.positions[at], problem.positions[at + 1]];
+        clearance(&x, problem.disc_offsets[0], centre, problem.distances[k * problem.obstacles + obstacle]).0
+    }
+
+    #[test]
+    fn reaches_a_goal_in_free_space_and_keeps_every_row() {
+        let problem = problem((12.0, 2.0), &[], 0.0);
+        let (states, controls) = guess(&problem);
+        let solution = solve(&problem, &states, &controls, &settings()).unwrap();
+        assert_eq!(solution.status, Status::Converged);
+        assert!(violation(&problem, &solution) < 1e-6, "violation {}", violation(&problem, &solution));
+        // 12.2 m in 20 s from rest to rest is well within reach: the cost (5) vanishes.
+        assert!(solution.cost < 1e-6, "cost {}", solution.cost);
+        let last = &solution.states[problem.elements * NX..];
+        assert!((last[0] - 12.0).abs() < 1e-3 && (last[1] - 2.0).abs() < 1e-3 && last[2].abs() < 1e-3, "{last:?}");
+    }
+
+    #[test]
+    fn goes_around_an_obstacle_on_the_straight_line() {
+        // A parked obstacle whose circle (with the vehicle's) covers the line to the goal.
+        let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
+        let (states, controls) = guess(&problem);
+        let solution = solve(&problem, &states, &controls, &settings()).unwrap();
+        assert_eq!(solution.status, Status::Converged);
+        assert!(violation(&problem, &solution) < 1e-6);
+        let worst = (1..=problem.elements).map(|k| clearance_at(&problem, &solution, k, 0)).fold(f64::INFINITY, f64::min);
+        assert!(worst > -1e-6, "clearance {worst}");
+        assert!(solution.cost < 1e-4, "cost {}", solution.cost);
+    }
+
+    #[test]
+    fn a_goal_out_of_reach_ends_as_near_as_the_bounds_allow() {
+        // 30 m in 20 s from rest to rest at 1 m/s and 0.5 m/s^2 is out of reach: at most 20 - 2 = 18 m.
+        let problem = problem((30.0, 0.0), &[], 0.0);
+        let (states, controls) = guess(&problem);
+        let solution = solve(&problem, &states, &controls, &settings()).unwrap();
+        assert_eq!(solution.status, Status::Converged);
+        let reached = solution.states[problem.elements * NX];
+        assert!((17.0..18.0 + 1e-6).contains(&reached), "reached x = {reached}");
+        assert!((solution.cost - (30.0 - reached).powi(2)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn malformed_input_is_an_error_not_a_panic() {
+        let problem = problem((5.0, 0.0), &[(3.0, 0.0)], 2.0);
+        let (states, controls) = guess(&problem);
+        assert!(solve(&problem, &states[1..], &controls, &settings()).is_err());
+        let mut nan = states.clone();
+        nan[7] = f64::NAN;
+        assert!(solve(&problem, &nan, &controls, &settings()).is_err());
+        let short = Problem { distances: vec![2.0; 3], ..problem.clone() };
+        assert!(solve(&short, &states, &controls, &settings()).is_err());
+        let flat = Problem { elements: 1, ..problem };
+        assert!(solve(&flat, &states, &controls, &settings()).is_err());
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Whatever the goal and the parked obstacles, the solver returns, and a converged
+        /// solution keeps the dynamics, the bounds and the terminal rows.
+        #[test]
+        fn converged_solutions_are_feasible(
+            gx in 2.0..25.0f64, gy in -6.0..6.0f64,
+            parked in proptest::collection::vec((2.0..30.0f64, -8.0..8.0f64), 0..4),
+        ) {
+            let problem = problem((gx, gy), &parked, 2.5);
+            let (states, controls) = guess(&problem);
+            let solution = solve(&problem, &states, &controls, &Settings { max_iterations: 150, ..settings() }).unwrap();
+            if solution.status == Status::Converged {
+                prop_assert!(violation(&problem, &solution) < 1e-5, "violation {}", violation(&problem, &solution));
+            }
+            prop_assert!(solution.states.iter().all(|v| v.is_finite()));
+        }
+    }
+}
