@@ -103,7 +103,7 @@ def test_distance_rows_are_the_squared_rows_in_fewer_iterations() -> None:
     # The same constraint set in two forms: from the same warm start both reach the same optimum,
     # the distance rows with fewer iterations where the squared rows' long gradients slow fatrop.
     plans = {
-        form: Planner(PlannerSettings(ocp=OcpSettings(collision_rows=form))).plan(table2_case(10, 2)) for form in ("distance", "squared")
+        form: Planner(PlannerSettings(ocp=OcpSettings(solver="fatrop", collision_rows=form))).plan(table2_case(10, 2)) for form in ("distance", "squared")
     }
     distance, squared = plans["distance"], plans["squared"]
     assert distance.success and squared.success
@@ -163,10 +163,10 @@ def test_solvers_are_built_once_per_shape_and_both_solvers_work() -> None:
     shape = ProblemShape.of(first, planner.settings.ocp)
     assert shape == ProblemShape.of(second, planner.settings.ocp) and planner.solver_count(shape) == 1
     assert planner.plan(second).stage2.build_time_s == 0.0
-    fatrop = FSTO.plan(first)
+    riccati = FSTO.plan(first)
     ipopt = planner.plan(first)
-    assert fatrop.stage2.solver == "fatrop" and ipopt.stage2.solver == "ipopt"
-    assert fatrop.stage2.cost == pytest.approx(ipopt.stage2.cost, rel=1e-4, abs=1e-6)
+    assert riccati.stage2.solver == "riccati" and ipopt.stage2.solver == "ipopt"
+    assert riccati.stage2.cost == pytest.approx(ipopt.stage2.cost, rel=1e-4, abs=1e-6)
     assert plan(first).to_dict()["trajectory"] == FSTO.plan(first).to_dict()["trajectory"]
 
 
@@ -252,8 +252,9 @@ def test_guess_respects_bounds_and_starts_at_the_start(steps: list[tuple[float, 
 
 def test_budgets_cut_plans_short_honestly() -> None:
     planner = Planner()
-    # 6 fatrop caps, the IPOPT fallback and fatrop on the retry's 160 elements
-    assert planner.prepare([3]) == 8 and planner.prepare([3]) == 0
+    # The Riccati solver, 6 caps of the fatrop fallback, the IPOPT one and the Riccati solver on
+    # the retry's 160 elements
+    assert planner.prepare([3]) == 9 and planner.prepare([3]) == 0
     scenario = table2_case(3, 1)
     unhurried = planner.plan(scenario, budget_s=30.0)
     reference = planner.plan(scenario)
@@ -285,10 +286,11 @@ def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -
     # Table II case (10, 484): from every forward rough path, whatever the start wait, Stage 2
     # converges with slack left inside an obstacle; a rough path that steps sideways in place
     # (move (0, 1)) leads it to a verified trajectory.
-    scenario = table2_case(10, 484)
-    forward = Planner(PlannerSettings(retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
+    # Pinned to fatrop, whose optimum from each rough path this history describes.
+    scenario, fatrop = table2_case(10, 484), OcpSettings(solver="fatrop")
+    forward = Planner(PlannerSettings(ocp=fatrop, retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
     assert forward.status is PlanStatus.VERIFICATION_FAILED and forward.stage1.retries == 3, forward.summary()
-    result = FSTO.plan(scenario)
+    result = Planner(PlannerSettings(ocp=fatrop)).plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 4, result.summary()
     path = result.stage1.path
     assert path is not None
@@ -396,7 +398,8 @@ def test_prepare_solves_once_with_each_solver_a_plan_without_budget_uses(monkeyp
 
     monkeypatch.setattr(TrajectoryProblem, "solve", counted)
     planner = Planner()
-    # Six fatrop caps, the IPOPT fallback and fatrop on 160 elements are built; the uncapped ones
-    # solve once, so their first-solve allocations happen here and not in a plan.
-    assert planner.prepare([2]) == 8 and sorted(solved) == ["fatrop", "fatrop", "ipopt"]
-    assert planner.prepare([2]) == 0 and len(solved) == 3
+    # The Riccati solver, six caps of the fatrop fallback, the IPOPT one and the Riccati solver on
+    # 160 elements are built; the uncapped ones solve once, so their first-solve allocations
+    # happen here and not in a plan.
+    assert planner.prepare([2]) == 9 and sorted(solved) == ["fatrop", "ipopt", "riccati", "riccati"]
+    assert planner.prepare([2]) == 0 and len(solved) == 4

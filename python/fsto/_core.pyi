@@ -14,6 +14,7 @@ __all__ = [
     "Occupancy",
     "SearchResult",
     "SearchStatus",
+    "SolverDuals",
     "rasterize",
     "search",
     "solve_trajectory",
@@ -124,6 +125,9 @@ class SearchResult:
     @property
     def time_s(self) -> float: ...
 
+@final
+class SolverDuals: ...
+
 def rasterize(
     grid: Grid,
     times: npt.ArrayLike,
@@ -174,4 +178,5 @@ def solve_trajectory(
     tolerance: float,
     mu_init: float,
     time_limit_s: float | None = None,
-) -> tuple[str, int, float, npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+    warm: tuple[SolverDuals, int] | None = None,
+) -> tuple[str, int, float, npt.NDArray[np.float64], npt.NDArray[np.float64], SolverDuals]: ...

@@ -24,7 +24,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
-from fsto._core import solve_trajectory
+from fsto._core import SolverDuals, solve_trajectory
 from fsto.errors import InvalidInputError, SolverError
 from fsto.model import FloatArray, Scenario
 
@@ -55,7 +55,14 @@ FATROP_MU_INIT = 3.0
 # 0.001 and 99.7 % from 0.0001, median 22.1 / 24.4 / 23.2 ms, p90 67.4 / 63.0 / 48.9 ms.
 # CasADi's fatrop interface takes primal values only, no multipliers.
 WARM_MU_INIT = 0.0001
+# The Riccati solver's initial barrier parameter, and the one it restarts from when the first solve
+# does not converge. Alone on 300 Table II cases at N_obs = 10, from 0.1 the solver verified 285,
+# from 0.03 285 and from 0.01 282, at median 40, 43 and 48 iterations. Of the 32 cases at N_obs =
+# 7-10 of 500 that it left without a verified plan from 0.1, a restart from 0.3, 1, 3 or 10 converged
+# to verified plans in 25 to 27 (10: 27, at a median of 10.8 ms, 51.8 ms at most), fatrop in 30 at
+# a median of 55 ms (434 ms at most).
 RICCATI_MU_INIT = 0.1
+RICCATI_RESTART_MU = 10.0
 
 
 @dataclass(frozen=True)
@@ -65,9 +72,13 @@ class OcpSettings:
     Collision rows cover the vehicle's footprint (:meth:`fsto.Vehicle.footprint`): the paper's
     covering circle, or several discs along the body.
 
-    ``elements``: NE of Table I. ``solver``: the interior-point method; fatrop, which exploits the
-    stage structure, is the default because it solved as often as IPOPT at a third of the time on
-    the Table II cases (``benches/plan_latency.py``). ``continuous_safety``: raise
+    ``elements``: NE of Table I. ``solver``: the interior-point method. "riccati", fsto's own (in
+    Rust: exact Hessian, Newton steps by a Riccati recursion over the elements, a filter line
+    search), is the default: on the Table II cases it verified as often as fatrop at a fifth of
+    the time, and fatrop (CasADi's, which also exploits the stage structure) as often as IPOPT at a
+    third of its time (``benches/plan_latency.py``). "riccati" imposes distance rows only.
+    ``barrier_init``: the Riccati solver's initial barrier parameter; when that solve fails it
+    restarts once from ``restart_barrier`` (None: no restart) before the fallbacks. ``continuous_safety``: raise
     the distance each node must keep so that the motion between nodes, with the ego linear and the
     obstacles on their true trajectories, stays clear (off = the paper's node-only constraint (2)).
     ``safety_margin`` (m) is kept on top of that. ``keep_in_map``: the covering circle's centre G
@@ -100,7 +111,7 @@ class OcpSettings:
     """
 
     elements: int = 80
-    solver: Solver = "fatrop"
+    solver: Solver = "riccati"
     continuous_safety: bool = True
     safety_margin: float = 0.005
     keep_in_map: bool = True
@@ -110,10 +121,12 @@ class OcpSettings:
     collision_rows: CollisionRows = "distance"
     elastic: bool = True
     elastic_penalty: float = 1e3
-    fallback: tuple[Solver, ...] = ("ipopt",)
+    fallback: tuple[Solver, ...] = ("fatrop", "ipopt")
     fallback_iterations: int = 1000
     terminal_safety: float = 0.0
     terminal_samples: int = 21
+    barrier_init: float = RICCATI_MU_INIT
+    restart_barrier: float | None = RICCATI_RESTART_MU
 
     def __post_init__(self) -> None:
         if not isinstance(self.elements, int) or self.elements < 2:
@@ -134,13 +147,17 @@ class OcpSettings:
             raise ValueError("the riccati solver imposes distance collision rows only; use collision_rows='distance' or another solver")
         if not isinstance(self.terminal_samples, int) or self.terminal_samples < 2:
             raise ValueError(f"terminal_samples must be an integer >= 2, got {self.terminal_samples!r}")
+        if not (math.isfinite(self.barrier_init) and self.barrier_init > 0) or not (self.restart_barrier is None or (math.isfinite(self.restart_barrier) and self.restart_barrier > 0)):
+            raise ValueError(f"barrier_init and restart_barrier must be finite and > 0, got {self.barrier_init} and {self.restart_barrier}")
         if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:
             raise ValueError(f"elastic_penalty must be finite and > 0, got {self.elastic_penalty}")
 
     def attempts(self) -> list[OcpSettings]:
-        """The solves a plan tries in turn: these settings, then each fallback solver with the
-        fallback's iteration cap."""
-        return [self, *(replace(self, solver=solver, max_iterations=self.fallback_iterations) for solver in self.fallback)]
+        """The solves a plan tries in turn: these settings, for the Riccati solver a restart from
+        ``restart_barrier``, then each other fallback solver with the fallback's iteration cap."""
+        restart = [replace(self, barrier_init=self.restart_barrier)] if self.solver == "riccati" and self.restart_barrier is not None else []
+        others = [solver for solver in self.fallback if solver != self.solver]
+        return [self, *restart, *(replace(self, solver=solver, max_iterations=self.fallback_iterations) for solver in dict.fromkeys(others))]
 
     @classmethod
     def paper(cls, solver: Solver = "ipopt") -> OcpSettings:
@@ -182,17 +199,21 @@ class ProblemShape:
 
 @dataclass(frozen=True)
 class Guess:
-    """Initial values for every NLP variable: states (NE + 1, 5) and controls (NE, 2)."""
+    """Initial values for every NLP variable: states (NE + 1, 5) and controls (NE, 2). ``duals``:
+    the Riccati solver's slacks and multipliers at a solution of the same shape and how many
+    elements this guess shifts it by; that solver then starts its duals there too."""
 
     states: FloatArray
     controls: FloatArray
+    duals: tuple[SolverDuals, int] | None = None
 
 
 @dataclass(frozen=True)
 class OcpSolution:
     """A solve's outcome. ``cost``: the objective without the elastic slacks' penalty, that is the
     paper's cost (5) plus any regularization; a verified trajectory may keep slack within the
-    margins its rows hold beyond the true clearance, which is no collision."""
+    margins its rows hold beyond the true clearance, which is no collision. ``duals``: the Riccati
+    solver's, for a later warm start (:class:`Guess`)."""
 
     converged: bool
     return_status: str
@@ -201,6 +222,7 @@ class OcpSolution:
     states: FloatArray
     controls: FloatArray
     time_s: float
+    duals: SolverDuals | None = None
 
 
 def collision_row(squared_gap: Any, distance: Any, form: CollisionRows) -> Any:
@@ -470,7 +492,7 @@ class TrajectoryProblem:
             inset = self._check_inset(scenario, settings)
             area = (bounds.x_min + inset, bounds.x_max - inset, bounds.y_min + inset, bounds.y_max - inset)
         started = time.perf_counter()
-        status, iterations, cost, states, controls = solve_trajectory(
+        status, iterations, cost, states, controls, duals = solve_trajectory(
             guess.states, guess.controls,
             step=scenario.horizon / self.shape.elements, wheelbase=vehicle.wheelbase,
             start=(start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega), target=(goal.x, goal.y, goal.theta, goal.v, goal.phi),
@@ -479,10 +501,10 @@ class TrajectoryProblem:
             positions=positions.transpose(1, 0, 2), distances=distances.transpose(2, 0, 1),
             terminal_positions=terminal_positions.transpose(1, 0, 2), terminal_distances=terminal_distances.transpose(2, 0, 1),
             regularization=settings.regularization, slack_penalty=settings.elastic_penalty if self.shape.elastic else None,
-            max_iterations=self.shape.max_iterations, tolerance=self.shape.tolerance, mu_init=WARM_MU_INIT if self.shape.warm else RICCATI_MU_INIT,
-            time_limit_s=None if deadline is None else max(deadline - started, 0.0),
+            max_iterations=self.shape.max_iterations, tolerance=self.shape.tolerance, mu_init=WARM_MU_INIT if self.shape.warm else settings.barrier_init,
+            time_limit_s=None if deadline is None else max(deadline - started, 0.0), warm=guess.duals,
         )
-        return OcpSolution(status in ("converged", "acceptable"), status, iterations, cost, states, controls, time.perf_counter() - started)
+        return OcpSolution(status in ("converged", "acceptable"), status, iterations, cost, states, controls, time.perf_counter() - started, duals)
 
     def _row_bounds(self, scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
         lower, upper = self._lower_g.copy(), self._upper_g.copy()

@@ -381,7 +381,7 @@ class Planner:
             status = PlanStatus.VERIFICATION_FAILED
         else:
             status = PlanStatus.SUCCESS
-        return PlanResult(status, stage1, stage2, trajectory, verification, *total.read())
+        return PlanResult(status, stage1, stage2, trajectory, verification, *total.read(), duals=solution.duals)
 
     # --- solving on a watched thread -------------------------------------------------------
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from fsto._core import SolverDuals
 from fsto.errors import FstoError, InvalidInputError
 from fsto.model import FloatArray, Obstacle, Scenario, Shifted, State
 from fsto.ocp import Guess
@@ -164,7 +165,8 @@ class Replanner:
         control = np.array([scenario.start.a, scenario.start.omega])
         executed_states: list[FloatArray] = [state]
         executed_controls: list[FloatArray] = []
-        last_plan: tuple[int, Trajectory] | None = None  # (cycle it was made in, its trajectory)
+        # The cycle the last verified plan was made in, its trajectory and its solver's duals.
+        last_plan: tuple[int, Trajectory, SolverDuals | None] | None = None
         cycles: list[Cycle] = []
         for cycle in range(cycles_count):
             now = cycle * settings.period
@@ -172,12 +174,12 @@ class Replanner:
             result, error = None, ""
             try:
                 world = _cycle_scenario(scenario, now, state, control, drift)
-                guess = None if last_plan is None else _shifted_guess(last_plan[1], steps * (cycle - last_plan[0]))
+                guess = None if last_plan is None else _shifted_guess(last_plan[1], last_plan[2], steps * (cycle - last_plan[0]))
                 result = self.planner.plan(world, budget_s=settings.budget_s, warm_start=guess)
             except FstoError as err:
                 error = str(err)
             if result is not None and result.success and result.trajectory is not None:
-                last_plan, executed = (cycle, result.trajectory), "plan"
+                last_plan, executed = (cycle, result.trajectory, result.duals), "plan"
             elif last_plan is not None and steps * (cycle - last_plan[0] + 1) <= elements:
                 executed = "previous"
             else:
@@ -228,14 +230,15 @@ def _cycle_scenario(scenario: Scenario, now: float, state: FloatArray, control: 
     return replace(scenario, start=start, obstacles=obstacles)
 
 
-def _shifted_guess(trajectory: Trajectory, steps: int) -> Guess:
-    """The previous plan ``steps`` elements on, its last state held for the elements it lacks."""
+def _shifted_guess(trajectory: Trajectory, duals: SolverDuals | None, steps: int) -> Guess:
+    """The previous plan ``steps`` elements on, its last state held for the elements it lacks,
+    with its solver's duals shifted alike."""
     states, controls = trajectory.states, trajectory.controls
     pad = min(steps, len(controls))
     states = np.vstack([states[pad:], np.repeat(states[-1:], pad, axis=0)])
     states[len(states) - pad :, 3] = 0.0  # held means standing still
     controls = np.vstack([controls[pad:], np.zeros((pad, 2))])
-    return Guess(states, controls)
+    return Guess(states, controls, None if duals is None else (duals, steps))
 
 
 def _brake(scenario: Scenario, state: FloatArray, h: float, steps: int) -> tuple[FloatArray, FloatArray]:

@@ -9,12 +9,13 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path as Path_
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from enum import Enum
 from typing import Any
 
 import numpy as np
 
+from fsto._core import SolverDuals
 from fsto.errors import InvalidInputError, PlanningFailedError
 from fsto.model import FloatArray, arrays_equal
 from fsto.verify import Verification
@@ -150,6 +151,9 @@ class Stage2Report:
 
 @dataclass(frozen=True)
 class PlanResult:
+    """``duals``: the Riccati solver's slacks and multipliers at the trajectory, which a replan
+    shifted in time starts from (:class:`fsto.ocp.Guess`); not part of the JSON form."""
+
     status: PlanStatus
     stage1: Stage1Report
     stage2: Stage2Report
@@ -157,6 +161,7 @@ class PlanResult:
     verification: Verification | None = None
     time_s: float = 0.0
     cpu_s: float = 0.0
+    duals: SolverDuals | None = field(default=None, compare=False, repr=False)
 
     @property
     def success(self) -> bool:

@@ -11,7 +11,7 @@ use pyo3::types::PyType;
 
 use crate::error::Error;
 use crate::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
-use crate::interior_point::{self, Problem};
+use crate::interior_point::{self, Duals, Problem, WarmStart};
 use crate::raster::{self, Ego, Mode, Obstacles};
 use crate::search::{MoveSet, SearchParams, Status};
 
@@ -405,17 +405,23 @@ fn search(
     })
 }
 
-/// `(status, iterations, cost, states, controls)` of a Stage 2 solve.
-type TrajectorySolution<'py> = (&'static str, usize, f64, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+/// The Riccati solver's slacks and multipliers at a solution, for a later solve to start from.
+#[pyclass(name = "SolverDuals", module = "fsto._core", frozen)]
+pub struct PySolverDuals {
+    inner: Duals,
+}
+
+/// `(status, iterations, cost, states, controls, duals)` of a Stage 2 solve.
+type TrajectorySolution<'py> = (&'static str, usize, f64, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, PySolverDuals);
 
 /// Solves Stage 2's problem by the Riccati interior-point method from the guess `states`
 /// ((elements + 1) x 5) and `controls` (elements x 2). Obstacle `positions` are (nodes, obstacles, 2),
 /// `distances` (nodes, discs, obstacles); the terminal ones the same over their samples. Returns
-/// `(status, iterations, cost, states, controls)`, status one of "converged", "acceptable", "max_iterations",
+/// `(status, iterations, cost, states, controls, duals)`, status one of "converged", "acceptable", "max_iterations",
 /// "deadline" and "stalled".
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (states, controls, *, step, wheelbase, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, max_iterations, tolerance, mu_init, time_limit_s = None))]
+#[pyo3(signature = (states, controls, *, step, wheelbase, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, max_iterations, tolerance, mu_init, time_limit_s = None, warm = None))]
 fn solve_trajectory<'py>(
     py: Python<'py>,
     states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
@@ -441,6 +447,7 @@ fn solve_trajectory<'py>(
     tolerance: f64,
     mu_init: f64,
     time_limit_s: Option<f64>,
+    warm: Option<(PyRef<'py, PySolverDuals>, usize)>,
 ) -> PyResult<TrajectorySolution<'py>> {
     let (states, state_shape) = owned(py, "states", &states, 2)?;
     let (controls, _) = owned(py, "controls", &controls, 2)?;
@@ -460,7 +467,12 @@ fn solve_trajectory<'py>(
         obstacles: position_shape[1], positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty,
     };
     let settings = interior_point::Settings { max_iterations, tolerance, mu_init, deadline };
-    let solution = detached(py, move || interior_point::solve(&problem, &states, &controls, &settings))?;
+    // The duals are copied too: the solve runs without the GIL.
+    let warm = warm.map(|(duals, shift)| (duals.inner.clone(), shift));
+    let solution = detached(py, move || {
+        let warm = warm.as_ref().map(|(duals, shift)| WarmStart { duals, shift: *shift });
+        interior_point::solve(&problem, &states, &controls, &settings, warm)
+    })?;
     let status = match solution.status {
         interior_point::Status::Converged => "converged",
         interior_point::Status::Acceptable => "acceptable",
@@ -470,7 +482,7 @@ fn solve_trajectory<'py>(
     };
     let states = Array2::from_shape_vec((elements + 1, interior_point::NX), solution.states).map_err(|err| raise(py, "FstoError", err.to_string()))?;
     let controls = Array2::from_shape_vec((elements, 2), solution.controls).map_err(|err| raise(py, "FstoError", err.to_string()))?;
-    Ok((status, solution.iterations, solution.cost, states.into_pyarray(py), controls.into_pyarray(py)))
+    Ok((status, solution.iterations, solution.cost, states.into_pyarray(py), controls.into_pyarray(py), PySolverDuals { inner: solution.duals }))
 }
 
 #[pymodule]
@@ -483,6 +495,7 @@ fn core_module(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyOccupancy>()?;
     module.add_class::<PySearchStatus>()?;
     module.add_class::<PySearchResult>()?;
+    module.add_class::<PySolverDuals>()?;
     module.add_function(wrap_pyfunction!(rasterize, module)?)?;
     module.add_function(wrap_pyfunction!(search, module)?)?;
     module.add_function(wrap_pyfunction!(solve_trajectory, module)?)?;

@@ -97,6 +97,28 @@ pub struct Solution {
     /// (elements + 1) x 5 and elements x 2, row-major.
     pub states: Vec<f64>,
     pub controls: Vec<f64>,
+    pub duals: Duals,
+}
+
+/// The solver's own variables at a solution besides the states and controls: each element's
+/// elastic slack, each row's multiplier, the multipliers of the dynamics and of the terminal
+/// rows, and the barrier parameter. A later solve of the same shape, shifted in time,
+/// starts from them ([`WarmStart`]).
+#[derive(Clone, Debug)]
+pub struct Duals {
+    shape: [usize; 4],
+    slacks: Vec<f64>,
+    lambda: Vec<f64>,
+    nu: Vec<Vec5>,
+    eta: [f64; 2],
+    mu: f64,
+}
+
+/// Start the duals from a previous solution `shift` elements earlier.
+#[derive(Clone, Copy, Debug)]
+pub struct WarmStart<'a> {
+    pub duals: &'a Duals,
+    pub shift: usize,
 }
 
 /// Row values `g(z) >= 0` and their gradients over `[X_k, U_k]`, stage after stage.
@@ -150,6 +172,15 @@ impl Layout {
 
     fn stage(&self, k: usize) -> std::ops::Range<usize> {
         self.start[k]..self.start[k + 1]
+    }
+
+    /// How many rows stage k has of each kind, in their order: clearances, map, state bounds,
+    /// control bounds, slack.
+    fn kinds(problem: &Problem, k: usize) -> [usize; 5] {
+        let n = problem.elements;
+        let map = if k > 1 && problem.map.is_some() { 4 } else { 0 };
+        let (state, control) = (if k > 1 { 4 } else { 0 }, if k < n { 4 } else { 0 });
+        [problem.clearances(k).count(), map, state, control, usize::from(k < n && problem.elastic())]
     }
 }
 
@@ -676,13 +707,25 @@ const TERMINAL_CURVATURE: f64 = 1e3;
 const PROXIMAL: f64 = 1e-6;
 /// Where the guess's speeds, steering angles and controls are put, as a fraction of their bounds.
 const BOUND_PUSH: f64 = 0.99;
+const WARM_BOUND_PUSH: f64 = 1.0 - 1e-9;
 /// How far above a stage's deepest overlap its slack starts, and the least slack `t` a row starts with.
 const SLACK_INIT: f64 = 0.01;
 const SLACK_FLOOR: f64 = 0.01;
+/// The least slack `t` a row starts with from a warm start: its value, however small.
+const WARM_FLOOR: f64 = 1e-8;
+/// The most a warm-started row's complementarity `t * lambda` may exceed the barrier parameter
+/// by, and the value below which a row counts as still on its bound.
+const WARM_COMPLEMENTARITY: f64 = 10.0;
+const WARM_ACTIVE: f64 = 1e-4;
 /// What an iterate that meets the primal tolerance needs of complementarity and stationarity to be
 /// returned when the solve stops early, as IPOPT's acceptable level: the verifier still checks it.
 const ACCEPTABLE_COMPLEMENTARITY: f64 = 1e-4;
 const ACCEPTABLE_DUAL: f64 = 1e-2;
+/// How many acceptable iterates in a row end the solve as acceptable (IPOPT's acceptable_iter).
+const ACCEPTABLE_ITERATIONS: usize = 5;
+/// The stationarity error the tolerance allows, as a multiple of it: the Lagrangian's gradient
+/// carries the elastic penalty's 1e3 per metre, against which 1e-6 is rounding.
+const DUAL_TOLERANCE: f64 = 100.0;
 const GAMMA_THETA: f64 = 1e-5;
 const GAMMA_PHI: f64 = 1e-5;
 
@@ -791,7 +834,7 @@ impl LineSearch<'_> {
 }
 
 /// Solves the problem from the guess `states` ((elements + 1) x 5) and `controls` (elements x 2).
-pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Settings) -> Result<Solution> {
+pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Settings, warm: Option<WarmStart<'_>>) -> Result<Solution> {
     problem.validate()?;
     let n = problem.elements;
     if states.len() != (n + 1) * NX || controls.len() != n * 2 {
@@ -801,7 +844,10 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         return Err(Error::invalid("states", "the guess must be finite"));
     }
     let layout = Layout::new(problem);
-    let push = |value: f64, bound: f64| value.clamp(-BOUND_PUSH * bound, BOUND_PUSH * bound);
+    let shape = [n, problem.obstacles, problem.discs(), layout.bound.len()];
+    // A warm start comes from a solution whose bounds hold to rounding: it stays where it is.
+    let inside = if warm.is_some() { WARM_BOUND_PUSH } else { BOUND_PUSH };
+    let push = |value: f64, bound: f64| value.clamp(-inside * bound, inside * bound);
     let start = &problem.start;
     let mut x: Vec<Vec5> = (0..=n).map(|k| Vec5::from_column_slice(&states[k * NX..(k + 1) * NX])).collect();
     let mut u: Vec<Vec3> = (0..n).map(|k| Vec3::new(push(controls[2 * k], problem.a_max), push(controls[2 * k + 1], problem.omega_max), 0.0)).collect();
@@ -828,6 +874,30 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     iterate.lambda = iterate.t.iter().map(|t| mu / t).collect();
     let mut nu = vec![Vec5::zeros(); n];
     let mut eta = [0.0; 2];
+    if let Some(warm) = warm.filter(|warm| warm.duals.shape == shape) {
+        let (previous_mu, copied) = warm_start(problem, &layout, &mut iterate, &mut nu, &mut eta, warm);
+        eval = Evaluation::new(problem, &layout, &iterate);
+        for (t, &g) in iterate.t.iter_mut().zip(&eval.rows.value) {
+            *t = g.max(WARM_FLOOR);
+        }
+        // Where the shift left the previous solution feasible the barrier carries on from where
+        // it ended; the further from feasible, the larger it starts, up to `mu_init`.
+        mu = eval.max_infeasibility(&iterate).min(mu).max(previous_mu);
+        let most = WARM_COMPLEMENTARITY * mu;
+        for (((t, lambda), &g), copied) in iterate.t.iter_mut().zip(iterate.lambda.iter_mut()).zip(&eval.rows.value).zip(copied) {
+            if !copied {
+                *lambda = mu / *t;
+            } else if *t * *lambda > most {
+                // A row still on its bound keeps its multiplier and takes a slack that fits it,
+                // a row the shift moved off its bound a multiplier that fits its slack.
+                if g <= WARM_ACTIVE {
+                    *t = (most / *lambda).max(WARM_FLOOR * 1e-6);
+                } else {
+                    *lambda = most / *t;
+                }
+            }
+        }
+    }
     let mut filter: Vec<(f64, f64)> = Vec::new();
     let first_infeasibility = eval.infeasibility(&iterate).max(1.0);
     let (theta_max, theta_min) = (1e4 * first_infeasibility, 1e-4 * first_infeasibility);
@@ -835,20 +905,29 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     let mut iterations = 0;
     let mut last_damping: f64 = 0.0;
     let mut acceptable: Option<(Iterate, f64)> = None;
+    let mut acceptable_streak = 0;
     let status = loop {
         let primal = eval.max_infeasibility(&iterate);
         let dual = dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta);
         let multipliers: f64 = iterate.lambda.iter().sum::<f64>() + nu.iter().map(|v| v.abs().sum()).sum::<f64>();
         let scale = (multipliers / (rows_count + NX * n) as f64).max(100.0) / 100.0;
         let complementarity = |mu: f64| iterate.t.iter().zip(&iterate.lambda).map(|(t, l)| (t * l - mu).abs()).fold(0.0, f64::max);
-        if (dual / scale).max(primal).max(complementarity(0.0) / scale) <= settings.tolerance {
+        // The stationarity error is measured against the tolerance times DUAL_TOLERANCE.
+        let error = |mu: f64| (dual / (DUAL_TOLERANCE * scale)).max(primal).max(complementarity(mu) / scale);
+        if error(0.0) <= settings.tolerance {
             break Status::Converged;
         }
         if primal <= settings.tolerance && complementarity(0.0) <= ACCEPTABLE_COMPLEMENTARITY * scale && dual <= ACCEPTABLE_DUAL * scale {
             acceptable = Some((iterate.clone(), eval.cost - eval.penalty));
+            acceptable_streak += 1;
+            if acceptable_streak >= ACCEPTABLE_ITERATIONS {
+                break Status::Acceptable;
+            }
+        } else {
+            acceptable_streak = 0;
         }
         // IPOPT's monotone rule: a smaller barrier once the current one's problem is solved well enough.
-        while mu > settings.tolerance / 10.0 && (dual / scale).max(primal).max(complementarity(mu) / scale) <= 10.0 * mu {
+        while mu > settings.tolerance / 10.0 && error(mu) <= 10.0 * mu {
             mu = (0.2 * mu).min(mu.powf(1.5)).max(settings.tolerance / 10.0);
             filter.clear();
         }
@@ -901,7 +980,38 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     };
     let states = iterate.x.iter().flat_map(|x| x.iter().copied()).collect();
     let controls = iterate.u.iter().flat_map(|u| [u[0], u[1]]).collect();
-    Ok(Solution { status, iterations, cost, states, controls })
+    let duals = Duals { shape, slacks: iterate.u.iter().map(|u| u[2]).collect(), lambda: iterate.lambda, nu, eta, mu };
+    Ok(Solution { status, iterations, cost, states, controls, duals })
+}
+
+/// Copies a previous solution's duals, `warm.shift` elements on, into the iterate: stage k takes
+/// stage k + shift's rows kind by kind (the last element's past the end of the old horizon, the
+/// last node its own). Returns the barrier parameter the previous solve ended with and which rows
+/// took a multiplier.
+// k indexes the stages of the rows, the slacks and the dynamics multipliers alike.
+#[allow(clippy::needless_range_loop)]
+fn warm_start(problem: &Problem, layout: &Layout, iterate: &mut Iterate, nu: &mut [Vec5], eta: &mut [f64; 2], warm: WarmStart<'_>) -> (f64, Vec<bool>) {
+    let (n, old) = (problem.elements, warm.duals);
+    let mut copied = vec![false; layout.bound.len()];
+    for k in 1..=n {
+        let source = if k == n { n } else { (k + warm.shift).min(n - 1) };
+        let (new_kinds, old_kinds) = (Layout::kinds(problem, k), Layout::kinds(problem, source));
+        let (mut at, mut from) = (layout.start[k], layout.start[source]);
+        for (&count, &old_count) in new_kinds.iter().zip(&old_kinds) {
+            if count == old_count {
+                iterate.lambda[at..at + count].copy_from_slice(&old.lambda[from..from + count]);
+                copied[at..at + count].fill(true);
+            }
+            at += count;
+            from += old_count;
+        }
+        if k < n {
+            iterate.u[k][2] = old.slacks[source].max(0.0);
+            nu[k] = old.nu[source];
+        }
+    }
+    *eta = old.eta;
+    (old.mu, copied)
 }
 
 #[cfg(test)]
@@ -980,7 +1090,7 @@ mod tests {
     fn reaches_a_goal_in_free_space_and_keeps_every_row() {
         let problem = problem((12.0, 2.0), &[], 0.0);
         let (states, controls) = guess(&problem);
-        let solution = solve(&problem, &states, &controls, &settings()).unwrap();
+        let solution = solve(&problem, &states, &controls, &settings(), None).unwrap();
         assert_eq!(solution.status, Status::Converged);
         assert!(violation(&problem, &solution) < 1e-6, "violation {}", violation(&problem, &solution));
         // 12.2 m in 20 s from rest to rest is well within reach: the cost (5) vanishes.
@@ -994,7 +1104,7 @@ mod tests {
         // A parked obstacle whose circle (with the vehicle's) covers the line to the goal.
         let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
         let (states, controls) = guess(&problem);
-        let solution = solve(&problem, &states, &controls, &settings()).unwrap();
+        let solution = solve(&problem, &states, &controls, &settings(), None).unwrap();
         assert_eq!(solution.status, Status::Converged);
         assert!(violation(&problem, &solution) < 1e-6);
         let worst = (1..=problem.elements).map(|k| clearance_at(&problem, &solution, k, 0)).fold(f64::INFINITY, f64::min);
@@ -1007,7 +1117,7 @@ mod tests {
         // 30 m in 20 s from rest to rest at 1 m/s and 0.5 m/s^2 is out of reach: at most 20 - 2 = 18 m.
         let problem = problem((30.0, 0.0), &[], 0.0);
         let (states, controls) = guess(&problem);
-        let solution = solve(&problem, &states, &controls, &settings()).unwrap();
+        let solution = solve(&problem, &states, &controls, &settings(), None).unwrap();
         assert_eq!(solution.status, Status::Converged);
         let reached = solution.states[problem.elements * NX];
         assert!((17.0..18.0 + 1e-6).contains(&reached), "reached x = {reached}");
@@ -1018,14 +1128,14 @@ mod tests {
     fn malformed_input_is_an_error_not_a_panic() {
         let problem = problem((5.0, 0.0), &[(3.0, 0.0)], 2.0);
         let (states, controls) = guess(&problem);
-        assert!(solve(&problem, &states[1..], &controls, &settings()).is_err());
+        assert!(solve(&problem, &states[1..], &controls, &settings(), None).is_err());
         let mut nan = states.clone();
         nan[7] = f64::NAN;
-        assert!(solve(&problem, &nan, &controls, &settings()).is_err());
+        assert!(solve(&problem, &nan, &controls, &settings(), None).is_err());
         let short = Problem { distances: vec![2.0; 3], ..problem.clone() };
-        assert!(solve(&short, &states, &controls, &settings()).is_err());
+        assert!(solve(&short, &states, &controls, &settings(), None).is_err());
         let flat = Problem { elements: 1, ..problem };
-        assert!(solve(&flat, &states, &controls, &settings()).is_err());
+        assert!(solve(&flat, &states, &controls, &settings(), None).is_err());
     }
 
     proptest! {
@@ -1039,7 +1149,7 @@ mod tests {
         ) {
             let problem = problem((gx, gy), &parked, 2.5);
             let (states, controls) = guess(&problem);
-            let solution = solve(&problem, &states, &controls, &Settings { max_iterations: 150, ..settings() }).unwrap();
+            let solution = solve(&problem, &states, &controls, &Settings { max_iterations: 150, ..settings() }, None).unwrap();
             if solution.status == Status::Converged {
                 prop_assert!(violation(&problem, &solution) < 1e-5, "violation {}", violation(&problem, &solution));
             }
