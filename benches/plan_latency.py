@@ -1,8 +1,8 @@
 """End-to-end ``Planner.plan`` latency and Stage 2 latency and success on seeded Table II cases,
-fatrop and IPOPT side by side (each alone, without the fallback), plus the time to build a solver
-in a fresh process.
+the Riccati solver, fatrop and IPOPT side by side (each alone, without the fallbacks), plus the
+time to build a solver in a fresh process.
 
-    python benches/plan_latency.py [--cases 50] [--obstacles 1 5 10] [--solvers fatrop ipopt] [--fallback]
+    python benches/plan_latency.py [--cases 50] [--obstacles 1 5 10] [--solvers riccati fatrop ipopt] [--fallback]
 
 Stage 2 time is the wall time of the whole stage inside ``Planner.plan`` (warm start, parameters,
 solve); plan time is the whole call (Stage 1, Stage 2, verifier). Success is the planner's verified
@@ -20,13 +20,16 @@ from collections import Counter
 import numpy as np
 
 from fsto import OcpSettings, Planner, PlannerSettings, PlanStatus
-from fsto.ocp import ProblemShape, TrajectoryProblem
+from fsto.ocp import SOLVERS, ProblemShape, TrajectoryProblem
 from fsto.scenarios import table2_case
 
 
 def build_in_fresh_process(solver: str) -> None:
     began = time.perf_counter()
     problem = TrajectoryProblem(ProblemShape.for_obstacles(10, OcpSettings(solver=solver)))  # type: ignore[arg-type]
+    if solver == "riccati":
+        print(f"  riccati: nothing to build ({problem.build_time_s * 1e3:.2f} ms)")
+        return
     print(f"  {solver}: build {problem.build_time_s * 1e3:.0f} ms ({problem.n_variables} variables, "
           f"{problem.n_rows} constraints; import to built {time.perf_counter() - began:.2f} s after import)")
 
@@ -35,9 +38,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cases", type=int, default=50)
     parser.add_argument("--obstacles", type=int, nargs="+", default=[1, 5, 10])
-    parser.add_argument("--solvers", nargs="+", default=["fatrop", "ipopt"], choices=["fatrop", "ipopt"])
+    parser.add_argument("--solvers", nargs="+", default=list(SOLVERS), choices=SOLVERS)
     parser.add_argument("--init", default="search", choices=["search", "straight"])
-    parser.add_argument("--fallback", action="store_true", help="keep the default IPOPT fallback")
+    parser.add_argument("--fallback", action="store_true", help="keep the default fallbacks (and the Riccati solver's restart)")
     parser.add_argument("--build-only", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.build_only:
@@ -50,7 +53,7 @@ def main() -> None:
           f"{'s2 max':>8} {'plan median':>11} {'plan p99':>8} {'iters med':>9}  outcomes (times in ms)")
     for n in args.obstacles:
         for solver in args.solvers:
-            ocp = OcpSettings(solver=solver) if args.fallback else OcpSettings(solver=solver, fallback=())
+            ocp = OcpSettings(solver=solver) if args.fallback else OcpSettings(solver=solver, fallback=(), restart_barrier=None)
             planner = Planner(PlannerSettings(ocp=ocp, init=args.init))
             planner.plan(table2_case(n, 10**6))  # builds the solver outside the measurement
             times, totals, iterations, outcomes = [], [], [], Counter[str]()

@@ -15,7 +15,7 @@ import numpy as np
 
 from fsto.errors import FstoError
 from fsto.model import Scenario
-from fsto.ocp import OcpSettings
+from fsto.ocp import SOLVERS, OcpSettings
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, PlanStatus, Trajectory
 from fsto.scenarios import paper_example
@@ -224,7 +224,7 @@ def parser() -> argparse.ArgumentParser:
     plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
     plan.add_argument("--output", type=Path, help="write the fsto.result/1 JSON here")
     plan.add_argument("--plot", type=Path, help="draw the plan (PNG) here")
-    plan.add_argument("--solver", choices=["fatrop", "ipopt"], help="NLP solver (default fatrop; ipopt with --paper)")
+    plan.add_argument("--solver", choices=SOLVERS, help="NLP solver (default riccati; ipopt with --paper)")
     plan.add_argument("--init", choices=["search", "straight"], default="search", help="warm start: Stage 1 path (default) or the straight line")
     plan.add_argument("--paper", action="store_true", help="the formulation exactly as published (node-only collision checks)")
     plan.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")

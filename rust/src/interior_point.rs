@@ -276,8 +276,9 @@ impl Problem {
     /// then the bounds. Stage 1's state is fixed, so only rows its controls can change are kept.
     fn rows(&self, k: usize, x: &Vec5, u: Option<&Vec3>, rows: &mut Rows) {
         let s = u.map_or(0.0, |u| u[2]);
+        let pose = Pose::of(x);
         for (offset, centre, required, slacked) in self.clearances(k) {
-            let (value, gradient) = clearance(x, offset, centre, required);
+            let (value, gradient, _, _) = clearance(pose, offset, centre, required);
             let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
             if slacked {
                 gradient[NX + 2] = 1.0;
@@ -286,7 +287,7 @@ impl Problem {
         }
         if k > 1 {
             if let Some([x_min, x_max, y_min, y_max]) = self.map {
-                let (cos, sin) = (x[2].cos(), x[2].sin());
+                let (cos, sin) = (pose.cos, pose.sin);
                 let (gx, gy) = (x[0] + self.centre_offset * cos, x[1] + self.centre_offset * sin);
                 let along_x = Vec8::from_column_slice(&[1.0, 0.0, -self.centre_offset * sin, 0.0, 0.0, 0.0, 0.0, 0.0]);
                 let along_y = Vec8::from_column_slice(&[0.0, 1.0, self.centre_offset * cos, 0.0, 0.0, 0.0, 0.0, 0.0]);
@@ -312,12 +313,13 @@ impl Problem {
     fn row_curvature(&self, k: usize, x: &Vec5, lambda: &[f64]) -> SMatrix<f64, 3, 3> {
         let mut curvature = SMatrix::<f64, 3, 3>::zeros();
         let mut count = 0;
+        let pose = Pose::of(x);
         for ((offset, centre, required, _), weight) in self.clearances(k).zip(lambda) {
-            curvature -= clearance_hessian(x, offset, centre, required) * *weight;
+            curvature -= clearance_hessian(pose, offset, centre, required) * *weight;
             count += 1;
         }
         if k > 1 && self.map.is_some() {
-            let (cos, sin) = (x[2].cos(), x[2].sin());
+            let (cos, sin) = (pose.cos, pose.sin);
             let m = &lambda[count..count + 4];
             // d2/dtheta2 of G_x - x_min, x_max - G_x, G_y - y_min, y_max - G_y.
             let second = [-cos, cos, -sin, sin].map(|c| c * self.centre_offset);
@@ -373,27 +375,42 @@ impl Problem {
     }
 }
 
+/// Where P is and which way it heads, with the heading's cosine and sine computed once per stage.
+#[derive(Clone, Copy)]
+struct Pose {
+    x: f64,
+    y: f64,
+    cos: f64,
+    sin: f64,
+}
+
+impl Pose {
+    fn of(state: &Vec5) -> Self {
+        let (sin, cos) = state[2].sin_cos();
+        Pose { x: state[0], y: state[1], cos, sin }
+    }
+}
+
 /// The clearance `|D - o| - required` (smoothed as in the CasADi rows) of the disc centre D
-/// `offset` ahead of P from `centre`, and its gradient over `x, y, theta`.
-fn clearance(x: &Vec5, offset: f64, centre: [f64; 2], required: f64) -> (f64, [f64; 3]) {
-    let (cos, sin) = (x[2].cos(), x[2].sin());
-    let (dx, dy) = (x[0] + offset * cos - centre[0], x[1] + offset * sin - centre[1]);
+/// `offset` ahead of P from `centre`, its gradient over `x, y, theta`, and with `hessian` its
+/// Hessian over them.
+fn clearance(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> (f64, [f64; 3], f64, [f64; 2]) {
+    let Pose { x, y, cos, sin } = pose;
+    let (dx, dy) = (x + offset * cos - centre[0], y + offset * sin - centre[1]);
     let root = (dx * dx + dy * dy + ROOT_SMOOTHING).sqrt();
     let value = root - (required * required + ROOT_SMOOTHING).sqrt();
-    (value, [dx / root, dy / root, offset * (dy * cos - dx * sin) / root])
+    (value, [dx / root, dy / root, offset * (dy * cos - dx * sin) / root], root, [dx, dy])
 }
 
 /// The Hessian of [`clearance`] over `x, y, theta`.
-fn clearance_hessian(x: &Vec5, offset: f64, centre: [f64; 2], required: f64) -> SMatrix<f64, 3, 3> {
-    let (cos, sin) = (x[2].cos(), x[2].sin());
-    let gap = nalgebra::Vector2::new(x[0] + offset * cos - centre[0], x[1] + offset * sin - centre[1]);
-    let root = (gap.norm_squared() + ROOT_SMOOTHING).sqrt();
+fn clearance_hessian(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> SMatrix<f64, 3, 3> {
+    let (_, gradient, root, [dx, dy]) = clearance(pose, offset, centre, required);
+    let (cos, sin) = (pose.cos, pose.sin);
     // The gap's Jacobian over x, y, theta, and its second derivative in theta.
     let jacobian = SMatrix::<f64, 2, 3>::new(1.0, 0.0, -offset * sin, 0.0, 1.0, offset * cos);
-    let (_, gradient) = clearance(x, offset, centre, required);
     let g = SVector::<f64, 3>::from(gradient);
     let mut hessian = (jacobian.transpose() * jacobian - g * g.transpose()) / root;
-    hessian[(2, 2)] += gap.dot(&nalgebra::Vector2::new(-offset * cos, -offset * sin)) / root;
+    hessian[(2, 2)] -= offset * (dx * cos + dy * sin) / root;
     hessian
 }
 
@@ -404,6 +421,15 @@ struct Iterate {
     u: Vec<Vec3>,
     t: Vec<f64>,
     lambda: Vec<f64>,
+    /// `sum(ln t)`, kept by [`Iterate::slacks_changed`]: the barrier term, which the line search
+    /// needs at every trial and at the iterate.
+    log_t: f64,
+}
+
+impl Iterate {
+    fn slacks_changed(&mut self) {
+        self.log_t = self.t.iter().map(|t| t.ln()).sum();
+    }
 }
 
 /// What the filter and the error need at an iterate.
@@ -455,7 +481,8 @@ impl Evaluation {
     }
 
     fn barrier(&self, iterate: &Iterate, mu: f64) -> f64 {
-        self.cost - mu * iterate.t.iter().map(|t| t.ln()).sum::<f64>()
+        debug_assert!((iterate.log_t - iterate.t.iter().map(|t| t.ln()).sum::<f64>()).abs() <= 1e-9 * (1.0 + iterate.log_t.abs()));
+        self.cost - mu * iterate.log_t
     }
 }
 
@@ -715,7 +742,7 @@ const SLACK_FLOOR: f64 = 0.01;
 const WARM_FLOOR: f64 = 1e-8;
 /// The most a warm-started row's complementarity `t * lambda` may exceed the barrier parameter
 /// by, and the value below which a row counts as still on its bound.
-const WARM_COMPLEMENTARITY: f64 = 10.0;
+const WARM_COMPLEMENTARITY: f64 = 1.0;
 const WARM_ACTIVE: f64 = 1e-4;
 /// What an iterate that meets the primal tolerance needs of complementarity and stationarity to be
 /// returned when the solve stops early, as IPOPT's acceptable level: the verifier still checks it.
@@ -723,6 +750,9 @@ const ACCEPTABLE_COMPLEMENTARITY: f64 = 1e-4;
 const ACCEPTABLE_DUAL: f64 = 1e-2;
 /// How many acceptable iterates in a row end the solve as acceptable (IPOPT's acceptable_iter).
 const ACCEPTABLE_ITERATIONS: usize = 5;
+/// How many steps shorter than SHORT_STEP in a row at the smallest barrier call the solve stalled.
+const SHORT_STEP: f64 = 1e-2;
+const SHORT_STEPS: usize = 10;
 /// The stationarity error the tolerance allows, as a multiple of it: the Lagrangian's gradient
 /// carries the elastic penalty's 1e3 per metre, against which 1e-6 is rounding.
 const DUAL_TOLERANCE: f64 = 100.0;
@@ -785,6 +815,7 @@ impl LineSearch<'_> {
         for (t, dt) in trial.t.iter_mut().zip(&step.dt) {
             *t += alpha * dt;
         }
+        trial.slacks_changed();
         let eval = Evaluation::new(problem, self.linearization.layout, &trial);
         (trial, eval)
     }
@@ -859,7 +890,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         state[4] = push(state[4], problem.phi_max);
     }
     let mut mu = settings.mu_init;
-    let mut iterate = Iterate { x, u, t: Vec::new(), lambda: Vec::new() };
+    let mut iterate = Iterate { x, u, t: Vec::new(), lambda: Vec::new(), log_t: 0.0 };
     let mut eval = Evaluation::new(problem, &layout, &iterate);
     if problem.elastic() {
         // Each stage's slack starts just above its deepest overlap, so that its rows start feasible.
@@ -880,10 +911,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         for (t, &g) in iterate.t.iter_mut().zip(&eval.rows.value) {
             *t = g.max(WARM_FLOOR);
         }
-        // Where the shift left the previous solution feasible the barrier carries on from where
-        // it ended; the further from feasible, the larger it starts, up to `mu_init`.
-        mu = eval.max_infeasibility(&iterate).min(mu).max(previous_mu);
-        let most = WARM_COMPLEMENTARITY * mu;
+        let most = WARM_COMPLEMENTARITY * previous_mu;
         for (((t, lambda), &g), copied) in iterate.t.iter_mut().zip(iterate.lambda.iter_mut()).zip(&eval.rows.value).zip(copied) {
             if !copied {
                 *lambda = mu / *t;
@@ -897,7 +925,12 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
                 }
             }
         }
+        // Where the shift left the previous solution optimal the barrier carries on from where it
+        // ended; the further from feasible and stationary, the larger it starts, up to `mu_init`.
+        let error = eval.max_infeasibility(&iterate).max(dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta));
+        mu = error.min(mu).max(previous_mu);
     }
+    iterate.slacks_changed();
     let mut filter: Vec<(f64, f64)> = Vec::new();
     let first_infeasibility = eval.infeasibility(&iterate).max(1.0);
     let (theta_max, theta_min) = (1e4 * first_infeasibility, 1e-4 * first_infeasibility);
@@ -906,15 +939,16 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     let mut last_damping: f64 = 0.0;
     let mut acceptable: Option<(Iterate, f64)> = None;
     let mut acceptable_streak = 0;
+    let mut short_steps = 0;
     let status = loop {
         let primal = eval.max_infeasibility(&iterate);
         let dual = dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta);
         let multipliers: f64 = iterate.lambda.iter().sum::<f64>() + nu.iter().map(|v| v.abs().sum()).sum::<f64>();
         let scale = (multipliers / (rows_count + NX * n) as f64).max(100.0) / 100.0;
         let complementarity = |mu: f64| iterate.t.iter().zip(&iterate.lambda).map(|(t, l)| (t * l - mu).abs()).fold(0.0, f64::max);
-        // The stationarity error is measured against the tolerance times DUAL_TOLERANCE.
-        let error = |mu: f64| (dual / (DUAL_TOLERANCE * scale)).max(primal).max(complementarity(mu) / scale);
-        if error(0.0) <= settings.tolerance {
+        let error = |mu: f64| (dual / scale).max(primal).max(complementarity(mu) / scale);
+        // The end measures stationarity against the tolerance times DUAL_TOLERANCE.
+        if (dual / (DUAL_TOLERANCE * scale)).max(primal).max(complementarity(0.0) / scale) <= settings.tolerance {
             break Status::Converged;
         }
         if primal <= settings.tolerance && complementarity(0.0) <= ACCEPTABLE_COMPLEMENTARITY * scale && dual <= ACCEPTABLE_DUAL * scale {
@@ -973,6 +1007,11 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         iterate = trial;
         eval = trial_eval;
         iterations += 1;
+        // At the smallest barrier, steps this short make no progress any more.
+        short_steps = if alpha < SHORT_STEP && mu <= settings.tolerance / 10.0 { short_steps + 1 } else { 0 };
+        if short_steps >= SHORT_STEPS {
+            break Status::Stalled;
+        }
     };
     let (status, iterate, cost) = match (status, acceptable) {
         (Status::Converged, _) | (_, None) => (status, iterate, eval.cost - eval.penalty),
@@ -1083,7 +1122,7 @@ mod tests {
         let x = Vec5::from_column_slice(&solution.states[k * NX..(k + 1) * NX]);
         let at = 2 * (k * problem.obstacles + obstacle);
         let centre = [problem.positions[at], problem.positions[at + 1]];
-        clearance(&x, problem.disc_offsets[0], centre, problem.distances[k * problem.obstacles + obstacle]).0
+        clearance(Pose::of(&x), problem.disc_offsets[0], centre, problem.distances[k * problem.obstacles + obstacle]).0
     }
 
     #[test]
@@ -1122,6 +1161,38 @@ mod tests {
         let reached = solution.states[problem.elements * NX];
         assert!((17.0..18.0 + 1e-6).contains(&reached), "reached x = {reached}");
         assert!((solution.cost - (30.0 - reached).powi(2)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_warm_start_from_the_solution_itself_needs_no_iteration_and_a_shifted_one_few() {
+        let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
+        let (states, controls) = guess(&problem);
+        let cold = solve(&problem, &states, &controls, &settings(), None).unwrap();
+        assert_eq!(cold.status, Status::Converged);
+        let tiny = Settings { mu_init: 1e-9, ..settings() };
+        let again = solve(&problem, &cold.states, &cold.controls, &tiny, Some(WarmStart { duals: &cold.duals, shift: 0 })).unwrap();
+        assert_eq!((again.status, again.iterations), (Status::Converged, 0));
+        assert!((again.cost - cold.cost).abs() < 1e-9);
+        // Two elements on: the vehicle starts where the plan had it at t = 1 s, the obstacle
+        // parked as before.
+        let shift = 2;
+        let state = &cold.states[shift * NX..(shift + 1) * NX];
+        let mut start = [0.0; 7];
+        start[..NX].copy_from_slice(state);
+        start[NX..].copy_from_slice(&cold.controls[2 * shift..2 * shift + 2]);
+        let shifted = Problem { start, ..problem.clone() };
+        let n = problem.elements;
+        let mut states = cold.states[shift * NX..].to_vec();
+        let mut controls = cold.controls[2 * shift..].to_vec();
+        for _ in 0..shift {
+            states.extend_from_within(n * NX - NX * shift..n * NX - NX * shift + NX);
+            controls.extend([0.0, 0.0]);
+        }
+        let warm = solve(&shifted, &states, &controls, &Settings { mu_init: 1e-4, ..settings() }, Some(WarmStart { duals: &cold.duals, shift })).unwrap();
+        let fresh = solve(&shifted, &guess(&shifted).0, &guess(&shifted).1, &settings(), None).unwrap();
+        assert_eq!((warm.status, fresh.status), (Status::Converged, Status::Converged));
+        assert!(warm.iterations < fresh.iterations, "warm {} against cold {}", warm.iterations, fresh.iterations);
+        assert!(violation(&shifted, &warm) < 1e-6);
     }
 
     #[test]
