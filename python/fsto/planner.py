@@ -118,7 +118,7 @@ class Planner:
 
     >>> from fsto import Planner, PlannerSettings
     >>> from fsto.scenarios import table2_case
-    >>> planner = Planner()                                # fsto's defaults: fatrop, continuous-time safety
+    >>> planner = Planner()                                # fsto's defaults: the Riccati solver, continuous-time safety
     >>> result = planner.plan(table2_case(5, seed=1))
     >>> result.status.value, result.stage2.iterations > 0
     ('success', True)
@@ -196,8 +196,9 @@ class Planner:
 
     def plan(self, scenario: Scenario, *, budget_s: float | None = None, warm_start: Guess | None = None) -> PlanResult:
         """Plans ``scenario``. With ``budget_s``, the plan returns within about that many seconds:
-        Stage 1 stops when it is spent, Stage 2 gets the remainder (fatrop through an iteration cap
-        that fits it, IPOPT through a stop after the iteration that passes it), and a plan cut
+        Stage 1 stops when it is spent, Stage 2 gets the remainder (the Riccati solver and IPOPT
+        through a stop before or after the iteration that passes it, fatrop through an iteration
+        cap that fits it), and a plan cut
         short says ``deadline``; its trajectory is the last iterate, safe to use only when its
         ``verification`` passed. Call :meth:`prepare` first so that no solver is built in a plan.
 
