@@ -74,7 +74,7 @@ class OcpSettings:
 
     ``elements``: NE of Table I. ``solver``: the interior-point method. "riccati", fsto's own (in
     Rust: exact Hessian, Newton steps by a Riccati recursion over the elements, a filter line
-    search), is the default: on the Table II cases it verified as often as fatrop at a fifth of
+    search), is the default: on the Table II cases it verified as often as fatrop at a sixth of
     the time, and fatrop (CasADi's, which also exploits the stage structure) as often as IPOPT at a
     third of its time (``benches/plan_latency.py``). "riccati" imposes distance rows only.
     ``barrier_init``: the Riccati solver's initial barrier parameter; when that solve fails it

@@ -1106,6 +1106,14 @@ mod tests {
         matches!(status, Status::Converged | Status::Acceptable)
     }
 
+    /// Solves from [`guess`] with [`settings`] and checks that the solve ended solved.
+    fn solve_from_guess(problem: &Problem) -> Solution {
+        let (states, controls) = guess(problem);
+        let solution = solve(problem, &states, &controls, &settings(), None).unwrap();
+        assert!(solved(solution.status), "{:?}", solution.status);
+        solution
+    }
+
     fn settings() -> Settings {
         Settings { max_iterations: 300, tolerance: 1e-6, mu_init: 0.1, deadline: None }
     }
@@ -1136,9 +1144,7 @@ mod tests {
     #[test]
     fn reaches_a_goal_in_free_space_and_keeps_every_row() {
         let problem = problem((12.0, 2.0), &[], 0.0);
-        let (states, controls) = guess(&problem);
-        let solution = solve(&problem, &states, &controls, &settings(), None).unwrap();
-        assert!(solved(solution.status), "{:?}", solution.status);
+        let solution = solve_from_guess(&problem);
         assert!(violation(&problem, &solution) < 1e-6, "violation {}", violation(&problem, &solution));
         // 12.2 m in 20 s from rest to rest is well within reach: the cost (5) vanishes.
         assert!(solution.cost < 1e-6, "cost {}", solution.cost);
@@ -1150,9 +1156,7 @@ mod tests {
     fn goes_around_an_obstacle_on_the_straight_line() {
         // A parked obstacle whose circle (with the vehicle's) covers the line to the goal.
         let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
-        let (states, controls) = guess(&problem);
-        let solution = solve(&problem, &states, &controls, &settings(), None).unwrap();
-        assert!(solved(solution.status), "{:?}", solution.status);
+        let solution = solve_from_guess(&problem);
         assert!(violation(&problem, &solution) < 1e-6);
         let worst = (1..=problem.elements).map(|k| clearance_at(&problem, &solution, k, 0)).fold(f64::INFINITY, f64::min);
         assert!(worst > -1e-6, "clearance {worst}");
@@ -1163,9 +1167,7 @@ mod tests {
     fn a_goal_out_of_reach_ends_as_near_as_the_bounds_allow() {
         // 30 m in 20 s from rest to rest at 1 m/s and 0.5 m/s^2 is out of reach: at most 20 - 2 = 18 m.
         let problem = problem((30.0, 0.0), &[], 0.0);
-        let (states, controls) = guess(&problem);
-        let solution = solve(&problem, &states, &controls, &settings(), None).unwrap();
-        assert!(solved(solution.status), "{:?}", solution.status);
+        let solution = solve_from_guess(&problem);
         let reached = solution.states[problem.elements * NX];
         assert!((17.0..18.0 + 1e-6).contains(&reached), "reached x = {reached}");
         assert!((solution.cost - (30.0 - reached).powi(2)).abs() < 1e-3);
@@ -1174,9 +1176,7 @@ mod tests {
     #[test]
     fn a_warm_start_from_the_solution_itself_needs_no_iteration_and_a_shifted_one_few() {
         let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
-        let (states, controls) = guess(&problem);
-        let cold = solve(&problem, &states, &controls, &settings(), None).unwrap();
-        assert!(solved(cold.status));
+        let cold = solve_from_guess(&problem);
         let tiny = Settings { mu_init: 1e-9, ..settings() };
         let again = solve(&problem, &cold.states, &cold.controls, &tiny, Some(WarmStart { duals: &cold.duals, shift: 0 })).unwrap();
         assert!(solved(again.status) && again.iterations == 0, "{:?} after {}", again.status, again.iterations);
