@@ -327,8 +327,8 @@ class TrajectoryProblem:
         self.shape = shape
         self._stopper: _DeadlineStop | None = None
         if shape.solver == "riccati":
-            # Built in Rust on plain data at every call: there is nothing to build here.
-            self.build_time_s = time.perf_counter() - started
+            # The Rust solver takes the problem as plain data at every call: nothing to build.
+            self.build_time_s = 0.0
             return
         ne, n_obs, n_discs, n_term = shape.elements, shape.obstacles, shape.discs, shape.terminal_samples
         start = ca.SX.sym("start", NX + NU)  # x0..phi0, a0, omega0
