@@ -237,16 +237,14 @@ def _clearance(
 ) -> tuple[float, float, int, float]:
     positions = scenario.obstacle_positions(times)
     longest = float(np.diff(times).max())
-    sampled = np.empty((len(scenario.obstacles), len(times)))
-    certified = np.empty((len(scenario.obstacles), len(times) - 1))
-    for i, obstacle in enumerate(scenario.obstacles):
-        rx, ry = gx - positions[i, :, 0], gy - positions[i, :, 1]
-        squared = rx**2 + ry**2
-        sampled[i] = np.sqrt(squared) - radius - obstacle.radius
-        chord = np.diff(rx) ** 2 + np.diff(ry) ** 2
-        low = np.sqrt(np.maximum(0.0, np.minimum(squared[:-1], squared[1:]) - chord / 4.0))
-        # The chord-error bounds grow with the step, so the longest step bounds every interval.
-        bow = obstacle.trajectory.interpolation_error(longest)
-        certified[i] = low - bow - ego_bow - radius - obstacle.radius
+    radii = np.array([obstacle.radius for obstacle in scenario.obstacles])[:, None]
+    # The chord-error bounds grow with the step, so the longest step bounds every interval.
+    bows = np.array([obstacle.trajectory.interpolation_error(longest) for obstacle in scenario.obstacles])[:, None]
+    rx, ry = gx[None, :] - positions[:, :, 0], gy[None, :] - positions[:, :, 1]
+    squared = rx**2 + ry**2
+    sampled = np.sqrt(squared) - radius - radii
+    chord = np.diff(rx, axis=1) ** 2 + np.diff(ry, axis=1) ** 2
+    low = np.sqrt(np.maximum(0.0, np.minimum(squared[:, :-1], squared[:, 1:]) - chord / 4.0))
+    certified = low - bows - ego_bow - radius - radii
     worst = np.unravel_index(int(np.argmin(sampled)), sampled.shape)
     return float(sampled[worst]), float(times[worst[1]]), int(worst[0]), float(certified.min())
