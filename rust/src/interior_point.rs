@@ -6,11 +6,16 @@
 //! slack per stage shared by its collision rows. The start fixes `X_0`, `U_0` and so `X_1`; the
 //! decisions are `U_1 .. U_N-1` and `X_2 .. X_N`.
 //!
-//! Each Newton step takes the Hessian of the cost and of the barrier only (a Gauss-Newton step):
-//! every stage's condensed Hessian is positive semidefinite and the controls' bounds make the
-//! Riccati recursion's control blocks definite, so no inertia correction is ever needed, at the
-//! price of a linear rather than quadratic local rate. The step is globalized by a backtracking line
-//! search on an l1 merit function.
+//! Every row is an inequality `g(z) >= 0` with a slack `t > 0` and a multiplier; each Newton step
+//! condenses the rows' barrier terms into their stage, takes the exact Hessian of the Lagrangian
+//! (the dynamics' and the rows' curvature included) and solves the KKT system by a Riccati
+//! recursion, the two terminal rows by two more sweeps and a 2 x 2 system. Where a control block
+//! of the recursion is not positive definite, an inertia correction damps the Hessian (as
+//! IPOPT's). A backtracking filter line search with second-order corrections (Wachter and
+//! Biegler's) globalizes the steps. Measured against the Gauss-Newton step (cost and barrier
+//! curvature only, always definite): on 30 Table II cases at N_obs = 10 the exact Hessian
+//! verified 12 and Gauss-Newton 3-9 with the l1 merit line search this solver had then; the filter
+//! took the exact Hessian to 27.
 
 use std::time::Instant;
 
