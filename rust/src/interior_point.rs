@@ -12,10 +12,9 @@
 //! recursion, the two terminal rows by two more sweeps and a 2 x 2 system. Where a control block
 //! of the recursion is not positive definite, an inertia correction damps the Hessian (as
 //! IPOPT's). A backtracking filter line search with second-order corrections (Wachter and
-//! Biegler's) globalizes the steps. Measured against the Gauss-Newton step (cost and barrier
-//! curvature only, always definite): on 30 Table II cases at N_obs = 10 the exact Hessian
-//! verified 12 and Gauss-Newton 3-9 with the l1 merit line search this solver had then; the filter
-//! took the exact Hessian to 27.
+//! Biegler's) globalizes the steps. On 30 Table II cases at N_obs = 10, with the l1 merit line
+//! search this solver had first, the exact Hessian verified 12, without the rows' curvature 9 and
+//! without the dynamics' 3; the filter then took the exact Hessian to 27.
 
 use std::time::Instant;
 
