@@ -522,6 +522,12 @@ fn row_dot(bound: Option<usize>, gradient: &Vec8, z: &Vec8) -> f64 {
     }
 }
 
+/// Each stage's condensed Hessian over `[X_k, U_k]` and the cost's gradient.
+struct Condensed {
+    hessians: Vec<Mat8>,
+    cost_gradients: Vec<Vec8>,
+}
+
 /// One stage of the Riccati factorization, k = 1 .. N-1.
 struct Factor {
     a: Mat5,
@@ -566,13 +572,12 @@ struct Linearization<'a> {
 }
 
 impl Linearization<'_> {
-    /// Condenses the rows into each stage's Hessian and gradient and solves the Newton system
-    /// for `residuals` by a Riccati recursion; `None` when a control block is not positive definite.
-    fn step(&self, residuals: &Residuals) -> Option<Step> {
-        let (problem, layout, iterate, eval, mu) = (self.problem, self.layout, self.iterate, self.eval, self.mu);
+    /// Condenses the rows' barrier terms and the curvature into each stage's Hessian: the same
+    /// for every inertia correction and second-order correction from this iterate.
+    fn condense(&self) -> Condensed {
+        let (problem, layout, iterate) = (self.problem, self.layout, self.iterate);
         let n = problem.elements;
         let mut hessians = vec![Mat8::zeros(); n + 1];
-        let mut gradients = vec![Vec8::zeros(); n + 1];
         let mut cost_gradients = vec![Vec8::zeros(); n + 1];
         for k in 1..=n {
             let u = (k < n).then(|| &iterate.u[k]);
@@ -585,21 +590,15 @@ impl Linearization<'_> {
                 let mut state = w.fixed_view_mut::<NX, NX>(0, 0);
                 state += problem.dynamics_curvature(&iterate.x[k], &self.nu[k]);
             }
-            let mut q = gradient;
             for r in stage {
-                let (t, lambda, grad) = (iterate.t[r], iterate.lambda[r], &eval.rows.gradient[r]);
-                let (sigma, pull) = (lambda / t, (mu - lambda * residuals.gaps[r]) / t);
+                let (sigma, grad) = (iterate.lambda[r] / iterate.t[r], &self.eval.rows.gradient[r]);
                 match layout.bound[r] {
-                    Some(i) => {
-                        w[(i, i)] += sigma * grad[i] * grad[i];
-                        q[i] -= grad[i] * pull;
-                    }
+                    Some(i) => w[(i, i)] += sigma * grad[i] * grad[i],
                     None => {
                         for &i in &GENERAL_SUPPORT {
                             for &j in &GENERAL_SUPPORT {
                                 w[(i, j)] += sigma * grad[i] * grad[j];
                             }
-                            q[i] -= grad[i] * pull;
                         }
                     }
                 }
@@ -609,16 +608,46 @@ impl Linearization<'_> {
                 w[(NX + 2, NX + 2)] += 1.0;
             }
             for i in 0..NZ {
-                w[(i, i)] += self.damping + PROXIMAL;
+                w[(i, i)] += PROXIMAL;
             }
             hessians[k] = w;
-            gradients[k] = q;
             cost_gradients[k] = gradient;
         }
         // The terminal rows fix E dx_N, so adding (rho / 2) |E dx_N - r|^2 changes no step; it lets
         // the recursion's definiteness test see the curvature those rows remove.
         for i in 0..2 {
             hessians[n][(3 + i, 3 + i)] += TERMINAL_CURVATURE;
+        }
+        Condensed { hessians, cost_gradients }
+    }
+
+    /// Solves the Newton system for `residuals` by a Riccati recursion over the condensed stages,
+    /// with the inertia correction `self.damping`; `None` when a control block is not positive definite.
+    fn step(&self, condensed: &Condensed, residuals: &Residuals) -> Option<Step> {
+        let (problem, layout, iterate, eval, mu) = (self.problem, self.layout, self.iterate, self.eval, self.mu);
+        let n = problem.elements;
+        let cost_gradients = &condensed.cost_gradients;
+        let mut hessians = condensed.hessians.clone();
+        let mut gradients = cost_gradients.clone();
+        for k in 1..=n {
+            for i in 0..NZ {
+                hessians[k][(i, i)] += self.damping;
+            }
+            let q = &mut gradients[k];
+            for r in layout.stage(k) {
+                let (t, lambda, grad) = (iterate.t[r], iterate.lambda[r], &eval.rows.gradient[r]);
+                let pull = (mu - lambda * residuals.gaps[r]) / t;
+                match layout.bound[r] {
+                    Some(i) => q[i] -= grad[i] * pull,
+                    None => {
+                        for &i in &GENERAL_SUPPORT {
+                            q[i] -= grad[i] * pull;
+                        }
+                    }
+                }
+            }
+        }
+        for i in 0..2 {
             gradients[n][3 + i] += TERMINAL_CURVATURE * residuals.terminal[i];
         }
         let unit = |i: usize| Vec5::ith(3 + i, 1.0);
@@ -803,6 +832,7 @@ fn filter_accepts(
 /// second-order corrections when the full step raises the infeasibility.
 struct LineSearch<'a> {
     linearization: &'a Linearization<'a>,
+    condensed: &'a Condensed,
     residuals: &'a Residuals,
     filter: &'a [(f64, f64)],
     theta_max: f64,
@@ -847,7 +877,7 @@ impl LineSearch<'_> {
             let mut rhs = self.residuals.blend(alpha, &Residuals::of(&trial_eval, &trial));
             let mut previous = current.0;
             for _ in 0..4 {
-                let correction = self.linearization.step(&rhs)?;
+                let correction = self.linearization.step(self.condensed, &rhs)?;
                 let reach = fraction_to_boundary(&iterate.t, &correction.dt, tau);
                 let (trial, trial_eval) = self.advanced(&correction, reach);
                 let (verdict, theta) = test(&trial, &trial_eval, alpha);
@@ -983,8 +1013,9 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         // Inertia correction, as IPOPT's: none if the recursion's control blocks are definite,
         // else from a third of the last correction up, eightfold each time.
         let mut linearization = Linearization { problem, layout: &layout, iterate: &iterate, eval: &eval, nu: &nu, mu, damping: 0.0 };
+        let condensed = linearization.condense();
         let step = loop {
-            match linearization.step(&residuals) {
+            match linearization.step(&condensed, &residuals) {
                 Some(step) => break Some(step),
                 None if linearization.damping < 1e8 => {
                     let damping = linearization.damping;
@@ -997,7 +1028,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
             last_damping = linearization.damping;
         }
         let Some(step) = step else { break Status::Stalled };
-        let search = LineSearch { linearization: &linearization, residuals: &residuals, filter: &filter, theta_max, theta_min };
+        let search = LineSearch { linearization: &linearization, condensed: &condensed, residuals: &residuals, filter: &filter, theta_max, theta_min };
         let Some((mut trial, trial_eval, step, alpha, kind)) = search.run(step) else { break Status::Stalled };
         if kind == Acceptance::Infeasibility {
             let (theta, phi) = (eval.infeasibility(&iterate), eval.barrier(&iterate, mu));
