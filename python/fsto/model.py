@@ -187,13 +187,18 @@ class Bezier:
     def speed_bound(self) -> float:
         return self._speed_bound
 
-    def interpolation_error(self, step: float) -> float:
-        """Bound on the distance to its chord between samples ``step`` apart: |accel| step^2 / 8."""
+    @cached_property
+    def _acceleration_bound(self) -> float:
+        # The second derivative is a Bézier of the scaled second differences: the hull bounds it.
         degree = len(self.points) - 1
         if degree < 2:
             return 0.0
         second = np.linalg.norm(np.diff(self.points, n=2, axis=0), axis=1).max()
-        return degree * (degree - 1) * float(second) / self.duration**2 * step**2 / 8.0
+        return degree * (degree - 1) * float(second) / self.duration**2
+
+    def interpolation_error(self, step: float) -> float:
+        """Bound on the distance to its chord between samples ``step`` apart: |accel| step^2 / 8."""
+        return self._acceleration_bound * step**2 / 8.0
 
 
 @dataclass(frozen=True, eq=False)
