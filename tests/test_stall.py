@@ -64,7 +64,8 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
         assert release.wait(30)
         return original(self, *args, **kwargs)  # type: ignore[arg-type]
 
-    planner = Planner(PlannerSettings(ocp=OcpSettings(fallback=(), restart_barrier=None), retry_waits=(), retry_moves=(), retry_hold=False, retry_elements=()))
+    # fatrop runs on a watched thread (the Riccati solver, which cannot stall, on the caller's).
+    planner = Planner(PlannerSettings(ocp=OcpSettings(solver="fatrop", fallback=()), retry_waits=(), retry_moves=(), retry_hold=False, retry_elements=()))
     scenario = paper_example()
     assert planner.plan(scenario).success
     shape = ProblemShape.of(scenario, planner.settings.ocp)
@@ -74,7 +75,7 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
     # least a second, before the plan goes on without it.
     result = planner.plan(scenario)
     assert result.status is PlanStatus.NLP_FAILED and result.stage2.status == "stalled" and result.trajectory is None
-    waited = re.search(r"riccati did not return within ([0-9.]+) s", result.stage2.return_status)
+    waited = re.search(r"fatrop did not return within ([0-9.]+) s", result.stage2.return_status)
     # The message gives three digits: 1.17 s for a wait of 1.166 s, as CI once printed.
     assert waited is not None and 1.0 <= float(waited.group(1)) <= result.stage2.time_s + 0.005
     assert planner.solver_count(shape) == 0  # still with its thread

@@ -15,6 +15,7 @@ parameter or a bound, so the symbolics are never rebuilt in the hot path.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, replace
@@ -152,12 +153,10 @@ class OcpSettings:
         if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:
             raise ValueError(f"elastic_penalty must be finite and > 0, got {self.elastic_penalty}")
 
-    def attempts(self) -> list[OcpSettings]:
+    def attempts(self) -> tuple[OcpSettings, ...]:
         """The solves a plan tries in turn: these settings, for the Riccati solver a restart from
         ``restart_barrier``, then each other fallback solver with the fallback's iteration cap."""
-        restart = [replace(self, barrier_init=self.restart_barrier)] if self.solver == "riccati" and self.restart_barrier is not None else []
-        others = [solver for solver in self.fallback if solver != self.solver]
-        return [self, *restart, *(replace(self, solver=solver, max_iterations=self.fallback_iterations) for solver in dict.fromkeys(others))]
+        return _attempts(self)
 
     @classmethod
     def paper(cls, solver: Solver = "ipopt") -> OcpSettings:
@@ -165,6 +164,15 @@ class OcpSettings:
         return cls(
             solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False, collision_rows="squared", elastic=False, fallback=()
         )
+
+
+@functools.lru_cache(maxsize=256)
+def _attempts(settings: OcpSettings) -> tuple[OcpSettings, ...]:
+    # Settings are frozen and each plan asks again: building the variants took 0.08 ms of a warm
+    # re-solve at N_obs = 10. Bounded, since a service may make settings on the fly.
+    restart = [replace(settings, barrier_init=settings.restart_barrier)] if settings.solver == "riccati" and settings.restart_barrier is not None else []
+    others = dict.fromkeys(solver for solver in settings.fallback if solver != settings.solver)
+    return (settings, *restart, *(replace(settings, solver=solver, max_iterations=settings.fallback_iterations) for solver in others))
 
 
 @dataclass(frozen=True)
@@ -238,9 +246,9 @@ def node_times(scenario: Scenario, elements: int) -> FloatArray:
     return np.linspace(0.0, scenario.horizon, elements + 1)
 
 
-def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSettings) -> FloatArray:
+def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSettings, positions: FloatArray | None = None) -> FloatArray:
     """Distance (discs, obstacles, nodes) between each footprint disc's centre and each obstacle
-    centre that node k must keep.
+    centre that node k must keep; ``positions``: the obstacles' at ``times``, if already known.
 
     On an element a disc centre and an obstacle's chord both move linearly, so their offset
     ``p(s) = (1 - s) p_k + s p_k+1`` obeys ``|p(s)|^2 >= min(|p_k|^2, |p_k+1|^2) - |p_k+1 - p_k|^2 / 4``.
@@ -255,7 +263,8 @@ def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSetti
         return np.broadcast_to(radii + settings.safety_margin, (len(offsets), len(scenario.obstacles), len(times))).copy()
     h = float(times[1] - times[0])
     ego_step, ego_bow = _disc_motion_bounds(scenario, h, offsets)
-    return _keep_apart(scenario, scenario.obstacle_positions(times), h, ego_step, ego_bow, settings.safety_margin)
+    at = scenario.obstacle_positions(times) if positions is None else positions
+    return _keep_apart(scenario, at, h, ego_step, ego_bow, settings.safety_margin)
 
 
 def terminal_requirements(scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
@@ -291,7 +300,9 @@ def _keep_apart(
     bows = np.array([o.trajectory.interpolation_error(spacing) for o in scenario.obstacles])[None, :, None]
     delta = ego_step[:, None, None] + np.linalg.norm(np.diff(positions, axis=1), axis=2)[None]
     # A sample bounds both the interval before it and the one after it.
-    worst = np.maximum(np.pad(delta, ((0, 0), (0, 0), (1, 0))), np.pad(delta, ((0, 0), (0, 0), (0, 1))))
+    worst = np.empty(delta.shape[:2] + (delta.shape[2] + 1,))
+    worst[..., 0], worst[..., -1] = delta[..., 0], delta[..., -1]
+    np.maximum(delta[..., :-1], delta[..., 1:], out=worst[..., 1:-1])
     keep = radii + bows + ego_spread[:, None, None] + margin
     distances: FloatArray = np.sqrt(keep**2 + worst**2 / 4.0)
     return distances

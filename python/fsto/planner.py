@@ -308,7 +308,7 @@ class Planner:
         """Stage 2 with ``first`` and its fallback chain on the nodes ``times``, then the verifier."""
         clock = _Clock()
         positions = scenario.obstacle_positions(times)
-        distances = required_distances(scenario, times, first)
+        distances = required_distances(scenario, times, first, positions)
         terminal = terminal_requirements(scenario, first) if first.terminal_safety > 0 else None
         inset = map_inset(scenario, first) if first.keep_in_map else None
         conflict = first_conflict(scenario, times, positions, distances, terminal, first.terminal_safety, inset, first.elastic)
@@ -394,8 +394,17 @@ class Planner:
         solver and the worker's CPU time. fatrop's search-direction loop has no exit of its own
         (a fuzzed 3600 s horizon never left it); a solver that does not return is left to its
         thread, which gives it back to the pool if it ever does, and the plan goes on without it.
-        That thread drops to the lowest CPU priority and retires once its solve returns."""
+        That thread drops to the lowest CPU priority and retires once its solve returns.
+
+        The Riccati solver runs on the calling thread instead: it checks its iteration cap and its
+        deadline itself, so it cannot stall, and the hand-over to a worker thread and back cost
+        about 0.3 ms of a warm re-solve's 3.5 at N_obs = 10."""
         problem, built_s = self._checkout(shape)
+        if shape.solver == "riccati":
+            try:
+                return call(problem), built_s, 0.0
+            finally:
+                self._give_back(shape, problem)
         outcome: dict[str, Any] = {}
         finished = threading.Event()
         # Decides, between the waiter giving up and the worker returning, which came first.
