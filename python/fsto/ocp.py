@@ -497,11 +497,8 @@ class TrajectoryProblem:
         self, scenario: Scenario, settings: OcpSettings, guess: Guess, positions: FloatArray, distances: FloatArray, deadline: float | None,
         terminal_positions: FloatArray, terminal_distances: FloatArray,
     ) -> OcpSolution:
-        vehicle, start, goal, bounds = scenario.vehicle, scenario.start, scenario.goal, scenario.map
-        area = None
-        if settings.keep_in_map:
-            inset = self._check_inset(scenario, settings)
-            area = (bounds.x_min + inset, bounds.x_max - inset, bounds.y_min + inset, bounds.y_max - inset)
+        vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
+        area = self._map_area(scenario, settings) if settings.keep_in_map else None
         started = time.perf_counter()
         status, iterations, cost, states, controls, duals = solve_trajectory(
             guess.states, guess.controls,
@@ -521,16 +518,16 @@ class TrajectoryProblem:
         lower, upper = self._lower_g.copy(), self._upper_g.copy()
         x_rows = np.array(self._map_x_rows)
         if settings.keep_in_map:
-            bounds, inset = scenario.map, self._check_inset(scenario, settings)
-            lower[x_rows], upper[x_rows] = bounds.x_min + inset, bounds.x_max - inset
-            lower[x_rows + 1], upper[x_rows + 1] = bounds.y_min + inset, bounds.y_max - inset
+            x_min, x_max, y_min, y_max = self._map_area(scenario, settings)
+            lower[x_rows], upper[x_rows] = x_min, x_max
+            lower[x_rows + 1], upper[x_rows + 1] = y_min, y_max
         else:
             lower[x_rows], lower[x_rows + 1] = -INF, -INF
         return lower, upper
 
-
-    def _check_inset(self, scenario: Scenario, settings: OcpSettings) -> float:
-        """How far inside the map G keeps at the nodes; raises if the map leaves no room."""
+    def _map_area(self, scenario: Scenario, settings: OcpSettings) -> tuple[float, float, float, float]:
+        """``x_min, x_max, y_min, y_max`` that G keeps to at the nodes, the map less the inset that
+        keeps it inside between them; raises if the map leaves no room."""
         bounds, inset = scenario.map, map_inset(scenario, settings)
         if 2 * inset > min(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min):
             raise InvalidInputError(
@@ -539,7 +536,7 @@ class TrajectoryProblem:
                 f"and the {bounds.x_max - bounds.x_min:g} m x {bounds.y_max - bounds.y_min:g} m map leaves no room; "
                 "use more elements (OcpSettings.elements) or keep_in_map=False"
             )
-        return inset
+        return bounds.x_min + inset, bounds.x_max - inset, bounds.y_min + inset, bounds.y_max - inset
 
 
 def _interleave(positions: FloatArray) -> FloatArray:

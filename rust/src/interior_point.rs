@@ -83,8 +83,7 @@ pub struct Settings {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Status {
     Converged,
-    /// The solve stopped early (stalled, at the cap or the deadline) but had passed an iterate
-    /// that is feasible to the tolerance and nearly optimal, which it returns.
+    /// The iterate is feasible to the tolerance and nearly optimal (IPOPT's acceptable level).
     Acceptable,
     MaxIterations,
     Deadline,
@@ -157,20 +156,13 @@ impl Layout {
         let mut start = vec![0; n + 2];
         let mut bound = Vec::new();
         for k in 1..=n {
-            let general = problem.clearances(k).count() + if k > 1 && problem.map.is_some() { 4 } else { 0 };
-            bound.extend(std::iter::repeat_n(None, general));
-            if k > 1 {
-                bound.extend([3, 3, 4, 4].map(Some));
-            }
-            if k < n {
-                bound.extend([NX, NX, NX + 1, NX + 1].map(Some));
-                if problem.elastic() {
-                    bound.push(Some(NX + 2));
-                }
-            }
+            let [clearances, map, state, control, slack] = Self::kinds(problem, k);
+            bound.extend(std::iter::repeat_n(None, clearances + map));
+            bound.extend([3, 3, 4, 4].into_iter().take(state).map(Some));
+            bound.extend([NX, NX, NX + 1, NX + 1].into_iter().take(control).map(Some));
+            bound.extend(std::iter::repeat_n(Some(NX + 2), slack));
             start[k + 1] = bound.len();
         }
-        start[1] = 0;
         Layout { start, bound }
     }
 
@@ -187,7 +179,6 @@ impl Layout {
         [problem.clearances(k).count(), map, state, control, usize::from(k < n && problem.elastic())]
     }
 }
-
 
 impl Problem {
     fn discs(&self) -> usize {
@@ -777,16 +768,14 @@ const WARM_FLOOR: f64 = 1e-8;
 /// by, and the value below which a row counts as still on its bound.
 const WARM_COMPLEMENTARITY: f64 = 1.0;
 const WARM_ACTIVE: f64 = 1e-4;
-/// What an iterate that meets the primal tolerance needs of complementarity and stationarity to be
-/// returned when the solve stops early, as IPOPT's acceptable level: the verifier still checks it.
+/// What an iterate that meets the primal tolerance needs of complementarity and stationarity to
+/// end the solve as acceptable (IPOPT's acceptable level; the verifier still checks it). The first
+/// such iterate ends it, where IPOPT waits for 15 in a row: on 100 Table II cases at N_obs = 10,
+/// ending at the first instead of the fifth took the median iterations from 40 to 38 and the p90
+/// from 79 to 66, all verified either way, and warm re-solves in closed loop
+/// (benches/replan_latency.py) at N_obs = 5 from a median of 15 to 0 iterations (4.4 to 1.9 ms).
 const ACCEPTABLE_COMPLEMENTARITY: f64 = 1e-4;
 const ACCEPTABLE_DUAL: f64 = 1e-2;
-/// How many acceptable iterates in a row end the solve as acceptable (IPOPT's acceptable_iter is
-/// 15). The first one does here: on 100 Table II cases at N_obs = 10 from 5 to 1 took the median
-/// iterations from 40 to 38 and the p90 from 79 to 66, all verified either way, and warm
-/// re-solves in closed loop (benches/replan_latency.py) at N_obs = 5 from a median of 15 to 0
-/// iterations (4.4 to 1.9 ms).
-const ACCEPTABLE_ITERATIONS: usize = 1;
 /// How many steps shorter than SHORT_STEP in a row at the smallest barrier call the solve stalled.
 const SHORT_STEP: f64 = 1e-2;
 const SHORT_STEPS: usize = 10;
@@ -975,8 +964,6 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     let rows_count = layout.bound.len().max(1);
     let mut iterations = 0;
     let mut last_damping: f64 = 0.0;
-    let mut acceptable: Option<(Iterate, f64)> = None;
-    let mut acceptable_streak = 0;
     let mut short_steps = 0;
     let status = loop {
         let primal = eval.max_infeasibility(&iterate);
@@ -990,13 +977,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
             break Status::Converged;
         }
         if primal <= settings.tolerance && complementarity(0.0) <= ACCEPTABLE_COMPLEMENTARITY * scale && dual <= ACCEPTABLE_DUAL * scale {
-            acceptable = Some((iterate.clone(), eval.cost - eval.penalty));
-            acceptable_streak += 1;
-            if acceptable_streak >= ACCEPTABLE_ITERATIONS {
-                break Status::Acceptable;
-            }
-        } else {
-            acceptable_streak = 0;
+            break Status::Acceptable;
         }
         // IPOPT's monotone rule: a smaller barrier once the current one's problem is solved well enough.
         while mu > settings.tolerance / 10.0 && error(mu) <= 10.0 * mu {
@@ -1052,10 +1033,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
             break Status::Stalled;
         }
     };
-    let (status, iterate, cost) = match (status, acceptable) {
-        (Status::Converged, _) | (_, None) => (status, iterate, eval.cost - eval.penalty),
-        (_, Some((best, cost))) => (Status::Acceptable, best, cost),
-    };
+    let cost = eval.cost - eval.penalty;
     let states = iterate.x.iter().flat_map(|x| x.iter().copied()).collect();
     let controls = iterate.u.iter().flat_map(|u| [u[0], u[1]]).collect();
     let duals = Duals { shape, slacks: iterate.u.iter().map(|u| u[2]).collect(), lambda: iterate.lambda, nu, eta, mu };
