@@ -128,15 +128,21 @@ pub struct WarmStart<'a> {
 struct Rows {
     value: Vec<f64>,
     gradient: Vec<Vec8>,
+    /// A clearance row's `1 / |D - o|`, from which its curvature follows; 0 for the other rows.
+    inverse_root: Vec<f64>,
 }
 
 impl Rows {
     fn with_capacity(count: usize) -> Self {
-        Rows { value: Vec::with_capacity(count), gradient: Vec::with_capacity(count) }
+        Rows { value: Vec::with_capacity(count), gradient: Vec::with_capacity(count), inverse_root: Vec::with_capacity(count) }
     }
     fn push(&mut self, value: f64, gradient: Vec8) {
+        self.push_curved(value, gradient, 0.0);
+    }
+    fn push_curved(&mut self, value: f64, gradient: Vec8, inverse_root: f64) {
         self.value.push(value);
         self.gradient.push(gradient);
+        self.inverse_root.push(inverse_root);
     }
 }
 
@@ -176,7 +182,7 @@ impl Layout {
         let n = problem.elements;
         let map = if k > 1 && problem.map.is_some() { 4 } else { 0 };
         let (state, control) = (if k > 1 { 4 } else { 0 }, if k < n { 4 } else { 0 });
-        [problem.clearances(k).count(), map, state, control, usize::from(k < n && problem.elastic())]
+        [problem.clearance_count(k), map, state, control, usize::from(k < n && problem.elastic())]
     }
 }
 
@@ -245,6 +251,13 @@ impl Problem {
         self.slack_penalty.is_some()
     }
 
+    /// How many clearances stage k keeps: `self.clearances(k).count()`.
+    fn clearance_count(&self, k: usize) -> usize {
+        let last = k == self.elements;
+        let nodes = if k > 1 || (self.elastic() && !last) { 1 } else { 0 };
+        (nodes + if last { self.samples() } else { 0 }) * self.discs() * self.obstacles
+    }
+
     /// The clearances stage k keeps: disc offset, obstacle centre, required distance and whether
     /// the stage's slack relaxes it. Stage 1's state is fixed, so its clearances are kept only
     /// when a slack can change them.
@@ -273,12 +286,12 @@ impl Problem {
         let s = u.map_or(0.0, |u| u[2]);
         let pose = Pose::of(x);
         for (offset, centre, required, slacked) in self.clearances(k) {
-            let (value, gradient, _, _) = clearance(pose, offset, centre, required);
+            let (value, gradient, root, _) = clearance(pose, offset, centre, required);
             let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
             if slacked {
                 gradient[NX + 2] = 1.0;
             }
-            rows.push(value + if slacked { s } else { 0.0 }, gradient);
+            rows.push_curved(value + if slacked { s } else { 0.0 }, gradient, 1.0 / root);
         }
         if k > 1 {
             if let Some([x_min, x_max, y_min, y_max]) = self.map {
@@ -303,18 +316,37 @@ impl Problem {
         }
     }
 
-    /// `-sum(lambda_r * Hessian of row r)` over stage k's rows, in the order of [`Problem::rows`];
-    /// the bounds are linear and add nothing.
-    fn row_curvature(&self, k: usize, x: &Vec5, lambda: &[f64]) -> SMatrix<f64, 3, 3> {
-        let mut curvature = SMatrix::<f64, 3, 3>::zeros();
-        let mut count = 0;
-        let pose = Pose::of(x);
-        for ((offset, centre, required, _), weight) in self.clearances(k).zip(lambda) {
-            curvature -= clearance_hessian(pose, offset, centre, required) * *weight;
-            count += 1;
+    /// `-sum(lambda_r * Hessian of row r)` over stage k's rows, in the order of [`Problem::rows`],
+    /// from their `gradient` and `inverse_root` there; the bounds are linear and add nothing.
+    fn row_curvature(&self, k: usize, x: &Vec5, lambda: &[f64], gradient: &[Vec8], inverse_root: &[f64]) -> SMatrix<f64, 3, 3> {
+        let (sin, cos) = x[2].sin_cos();
+        let count = self.clearance_count(k);
+        // A clearance's Hessian is (J'J - g g') / root, less offset (dx cos + dy sin) / root in
+        // theta, where (dx, dy) = root (g_x, g_y) and the gap's Jacobian J over x, y, theta is
+        // [1 0 -o sin; 0 1 o cos]: J'J depends on the row only through its offset o, so the
+        // rows' weights are summed against 1, o and o^2 and J'J is formed once.
+        let (mut plain, mut first, mut second) = (0.0, 0.0, 0.0);
+        let mut outer = [0.0; 6];
+        // The rows come disc by disc, `obstacles` at a time.
+        for (group, rows) in (0..count).step_by(self.obstacles.max(1)).enumerate() {
+            let offset = self.disc_offsets[group % self.discs()];
+            for r in rows..rows + self.obstacles {
+                let g = &gradient[r];
+                let c = lambda[r] * inverse_root[r];
+                plain += c;
+                first += c * offset;
+                second += c * offset * offset - lambda[r] * offset * (g[0] * cos + g[1] * sin);
+                for (sum, (i, j)) in outer.iter_mut().zip([(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]) {
+                    *sum += c * g[i] * g[j];
+                }
+            }
         }
+        let mut curvature = SMatrix::<f64, 3, 3>::new(
+            outer[0] - plain, outer[1], outer[2] + first * sin,
+            outer[1], outer[3] - plain, outer[4] - first * cos,
+            outer[2] + first * sin, outer[4] - first * cos, outer[5] - second,
+        );
         if k > 1 && self.map.is_some() {
-            let (cos, sin) = (pose.cos, pose.sin);
             let m = &lambda[count..count + 4];
             // d2/dtheta2 of G_x - x_min, x_max - G_x, G_y - y_min, y_max - G_y.
             let second = [-cos, cos, -sin, sin].map(|c| c * self.centre_offset);
@@ -397,18 +429,6 @@ fn clearance(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> (f64, 
     (value, [dx / root, dy / root, offset * (dy * cos - dx * sin) / root], root, [dx, dy])
 }
 
-/// The Hessian of [`clearance`] over `x, y, theta`.
-fn clearance_hessian(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> SMatrix<f64, 3, 3> {
-    let (_, gradient, root, [dx, dy]) = clearance(pose, offset, centre, required);
-    let (cos, sin) = (pose.cos, pose.sin);
-    // The gap's Jacobian over x, y, theta, and its second derivative in theta.
-    let jacobian = SMatrix::<f64, 2, 3>::new(1.0, 0.0, -offset * sin, 0.0, 1.0, offset * cos);
-    let g = SVector::<f64, 3>::from(gradient);
-    let mut hessian = (jacobian.transpose() * jacobian - g * g.transpose()) / root;
-    hessian[(2, 2)] -= offset * (dx * cos + dy * sin) / root;
-    hessian
-}
-
 /// The iterate: states and controls, and per row its slack `t > 0` and multiplier.
 #[derive(Clone)]
 struct Iterate {
@@ -423,7 +443,11 @@ struct Iterate {
 
 impl Iterate {
     fn slacks_changed(&mut self) {
-        self.log_t = self.t.iter().map(|t| t.ln()).sum();
+        // One logarithm per 16 slacks, of their product, unless it leaves the normal range.
+        self.log_t = self.t.chunks(16).map(|chunk| {
+            let product: f64 = chunk.iter().product();
+            if product.is_normal() { product.ln() } else { chunk.iter().map(|t| t.ln()).sum() }
+        }).sum();
     }
 }
 
@@ -576,7 +600,8 @@ impl Linearization<'_> {
             let mut w = Mat8::from_diagonal(&diagonal);
             let stage = layout.stage(k);
             let mut curved = w.fixed_view_mut::<3, 3>(0, 0);
-            curved += problem.row_curvature(k, &iterate.x[k], &iterate.lambda[stage.clone()]);
+            let rows = &self.eval.rows;
+            curved += problem.row_curvature(k, &iterate.x[k], &iterate.lambda[stage.clone()], &rows.gradient[stage.clone()], &rows.inverse_root[stage.clone()]);
             if k < n {
                 let mut state = w.fixed_view_mut::<NX, NX>(0, 0);
                 state += problem.dynamics_curvature(&iterate.x[k], &self.nu[k]);
@@ -618,13 +643,9 @@ impl Linearization<'_> {
         let (problem, layout, iterate, eval, mu) = (self.problem, self.layout, self.iterate, self.eval, self.mu);
         let n = problem.elements;
         let cost_gradients = &condensed.cost_gradients;
-        let mut hessians = condensed.hessians.clone();
-        let mut gradients = cost_gradients.clone();
-        for k in 1..=n {
-            for i in 0..NZ {
-                hessians[k][(i, i)] += self.damping;
-            }
-            let q = &mut gradients[k];
+        // Stage k's damped Hessian and its gradient with the rows' pull.
+        let stage = |k: usize| -> (Mat8, Vec8) {
+            let mut q = cost_gradients[k];
             for r in layout.stage(k) {
                 let (t, lambda, grad) = (iterate.t[r], iterate.lambda[r], &eval.rows.gradient[r]);
                 let pull = (mu - lambda * residuals.gaps[r]) / t;
@@ -637,17 +658,19 @@ impl Linearization<'_> {
                     }
                 }
             }
-        }
+            (condensed.hessians[k] + Mat8::identity() * self.damping, q)
+        };
+        let (last_hessian, mut last_gradient) = stage(n);
         for i in 0..2 {
-            gradients[n][3 + i] += TERMINAL_CURVATURE * residuals.terminal[i];
+            last_gradient[3 + i] += TERMINAL_CURVATURE * residuals.terminal[i];
         }
         let unit = |i: usize| Vec5::ith(3 + i, 1.0);
-        let mut value_hessian: Mat5 = hessians[n].fixed_view::<NX, NX>(0, 0).into();
-        let mut value_gradient = [gradients[n].fixed_rows::<NX>(0).into_owned(), unit(0), unit(1)];
+        let mut value_hessian: Mat5 = last_hessian.fixed_view::<NX, NX>(0, 0).into();
+        let mut value_gradient = [last_gradient.fixed_rows::<NX>(0).into_owned(), unit(0), unit(1)];
         let mut factors: Vec<Factor> = Vec::with_capacity(n);
         for k in (1..n).rev() {
             let (a, b) = problem.linearize(&iterate.x[k]);
-            let w = &hessians[k];
+            let (w, q_k) = stage(k);
             let q: Mat5 = w.fixed_view::<NX, NX>(0, 0).into();
             let s: Mat35 = w.fixed_view::<NU, NX>(NX, 0).into();
             let r: Mat3 = w.fixed_view::<NU, NU>(NX, NX).into();
@@ -661,7 +684,7 @@ impl Linearization<'_> {
             for i in 0..3 {
                 // X_k+1 = f + A dx + B du - defect: the defect enters the main right-hand side only.
                 let (shifted, r_vec, q_vec) = if i == 0 {
-                    (value_gradient[0] - value_hessian * residuals.defects[k], gradients[k].fixed_rows::<NU>(NX).into_owned(), gradients[k].fixed_rows::<NX>(0).into_owned())
+                    (value_gradient[0] - value_hessian * residuals.defects[k], q_k.fixed_rows::<NU>(NX).into_owned(), q_k.fixed_rows::<NX>(0).into_owned())
                 } else {
                     (value_gradient[i], Vec3::zeros(), Vec5::zeros())
                 };
@@ -917,45 +940,46 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         state[4] = push(state[4], problem.phi_max);
     }
     let mut mu = settings.mu_init;
-    let mut iterate = Iterate { x, u, t: Vec::new(), lambda: Vec::new(), log_t: 0.0 };
-    let mut eval = Evaluation::new(problem, &layout, &iterate);
-    if problem.elastic() {
-        // Each stage's slack starts just above its deepest overlap, so that its rows start feasible.
-        for k in 1..n {
-            let clearances = problem.clearances(k).count();
-            let deepest = eval.rows.value[layout.start[k]..layout.start[k] + clearances].iter().fold(0.0_f64, |worst, g| worst.min(*g));
-            iterate.u[k][2] = SLACK_INIT - deepest;
-        }
-        eval = Evaluation::new(problem, &layout, &iterate);
-    }
-    iterate.t = eval.rows.value.iter().map(|g| g.max(SLACK_FLOOR)).collect();
-    iterate.lambda = iterate.t.iter().map(|t| mu / t).collect();
+    let mut iterate = Iterate { x, u, t: Vec::new(), lambda: vec![0.0; layout.bound.len()], log_t: 0.0 };
     let mut nu = vec![Vec5::zeros(); n];
     let mut eta = [0.0; 2];
-    if let Some(warm) = warm.filter(|warm| warm.duals.shape == shape) {
-        let (previous_mu, copied) = warm_start(problem, &layout, &mut iterate, &mut nu, &mut eta, warm);
-        eval = Evaluation::new(problem, &layout, &iterate);
-        for (t, &g) in iterate.t.iter_mut().zip(&eval.rows.value) {
-            *t = g.max(WARM_FLOOR);
+    let warm = warm.filter(|warm| warm.duals.shape == shape).map(|warm| warm_start(problem, &layout, &mut iterate, &mut nu, &mut eta, warm));
+    let mut eval = Evaluation::new(problem, &layout, &iterate);
+    match warm {
+        None => {
+            if problem.elastic() {
+                // Each stage's slack starts just above its deepest overlap, so that its rows start feasible.
+                for k in 1..n {
+                    let clearances = problem.clearance_count(k);
+                    let deepest = eval.rows.value[layout.start[k]..layout.start[k] + clearances].iter().fold(0.0_f64, |worst, g| worst.min(*g));
+                    iterate.u[k][2] = SLACK_INIT - deepest;
+                }
+                eval = Evaluation::new(problem, &layout, &iterate);
+            }
+            iterate.t = eval.rows.value.iter().map(|g| g.max(SLACK_FLOOR)).collect();
+            iterate.lambda = iterate.t.iter().map(|t| mu / t).collect();
         }
-        let most = WARM_COMPLEMENTARITY * previous_mu;
-        for (((t, lambda), &g), copied) in iterate.t.iter_mut().zip(iterate.lambda.iter_mut()).zip(&eval.rows.value).zip(copied) {
-            if !copied {
-                *lambda = mu / *t;
-            } else if *t * *lambda > most {
-                // A row still on its bound keeps its multiplier and takes a slack that fits it,
-                // a row the shift moved off its bound a multiplier that fits its slack.
-                if g <= WARM_ACTIVE {
-                    *t = (most / *lambda).max(WARM_FLOOR * 1e-6);
-                } else {
-                    *lambda = most / *t;
+        Some((previous_mu, copied)) => {
+            iterate.t = eval.rows.value.iter().map(|g| g.max(WARM_FLOOR)).collect();
+            let most = WARM_COMPLEMENTARITY * previous_mu;
+            for (((t, lambda), &g), copied) in iterate.t.iter_mut().zip(iterate.lambda.iter_mut()).zip(&eval.rows.value).zip(copied) {
+                if !copied {
+                    *lambda = mu / *t;
+                } else if *t * *lambda > most {
+                    // A row still on its bound keeps its multiplier and takes a slack that fits it,
+                    // a row the shift moved off its bound a multiplier that fits its slack.
+                    if g <= WARM_ACTIVE {
+                        *t = (most / *lambda).max(WARM_FLOOR * 1e-6);
+                    } else {
+                        *lambda = most / *t;
+                    }
                 }
             }
+            // Where the shift left the previous solution optimal the barrier carries on from where
+            // it ended; the further from feasible and stationary, the larger it starts, up to `mu_init`.
+            let error = eval.max_infeasibility(&iterate).max(dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta));
+            mu = error.min(mu).max(previous_mu);
         }
-        // Where the shift left the previous solution optimal the barrier carries on from where it
-        // ended; the further from feasible and stationary, the larger it starts, up to `mu_init`.
-        let error = eval.max_infeasibility(&iterate).max(dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta));
-        mu = error.min(mu).max(previous_mu);
     }
     iterate.slacks_changed();
     let mut filter: Vec<(f64, f64)> = Vec::new();
@@ -1228,6 +1252,61 @@ mod tests {
         assert!(solve(&short, &states, &controls, &settings(), None).is_err());
         let flat = Problem { elements: 1, ..problem };
         assert!(solve(&flat, &states, &controls, &settings(), None).is_err());
+    }
+
+    proptest! {
+        /// The stage curvature sums the clearance Hessians in closed form; written out row by row
+        /// they agree, and they are the derivative of the clearance's gradient.
+        #[test]
+        fn row_curvature_sums_the_clearance_hessians(
+            x in -5.0..5.0f64, y in -5.0..5.0f64, theta in -3.2..3.2f64,
+            parked in proptest::collection::vec((-9.0..9.0f64, -9.0..9.0f64), 1..4),
+            weights in proptest::collection::vec(0.0..10.0f64, 8),
+        ) {
+            let single = problem((20.0, 0.0), &parked, 2.5);
+            let problem = Problem { disc_offsets: vec![-0.7, 2.1], distances: [single.distances.clone(), single.distances.clone()].concat(), ..single };
+            let (k, state) = (5, Vec5::new(x, y, theta, 0.5, 0.1));
+            let pose = Pose::of(&state);
+            for stage in [1, k, problem.elements] {
+                prop_assert_eq!(problem.clearance_count(stage), problem.clearances(stage).count());
+            }
+            let rows = problem.clearance_count(k);
+            let lambda: Vec<f64> = weights.iter().cycle().take(rows + 4).copied().collect();
+            let mut expected = SMatrix::<f64, 3, 3>::zeros();
+            for ((offset, centre, required, _), weight) in problem.clearances(k).zip(&lambda) {
+                let hessian = clearance_hessian(pose, offset, centre, required);
+                expected -= hessian * *weight;
+                let step = 1e-6;
+                for i in 0..3 {
+                    let (mut ahead, mut behind) = (state, state);
+                    ahead[i] += step;
+                    behind[i] -= step;
+                    let (a, b) = (clearance(Pose::of(&ahead), offset, centre, required).1, clearance(Pose::of(&behind), offset, centre, required).1);
+                    for j in 0..3 {
+                        let numeric = (a[j] - b[j]) / (2.0 * step);
+                        prop_assert!((numeric - hessian[(j, i)]).abs() <= 1e-5 * (1.0 + numeric.abs()), "d2/d{i}d{j}: {numeric} against {}", hessian[(j, i)]);
+                    }
+                }
+            }
+            let second = [-pose.cos, pose.cos, -pose.sin, pose.sin].map(|c| c * problem.centre_offset);
+            expected[(2, 2)] -= lambda[rows..].iter().zip(second).map(|(l, c)| l * c).sum::<f64>();
+            let mut evaluated = Rows::with_capacity(rows + 13);
+            problem.rows(k, &state, Some(&Vec3::new(0.1, 0.0, 0.2)), &mut evaluated);
+            let curvature = problem.row_curvature(k, &state, &lambda, &evaluated.gradient[..rows + 4], &evaluated.inverse_root[..rows + 4]);
+            prop_assert!((curvature - expected).amax() <= 1e-9 * (1.0 + expected.amax()), "{curvature} against {expected}");
+        }
+    }
+
+    /// The Hessian of [`clearance`] over `x, y, theta`, row by row.
+    fn clearance_hessian(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> SMatrix<f64, 3, 3> {
+        let (_, gradient, root, [dx, dy]) = clearance(pose, offset, centre, required);
+        let (cos, sin) = (pose.cos, pose.sin);
+        // The gap's Jacobian over x, y, theta, and its second derivative in theta.
+        let jacobian = SMatrix::<f64, 2, 3>::new(1.0, 0.0, -offset * sin, 0.0, 1.0, offset * cos);
+        let g = SVector::<f64, 3>::from(gradient);
+        let mut hessian = (jacobian.transpose() * jacobian - g * g.transpose()) / root;
+        hessian[(2, 2)] -= offset * (dx * cos + dy * sin) / root;
+        hessian
     }
 
     proptest! {
