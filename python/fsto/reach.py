@@ -85,15 +85,16 @@ def first_conflict(
     for when, instants, places, required, reachable, first in checks:
         if places.size == 0:
             continue
-        # (discs, obstacles, samples): the farthest a disc centre can get from the obstacle.
-        farthest = np.linalg.norm(places[None, :, :, :] - origins[:, None, None, :], axis=3) + reachable[:, None, :]
-        missing = required - farthest > TOLERANCE * (1.0 + required)
-        missing[:, :, :first] = False
+        # (discs, obstacles, samples from the first imposed): the farthest a disc centre can get from the obstacle.
+        gaps = places[None, :, first:, :] - origins[:, None, None, :]
+        farthest = np.sqrt(gaps[..., 0] ** 2 + gaps[..., 1] ** 2) + reachable[:, None, first:]
+        imposed = required[:, :, first:]
+        missing = imposed - farthest > TOLERANCE * (1.0 + imposed)
         if missing.any():
             disc, obstacle, sample = (int(i) for i in np.argwhere(missing)[0])
             return (
-                f"footprint disc {disc}{when} must keep {required[disc, obstacle, sample]:.6g} m from where obstacle {obstacle} is "
-                f"at t = {instants[sample]:g} s, but no motion from the start gets it farther than {farthest[disc, obstacle, sample]:.6g} m"
+                f"footprint disc {disc}{when} must keep {imposed[disc, obstacle, sample]:.6g} m from where obstacle {obstacle} is "
+                f"at t = {instants[first + sample]:g} s, but no motion from the start gets it farther than {farthest[disc, obstacle, sample]:.6g} m"
             )
     bounds = scenario.map
     # A map too small for the inset is an input error, which the OCP raises with its fix.
