@@ -258,8 +258,8 @@ def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSetti
     turns, and the safety margin.
     """
     offsets, radius = scenario.vehicle.footprint()
-    radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
     if not settings.continuous_safety:
+        radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
         return np.broadcast_to(radii + settings.safety_margin, (len(offsets), len(scenario.obstacles), len(times))).copy()
     h = float(times[1] - times[0])
     ego_step, ego_bow = _disc_motion_bounds(scenario, h, offsets)
@@ -298,7 +298,8 @@ def _keep_apart(
     _, radius = scenario.vehicle.footprint()
     radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
     bows = np.array([o.trajectory.interpolation_error(spacing) for o in scenario.obstacles])[None, :, None]
-    delta = ego_step[:, None, None] + np.linalg.norm(np.diff(positions, axis=1), axis=2)[None]
+    travel = np.diff(positions, axis=1)
+    delta = ego_step[:, None, None] + np.hypot(travel[..., 0], travel[..., 1])[None]
     # A sample bounds both the interval before it and the one after it.
     worst = np.empty(delta.shape[:2] + (delta.shape[2] + 1,))
     worst[..., 0], worst[..., -1] = delta[..., 0], delta[..., -1]
