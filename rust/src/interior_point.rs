@@ -791,6 +791,11 @@ const WARM_FLOOR: f64 = 1e-8;
 /// by, and the value below which a row counts as still on its bound.
 const WARM_COMPLEMENTARITY: f64 = 1.0;
 const WARM_ACTIVE: f64 = 1e-4;
+/// A warm start's barrier starts no smaller than its point's infeasibility, up to this: from a
+/// shifted plan the new predictions put inside an obstacle, a small barrier pins the rows to their
+/// bounds. In closed loop with prediction noise 0.1 m/s at N_obs = 10 (10 runs, 390 warm
+/// re-solves), 165 ended verified against 87 without it, and 158 stalled against 285.
+const WARM_MU_INFEASIBLE: f64 = 0.1;
 /// What an iterate that meets the primal tolerance needs of complementarity and stationarity to
 /// end the solve as acceptable (IPOPT's acceptable level; the verifier still checks it). The first
 /// such iterate ends it, where IPOPT waits for 15 in a row: on 100 Table II cases at N_obs = 10,
@@ -976,9 +981,11 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
                 }
             }
             // Where the shift left the previous solution optimal the barrier carries on from where
-            // it ended; the further from feasible and stationary, the larger it starts, up to `mu_init`.
-            let error = eval.max_infeasibility(&iterate).max(dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta));
-            mu = error.min(mu).max(previous_mu);
+            // it ended; the further from stationary, the larger it starts, up to `mu_init`, and the
+            // further from feasible, up to WARM_MU_INFEASIBLE.
+            let primal = eval.max_infeasibility(&iterate);
+            let error = primal.max(dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta));
+            mu = error.min(mu).max(previous_mu).max(primal.min(WARM_MU_INFEASIBLE));
         }
     }
     iterate.slacks_changed();
