@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, verify
-from fsto.verify import Tolerances
+from fsto.verify import Tolerances, dense_states
 from fsto.model import FloatArray
 
 
@@ -133,3 +133,20 @@ def test_certified_clearance_never_exceeds_the_true_minimum(
     coarse = verify(scenario, t, states, np.zeros((len(nodes) - 1, 2)), tolerances=Tolerances(max_samples=3))
     assert coarse.samples <= len(nodes) + 3 < report.samples
     assert coarse.certified_clearance is not None and coarse.certified_clearance <= truth + 1e-9
+
+
+@given(
+    steps=st.lists(st.floats(0.01, 3.0), min_size=1, max_size=12),
+    sample_step=st.floats(0.005, 4.0),
+)
+def test_dense_states_sample_every_element_finely_and_keep_the_nodes(steps: list[float], sample_step: float) -> None:
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    states = np.random.default_rng(len(steps)).normal(size=(len(t), 5))
+    times, dense = dense_states(t, states, sample_step)
+    assert np.all(np.diff(times) > 0) and np.diff(times).max() <= sample_step * (1 + 1e-12)
+    # Every node is a sample, with its own state, and between nodes the states are linear in time.
+    at = np.searchsorted(times, t)
+    assert np.allclose(times[at], t, rtol=0, atol=1e-12) and np.allclose(dense[at], states, rtol=0, atol=1e-12)
+    element = np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 2)
+    share = (times - t[element]) / (t[element + 1] - t[element])
+    assert np.allclose(dense, states[element] + share[:, None] * (states[element + 1] - states[element]), atol=1e-9)

@@ -218,10 +218,11 @@ def dense_states(t: FloatArray, states: FloatArray, sample_step: float) -> tuple
     """The states at times at most ``sample_step`` apart (nodes included), everything linear
     between nodes: the motion the verifier checks."""
     pieces = np.maximum(1, np.ceil(np.diff(t) / sample_step).astype(int))
-    element = np.repeat(np.arange(len(t) - 1), pieces)
-    fraction = np.concatenate([np.arange(n) / n for n in pieces])
-    element = np.append(element, len(t) - 2)
-    fraction = np.append(fraction, 1.0)
+    element = np.append(np.repeat(np.arange(len(t) - 1), pieces), len(t) - 2)
+    # Sample i of element k sits i / pieces[k] of the way along it; the last sample ends the last element.
+    first = np.concatenate([[0], np.cumsum(pieces)[:-1]])
+    index = np.arange(len(element) - 1)
+    fraction = np.append((index - first[element[:-1]]) / pieces[element[:-1]], 1.0)
     start, end = states[element], states[element + 1]
     mixed = start + fraction[:, None] * (end - start)
     times = t[element] + fraction * (t[element + 1] - t[element])
@@ -241,10 +242,15 @@ def _clearance(
     # The chord-error bounds grow with the step, so the longest step bounds every interval.
     bows = np.array([obstacle.trajectory.interpolation_error(longest) for obstacle in scenario.obstacles])[:, None]
     rx, ry = gx[None, :] - positions[:, :, 0], gy[None, :] - positions[:, :, 1]
-    squared = rx**2 + ry**2
-    sampled = np.sqrt(squared) - radius - radii
-    chord = np.diff(rx, axis=1) ** 2 + np.diff(ry, axis=1) ** 2
-    low = np.sqrt(np.maximum(0.0, np.minimum(squared[:, :-1], squared[:, 1:]) - chord / 4.0))
-    certified = low - bows - ego_bow - radius - radii
-    worst = np.unravel_index(int(np.argmin(sampled)), sampled.shape)
-    return float(sampled[worst]), float(times[worst[1]]), int(worst[0]), float(certified.min())
+    squared = rx * rx + ry * ry
+    # Per obstacle the least of the gap to each sample's centre, which the radii shift alike.
+    nearest = np.argmin(squared, axis=1)
+    gaps = np.sqrt(squared[np.arange(len(radii)), nearest]) - radius - radii[:, 0]
+    obstacle = int(np.argmin(gaps))
+    drx, dry = rx[:, 1:] - rx[:, :-1], ry[:, 1:] - ry[:, :-1]
+    low = np.minimum(squared[:, :-1], squared[:, 1:])
+    low -= (drx * drx + dry * dry) / 4.0
+    np.sqrt(np.maximum(low, 0.0, out=low), out=low)
+    low -= ego_bow
+    certified = float((low.min(axis=1) - bows[:, 0] - radius - radii[:, 0]).min())
+    return float(gaps[obstacle]), float(times[nearest[obstacle]]), obstacle, certified
