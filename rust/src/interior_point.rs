@@ -124,33 +124,66 @@ pub struct WarmStart<'a> {
     pub shift: usize,
 }
 
-/// Row values `g(z) >= 0` and their gradients over `[X_k, U_k]`, stage after stage.
+/// Row values `g(z) >= 0`, stage after stage, and the gradients over `[X_k, U_k]` of the general
+/// rows (clearances and map rows; a bound's gradient is its [`Dependence`]).
 struct Rows {
     value: Vec<f64>,
     gradient: Vec<Vec8>,
-    /// A clearance row's `1 / |D - o|`, from which its curvature follows; 0 for the other rows.
+    /// A general row's `1 / |D - o|` if it is a clearance, from which its curvature follows; else 0.
     inverse_root: Vec<f64>,
 }
 
 impl Rows {
-    fn with_capacity(count: usize) -> Self {
-        Rows { value: Vec::with_capacity(count), gradient: Vec::with_capacity(count), inverse_root: Vec::with_capacity(count) }
+    fn with_capacity(rows: usize, general: usize) -> Self {
+        Rows { value: Vec::with_capacity(rows), gradient: Vec::with_capacity(general), inverse_root: Vec::with_capacity(general) }
     }
-    fn push(&mut self, value: f64, gradient: Vec8) {
-        self.push_curved(value, gradient, 0.0);
-    }
-    fn push_curved(&mut self, value: f64, gradient: Vec8, inverse_root: f64) {
+    fn push_general(&mut self, value: f64, gradient: Vec8, inverse_root: f64) {
         self.value.push(value);
         self.gradient.push(gradient);
         self.inverse_root.push(inverse_root);
     }
+    /// `bound - value` and `bound + value`: the upper and lower bound on one variable.
+    fn push_bounds(&mut self, value: f64, bound: f64) {
+        self.value.extend([bound - value, bound + value]);
+    }
 }
 
-/// Row counts are the same at every iterate: where each stage's rows start in the flat arrays,
-/// and for each row the one variable it bounds, if it is a bound.
+/// How a row depends on the stage's variables: a bound, `coefficient * z[index]` plus a constant,
+/// or a general row whose gradient is `slot` in [`Rows::gradient`].
+#[derive(Clone, Copy)]
+enum Dependence {
+    Bound { index: usize, coefficient: f64 },
+    General { slot: usize },
+}
+
+impl Dependence {
+    /// `gradient' z`, using only the variables the row depends on.
+    fn dot(self, gradients: &[Vec8], z: &Vec8) -> f64 {
+        match self {
+            Dependence::Bound { index, coefficient } => coefficient * z[index],
+            Dependence::General { slot } => GENERAL_SUPPORT.iter().map(|&i| gradients[slot][i] * z[i]).sum(),
+        }
+    }
+
+    /// `gradient += weight * the row's gradient`.
+    fn add_to(self, gradients: &[Vec8], weight: f64, gradient: &mut Vec8) {
+        match self {
+            Dependence::Bound { index, coefficient } => gradient[index] += weight * coefficient,
+            Dependence::General { slot } => {
+                for &i in &GENERAL_SUPPORT {
+                    gradient[i] += weight * gradients[slot][i];
+                }
+            }
+        }
+    }
+}
+
+/// Row counts are the same at every iterate: where each stage's rows and general rows start in the
+/// flat arrays, and how each row depends on the variables.
 struct Layout {
     start: Vec<usize>,
-    bound: Vec<Option<usize>>,
+    general_start: Vec<usize>,
+    rows: Vec<Dependence>,
 }
 
 /// The variables a clearance or map row depends on: x, y, theta and the stage's slack.
@@ -159,17 +192,26 @@ const GENERAL_SUPPORT: [usize; 4] = [0, 1, 2, NX + 2];
 impl Layout {
     fn new(problem: &Problem) -> Self {
         let n = problem.elements;
-        let mut start = vec![0; n + 2];
-        let mut bound = Vec::new();
+        let (mut start, mut general_start) = (vec![0; n + 2], vec![0; n + 2]);
+        let mut rows = Vec::new();
+        let mut general = 0;
+        // Each bounded variable has its upper bound (bound - z) and its lower bound (bound + z).
+        let bounds = |indices: [usize; 2]| indices.into_iter().flat_map(|index| [-1.0, 1.0].map(|coefficient| Dependence::Bound { index, coefficient }));
         for k in 1..=n {
             let [clearances, map, state, control, slack] = Self::kinds(problem, k);
-            bound.extend(std::iter::repeat_n(None, clearances + map));
-            bound.extend([3, 3, 4, 4].into_iter().take(state).map(Some));
-            bound.extend([NX, NX, NX + 1, NX + 1].into_iter().take(control).map(Some));
-            bound.extend(std::iter::repeat_n(Some(NX + 2), slack));
-            start[k + 1] = bound.len();
+            rows.extend((general..general + clearances + map).map(|slot| Dependence::General { slot }));
+            general += clearances + map;
+            rows.extend(bounds([3, 4]).take(state));
+            rows.extend(bounds([NX, NX + 1]).take(control));
+            rows.extend(std::iter::repeat_n(Dependence::Bound { index: NX + 2, coefficient: 1.0 }, slack));
+            start[k + 1] = rows.len();
+            general_start[k + 1] = general;
         }
-        Layout { start, bound }
+        Layout { start, general_start, rows }
+    }
+
+    fn general(&self, k: usize) -> std::ops::Range<usize> {
+        self.general_start[k]..self.general_start[k + 1]
     }
 
     fn stage(&self, k: usize) -> std::ops::Range<usize> {
@@ -291,7 +333,7 @@ impl Problem {
             if slacked {
                 gradient[NX + 2] = 1.0;
             }
-            rows.push_curved(value + if slacked { s } else { 0.0 }, gradient, 1.0 / root);
+            rows.push_general(value + if slacked { s } else { 0.0 }, gradient, 1.0 / root);
         }
         if k > 1 {
             if let Some([x_min, x_max, y_min, y_max]) = self.map {
@@ -299,19 +341,19 @@ impl Problem {
                 let (gx, gy) = (x[0] + self.centre_offset * cos, x[1] + self.centre_offset * sin);
                 let along_x = Vec8::from_column_slice(&[1.0, 0.0, -self.centre_offset * sin, 0.0, 0.0, 0.0, 0.0, 0.0]);
                 let along_y = Vec8::from_column_slice(&[0.0, 1.0, self.centre_offset * cos, 0.0, 0.0, 0.0, 0.0, 0.0]);
-                rows.push(gx - x_min, along_x);
-                rows.push(x_max - gx, -along_x);
-                rows.push(gy - y_min, along_y);
-                rows.push(y_max - gy, -along_y);
+                rows.push_general(gx - x_min, along_x, 0.0);
+                rows.push_general(x_max - gx, -along_x, 0.0);
+                rows.push_general(gy - y_min, along_y, 0.0);
+                rows.push_general(y_max - gy, -along_y, 0.0);
             }
-            self.bound_rows(x[3], 3, self.v_max, rows);
-            self.bound_rows(x[4], 4, self.phi_max, rows);
+            rows.push_bounds(x[3], self.v_max);
+            rows.push_bounds(x[4], self.phi_max);
         }
         if let Some(u) = u {
-            self.bound_rows(u[0], NX, self.a_max, rows);
-            self.bound_rows(u[1], NX + 1, self.omega_max, rows);
+            rows.push_bounds(u[0], self.a_max);
+            rows.push_bounds(u[1], self.omega_max);
             if self.elastic() {
-                rows.push(u[2], Vec8::ith(NX + 2, 1.0));
+                rows.value.push(u[2]);
             }
         }
     }
@@ -368,11 +410,6 @@ impl Problem {
         m[(3, 2)] = m[(2, 3)];
         m[(4, 3)] = m[(3, 4)];
         m
-    }
-
-    fn bound_rows(&self, value: f64, index: usize, bound: f64, rows: &mut Rows) {
-        rows.push(bound - value, -Vec8::ith(index, 1.0));
-        rows.push(bound + value, Vec8::ith(index, 1.0));
     }
 
     /// The cost and its gradient and (diagonal) Hessian over stage k's `[X_k, U_k]`.
@@ -467,7 +504,7 @@ impl Evaluation {
     fn new(problem: &Problem, layout: &Layout, iterate: &Iterate) -> Self {
         let n = problem.elements;
         let (mut cost, mut penalty) = (0.0, 0.0);
-        let mut rows = Rows::with_capacity(layout.bound.len());
+        let mut rows = Rows::with_capacity(layout.rows.len(), layout.general_start[n + 1]);
         let mut defects = vec![Vec5::zeros(); n];
         for k in 1..=n {
             let u = (k < n).then(|| &iterate.u[k]);
@@ -478,7 +515,7 @@ impl Evaluation {
             }
             problem.rows(k, &iterate.x[k], u, &mut rows);
         }
-        debug_assert_eq!(rows.value.len(), layout.bound.len());
+        debug_assert_eq!((rows.value.len(), rows.gradient.len()), (layout.rows.len(), layout.general_start[n + 1]));
         let terminal = [iterate.x[n][3] - problem.target[3], iterate.x[n][4] - problem.target[4]];
         Evaluation { cost, penalty, rows, defects, terminal }
     }
@@ -526,14 +563,6 @@ impl Residuals {
             terminal: [weight * self.terminal[0] + other.terminal[0], weight * self.terminal[1] + other.terminal[1]],
             gaps: self.gaps.iter().zip(&other.gaps).map(|(a, b)| weight * a + b).collect(),
         }
-    }
-}
-
-/// `gradient' z` for a row, using only the variables it depends on.
-fn row_dot(bound: Option<usize>, gradient: &Vec8, z: &Vec8) -> f64 {
-    match bound {
-        Some(i) => gradient[i] * z[i],
-        None => GENERAL_SUPPORT.iter().map(|&i| gradient[i] * z[i]).sum(),
     }
 }
 
@@ -601,16 +630,18 @@ impl Linearization<'_> {
             let stage = layout.stage(k);
             let mut curved = w.fixed_view_mut::<3, 3>(0, 0);
             let rows = &self.eval.rows;
-            curved += problem.row_curvature(k, &iterate.x[k], &iterate.lambda[stage.clone()], &rows.gradient[stage.clone()], &rows.inverse_root[stage.clone()]);
+            curved += problem.row_curvature(k, &iterate.x[k], &iterate.lambda[stage.clone()], &rows.gradient[layout.general(k)], &rows.inverse_root[layout.general(k)]);
             if k < n {
                 let mut state = w.fixed_view_mut::<NX, NX>(0, 0);
                 state += problem.dynamics_curvature(&iterate.x[k], &self.nu[k]);
             }
             for r in stage {
-                let (sigma, grad) = (iterate.lambda[r] / iterate.t[r], &self.eval.rows.gradient[r]);
-                match layout.bound[r] {
-                    Some(i) => w[(i, i)] += sigma * grad[i] * grad[i],
-                    None => {
+                let sigma = iterate.lambda[r] / iterate.t[r];
+                match layout.rows[r] {
+                    // coefficient^2 = 1
+                    Dependence::Bound { index, .. } => w[(index, index)] += sigma,
+                    Dependence::General { slot } => {
+                        let grad = &rows.gradient[slot];
                         for &i in &GENERAL_SUPPORT {
                             for &j in &GENERAL_SUPPORT {
                                 w[(i, j)] += sigma * grad[i] * grad[j];
@@ -647,16 +678,8 @@ impl Linearization<'_> {
         let stage = |k: usize| -> (Mat8, Vec8) {
             let mut q = cost_gradients[k];
             for r in layout.stage(k) {
-                let (t, lambda, grad) = (iterate.t[r], iterate.lambda[r], &eval.rows.gradient[r]);
-                let pull = (mu - lambda * residuals.gaps[r]) / t;
-                match layout.bound[r] {
-                    Some(i) => q[i] -= grad[i] * pull,
-                    None => {
-                        for &i in &GENERAL_SUPPORT {
-                            q[i] -= grad[i] * pull;
-                        }
-                    }
-                }
+                let (t, lambda) = (iterate.t[r], iterate.lambda[r]);
+                layout.rows[r].add_to(&eval.rows.gradient, -(mu - lambda * residuals.gaps[r]) / t, &mut q);
             }
             (condensed.hessians[k] + Mat8::identity() * self.damping, q)
         };
@@ -723,14 +746,14 @@ impl Linearization<'_> {
             nu[k] = f.next_hessian * dx[k + 1] + f.next_gradient[0] + f.next_gradient[1] * eta[0] + f.next_gradient[2] * eta[1];
         }
         let mut slope = 0.0;
-        let mut dt = vec![0.0; layout.bound.len()];
-        let mut dlambda = vec![0.0; layout.bound.len()];
+        let mut dt = vec![0.0; layout.rows.len()];
+        let mut dlambda = vec![0.0; layout.rows.len()];
         for k in 1..=n {
             let z = stacked(&dx[k], (k < n).then(|| &du[k]));
             slope += cost_gradients[k].dot(&z);
             for r in layout.stage(k) {
                 let (t, lambda) = (iterate.t[r], iterate.lambda[r]);
-                let change = row_dot(layout.bound[r], &eval.rows.gradient[r], &z) + residuals.gaps[r];
+                let change = layout.rows[r].dot(&eval.rows.gradient, &z) + residuals.gaps[r];
                 dt[r] = change;
                 dlambda[r] = (mu - lambda * t - lambda * change) / t;
             }
@@ -753,7 +776,7 @@ fn dual_infeasibility(problem: &Problem, layout: &Layout, iterate: &Iterate, eva
         let u = (k < n).then(|| &iterate.u[k]);
         let (_, mut gradient, _) = problem.stage_cost(k, &iterate.x[k], u);
         for r in layout.stage(k) {
-            gradient -= eval.rows.gradient[r] * iterate.lambda[r];
+            layout.rows[r].add_to(&eval.rows.gradient, -iterate.lambda[r], &mut gradient);
         }
         let mut gx: Vec5 = gradient.fixed_rows::<NX>(0).into_owned();
         if k < n {
@@ -930,7 +953,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         return Err(Error::invalid("states", "the guess must be finite"));
     }
     let layout = Layout::new(problem);
-    let shape = [n, problem.obstacles, problem.discs(), layout.bound.len()];
+    let shape = [n, problem.obstacles, problem.discs(), layout.rows.len()];
     // A warm start comes from a solution whose bounds hold to rounding: it stays where it is.
     let inside = if warm.is_some() { WARM_BOUND_PUSH } else { BOUND_PUSH };
     let push = |value: f64, bound: f64| value.clamp(-inside * bound, inside * bound);
@@ -945,7 +968,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         state[4] = push(state[4], problem.phi_max);
     }
     let mut mu = settings.mu_init;
-    let mut iterate = Iterate { x, u, t: Vec::new(), lambda: vec![0.0; layout.bound.len()], log_t: 0.0 };
+    let mut iterate = Iterate { x, u, t: Vec::new(), lambda: vec![0.0; layout.rows.len()], log_t: 0.0 };
     let mut nu = vec![Vec5::zeros(); n];
     let mut eta = [0.0; 2];
     let warm = warm.filter(|warm| warm.duals.shape == shape).map(|warm| warm_start(problem, &layout, &mut iterate, &mut nu, &mut eta, warm));
@@ -992,7 +1015,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     let mut filter: Vec<(f64, f64)> = Vec::new();
     let first_infeasibility = eval.infeasibility(&iterate).max(1.0);
     let (theta_max, theta_min) = (1e4 * first_infeasibility, 1e-4 * first_infeasibility);
-    let rows_count = layout.bound.len().max(1);
+    let rows_count = layout.rows.len().max(1);
     let mut iterations = 0;
     let mut last_damping: f64 = 0.0;
     let mut short_steps = 0;
@@ -1079,7 +1102,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
 #[allow(clippy::needless_range_loop)]
 fn warm_start(problem: &Problem, layout: &Layout, iterate: &mut Iterate, nu: &mut [Vec5], eta: &mut [f64; 2], warm: WarmStart<'_>) -> (f64, Vec<bool>) {
     let (n, old) = (problem.elements, warm.duals);
-    let mut copied = vec![false; layout.bound.len()];
+    let mut copied = vec![false; layout.rows.len()];
     for k in 1..=n {
         let source = if k == n { n } else { (k + warm.shift).min(n - 1) };
         let (new_kinds, old_kinds) = (Layout::kinds(problem, k), Layout::kinds(problem, source));
@@ -1297,7 +1320,7 @@ mod tests {
             }
             let second = [-pose.cos, pose.cos, -pose.sin, pose.sin].map(|c| c * problem.centre_offset);
             expected[(2, 2)] -= lambda[rows..].iter().zip(second).map(|(l, c)| l * c).sum::<f64>();
-            let mut evaluated = Rows::with_capacity(rows + 13);
+            let mut evaluated = Rows::with_capacity(rows + 13, rows + 4);
             problem.rows(k, &state, Some(&Vec3::new(0.1, 0.0, 0.2)), &mut evaluated);
             let curvature = problem.row_curvature(k, &state, &lambda, &evaluated.gradient[..rows + 4], &evaluated.inverse_root[..rows + 4]);
             prop_assert!((curvature - expected).amax() <= 1e-9 * (1.0 + expected.amax()), "{curvature} against {expected}");
