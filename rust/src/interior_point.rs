@@ -266,23 +266,23 @@ impl Problem {
         Ok(())
     }
 
-    fn advance(&self, x: &Vec5, u: &Vec3) -> Vec5 {
-        let (theta, v, phi) = (x[2], x[3], x[4]);
-        let rate = Vec5::new(v * theta.cos(), v * theta.sin(), v * phi.tan() / self.wheelbase, u[0], u[1]);
+    /// One Euler element from state `x` (whose [`Pose`] is `pose`) under the controls `u`.
+    fn advance(&self, x: &Vec5, pose: &Pose, u: &Vec3) -> Vec5 {
+        let v = x[3];
+        let rate = Vec5::new(v * pose.cos, v * pose.sin, v * pose.tan_phi / self.wheelbase, u[0], u[1]);
         x + rate * self.step
     }
 
     /// The Jacobians of [`Problem::advance`] over the state and the controls.
-    fn linearize(&self, x: &Vec5) -> (Mat5, Mat53) {
-        let (theta, v, phi) = (x[2], x[3], x[4]);
-        let h = self.step;
+    fn linearize(&self, x: &Vec5, pose: &Pose) -> (Mat5, Mat53) {
+        let (v, h) = (x[3], self.step);
         let mut a = Mat5::identity();
-        a[(0, 2)] = -h * v * theta.sin();
-        a[(0, 3)] = h * theta.cos();
-        a[(1, 2)] = h * v * theta.cos();
-        a[(1, 3)] = h * theta.sin();
-        a[(2, 3)] = h * phi.tan() / self.wheelbase;
-        a[(2, 4)] = h * v / (self.wheelbase * phi.cos().powi(2));
+        a[(0, 2)] = -h * v * pose.sin;
+        a[(0, 3)] = h * pose.cos;
+        a[(1, 2)] = h * v * pose.cos;
+        a[(1, 3)] = h * pose.sin;
+        a[(2, 3)] = h * pose.tan_phi / self.wheelbase;
+        a[(2, 4)] = h * v * pose.sec2_phi / self.wheelbase;
         let mut b = Mat53::zeros();
         b[(3, 0)] = h;
         b[(4, 1)] = h;
@@ -324,9 +324,8 @@ impl Problem {
 
     /// Stage k's rows at `x`, `u` (`u` is `None` at the last node): the clearances, G in the map,
     /// then the bounds. Stage 1's state is fixed, so only rows its controls can change are kept.
-    fn rows(&self, k: usize, x: &Vec5, u: Option<&Vec3>, rows: &mut Rows) {
+    fn rows(&self, k: usize, x: &Vec5, pose: Pose, u: Option<&Vec3>, rows: &mut Rows) {
         let s = u.map_or(0.0, |u| u[2]);
-        let pose = Pose::of(x);
         for (offset, centre, required, slacked) in self.clearances(k) {
             let (value, gradient, root, _) = clearance(pose, offset, centre, required);
             let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
@@ -360,8 +359,8 @@ impl Problem {
 
     /// `-sum(lambda_r * Hessian of row r)` over stage k's rows, in the order of [`Problem::rows`],
     /// from their `gradient` and `inverse_root` there; the bounds are linear and add nothing.
-    fn row_curvature(&self, k: usize, x: &Vec5, lambda: &[f64], gradient: &[Vec8], inverse_root: &[f64]) -> SMatrix<f64, 3, 3> {
-        let (sin, cos) = x[2].sin_cos();
+    fn row_curvature(&self, k: usize, pose: &Pose, lambda: &[f64], gradient: &[Vec8], inverse_root: &[f64]) -> SMatrix<f64, 3, 3> {
+        let (sin, cos) = (pose.sin, pose.cos);
         let count = self.clearance_count(k);
         // A clearance's Hessian is (J'J - g g') / root, less offset (dx cos + dy sin) / root in
         // theta, where (dx, dy) = root (g_x, g_y) and the gap's Jacobian J over x, y, theta is
@@ -398,15 +397,14 @@ impl Problem {
     }
 
     /// The Hessian of `nu' f(x, u)` over the state (the dynamics are linear in the controls).
-    fn dynamics_curvature(&self, x: &Vec5, nu: &Vec5) -> Mat5 {
-        let (theta, v, phi) = (x[2], x[3], x[4]);
-        let (h, l) = (self.step, self.wheelbase);
-        let (cos, sin, sec2) = (theta.cos(), theta.sin(), 1.0 / phi.cos().powi(2));
+    fn dynamics_curvature(&self, x: &Vec5, pose: &Pose, nu: &Vec5) -> Mat5 {
+        let (v, h, l) = (x[3], self.step, self.wheelbase);
+        let (cos, sin, sec2) = (pose.cos, pose.sin, pose.sec2_phi);
         let mut m = Mat5::zeros();
         m[(2, 2)] = -h * v * (nu[0] * cos + nu[1] * sin);
         m[(2, 3)] = h * (-nu[0] * sin + nu[1] * cos);
         m[(3, 4)] = nu[2] * h * sec2 / l;
-        m[(4, 4)] = nu[2] * 2.0 * h * v * sec2 * phi.tan() / l;
+        m[(4, 4)] = nu[2] * 2.0 * h * v * sec2 * pose.tan_phi / l;
         m[(3, 2)] = m[(2, 3)];
         m[(4, 3)] = m[(3, 4)];
         m
@@ -439,19 +437,24 @@ impl Problem {
     }
 }
 
-/// Where P is and which way it heads, with the heading's cosine and sine computed once per stage.
+/// Where P is and which way it heads, with the trigonometry of the heading and the steering angle
+/// that the dynamics and the rows share, computed once per state.
 #[derive(Clone, Copy)]
 struct Pose {
     x: f64,
     y: f64,
     cos: f64,
     sin: f64,
+    tan_phi: f64,
+    /// `1 / cos^2 phi`
+    sec2_phi: f64,
 }
 
 impl Pose {
     fn of(state: &Vec5) -> Self {
         let (sin, cos) = state[2].sin_cos();
-        Pose { x: state[0], y: state[1], cos, sin }
+        let (sin_phi, cos_phi) = state[4].sin_cos();
+        Pose { x: state[0], y: state[1], cos, sin, tan_phi: sin_phi / cos_phi, sec2_phi: 1.0 / (cos_phi * cos_phi) }
     }
 }
 
@@ -459,7 +462,7 @@ impl Pose {
 /// `offset` ahead of P from `centre`, its gradient over `x, y, theta`, and with `hessian` its
 /// Hessian over them.
 fn clearance(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> (f64, [f64; 3], f64, [f64; 2]) {
-    let Pose { x, y, cos, sin } = pose;
+    let Pose { x, y, cos, sin, .. } = pose;
     let (dx, dy) = (x + offset * cos - centre[0], y + offset * sin - centre[1]);
     let root = (dx * dx + dy * dy + ROOT_SMOOTHING).sqrt();
     let value = root - (required * required + ROOT_SMOOTHING).sqrt();
@@ -496,6 +499,8 @@ struct Evaluation {
     /// `X_k+1 - f(X_k, U_k)` for k = 1 .. N-1 (index k).
     defects: Vec<Vec5>,
     terminal: [f64; 2],
+    /// Each state's pose, which the linearization reuses.
+    poses: Vec<Pose>,
 }
 
 impl Evaluation {
@@ -506,18 +511,19 @@ impl Evaluation {
         let (mut cost, mut penalty) = (0.0, 0.0);
         let mut rows = Rows::with_capacity(layout.rows.len(), layout.general_start[n + 1]);
         let mut defects = vec![Vec5::zeros(); n];
+        let poses: Vec<Pose> = iterate.x.iter().map(Pose::of).collect();
         for k in 1..=n {
             let u = (k < n).then(|| &iterate.u[k]);
             cost += problem.stage_cost(k, &iterate.x[k], u).0;
             if let Some(u) = u {
                 penalty += problem.slack_penalty.unwrap_or(0.0) * u[2];
-                defects[k] = iterate.x[k + 1] - problem.advance(&iterate.x[k], u);
+                defects[k] = iterate.x[k + 1] - problem.advance(&iterate.x[k], &poses[k], u);
             }
-            problem.rows(k, &iterate.x[k], u, &mut rows);
+            problem.rows(k, &iterate.x[k], poses[k], u, &mut rows);
         }
         debug_assert_eq!((rows.value.len(), rows.gradient.len()), (layout.rows.len(), layout.general_start[n + 1]));
         let terminal = [iterate.x[n][3] - problem.target[3], iterate.x[n][4] - problem.target[4]];
-        Evaluation { cost, penalty, rows, defects, terminal }
+        Evaluation { cost, penalty, rows, defects, terminal, poses }
     }
 
     fn gaps<'a>(&'a self, iterate: &'a Iterate) -> impl Iterator<Item = f64> + 'a {
@@ -630,10 +636,10 @@ impl Linearization<'_> {
             let stage = layout.stage(k);
             let mut curved = w.fixed_view_mut::<3, 3>(0, 0);
             let rows = &self.eval.rows;
-            curved += problem.row_curvature(k, &iterate.x[k], &iterate.lambda[stage.clone()], &rows.gradient[layout.general(k)], &rows.inverse_root[layout.general(k)]);
+            curved += problem.row_curvature(k, &self.eval.poses[k], &iterate.lambda[stage.clone()], &rows.gradient[layout.general(k)], &rows.inverse_root[layout.general(k)]);
             if k < n {
                 let mut state = w.fixed_view_mut::<NX, NX>(0, 0);
-                state += problem.dynamics_curvature(&iterate.x[k], &self.nu[k]);
+                state += problem.dynamics_curvature(&iterate.x[k], &self.eval.poses[k], &self.nu[k]);
             }
             for r in stage {
                 let sigma = iterate.lambda[r] / iterate.t[r];
@@ -692,7 +698,7 @@ impl Linearization<'_> {
         let mut value_gradient = [last_gradient.fixed_rows::<NX>(0).into_owned(), unit(0), unit(1)];
         let mut factors: Vec<Factor> = Vec::with_capacity(n);
         for k in (1..n).rev() {
-            let (a, b) = problem.linearize(&iterate.x[k]);
+            let (a, b) = problem.linearize(&iterate.x[k], &eval.poses[k]);
             let (w, q_k) = stage(k);
             let q: Mat5 = w.fixed_view::<NX, NX>(0, 0).into();
             let s: Mat35 = w.fixed_view::<NU, NX>(NX, 0).into();
@@ -780,7 +786,7 @@ fn dual_infeasibility(problem: &Problem, layout: &Layout, iterate: &Iterate, eva
         }
         let mut gx: Vec5 = gradient.fixed_rows::<NX>(0).into_owned();
         if k < n {
-            let (a, b) = problem.linearize(&iterate.x[k]);
+            let (a, b) = problem.linearize(&iterate.x[k], &eval.poses[k]);
             let gu: Vec3 = gradient.fixed_rows::<NU>(NX) + b.transpose() * nu[k];
             let free = if problem.elastic() { 3 } else { 2 };
             worst = gu.iter().take(free).fold(worst, |w, g| w.max(g.abs()));
@@ -962,7 +968,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     let mut u: Vec<Vec3> = (0..n).map(|k| Vec3::new(push(controls[2 * k], problem.a_max), push(controls[2 * k + 1], problem.omega_max), 0.0)).collect();
     x[0] = Vec5::from_column_slice(&start[..NX]);
     u[0] = Vec3::new(start[5], start[6], 0.0);
-    x[1] = problem.advance(&x[0], &u[0]);
+    x[1] = problem.advance(&x[0], &Pose::of(&x[0]), &u[0]);
     for state in x.iter_mut().skip(2) {
         state[3] = push(state[3], problem.v_max);
         state[4] = push(state[4], problem.phi_max);
@@ -1192,7 +1198,7 @@ mod tests {
         let mut worst: f64 = 0.0;
         for k in 0..n {
             let u = Vec3::new(solution.controls[2 * k], solution.controls[2 * k + 1], 0.0);
-            worst = worst.max((x[k + 1] - problem.advance(&x[k], &u)).amax());
+            worst = worst.max((x[k + 1] - problem.advance(&x[k], &Pose::of(&x[k]), &u)).amax());
             worst = worst.max(u[0].abs() - problem.a_max).max(u[1].abs() - problem.omega_max);
         }
         for state in &x {
@@ -1321,8 +1327,8 @@ mod tests {
             let second = [-pose.cos, pose.cos, -pose.sin, pose.sin].map(|c| c * problem.centre_offset);
             expected[(2, 2)] -= lambda[rows..].iter().zip(second).map(|(l, c)| l * c).sum::<f64>();
             let mut evaluated = Rows::with_capacity(rows + 13, rows + 4);
-            problem.rows(k, &state, Some(&Vec3::new(0.1, 0.0, 0.2)), &mut evaluated);
-            let curvature = problem.row_curvature(k, &state, &lambda, &evaluated.gradient[..rows + 4], &evaluated.inverse_root[..rows + 4]);
+            problem.rows(k, &state, pose, Some(&Vec3::new(0.1, 0.0, 0.2)), &mut evaluated);
+            let curvature = problem.row_curvature(k, &pose, &lambda, &evaluated.gradient[..rows + 4], &evaluated.inverse_root[..rows + 4]);
             prop_assert!((curvature - expected).amax() <= 1e-9 * (1.0 + expected.amax()), "{curvature} against {expected}");
         }
     }
