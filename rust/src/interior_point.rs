@@ -327,12 +327,12 @@ impl Problem {
     fn rows(&self, k: usize, x: &Vec5, pose: Pose, u: Option<&Vec3>, rows: &mut Rows) {
         let s = u.map_or(0.0, |u| u[2]);
         for (offset, centre, required, slacked) in self.clearances(k) {
-            let (value, gradient, root, _) = clearance(pose, offset, centre, required);
+            let (value, gradient, inverse_root, _) = clearance(pose, offset, centre, required);
             let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
             if slacked {
                 gradient[NX + 2] = 1.0;
             }
-            rows.push_general(value + if slacked { s } else { 0.0 }, gradient, 1.0 / root);
+            rows.push_general(value + if slacked { s } else { 0.0 }, gradient, inverse_root);
         }
         if k > 1 {
             if let Some([x_min, x_max, y_min, y_max]) = self.map {
@@ -459,14 +459,15 @@ impl Pose {
 }
 
 /// The clearance `|D - o| - required` (smoothed as in the CasADi rows) of the disc centre D
-/// `offset` ahead of P from `centre`, its gradient over `x, y, theta`, and with `hessian` its
-/// Hessian over them.
+/// `offset` ahead of P from `centre`, its gradient over `x, y, theta`, `1 / |D - o|` and `D - o`.
 fn clearance(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> (f64, [f64; 3], f64, [f64; 2]) {
     let Pose { x, y, cos, sin, .. } = pose;
     let (dx, dy) = (x + offset * cos - centre[0], y + offset * sin - centre[1]);
     let root = (dx * dx + dy * dy + ROOT_SMOOTHING).sqrt();
     let value = root - (required * required + ROOT_SMOOTHING).sqrt();
-    (value, [dx / root, dy / root, offset * (dy * cos - dx * sin) / root], root, [dx, dy])
+    // One division: the gradient and the curvature both scale with 1 / root.
+    let inverse = 1.0 / root;
+    (value, [dx * inverse, dy * inverse, offset * (dy * cos - dx * sin) * inverse], inverse, [dx, dy])
 }
 
 /// The iterate: states and controls, and per row its slack `t > 0` and multiplier.
@@ -1335,7 +1336,8 @@ mod tests {
 
     /// The Hessian of [`clearance`] over `x, y, theta`, row by row.
     fn clearance_hessian(pose: Pose, offset: f64, centre: [f64; 2], required: f64) -> SMatrix<f64, 3, 3> {
-        let (_, gradient, root, [dx, dy]) = clearance(pose, offset, centre, required);
+        let (_, gradient, inverse_root, [dx, dy]) = clearance(pose, offset, centre, required);
+        let root = 1.0 / inverse_root;
         let (cos, sin) = (pose.cos, pose.sin);
         // The gap's Jacobian over x, y, theta, and its second derivative in theta.
         let jacobian = SMatrix::<f64, 2, 3>::new(1.0, 0.0, -offset * sin, 0.0, 1.0, offset * cos);
