@@ -87,8 +87,11 @@ fn stage1(c: &mut Criterion) {
 }
 
 /// Stage 2 on the paper's map, horizon 40 s, NE = 80 (so the obstacle samples are the nodes), the
-/// vehicle of Table I with its covering circle, from the search's rough path: positions along it,
-/// headings and speeds from its differences, controls zero.
+/// vehicle of Table I with its covering circle (centred 0.707 m ahead of P, kept 5 mm inside the
+/// map), from the search's rough path: positions along it, headings and speeds from its
+/// differences, controls zero. A covering circle centred on P at the map's edge would leave the
+/// map row of node 2 no interior (from rest with a_0 = 0, P is still at the start there), and the
+/// solve stalls.
 fn stage2(c: &mut Criterion) {
     let grid = Grid::new(0.0, 40.0, 0.0, 10.0, 40.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
     let (moves, ego) = (MoveSet::forward(), Ego::new(2.0, 0.0).unwrap());
@@ -128,11 +131,14 @@ fn stage2(c: &mut Criterion) {
         let distances = (0..=elements).flat_map(|_| radii.iter().map(|r| 2.0 + r + 0.005)).collect();
         let problem = Problem {
             elements, step: h, wheelbase: 1.414, start: [0.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0], target: [40.0, 5.0, 0.0, 0.0, 0.0],
-            v_max: 1.0, phi_max: 0.35, a_max: 1.0, omega_max: 0.3, disc_offsets: vec![0.0], centre_offset: 0.0, map: Some([0.0, 40.0, 0.0, 10.0]),
+            v_max: 1.0, phi_max: 0.35, a_max: 1.0, omega_max: 0.3, disc_offsets: vec![0.707], centre_offset: 0.707, map: Some([0.005, 39.995, 0.005, 9.995]),
             obstacles: count, positions, distances, terminal_positions: Vec::new(), terminal_distances: Vec::new(),
             regularization: 0.0, slack_penalty: Some(1e3),
         };
         let settings = Settings { max_iterations: 300, tolerance: 1e-6, mu_init: 0.1, deadline: None };
+        // The time per iteration is what compares across changes that move the iteration count.
+        let once = interior_point::solve(&problem, &states, &controls, &settings, None).unwrap();
+        println!("stage2_paper/solve/{count}: {:?} after {} iterations", once.status, once.iterations);
         group.bench_with_input(BenchmarkId::new("solve", count), &problem, |b, problem| {
             b.iter(|| interior_point::solve(black_box(problem), &states, &controls, &settings, None).unwrap())
         });
