@@ -186,6 +186,12 @@ struct Layout {
     rows: Vec<Dependence>,
 }
 
+/// The first node whose position and heading the variables move: node 1 follows from the start
+/// state and controls, and node 2's x, y and theta from node 1's state. A row of those alone at an
+/// earlier node is a constant, which a barrier cannot keep on its bound (a start on the map's inset
+/// edge at rest stalled the solve), so such rows are kept only where a slack can change them.
+const FIRST_FREE_POSE: usize = 3;
+
 /// The variables a clearance or map row depends on: x, y, theta and the stage's slack.
 const GENERAL_SUPPORT: [usize; 4] = [0, 1, 2, NX + 2];
 
@@ -222,7 +228,7 @@ impl Layout {
     /// control bounds, slack.
     fn kinds(problem: &Problem, k: usize) -> [usize; 5] {
         let n = problem.elements;
-        let map = if k > 1 && problem.map.is_some() { 4 } else { 0 };
+        let map = if k >= FIRST_FREE_POSE && problem.map.is_some() { 4 } else { 0 };
         let (state, control) = (if k > 1 { 4 } else { 0 }, if k < n { 4 } else { 0 });
         [problem.clearance_count(k), map, state, control, usize::from(k < n && problem.elastic())]
     }
@@ -296,18 +302,18 @@ impl Problem {
     /// How many clearances stage k keeps: `self.clearances(k).count()`.
     fn clearance_count(&self, k: usize) -> usize {
         let last = k == self.elements;
-        let nodes = if k > 1 || (self.elastic() && !last) { 1 } else { 0 };
+        let nodes = if k >= FIRST_FREE_POSE || (self.elastic() && !last) { 1 } else { 0 };
         (nodes + if last { self.samples() } else { 0 }) * self.discs() * self.obstacles
     }
 
     /// The clearances stage k keeps: disc offset, obstacle centre, required distance and whether
-    /// the stage's slack relaxes it. Stage 1's state is fixed, so its clearances are kept only
-    /// when a slack can change them.
+    /// the stage's slack relaxes it. Before [`FIRST_FREE_POSE`] they are kept only when a slack can
+    /// change them.
     fn clearances(&self, k: usize) -> impl Iterator<Item = (f64, [f64; 2], f64, bool)> + '_ {
         let last = k == self.elements;
         let slacked = self.elastic() && !last;
         let (discs, obstacles) = (self.discs(), self.obstacles);
-        let nodes = if k > 1 || slacked { discs * obstacles } else { 0 };
+        let nodes = if k >= FIRST_FREE_POSE || slacked { discs * obstacles } else { 0 };
         let samples = if last { self.samples() * discs * obstacles } else { 0 };
         let node = (0..nodes).map(move |n| {
             let (j, i) = (n / obstacles, n % obstacles);
@@ -323,7 +329,8 @@ impl Problem {
     }
 
     /// Stage k's rows at `x`, `u` (`u` is `None` at the last node): the clearances, G in the map,
-    /// then the bounds. Stage 1's state is fixed, so only rows its controls can change are kept.
+    /// then the bounds. Stage 1's state is fixed, so only rows its controls can change are kept, and
+    /// G in the map from [`FIRST_FREE_POSE`] on.
     fn rows(&self, k: usize, x: &Vec5, pose: Pose, u: Option<&Vec3>, rows: &mut Rows) {
         let s = u.map_or(0.0, |u| u[2]);
         for (offset, centre, required, slacked) in self.clearances(k) {
@@ -335,7 +342,7 @@ impl Problem {
             rows.push_general(value + if slacked { s } else { 0.0 }, gradient, inverse_root);
         }
         if k > 1 {
-            if let Some([x_min, x_max, y_min, y_max]) = self.map {
+            if let Some([x_min, x_max, y_min, y_max]) = self.map.filter(|_| k >= FIRST_FREE_POSE) {
                 let (cos, sin) = (pose.cos, pose.sin);
                 let (gx, gy) = (x[0] + self.centre_offset * cos, x[1] + self.centre_offset * sin);
                 let along_x = Vec8::from_column_slice(&[1.0, 0.0, -self.centre_offset * sin, 0.0, 0.0, 0.0, 0.0, 0.0]);
@@ -387,7 +394,7 @@ impl Problem {
             outer[1], outer[3] - plain, outer[4] - first * cos,
             outer[2] + first * sin, outer[4] - first * cos, outer[5] - second,
         );
-        if k > 1 && self.map.is_some() {
+        if k >= FIRST_FREE_POSE && self.map.is_some() {
             let m = &lambda[count..count + 4];
             // d2/dtheta2 of G_x - x_min, x_max - G_x, G_y - y_min, y_max - G_y.
             let second = [-cos, cos, -sin, sin].map(|c| c * self.centre_offset);
@@ -1289,6 +1296,17 @@ mod tests {
         assert!(solve(&short, &states, &controls, &settings(), None).is_err());
         let flat = Problem { elements: 1, ..problem };
         assert!(solve(&flat, &states, &controls, &settings(), None).is_err());
+    }
+
+    #[test]
+    fn a_start_at_rest_on_the_map_edge_converges() {
+        // G sits on the lower edge at nodes 0 to 2 whatever the controls: the rows there are constants.
+        let problem = Problem { start: [0.0, -10.0, 0.0, 0.0, 0.0, 0.0, 0.0], ..problem((20.0, -6.0), &[], 2.5) };
+        let solution = solve_from_guess(&problem);
+        assert!(solved(solution.status), "{:?} after {} iterations", solution.status, solution.iterations);
+        assert!(violation(&problem, &solution) < 1e-6);
+        let lowest = solution.states.chunks(NX).map(|x| x[1] + problem.centre_offset * x[2].sin()).fold(f64::INFINITY, f64::min);
+        assert!(lowest >= -10.0 - 1e-9, "G reaches y = {lowest}");
     }
 
     proptest! {
