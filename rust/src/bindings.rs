@@ -4,7 +4,7 @@
 use std::panic::{self, AssertUnwindSafe};
 use std::time::{Duration, Instant};
 
-use numpy::ndarray::{Array2, Array3, Ix2, Ix3};
+use numpy::ndarray::{Array, Array2, Array3, ArrayView, Dimension, Ix2, Ix3};
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
@@ -57,20 +57,19 @@ fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, Al
     let view = array.as_array();
     // Element by element through a dynamic-dimension view costs several times a copy, so strided
     // 2-D and 3-D input goes through ndarray's assign, which walks it with fixed strides.
-    let values = if let Some(contiguous) = view.as_slice() {
-        contiguous.to_vec()
-    } else if let Ok(rows) = view.view().into_dimensionality::<Ix2>() {
-        let mut copy = Array2::zeros(rows.raw_dim());
-        copy.assign(&rows);
-        copy.into_raw_vec_and_offset().0
-    } else if let Ok(blocks) = view.view().into_dimensionality::<Ix3>() {
-        let mut copy = Array3::zeros(blocks.raw_dim());
-        copy.assign(&blocks);
-        copy.into_raw_vec_and_offset().0
-    } else {
-        view.iter().copied().collect()
+    let values = match view.as_slice() {
+        Some(contiguous) => contiguous.to_vec(),
+        None => (view.view().into_dimensionality::<Ix2>().ok().map(fixed_stride_copy))
+            .or_else(|| view.view().into_dimensionality::<Ix3>().ok().map(fixed_stride_copy))
+            .unwrap_or_else(|| view.iter().copied().collect()),
     };
     Ok((values, shape))
+}
+
+fn fixed_stride_copy<D: Dimension>(view: ArrayView<'_, f64, D>) -> Vec<f64> {
+    let mut copy = Array::zeros(view.raw_dim());
+    copy.assign(&view);
+    copy.into_raw_vec_and_offset().0
 }
 
 fn coords(py: Python<'_>, axis: Axis) -> Bound<'_, PyArray1<f64>> {
