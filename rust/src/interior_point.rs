@@ -299,22 +299,28 @@ impl Problem {
         self.slack_penalty.is_some()
     }
 
-    /// How many clearances stage k keeps: `self.clearances(k).count()`.
-    fn clearance_count(&self, k: usize) -> usize {
-        let last = k == self.elements;
-        let nodes = if k >= FIRST_FREE_POSE || (self.elastic() && !last) { 1 } else { 0 };
-        (nodes + if last { self.samples() } else { 0 }) * self.discs() * self.obstacles
-    }
-
-    /// The clearances stage k keeps: disc offset, obstacle centre, required distance and whether
-    /// the stage's slack relaxes it. Before [`FIRST_FREE_POSE`] they are kept only when a slack can
-    /// change them.
-    fn clearances(&self, k: usize) -> impl Iterator<Item = (f64, [f64; 2], f64, bool)> + '_ {
+    /// How many of stage k's clearances are node rows and how many terminal-sample rows, and
+    /// whether the stage's slack relaxes them. Before [`FIRST_FREE_POSE`] the node rows are kept
+    /// only when a slack can change them.
+    fn clearance_tally(&self, k: usize) -> (usize, usize, bool) {
         let last = k == self.elements;
         let slacked = self.elastic() && !last;
+        let per_sample = self.discs() * self.obstacles;
+        let nodes = if k >= FIRST_FREE_POSE || slacked { per_sample } else { 0 };
+        (nodes, if last { self.samples() * per_sample } else { 0 }, slacked)
+    }
+
+    /// How many clearances stage k keeps: `self.clearances(k).count()`.
+    fn clearance_count(&self, k: usize) -> usize {
+        let (nodes, samples, _) = self.clearance_tally(k);
+        nodes + samples
+    }
+
+    /// The clearances stage k keeps ([`Problem::clearance_tally`]): disc offset, obstacle centre,
+    /// required distance and whether the stage's slack relaxes it.
+    fn clearances(&self, k: usize) -> impl Iterator<Item = (f64, [f64; 2], f64, bool)> + '_ {
         let (discs, obstacles) = (self.discs(), self.obstacles);
-        let nodes = if k >= FIRST_FREE_POSE || slacked { discs * obstacles } else { 0 };
-        let samples = if last { self.samples() * discs * obstacles } else { 0 };
+        let (nodes, samples, slacked) = self.clearance_tally(k);
         let node = (0..nodes).map(move |n| {
             let (j, i) = (n / obstacles, n % obstacles);
             let at = 2 * (k * obstacles + i);
