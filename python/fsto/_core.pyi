@@ -1,7 +1,7 @@
 """Stage 1 of fsto, compiled from Rust: the x-y-t grid, swept-circle occupancy and the 3D A*."""
 
 from collections.abc import Sequence
-from typing import ClassVar, final
+from typing import ClassVar, Literal, final
 
 import numpy as np
 import numpy.typing as npt
@@ -159,6 +159,8 @@ def solve_trajectory(
     *,
     step: float,
     wheelbase: float,
+    scheme: Literal["rk4", "euler"],
+    substeps: int,
     start: tuple[float, float, float, float, float, float, float],
     target: tuple[float, float, float, float, float],
     v_max: float,
@@ -168,6 +170,7 @@ def solve_trajectory(
     disc_offsets: Sequence[float],
     centre_offset: float,
     map: tuple[float, float, float, float] | None,
+    map_slacked: bool,
     positions: npt.ArrayLike,
     distances: npt.ArrayLike,
     terminal_positions: npt.ArrayLike,

@@ -9,9 +9,10 @@ use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayL
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
+use crate::bicycle::Scheme;
 use crate::error::Error;
 use crate::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
-use crate::interior_point::{self, Duals, Problem, WarmStart};
+use crate::interior_point::{self, Duals, MapRows, Problem, WarmStart};
 use crate::raster::{self, Ego, Mode, Obstacles};
 use crate::search::{MoveSet, SearchParams, Status};
 
@@ -424,13 +425,15 @@ type TrajectorySolution<'py> = (&'static str, usize, f64, Bound<'py, PyArray2<f6
 /// "deadline" and "stalled".
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (states, controls, *, step, wheelbase, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, max_iterations, tolerance, mu_init, time_limit_s = None, warm = None))]
+#[pyo3(signature = (states, controls, *, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, max_iterations, tolerance, mu_init, time_limit_s = None, warm = None))]
 fn solve_trajectory<'py>(
     py: Python<'py>,
     states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
     controls: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
     step: f64,
     wheelbase: f64,
+    scheme: &str,
+    substeps: usize,
     start: [f64; 7],
     target: [f64; 5],
     v_max: f64,
@@ -440,6 +443,7 @@ fn solve_trajectory<'py>(
     disc_offsets: Vec<f64>,
     centre_offset: f64,
     map: Option<[f64; 4]>,
+    map_slacked: bool,
     positions: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
     distances: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
     terminal_positions: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
@@ -465,8 +469,14 @@ fn solve_trajectory<'py>(
         }
         limit => limit.map(|seconds| Instant::now() + Duration::from_secs_f64(seconds)),
     };
+    let scheme = match scheme {
+        "euler" => Scheme::Euler,
+        "rk4" => Scheme::Rk4 { substeps },
+        other => return Err(core_error(py, Error::invalid("scheme", format!("must be 'rk4' or 'euler', got {other:?}")))),
+    };
+    let map = map.map(|area| MapRows { area, slacked: map_slacked });
     let problem = Problem {
-        elements, step, wheelbase, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map,
+        elements, step, wheelbase, scheme, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map,
         obstacles: position_shape[1], positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty,
     };
     let settings = interior_point::Settings { max_iterations, tolerance, mu_init, deadline };

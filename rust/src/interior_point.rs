@@ -1,10 +1,12 @@
 //! Stage 2's optimal control problem solved by a primal-dual interior-point method whose Newton
 //! steps come from a Riccati recursion over the elements.
 //!
-//! The problem is the one `fsto.ocp` builds for CasADi with distance collision rows: explicit-Euler
-//! kinematic bicycle, states `[x, y, theta, v, phi]`, controls `[a, omega]` plus, when elastic, one
-//! slack per stage shared by its collision rows. The start fixes `X_0`, `U_0` and so `X_1`; the
-//! decisions are `U_1 .. U_N-1` and `X_2 .. X_N`.
+//! The problem is the one `fsto.ocp` builds for CasADi with distance collision rows: the kinematic
+//! bicycle discretized by a [`Scheme`] (RK4 by default, the paper's explicit Euler as an option),
+//! states `[x, y, theta, v, phi]`, controls `[a, omega]` plus, when elastic, one slack per stage
+//! shared by its collision rows (and its map rows, where [`MapRows::slacked`]). The start fixes
+//! `X_0`, `U_0` and so `X_1`; the decisions
+//! are `U_1 .. U_N-1` and `X_2 .. X_N`.
 //!
 //! Every row is an inequality `g(z) >= 0` with a slack `t > 0` and a multiplier; each Newton step
 //! condenses the rows' barrier terms into their stage, takes the exact Hessian of the Lagrangian
@@ -20,9 +22,10 @@ use std::time::Instant;
 
 use nalgebra::{SMatrix, SVector};
 
+use crate::bicycle::{Discretization, Linearized, Scheme};
 use crate::error::{Error, Result};
 
-pub const NX: usize = 5;
+pub const NX: usize = crate::bicycle::NX;
 /// `a`, `omega` and the stage's elastic slack (fixed at zero without elastic rows).
 pub const NU: usize = 3;
 const NZ: usize = NX + NU;
@@ -45,6 +48,8 @@ pub struct Problem {
     pub elements: usize,
     pub step: f64,
     pub wheelbase: f64,
+    /// How each element's motion is integrated.
+    pub scheme: Scheme,
     /// `x, y, theta, v, phi, a, omega` at t = 0.
     pub start: [f64; 7],
     /// `x, y, theta, v, phi` at t_f; the cost pulls the first three, the last two are imposed.
@@ -57,8 +62,8 @@ pub struct Problem {
     pub disc_offsets: Vec<f64>,
     /// Where G, the point kept in the map, sits ahead of P.
     pub centre_offset: f64,
-    /// `x_min, x_max, y_min, y_max` that G keeps to at every node, if any.
-    pub map: Option<[f64; 4]>,
+    /// Where G keeps to at every node, if anywhere.
+    pub map: Option<MapRows>,
     pub obstacles: usize,
     /// Obstacle centres at the nodes, (elements + 1, obstacles, 2) row-major.
     pub positions: Vec<f64>,
@@ -68,8 +73,17 @@ pub struct Problem {
     pub terminal_positions: Vec<f64>,
     pub terminal_distances: Vec<f64>,
     pub regularization: f64,
-    /// Price per metre of the elastic slack; `None` makes the collision rows hard.
+    /// Price per metre of the elastic slack; `None` makes the collision and map rows hard.
     pub slack_penalty: Option<f64>,
+}
+
+/// The box `x_min, x_max, y_min, y_max` that G keeps to at the nodes, and whether the stages'
+/// elastic slack relaxes it (for a start closer to the map's edge than the box keeps, whose
+/// first nodes could not meet it).
+#[derive(Clone, Copy, Debug)]
+pub struct MapRows {
+    pub area: [f64; 4],
+    pub slacked: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -186,10 +200,12 @@ struct Layout {
     rows: Vec<Dependence>,
 }
 
-/// The first node whose position and heading the variables move: node 1 follows from the start
-/// state and controls, and node 2's x, y and theta from node 1's state. A row of those alone at an
-/// earlier node is a constant, which a barrier cannot keep on its bound (a start on the map's inset
-/// edge at rest stalled the solve), so such rows are kept only where a slack can change them.
+/// The first node whose position and heading the variables move freely: node 1 follows from the
+/// start state and controls, and node 2's x, y and theta from node 1's state up to what the first
+/// free controls add within one element (nothing with Euler, O(h^2) with RK4). A row of those
+/// alone at an earlier node is (nearly) a constant, which a barrier cannot keep on its bound (a
+/// start on the map's inset edge at rest stalled the solve), so such rows are kept only where a
+/// slack can change them.
 const FIRST_FREE_POSE: usize = 3;
 
 /// The variables a clearance or map row depends on: x, y, theta and the stage's slack.
@@ -228,7 +244,7 @@ impl Layout {
     /// control bounds, slack.
     fn kinds(problem: &Problem, k: usize) -> [usize; 5] {
         let n = problem.elements;
-        let map = if k >= FIRST_FREE_POSE && problem.map.is_some() { 4 } else { 0 };
+        let map = if problem.map_rows(k).is_some() { 4 } else { 0 };
         let (state, control) = (if k > 1 { 4 } else { 0 }, if k < n { 4 } else { 0 });
         [problem.clearance_count(k), map, state, control, usize::from(k < n && problem.elastic())]
     }
@@ -261,6 +277,7 @@ impl Problem {
         if self.terminal_positions.len() != self.samples() * obstacles * 2 || self.terminal_distances.len() != self.samples() * discs * obstacles {
             return Err(Error::invalid("terminal_positions", "terminal positions and distances must describe the same samples"));
         }
+        self.scheme.validate()?;
         let scalars = [self.step, self.wheelbase, self.v_max, self.phi_max, self.a_max, self.omega_max];
         if scalars.iter().any(|value| !(value.is_finite() && *value > 0.0)) {
             return Err(Error::invalid("step", "step, wheelbase and the bounds must be finite and > 0"));
@@ -272,31 +289,38 @@ impl Problem {
         Ok(())
     }
 
-    /// One Euler element from state `x` (whose [`Pose`] is `pose`) under the controls `u`.
-    fn advance(&self, x: &Vec5, pose: &Pose, u: &Vec3) -> Vec5 {
-        let v = x[3];
-        let rate = Vec5::new(v * pose.cos, v * pose.sin, v * pose.tan_phi / self.wheelbase, u[0], u[1]);
-        x + rate * self.step
+    fn model(&self) -> Discretization {
+        Discretization { scheme: self.scheme, step: self.step, wheelbase: self.wheelbase }
     }
 
-    /// The Jacobians of [`Problem::advance`] over the state and the controls.
-    fn linearize(&self, x: &Vec5, pose: &Pose) -> (Mat5, Mat53) {
-        let (v, h) = (x[3], self.step);
-        let mut a = Mat5::identity();
-        a[(0, 2)] = -h * v * pose.sin;
-        a[(0, 3)] = h * pose.cos;
-        a[(1, 2)] = h * v * pose.cos;
-        a[(1, 3)] = h * pose.sin;
-        a[(2, 3)] = h * pose.tan_phi / self.wheelbase;
-        a[(2, 4)] = h * v * pose.sec2_phi / self.wheelbase;
-        let mut b = Mat53::zeros();
-        b[(3, 0)] = h;
-        b[(4, 1)] = h;
-        (a, b)
+    /// One element from state `x` under the controls `u`.
+    fn advance(&self, x: &Vec5, u: &Vec3) -> Vec5 {
+        self.model().advance(x, u[0], u[1])
+    }
+
+    /// The element maps' derivatives at every stage k = 1 .. N-1 of `iterate`: what each Newton
+    /// step from it needs of the dynamics, computed once per iterate.
+    fn linearize(&self, iterate: &Iterate) -> Dynamics {
+        let model = self.model();
+        Dynamics { stages: (1..self.elements).map(|k| model.linearize(&iterate.x[k], iterate.u[k][0], iterate.u[k][1])).collect() }
     }
 
     fn elastic(&self) -> bool {
         self.slack_penalty.is_some()
+    }
+
+    /// Whether stage k's collision rows share the stage's slack: every stage but the last, whose
+    /// node has no control and so no slack.
+    fn slacked(&self, k: usize) -> bool {
+        self.elastic() && k < self.elements
+    }
+
+    /// Stage k's map rows, if it has any: their box, and whether the stage's slack relaxes them.
+    /// Before [`FIRST_FREE_POSE`] they are kept only where the slack relaxes them.
+    fn map_rows(&self, k: usize) -> Option<([f64; 4], bool)> {
+        let map = self.map?;
+        let relaxed = map.slacked && self.slacked(k);
+        (k >= FIRST_FREE_POSE || relaxed).then_some((map.area, relaxed))
     }
 
     /// How many of stage k's clearances are node rows and how many terminal-sample rows, and
@@ -304,7 +328,7 @@ impl Problem {
     /// only when a slack can change them.
     fn clearance_tally(&self, k: usize) -> (usize, usize, bool) {
         let last = k == self.elements;
-        let slacked = self.elastic() && !last;
+        let slacked = self.slacked(k);
         let per_sample = self.discs() * self.obstacles;
         let nodes = if k >= FIRST_FREE_POSE || slacked { per_sample } else { 0 };
         (nodes, if last { self.samples() * per_sample } else { 0 }, slacked)
@@ -334,9 +358,9 @@ impl Problem {
         node.chain(terminal)
     }
 
-    /// Stage k's rows at `x`, `u` (`u` is `None` at the last node): the clearances, G in the map,
-    /// then the bounds. Stage 1's state is fixed, so only rows its controls can change are kept, and
-    /// G in the map from [`FIRST_FREE_POSE`] on.
+    /// Stage k's rows at `x`, `u` (`u` is `None` at the last node): the clearances, G in the map
+    /// ([`Problem::map_rows`]), then the bounds. Stage 1's state is fixed, so only rows its controls
+    /// can change are kept.
     fn rows(&self, k: usize, x: &Vec5, pose: Pose, u: Option<&Vec3>, rows: &mut Rows) {
         let s = u.map_or(0.0, |u| u[2]);
         for (offset, centre, required, slacked) in self.clearances(k) {
@@ -347,17 +371,22 @@ impl Problem {
             }
             rows.push_general(value + if slacked { s } else { 0.0 }, gradient, inverse_root);
         }
+        if let Some(([x_min, x_max, y_min, y_max], relaxed)) = self.map_rows(k) {
+            let (cos, sin) = (pose.cos, pose.sin);
+            let (gx, gy) = (x[0] + self.centre_offset * cos, x[1] + self.centre_offset * sin);
+            let relax = if relaxed { 1.0 } else { 0.0 };
+            let along_x = Vec8::from_column_slice(&[1.0, 0.0, -self.centre_offset * sin, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            let along_y = Vec8::from_column_slice(&[0.0, 1.0, self.centre_offset * cos, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            let mut push = |value: f64, mut gradient: Vec8| {
+                gradient[NX + 2] = relax;
+                rows.push_general(value + relax * s, gradient, 0.0);
+            };
+            push(gx - x_min, along_x);
+            push(x_max - gx, -along_x);
+            push(gy - y_min, along_y);
+            push(y_max - gy, -along_y);
+        }
         if k > 1 {
-            if let Some([x_min, x_max, y_min, y_max]) = self.map.filter(|_| k >= FIRST_FREE_POSE) {
-                let (cos, sin) = (pose.cos, pose.sin);
-                let (gx, gy) = (x[0] + self.centre_offset * cos, x[1] + self.centre_offset * sin);
-                let along_x = Vec8::from_column_slice(&[1.0, 0.0, -self.centre_offset * sin, 0.0, 0.0, 0.0, 0.0, 0.0]);
-                let along_y = Vec8::from_column_slice(&[0.0, 1.0, self.centre_offset * cos, 0.0, 0.0, 0.0, 0.0, 0.0]);
-                rows.push_general(gx - x_min, along_x, 0.0);
-                rows.push_general(x_max - gx, -along_x, 0.0);
-                rows.push_general(gy - y_min, along_y, 0.0);
-                rows.push_general(y_max - gy, -along_y, 0.0);
-            }
             rows.push_bounds(x[3], self.v_max);
             rows.push_bounds(x[4], self.phi_max);
         }
@@ -400,27 +429,13 @@ impl Problem {
             outer[1], outer[3] - plain, outer[4] - first * cos,
             outer[2] + first * sin, outer[4] - first * cos, outer[5] - second,
         );
-        if k >= FIRST_FREE_POSE && self.map.is_some() {
+        if self.map_rows(k).is_some() {
             let m = &lambda[count..count + 4];
             // d2/dtheta2 of G_x - x_min, x_max - G_x, G_y - y_min, y_max - G_y.
             let second = [-cos, cos, -sin, sin].map(|c| c * self.centre_offset);
             curvature[(2, 2)] -= m.iter().zip(second).map(|(l, c)| l * c).sum::<f64>();
         }
         curvature
-    }
-
-    /// The Hessian of `nu' f(x, u)` over the state (the dynamics are linear in the controls).
-    fn dynamics_curvature(&self, x: &Vec5, pose: &Pose, nu: &Vec5) -> Mat5 {
-        let (v, h, l) = (x[3], self.step, self.wheelbase);
-        let (cos, sin, sec2) = (pose.cos, pose.sin, pose.sec2_phi);
-        let mut m = Mat5::zeros();
-        m[(2, 2)] = -h * v * (nu[0] * cos + nu[1] * sin);
-        m[(2, 3)] = h * (-nu[0] * sin + nu[1] * cos);
-        m[(3, 4)] = nu[2] * h * sec2 / l;
-        m[(4, 4)] = nu[2] * 2.0 * h * v * sec2 * pose.tan_phi / l;
-        m[(3, 2)] = m[(2, 3)];
-        m[(4, 3)] = m[(3, 4)];
-        m
     }
 
     /// The cost and its gradient and (diagonal) Hessian over stage k's `[X_k, U_k]`.
@@ -450,24 +465,39 @@ impl Problem {
     }
 }
 
-/// Where P is and which way it heads, with the trigonometry of the heading and the steering angle
-/// that the dynamics and the rows share, computed once per state.
+/// Where P is and which way it heads, with the trigonometry of the heading that the rows share,
+/// computed once per state.
 #[derive(Clone, Copy)]
 struct Pose {
     x: f64,
     y: f64,
     cos: f64,
     sin: f64,
-    tan_phi: f64,
-    /// `1 / cos^2 phi`
-    sec2_phi: f64,
 }
 
 impl Pose {
     fn of(state: &Vec5) -> Self {
         let (sin, cos) = state[2].sin_cos();
-        let (sin_phi, cos_phi) = state[4].sin_cos();
-        Pose { x: state[0], y: state[1], cos, sin, tan_phi: sin_phi / cos_phi, sec2_phi: 1.0 / (cos_phi * cos_phi) }
+        Pose { x: state[0], y: state[1], cos, sin }
+    }
+}
+
+/// The element maps' derivatives at stages 1 .. N-1 of one iterate.
+struct Dynamics {
+    stages: Vec<Linearized>,
+}
+
+impl Dynamics {
+    fn at(&self, k: usize) -> &Linearized {
+        &self.stages[k - 1]
+    }
+
+    /// Stage k's Jacobians over the state and over `[a, omega, slack]` (the slack moves nothing).
+    fn jacobians(&self, k: usize) -> (Mat5, Mat53) {
+        let linear = self.at(k);
+        let mut b = Mat53::zeros();
+        b.fixed_view_mut::<NX, 2>(0, 0).copy_from(&linear.control);
+        (linear.state, b)
     }
 }
 
@@ -531,7 +561,8 @@ impl Evaluation {
             cost += problem.stage_cost(k, &iterate.x[k], u).0;
             if let Some(u) = u {
                 penalty += problem.slack_penalty.unwrap_or(0.0) * u[2];
-                defects[k] = iterate.x[k + 1] - problem.advance(&iterate.x[k], &poses[k], u);
+                let pose = &poses[k];
+                defects[k] = iterate.x[k + 1] - problem.model().advance_heading(&iterate.x[k], (pose.sin, pose.cos), u[0], u[1]);
             }
             problem.rows(k, &iterate.x[k], poses[k], u, &mut rows);
         }
@@ -551,9 +582,18 @@ impl Evaluation {
     }
 
     fn max_infeasibility(&self, iterate: &Iterate) -> f64 {
-        let dynamics = self.defects.iter().map(|d| d.amax()).fold(0.0, f64::max);
+        let (nonlinear, linear) = self.infeasibility_parts(iterate);
+        nonlinear.max(linear)
+    }
+
+    /// The largest residual of the rows and of the pose's dynamics (x, y, theta), and the largest
+    /// of the linear rest: the dynamics of v and phi, which a full Newton step meets exactly, and
+    /// the terminal rows.
+    fn infeasibility_parts(&self, iterate: &Iterate) -> (f64, f64) {
+        let pose = self.defects.iter().map(|d| d.fixed_rows::<3>(0).amax()).fold(0.0, f64::max);
+        let rates = self.defects.iter().map(|d| d.fixed_rows::<2>(3).amax()).fold(0.0, f64::max);
         let rows = self.gaps(iterate).map(f64::abs).fold(0.0, f64::max);
-        dynamics.max(rows).max(self.terminal[0].abs()).max(self.terminal[1].abs())
+        (pose.max(rows), rates.max(self.terminal[0].abs()).max(self.terminal[1].abs()))
     }
 
     fn barrier(&self, iterate: &Iterate, mu: f64) -> f64 {
@@ -630,6 +670,7 @@ struct Linearization<'a> {
     layout: &'a Layout,
     iterate: &'a Iterate,
     eval: &'a Evaluation,
+    dynamics: &'a Dynamics,
     nu: &'a [Vec5],
     mu: f64,
     damping: f64,
@@ -652,8 +693,9 @@ impl Linearization<'_> {
             let rows = &self.eval.rows;
             curved += problem.row_curvature(k, &self.eval.poses[k], &iterate.lambda[stage.clone()], &rows.gradient[layout.general(k)], &rows.inverse_root[layout.general(k)]);
             if k < n {
-                let mut state = w.fixed_view_mut::<NX, NX>(0, 0);
-                state += problem.dynamics_curvature(&iterate.x[k], &self.eval.poses[k], &self.nu[k]);
+                // The element map is nonlinear in theta, v, phi, a and omega (z[2..7]).
+                let mut nonlinear = w.fixed_view_mut::<5, 5>(2, 2);
+                nonlinear += self.dynamics.at(k).curvature(&self.nu[k]);
             }
             for r in stage {
                 let sigma = iterate.lambda[r] / iterate.t[r];
@@ -712,7 +754,7 @@ impl Linearization<'_> {
         let mut value_gradient = [last_gradient.fixed_rows::<NX>(0).into_owned(), unit(0), unit(1)];
         let mut factors: Vec<Factor> = Vec::with_capacity(n);
         for k in (1..n).rev() {
-            let (a, b) = problem.linearize(&iterate.x[k], &eval.poses[k]);
+            let (a, b) = self.dynamics.jacobians(k);
             let (w, q_k) = stage(k);
             let q: Mat5 = w.fixed_view::<NX, NX>(0, 0).into();
             let s: Mat35 = w.fixed_view::<NU, NX>(NX, 0).into();
@@ -789,7 +831,7 @@ fn fraction_to_boundary(values: &[f64], steps: &[f64], tau: f64) -> f64 {
 }
 
 /// The stationarity error of the Lagrangian at `iterate` with multipliers `nu`, `eta`.
-fn dual_infeasibility(problem: &Problem, layout: &Layout, iterate: &Iterate, eval: &Evaluation, nu: &[Vec5], eta: [f64; 2]) -> f64 {
+fn dual_infeasibility(problem: &Problem, layout: &Layout, iterate: &Iterate, eval: &Evaluation, dynamics: &Dynamics, nu: &[Vec5], eta: [f64; 2]) -> f64 {
     let n = problem.elements;
     let mut worst: f64 = 0.0;
     for k in 1..=n {
@@ -800,7 +842,7 @@ fn dual_infeasibility(problem: &Problem, layout: &Layout, iterate: &Iterate, eva
         }
         let mut gx: Vec5 = gradient.fixed_rows::<NX>(0).into_owned();
         if k < n {
-            let (a, b) = problem.linearize(&iterate.x[k], &eval.poses[k]);
+            let (a, b) = dynamics.jacobians(k);
             let gu: Vec3 = gradient.fixed_rows::<NU>(NX) + b.transpose() * nu[k];
             let free = if problem.elastic() { 3 } else { 2 };
             worst = gu.iter().take(free).fold(worst, |w, g| w.max(g.abs()));
@@ -839,12 +881,14 @@ const WARM_ACTIVE: f64 = 1e-4;
 /// bounds. In closed loop with prediction noise 0.1 m/s at N_obs = 10 (10 runs, 390 warm
 /// re-solves), 165 ended verified against 87 without it, and 158 stalled against 285.
 const WARM_MU_INFEASIBLE: f64 = 0.1;
-/// What an iterate that meets the primal tolerance needs of complementarity and stationarity to
-/// end the solve as acceptable (IPOPT's acceptable level; the verifier still checks it). The first
-/// such iterate ends it, where IPOPT waits for 15 in a row: on 100 Table II cases at N_obs = 10,
-/// ending at the first instead of the fifth took the median iterations from 40 to 38 and the p90
-/// from 79 to 66, all verified either way, and warm re-solves in closed loop
-/// (benches/replan_latency.py) at N_obs = 5 from a median of 15 to 0 iterations (4.4 to 1.9 ms).
+/// What an iterate needs to end the solve as acceptable (IPOPT's acceptable level; the verifier
+/// still checks it): the rows and the pose's dynamics met to ACCEPTABLE_PRIMAL, the linear rest
+/// to the tolerance, and complementarity and stationarity to these. The first such iterate ends
+/// it, where IPOPT waits for 15 in a row. ACCEPTABLE_PRIMAL is a tenth of what the verifier allows
+/// an element's motion (1e-4 m) and far below the rows' safety margin; requiring the tolerance
+/// there instead kept RK4 solves for tens of iterations on a nearly flat direction (a heading
+/// near standstill), which the proximal term keeps short.
+const ACCEPTABLE_PRIMAL: f64 = 1e-5;
 const ACCEPTABLE_COMPLEMENTARITY: f64 = 1e-4;
 const ACCEPTABLE_DUAL: f64 = 1e-2;
 /// How many steps shorter than SHORT_STEP in a row at the smallest barrier call the solve stalled.
@@ -982,7 +1026,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     let mut u: Vec<Vec3> = (0..n).map(|k| Vec3::new(push(controls[2 * k], problem.a_max), push(controls[2 * k + 1], problem.omega_max), 0.0)).collect();
     x[0] = Vec5::from_column_slice(&start[..NX]);
     u[0] = Vec3::new(start[5], start[6], 0.0);
-    x[1] = problem.advance(&x[0], &Pose::of(&x[0]), &u[0]);
+    x[1] = problem.advance(&x[0], &u[0]);
     for state in x.iter_mut().skip(2) {
         state[3] = push(state[3], problem.v_max);
         state[4] = push(state[4], problem.phi_max);
@@ -1027,7 +1071,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
             // it ended; the further from stationary, the larger it starts, up to `mu_init`, and the
             // further from feasible, up to WARM_MU_INFEASIBLE.
             let primal = eval.max_infeasibility(&iterate);
-            let error = primal.max(dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta));
+            let error = primal.max(dual_infeasibility(problem, &layout, &iterate, &eval, &problem.linearize(&iterate), &nu, eta));
             mu = error.min(mu).max(previous_mu).max(primal.min(WARM_MU_INFEASIBLE));
         }
     }
@@ -1041,7 +1085,8 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
     let mut short_steps = 0;
     let status = loop {
         let primal = eval.max_infeasibility(&iterate);
-        let dual = dual_infeasibility(problem, &layout, &iterate, &eval, &nu, eta);
+        let dynamics = problem.linearize(&iterate);
+        let dual = dual_infeasibility(problem, &layout, &iterate, &eval, &dynamics, &nu, eta);
         let multipliers: f64 = iterate.lambda.iter().sum::<f64>() + nu.iter().map(|v| v.abs().sum()).sum::<f64>();
         let scale = (multipliers / (rows_count + NX * n) as f64).max(100.0) / 100.0;
         let complementarity = |mu: f64| iterate.t.iter().zip(&iterate.lambda).map(|(t, l)| (t * l - mu).abs()).fold(0.0, f64::max);
@@ -1050,7 +1095,9 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         if (dual / (DUAL_TOLERANCE * scale)).max(primal).max(complementarity(0.0) / scale) <= settings.tolerance {
             break Status::Converged;
         }
-        if primal <= settings.tolerance && complementarity(0.0) <= ACCEPTABLE_COMPLEMENTARITY * scale && dual <= ACCEPTABLE_DUAL * scale {
+        let (nonlinear, linear) = eval.infeasibility_parts(&iterate);
+        let feasible = nonlinear <= ACCEPTABLE_PRIMAL.max(settings.tolerance) && linear <= settings.tolerance;
+        if feasible && complementarity(0.0) <= ACCEPTABLE_COMPLEMENTARITY * scale && dual <= ACCEPTABLE_DUAL * scale {
             break Status::Acceptable;
         }
         // IPOPT's monotone rule: a smaller barrier once the current one's problem is solved well enough.
@@ -1067,7 +1114,7 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], settings: &Set
         let residuals = Residuals::of(&eval, &iterate);
         // Inertia correction, as IPOPT's: none if the recursion's control blocks are definite,
         // else from a third of the last correction up, eightfold each time.
-        let mut linearization = Linearization { problem, layout: &layout, iterate: &iterate, eval: &eval, nu: &nu, mu, damping: 0.0 };
+        let mut linearization = Linearization { problem, layout: &layout, iterate: &iterate, eval: &eval, dynamics: &dynamics, nu: &nu, mu, damping: 0.0 };
         let condensed = linearization.condense();
         let step = loop {
             match linearization.step(&condensed, &residuals) {
@@ -1159,6 +1206,7 @@ mod tests {
             elements,
             step: 20.0 / elements as f64,
             wheelbase: 2.8,
+            scheme: Scheme::Rk4 { substeps: 2 },
             start: [0.0; 7],
             target: [goal.0, goal.1, 0.0, 0.0, 0.0],
             v_max: 1.0,
@@ -1167,7 +1215,7 @@ mod tests {
             omega_max: 0.5,
             disc_offsets: vec![1.4],
             centre_offset: 1.4,
-            map: Some([-10.0, 40.0, -10.0, 10.0]),
+            map: Some(MapRows { area: [-10.0, 40.0, -10.0, 10.0], slacked: false }),
             obstacles: parked.len(),
             positions,
             distances: vec![reach; nodes * parked.len()],
@@ -1212,7 +1260,7 @@ mod tests {
         let mut worst: f64 = 0.0;
         for k in 0..n {
             let u = Vec3::new(solution.controls[2 * k], solution.controls[2 * k + 1], 0.0);
-            worst = worst.max((x[k + 1] - problem.advance(&x[k], &Pose::of(&x[k]), &u)).amax());
+            worst = worst.max((x[k + 1] - problem.advance(&x[k], &u)).amax());
             worst = worst.max(u[0].abs() - problem.a_max).max(u[1].abs() - problem.omega_max);
         }
         for state in &x {
@@ -1232,7 +1280,7 @@ mod tests {
     fn reaches_a_goal_in_free_space_and_keeps_every_row() {
         let problem = problem((12.0, 2.0), &[], 0.0);
         let solution = solve_from_guess(&problem);
-        assert!(violation(&problem, &solution) < 1e-6, "violation {}", violation(&problem, &solution));
+        assert!(violation(&problem, &solution) <= ACCEPTABLE_PRIMAL, "violation {}", violation(&problem, &solution));
         // 12.2 m in 20 s from rest to rest is well within reach: the cost (5) vanishes.
         assert!(solution.cost < 1e-6, "cost {}", solution.cost);
         let last = &solution.states[problem.elements * NX..];
@@ -1244,7 +1292,7 @@ mod tests {
         // A parked obstacle whose circle (with the vehicle's) covers the line to the goal.
         let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
         let solution = solve_from_guess(&problem);
-        assert!(violation(&problem, &solution) < 1e-6);
+        assert!(violation(&problem, &solution) <= ACCEPTABLE_PRIMAL);
         let worst = (1..=problem.elements).map(|k| clearance_at(&problem, &solution, k, 0)).fold(f64::INFINITY, f64::min);
         assert!(worst > -1e-6, "clearance {worst}");
         assert!(solution.cost < 1e-4, "cost {}", solution.cost);
@@ -1287,7 +1335,7 @@ mod tests {
         let fresh = solve(&shifted, &guess(&shifted).0, &guess(&shifted).1, &settings(), None).unwrap();
         assert!(solved(warm.status) && solved(fresh.status));
         assert!(warm.iterations < fresh.iterations, "warm {} against cold {}", warm.iterations, fresh.iterations);
-        assert!(violation(&shifted, &warm) < 1e-6);
+        assert!(violation(&shifted, &warm) <= ACCEPTABLE_PRIMAL);
     }
 
     #[test]
@@ -1306,13 +1354,18 @@ mod tests {
 
     #[test]
     fn a_start_at_rest_on_the_map_edge_converges() {
-        // G sits on the lower edge at nodes 0 to 2 whatever the controls: the rows there are constants.
-        let problem = Problem { start: [0.0, -10.0, 0.0, 0.0, 0.0, 0.0, 0.0], ..problem((20.0, -6.0), &[], 2.5) };
-        let solution = solve_from_guess(&problem);
-        assert!(solved(solution.status), "{:?} after {} iterations", solution.status, solution.iterations);
-        assert!(violation(&problem, &solution) < 1e-6);
-        let lowest = solution.states.chunks(NX).map(|x| x[1] + problem.centre_offset * x[2].sin()).fold(f64::INFINITY, f64::min);
-        assert!(lowest >= -10.0 - 1e-9, "G reaches y = {lowest}");
+        // G sits on the lower edge at nodes 0 to 2 whatever the controls (nearly, with RK4): hard
+        // rows there would be constants, so they are kept only where the slack relaxes them.
+        for slacked in [false, true] {
+            let base = problem((20.0, -6.0), &[], 2.5);
+            let map = base.map.map(|map| MapRows { slacked, ..map });
+            let problem = Problem { start: [0.0, -10.0, 0.0, 0.0, 0.0, 0.0, 0.0], map, ..base };
+            let solution = solve_from_guess(&problem);
+            assert!(solved(solution.status), "{:?} after {} iterations", solution.status, solution.iterations);
+            assert!(violation(&problem, &solution) <= ACCEPTABLE_PRIMAL);
+            let lowest = solution.states.chunks(NX).map(|x| x[1] + problem.centre_offset * x[2].sin()).fold(f64::INFINITY, f64::min);
+            assert!(lowest >= -10.0 - 1e-9, "G reaches y = {lowest}");
+        }
     }
 
     proptest! {

@@ -5,7 +5,9 @@
 pub mod error;
 pub mod grid;
 mod heuristic;
+pub mod bicycle;
 pub mod interior_point;
+mod jet;
 pub mod raster;
 pub mod search;
 mod visits;
