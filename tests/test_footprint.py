@@ -9,25 +9,7 @@ import pytest
 from fsto import ConstantVelocity, MapBounds, Obstacle, Planner, PlanStatus, Scenario, State, Vehicle, verify
 from fsto.model import FloatArray
 from fsto.scenarios import table2_case
-from test_verify import dense_clearance
-
-
-def body_clearance(scenario: Scenario, t: FloatArray, states: FloatArray, step: float) -> float:
-    """Brute force on the rectangle itself: points of its outline, P and heading linear between
-    nodes, every obstacle on its true path."""
-    vehicle = scenario.vehicle
-    times = np.append(np.arange(0.0, t[-1], step), t[-1])
-    x, y, theta = (np.interp(times, t, states[:, i])[:, None] for i in range(3))
-    along = np.linspace(-vehicle.rear_hang, vehicle.wheelbase + vehicle.front_hang, 15)
-    across = np.linspace(-vehicle.width / 2, vehicle.width / 2, 7)
-    outline = np.array([(a, c) for a in along for c in across if a in (along[0], along[-1]) or c in (across[0], across[-1])])
-    bx = x + outline[:, 0] * np.cos(theta) - outline[:, 1] * np.sin(theta)
-    by = y + outline[:, 0] * np.sin(theta) + outline[:, 1] * np.cos(theta)
-    positions = scenario.obstacle_positions(times)
-    return min(
-        float((np.hypot(bx - p[:, None, 0], by - p[:, None, 1]) - o.radius).min())
-        for o, p in zip(scenario.obstacles, positions)
-    )
+from brute_force import trajectory_clearance
 
 
 def test_verifier_judges_the_footprint_the_vehicle_declares() -> None:
@@ -56,8 +38,8 @@ def test_disc_footprint_plans_keep_the_body_clear_and_end_nearer_the_goal(discs:
         assert result.status is PlanStatus.SUCCESS, (seed, result.summary())
         trajectory = result.trajectory
         assert trajectory is not None
-        assert dense_clearance(scenario, trajectory.t, trajectory.states, step=2e-3) >= 0.0
-        assert body_clearance(scenario, trajectory.t, trajectory.states, step=2e-3) >= 0.0
+        assert trajectory_clearance(scenario, trajectory, step=2e-3) >= 0.0
+        assert trajectory_clearance(scenario, trajectory, step=2e-3, body=True) >= 0.0
         baseline = covering.plan(table2_case(7, seed))
         if baseline.success:
             assert baseline.stage2.cost is not None and result.stage2.cost is not None

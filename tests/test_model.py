@@ -105,6 +105,10 @@ def test_vehicle_defaults_are_table_one() -> None:
     for discs in (0, 9, 1.5, True):
         with pytest.raises(ScenarioError, match="vehicle.discs"):
             Vehicle(discs=discs)  # type: ignore[arg-type]
+    # A covering circle smaller than the body would let its corners into obstacles.
+    with pytest.raises(ScenarioError, match=r"vehicle.radius: 1.5 m does not cover .* at least 1.5809 m"):
+        Vehicle(radius=1.5)
+    assert Vehicle(radius=vehicle.min_covering_radius()).radius == vehicle.min_covering_radius()
 
 
 @given(
@@ -114,7 +118,8 @@ def test_vehicle_defaults_are_table_one() -> None:
 def test_footprint_discs_cover_the_body_and_no_more_than_needed(
     wheelbase: float, front: float, rear: float, width: float, discs: int, u: float, w: float
 ) -> None:
-    vehicle = Vehicle(wheelbase=wheelbase, front_hang=front, rear_hang=rear, width=width, discs=discs)
+    covering = math.hypot((wheelbase + front + rear) / 2, width / 2)
+    vehicle = Vehicle(wheelbase=wheelbase, front_hang=front, rear_hang=rear, width=width, radius=covering, discs=discs)
     offsets, radius = vehicle.footprint()
     assert len(offsets) == discs and radius < vehicle.min_covering_radius()
     # Any point of the body (in P's frame) lies in some disc; a corner lies on its disc's edge.
@@ -134,17 +139,41 @@ def test_trajectories_match_closed_forms() -> None:
     assert waypoints.positions([10.0, 60.0, -1.0]).tolist() == [[12.5, 2.5], [30, 10], [10, 0]]
 
 
-@given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=2, max_size=7), st.floats(1.0, 100.0))
-def test_bezier_speed_and_chord_bounds_hold(points: list[tuple[float, float]], duration: float) -> None:
-    curve = Bezier(points, duration)
-    t = np.linspace(0.0, duration, 4001)
-    p = curve.positions(t)
+@st.composite
+def moving(draw: st.DrawFn) -> tuple[object, float]:
+    """An obstacle trajectory of any kind, and a horizon over which to sample it."""
+    horizon = draw(st.floats(1.0, 100.0))
+    kind = draw(st.sampled_from(["bezier", "waypoints", "shifted"]))
+    points = draw(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=2, max_size=7))
+    if kind == "waypoints":
+        times = np.sort(draw(st.lists(st.floats(-10.0, horizon + 10), min_size=len(points), max_size=len(points), unique=True)))
+        if (np.diff(times) < 1e-2).any():
+            times = np.linspace(-10.0, horizon + 10, len(points))
+        return Waypoints(times, [p[0] for p in points], [p[1] for p in points]), horizon
+    # Béziers that stop before the horizon, at it, or after it.
+    curve = Bezier(points, draw(st.floats(0.1, 2.0)) * horizon)
+    if kind == "shifted":
+        return Shifted(curve, draw(st.floats(0.0, horizon)), (draw(st.floats(-3, 3)), draw(st.floats(-3, 3)))), horizon
+    return curve, horizon
+
+
+@given(moving(), st.integers(1, 40), st.integers(0, 2**32 - 1))
+def test_speed_and_chord_bounds_hold(case: tuple[object, float], pieces: int, seed: int) -> None:
+    """Between any two sample times, the path stays within its chord error bound of the chord,
+    also across the instants where it stops, starts or turns (a shared sample grid need not hold them)."""
+    trajectory, horizon = case
+    t = np.linspace(0.0, horizon, 20001)
+    p = trajectory.positions(t)  # type: ignore[attr-defined]
     speeds = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
-    assert speeds.max() <= curve.speed_bound() * (1 + 1e-9) + 1e-9
-    step = duration / 20
-    coarse_t = np.linspace(0.0, duration, 21)
-    chord = np.stack([np.interp(t, coarse_t, curve.positions(coarse_t)[:, axis]) for axis in (0, 1)], axis=1)
-    assert np.linalg.norm(chord - p, axis=1).max() <= curve.interpolation_error(step) + 1e-9
+    assert speeds.max() <= trajectory.speed_bound() * (1 + 1e-9) + 1e-9  # type: ignore[attr-defined]
+    cuts = np.sort(np.random.default_rng(seed).uniform(0.0, horizon, pieces - 1))
+    samples = np.concatenate([[0.0], cuts, [horizon]])
+    errors = trajectory.chord_errors(samples[:-1], samples[1:])  # type: ignore[attr-defined]
+    at = trajectory.positions(samples)  # type: ignore[attr-defined]
+    interval = np.clip(np.searchsorted(samples, t, side="right") - 1, 0, pieces - 1)
+    share = ((t - samples[interval]) / np.maximum(samples[interval + 1] - samples[interval], 1e-300))[:, None]
+    chord = at[interval] + share * (at[interval + 1] - at[interval])
+    assert (np.linalg.norm(chord - p, axis=1) <= errors[interval] * (1 + 1e-9) + 1e-9).all()
 
 
 @st.composite
@@ -166,7 +195,8 @@ def scenarios(draw: st.DrawFn) -> Scenario:
             cls = Waypoints if kind == "waypoints" else Samples
             trajectory = cls(times, [draw(number) for _ in times], [draw(number) for _ in times])
         obstacles.append(Obstacle(draw(st.floats(0.01, 10)), trajectory))  # type: ignore[arg-type]
-    vehicle = Vehicle(width=draw(st.floats(0.1, 5)), discs=draw(st.integers(1, 8)))
+    width = draw(st.floats(0.1, 5))
+    vehicle = Vehicle(width=width, radius=max(2.0, math.hypot(1.414, width / 2)), discs=draw(st.integers(1, 8)))
     # The body's centre G lies in the map (kept off its edges so that rounding keeps it there).
     theta = draw(number)
     gx, gy = draw(st.floats(bounds.x_min + 1e-6, bounds.x_max - 1e-6)), draw(st.floats(bounds.y_min + 1e-6, bounds.y_max - 1e-6))

@@ -11,7 +11,7 @@ import pytest
 from fsto import ConstantVelocity, InvalidInputError, MapBounds, Obstacle, PredictionNoise, Replanner, ReplanSettings, Scenario, State, verify
 from fsto.cli import main
 from fsto.scenarios import table2_case
-from test_verify import dense_clearance
+from brute_force import trajectory_clearance
 
 PERIOD = 2.0
 
@@ -31,7 +31,7 @@ def test_closed_loop_run_executes_verified_plans_warm_and_safely() -> None:
     assert {"dynamics", "bounds", "map", "collision"}.isdisjoint(check.failures), check
     np.testing.assert_allclose(executed.states[0], [0.0, 5.0, 0.0, 0.0, 0.0])
     assert run.safe and run.certified_clearance is not None and run.certified_clearance >= 0.0
-    assert dense_clearance(scenario, executed.t, executed.states, step=2e-3) >= run.certified_clearance
+    assert trajectory_clearance(scenario, executed, step=2e-3) >= run.certified_clearance
     # Each cycle's plan began where the vehicle was.
     for cycle in run.cycles:
         assert cycle.plan is not None and cycle.plan.trajectory is not None
@@ -71,7 +71,7 @@ def test_simulate_command_writes_a_run_that_show_animates(tmp_path: Path, capsys
     out = capsys.readouterr().out
     assert code == 0 and "5 cycles every 4 s" in out and "closed loop: safe" in out
     document = json.loads((tmp_path / "simulation.json").read_text())
-    assert document["format"] == "fsto.simulation/1" and len(document["cycles"]) == 5 and len(document["executed"]["t"]) == 41
+    assert document["format"] == "fsto.simulation/2" and len(document["cycles"]) == 5 and len(document["executed"]["t"]) == 41
     pytest.importorskip("PIL")
     gif, png = tmp_path / "run.gif", tmp_path / "run.png"
     assert main(["show", str(scenario_file), str(tmp_path / "simulation.json"), "--output", str(gif)]) == 0

@@ -42,21 +42,21 @@ def collision_inevitable(scenario: Scenario, final: FloatArray, window: float) -
     return False
 
 
-def test_paper_formulation_ends_in_inevitable_collision_and_terminal_safety_does_not() -> None:
-    paper = Planner(PlannerSettings.paper()).plan(SWEEP)
+def test_a_plan_without_terminal_safety_ends_in_inevitable_collision_and_one_with_it_does_not() -> None:
+    plain = Planner().plan(SWEEP)
     safe = Planner(PlannerSettings(ocp=OcpSettings(terminal_safety=5.0))).plan(SWEEP)
-    assert paper.trajectory is not None and safe.trajectory is not None
-    # The paper's plan reaches the goal and is fine up to t_f...
-    assert paper.status is PlanStatus.SUCCESS
-    np.testing.assert_allclose(paper.trajectory.states[-1, :2], [15.0, 5.0], atol=1e-3)
-    assert collision_inevitable(SWEEP, paper.trajectory.states[-1], 5.0)
-    late = verify(SWEEP, paper.trajectory.t, paper.trajectory.states, paper.trajectory.controls, terminal_safety=5.0)
+    assert plain.trajectory is not None and safe.trajectory is not None
+    # Without terminal safety the plan reaches the goal and is fine up to t_f...
+    assert plain.status is PlanStatus.SUCCESS
+    np.testing.assert_allclose(plain.trajectory.states[-1, :2], [15.0, 5.0], atol=1e-3)
+    assert collision_inevitable(SWEEP, plain.trajectory.states[-1], 5.0)
+    late = verify(SWEEP, plain.trajectory.t, plain.trajectory.states, plain.trajectory.controls, terminal_safety=5.0)
     assert late.failures == ("terminal safety",)
     # ...fsto's ends out of the obstacle's way, further from the goal.
     assert safe.status is PlanStatus.SUCCESS, safe.summary()
     assert not collision_inevitable(SWEEP, safe.trajectory.states[-1], 5.0)
     assert safe.verification is not None and safe.verification.passed
-    assert safe.stage2.cost is not None and paper.stage2.cost is not None and safe.stage2.cost > paper.stage2.cost + 10.0
+    assert safe.stage2.cost is not None and plain.stage2.cost is not None and safe.stage2.cost > plain.stage2.cost + 10.0
 
 
 @given(st.floats(-1, 1), st.floats(-0.35, 0.35), st.floats(-math.pi, math.pi))
@@ -64,7 +64,8 @@ def test_paper_formulation_ends_in_inevitable_collision_and_terminal_safety_does
 def test_braking_stops_within_the_stopping_distance_on_the_steering_arc(v: float, phi: float, theta: float) -> None:
     scenario = Scenario(MapBounds(-10, 10, -10, 10), 1.0, State(0, 0), State(0, 0))
     vehicle = scenario.vehicle
-    after, states = braking_states(scenario, np.array([1.0, 2.0, theta, v, phi]), 3.0, 0.01)
+    after, states, controls = braking_states(scenario, np.array([1.0, 2.0, theta, v, phi]), 3.0, 0.01)
+    assert (np.abs(controls[:, 0]) <= vehicle.a_max).all() and (controls[:, 1] == 0.0).all()
     assert after[0] == 0.0 and after[-1] == pytest.approx(3.0) and np.diff(after).max() <= 0.01 + 1e-12
     assert states[-1, 3] == 0.0 and np.all(np.abs(np.diff(states[:, 3])) <= vehicle.a_max * 0.01 + 1e-12)
     travelled = np.hypot(np.diff(states[:, 0]), np.diff(states[:, 1])).sum()

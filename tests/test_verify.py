@@ -5,44 +5,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, verify
-from fsto.verify import Tolerances, dense_states
+from brute_force import exact_motion, motion_clearance
+from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, Waypoints, verify
+from fsto.discretization import rollout
 from fsto.model import FloatArray
-
-
-def centre_clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray, radius: float | None = None) -> float:
-    """Least clearance between a disc (the covering circle unless ``radius`` says otherwise)
-    centred at (gx, gy) and every obstacle on its true path, at ``times``."""
-    positions = scenario.obstacle_positions(times)
-    radius = scenario.vehicle.radius if radius is None else radius
-    return min(
-        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - radius - o.radius).min())
-        for o, p in zip(scenario.obstacles, positions)
-    )
-
-
-def dense_clearance(scenario: Scenario, t: FloatArray, states: FloatArray, step: float) -> float:
-    """Brute force: the ego's P and heading linear between nodes, every obstacle on its true path,
-    every disc of the footprint."""
-    times = np.arange(0.0, t[-1], step)
-    times = np.append(times, t[-1])
-    x, y, theta = (np.interp(times, t, states[:, i]) for i in range(3))
-    offsets, radius = scenario.vehicle.footprint()
-    return min(centre_clearance(scenario, times, x + d * np.cos(theta), y + d * np.sin(theta), radius) for d in offsets)
-
-
-def euler_rollout(vehicle: Vehicle, start: State, h: float, controls: FloatArray) -> FloatArray:
-    states = [np.array([start.x, start.y, start.theta, start.v, start.phi])]
-    for a, omega in controls:
-        x, y, theta, v, phi = states[-1]
-        states.append(np.array([
-            x + h * v * math.cos(theta), y + h * v * math.sin(theta),
-            theta + h * v * math.tan(phi) / vehicle.wheelbase, v + h * a, phi + h * omega,
-        ]))
-    return np.array(states)
+from fsto.motion import replay, sample_times
+from fsto.verify import Tolerances
 
 
 def straight_drive() -> tuple[Scenario, FloatArray, FloatArray, FloatArray]:
@@ -60,7 +32,7 @@ def test_collision_between_nodes_is_caught() -> None:
     scenario, t, states, controls = straight_drive()
     report = verify(scenario, t, states, controls)
     # Both nodes are more than R + r = 2.5 m away, the middle of the element runs through it.
-    assert report.dynamics_residual == 0.0 and report.bound_violation == 0.0
+    assert report.dynamics_residual == 0.0 and report.bound_violation == 0.0 and report.drift == 0.0
     assert report.failures == ("collision",)
     assert report.min_clearance is not None and report.min_clearance_time is not None
     assert math.isclose(report.min_clearance, -2.5, abs_tol=1e-9)
@@ -70,28 +42,48 @@ def test_collision_between_nodes_is_caught() -> None:
     assert report.node_clearance is not None and math.isclose(report.node_clearance, 2.5, abs_tol=1e-9)
 
 
+def accelerating_turn(horizon: float = 4.0, elements: int = 8) -> tuple[Scenario, FloatArray, FloatArray]:
+    scenario = Scenario(MapBounds(-50.0, 50.0, -50.0, 50.0), horizon, State(0.0, 0.0), State(3.0, 0.0))
+    return scenario, np.linspace(0.0, horizon, elements + 1), np.tile([0.5, 0.1], (elements, 1))
+
+
 def test_each_violation_is_named_with_its_size() -> None:
-    vehicle = Vehicle()
-    scenario = Scenario(MapBounds(-50.0, 50.0, -50.0, 50.0), 4.0, State(0.0, 0.0), State(3.0, 0.0))
-    h = 0.5
-    controls = np.tile([0.5, 0.1], (8, 1))
-    states = euler_rollout(vehicle, scenario.start, h, controls)
-    t = np.linspace(0.0, 4.0, 9)
+    scenario, t, controls = accelerating_turn()
+    h = float(t[1] - t[0])
+    states = rollout(np.zeros(5), controls, h, scenario.vehicle.wheelbase, "rk4", 64)
     clean = verify(scenario, t, states, controls)
-    assert clean.dynamics_residual is not None and clean.dynamics_residual < 1e-12
+    assert clean.dynamics_residual is not None and clean.dynamics_residual < 1e-9
+    assert clean.heading_residual is not None and clean.heading_residual < 1e-9
+    assert clean.drift is not None and clean.drift < 1e-9
     # v(t_f) = 2 m/s breaks both v_max and the terminal condition v_f = 0, phi too.
     assert set(clean.failures) == {"bounds", "boundary conditions"}
     assert clean.bound_violation is not None and math.isclose(clean.bound_violation, 1.0, abs_tol=1e-12)
 
     moved = states.copy()
     moved[4, 1] += 1e-3
-    assert "dynamics" in verify(scenario, t, moved, controls).failures
-    assert math.isclose(verify(scenario, t, moved, controls).dynamics_residual or 0.0, 1e-3, rel_tol=1e-6)
+    report = verify(scenario, t, moved, controls)
+    assert "dynamics" in report.failures and "drift" not in report.failures
+    assert math.isclose(report.dynamics_residual or 0.0, 1e-3, rel_tol=1e-6)
+    assert math.isclose(report.drift or 0.0, 1e-3, rel_tol=1e-6)
 
     outside = Scenario(MapBounds(-1.0, 1.0, -1.0, 1.0), 4.0, State(0.0, 0.0), State(3.0, 0.0))
     report = verify(outside, t, states, controls)
     assert "map" in report.failures and report.map_violation is not None and report.map_violation > 1.0
     assert "map" not in verify(outside, t, states, controls, require_in_map=False).failures
+
+
+def test_euler_nodes_are_not_the_motion_of_their_controls() -> None:
+    """The paper's scheme holds the speed of each element's start over it: accelerating straight
+    ahead at 0.5 m/s^2, the vehicle ends each element a h^2 / 2 = 6.25 cm beyond the next Euler
+    node, and the motion from the start falls further behind the nodes at every element."""
+    scenario, t, _ = accelerating_turn()
+    controls = np.tile([0.5, 0.0], (len(t) - 1, 1))
+    h = float(t[1] - t[0])
+    euler = rollout(np.zeros(5), controls, h, scenario.vehicle.wheelbase, "euler", 1)
+    report = verify(scenario, t, euler, controls)
+    assert {"dynamics", "drift"} <= set(report.failures)
+    assert report.dynamics_residual == pytest.approx(0.5 * h**2 / 2, rel=1e-9)
+    assert report.drift == pytest.approx(0.5 * h**2 / 2 * (len(t) - 1), rel=1e-9)
 
 
 def test_nan_is_a_failure_not_a_crash() -> None:
@@ -102,51 +94,132 @@ def test_nan_is_a_failure_not_a_crash() -> None:
     assert report.to_dict()["min_clearance"] is None
 
 
-coordinates = st.floats(-10.0, 10.0, allow_nan=False)
-
-
-@given(
-    points=st.lists(st.tuples(coordinates, coordinates), min_size=2, max_size=5),
-    radius=st.floats(0.1, 2.0),
-    nodes=st.lists(st.tuples(coordinates, coordinates, st.floats(-4.0, 4.0)), min_size=3, max_size=6),
-)
-def test_certified_clearance_never_exceeds_the_true_minimum(
-    points: list[tuple[float, float]], radius: float, nodes: list[tuple[float, float, float]]
-) -> None:
-    horizon = 4.0
+def test_an_obstacle_that_stops_between_samples_is_not_cut_short() -> None:
+    """A Bézier that stops at ``duration`` jumps from 10 m/s to rest between two samples; its
+    chord between them runs 5 cm behind it. The vehicle, driving away at 1 m/s, is 5 mm inside
+    the obstacle at the instant it stops and clear at every sample of a 0.02 s grid."""
+    vehicle = Vehicle()
+    reach = vehicle.radius + 0.5
+    gx = 20.0 + reach - 0.005 - 2.01  # G at t = 2.01 s
+    start = State(gx - vehicle.centre_offset, 0.0, v=1.0)
     scenario = Scenario(
-        MapBounds(-20.0, 20.0, -20.0, 20.0), horizon, State(nodes[0][0], nodes[0][1]), State(0.0, 0.0),
-        (Obstacle(radius, Bezier(np.array(points), horizon)),),
+        MapBounds(-5.0, 40.0, -5.0, 5.0), 4.0, start, State(30.0, 0.0, v=1.0),
+        (Obstacle(0.5, Bezier([[0.0, 0.0], [20.0, 0.0]], duration=2.01)),),
     )
-    t = np.linspace(0.0, horizon, len(nodes))
-    states = np.zeros((len(nodes), 5))
-    states[:, :3] = nodes
-    report = verify(scenario, t, states, np.zeros((len(nodes) - 1, 2)))
-    truth = dense_clearance(scenario, t, states, step=2e-4)
+    t = np.linspace(0.0, 4.0, 9)
+    states = np.column_stack([start.x + t, np.zeros_like(t), np.zeros_like(t), np.ones_like(t), np.zeros_like(t)])
+    controls = np.zeros((8, 2))
+    truth = motion_clearance(scenario, t, states[0], controls, step=1e-4)
+    assert truth == pytest.approx(-0.005, abs=1e-4)
+    for tolerances in (Tolerances(), Tolerances(max_samples=1)):
+        report = verify(scenario, t, states, controls, tolerances=tolerances)
+        assert report.certified_clearance is not None and report.certified_clearance <= truth + 1e-9
+        assert "collision" in report.failures
+
+
+coordinates = st.floats(-8.0, 8.0, allow_nan=False)
+
+
+@st.composite
+def obstacle(draw: st.DrawFn, horizon: float) -> Obstacle:
+    """Obstacles the verifier must not be fooled by: Béziers that stop before the horizon,
+    waypoints that turn sharply, and obstacles far faster than the vehicle."""
+    radius = draw(st.floats(0.1, 1.5))
+    kind = draw(st.sampled_from(["bezier", "waypoints", "fast"]))
+    if kind == "bezier":
+        points = draw(st.lists(st.tuples(coordinates, coordinates), min_size=2, max_size=5))
+        return Obstacle(radius, Bezier(np.array(points), draw(st.floats(0.2, 1.5)) * horizon))
+    if kind == "waypoints":
+        count = draw(st.integers(2, 6))
+        times = np.sort(draw(st.lists(st.floats(0.0, horizon), min_size=count, max_size=count, unique=True)))
+        places = np.array(draw(st.lists(st.tuples(coordinates, coordinates), min_size=count, max_size=count)))
+        if (np.diff(times) < 1e-3).any():
+            times = np.linspace(0.0, horizon, count)
+        return Obstacle(radius, Waypoints(times, places[:, 0], places[:, 1]))
+    velocity = draw(st.tuples(st.floats(-6.0, 6.0), st.floats(-6.0, 6.0)))
+    return Obstacle(radius, ConstantVelocity(draw(st.tuples(coordinates, coordinates)), velocity))
+
+
+@st.composite
+def motion_case(draw: st.DrawFn) -> tuple[Scenario, FloatArray, FloatArray, FloatArray]:
+    """A scenario and the nodes and controls of a motion within the vehicle's bounds."""
+    horizon = draw(st.floats(1.0, 4.0))
+    elements = draw(st.integers(2, 8))
+    vehicle = Vehicle(discs=draw(st.integers(1, 3)))
+    h = horizon / elements
+    v0 = draw(st.floats(-1.0, 1.0))
+    phi0 = draw(st.floats(-0.35, 0.35))
+    start = State(draw(coordinates), draw(coordinates), draw(st.floats(-3.2, 3.2)), v0, phi0)
+    raw = draw(st.lists(st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)), min_size=elements, max_size=elements))
+    # Controls that keep v and phi within their bounds at every node.
+    controls, v, phi = [], v0, phi0
+    for a, omega in raw:
+        a = float(np.clip(a * vehicle.a_max, (-vehicle.v_max - v) / h, (vehicle.v_max - v) / h))
+        omega = float(np.clip(omega * vehicle.omega_max, (-vehicle.phi_max - phi) / h, (vehicle.phi_max - phi) / h))
+        controls.append((a, omega))
+        v, phi = v + h * a, phi + h * omega
+    start = State(start.x, start.y, start.theta, v0, phi0, controls[0][0], controls[0][1])
+    obstacles = tuple(draw(st.lists(obstacle(horizon), min_size=1, max_size=3)))
+    scenario = Scenario(MapBounds(-30.0, 30.0, -30.0, 30.0), horizon, start, State(0.0, 0.0, v=v, phi=phi), obstacles, vehicle)
+    t = np.linspace(0.0, horizon, elements + 1)
+    control_array = np.array(controls)
+    states = rollout(np.array([start.x, start.y, start.theta, v0, phi0]), control_array, h, vehicle.wheelbase, "rk4", 64)
+    return scenario, t, states, control_array
+
+
+@given(case=motion_case())
+def test_certified_clearance_never_exceeds_the_true_minimum(case: tuple[Scenario, FloatArray, FloatArray, FloatArray]) -> None:
+    scenario, t, states, controls = case
+    truth = motion_clearance(scenario, t, states[0], controls, step=1e-3)
+    report = verify(scenario, t, states, controls)
     assert report.certified_clearance is not None and report.min_clearance is not None
-    # The brute force can only overstate the true minimum, the certified figure never may.
+    assert report.dynamics_residual is not None and report.dynamics_residual < 1e-9 and report.drift is not None and report.drift < 1e-9
+    # The brute force can only overstate the true minimum, the certified figure never may; it is
+    # a bound close to the truth, not a loose one.
     assert report.certified_clearance <= truth + 1e-9
+    assert report.certified_clearance >= truth - 0.05
     assert report.certified_clearance <= report.min_clearance
-    assert report.node_clearance is not None and report.min_clearance <= report.node_clearance + 1e-12
     assert ("collision" in report.failures) == (report.certified_clearance < 0.0)
-    # Fewer samples than nodes and pieces (as on long horizons) loosen the figure, never break it.
-    coarse = verify(scenario, t, states, np.zeros((len(nodes) - 1, 2)), tolerances=Tolerances(max_samples=3))
-    assert coarse.samples <= len(nodes) + 3 < report.samples
+    # Fewer samples than nodes and breakpoints (as on long horizons) loosen the figure, never break it.
+    coarse = verify(scenario, t, states, controls, tolerances=Tolerances(max_samples=3))
+    assert coarse.samples < report.samples
     assert coarse.certified_clearance is not None and coarse.certified_clearance <= truth + 1e-9
 
 
-@given(
-    steps=st.lists(st.floats(0.01, 3.0), min_size=1, max_size=12),
-    sample_step=st.floats(0.005, 4.0),
-)
-def test_dense_states_sample_every_element_finely_and_keep_the_nodes(steps: list[float], sample_step: float) -> None:
+@given(case=motion_case())
+def test_the_map_check_bounds_the_motion_between_samples(case: tuple[Scenario, FloatArray, FloatArray, FloatArray]) -> None:
+    scenario, t, states, controls = case
+    vehicle = scenario.vehicle
+    times, dense = exact_motion(t, states[0], controls, vehicle.wheelbase, 1e-3)
+    gx, gy = dense[:, 0] + vehicle.centre_offset * np.cos(dense[:, 2]), dense[:, 1] + vehicle.centre_offset * np.sin(dense[:, 2])
+    # A map that holds every node's G, two of whose edges the motion may cross between nodes.
+    nodes = np.isin(times, t)
+    bounds = MapBounds(gx[nodes].min() - 1.0, gx[nodes].max() + 0.01, gy[nodes].min() - 0.01, gy[nodes].max() + 1.0)
+    boxed = Scenario(bounds, scenario.horizon, scenario.start, scenario.goal, (), vehicle)
+    outside = float(np.maximum.reduce([bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max]).max())
+    report = verify(boxed, t, states, controls, require_in_map=True)
+    assert report.map_violation is not None and report.map_violation >= max(0.0, outside) - 1e-9
+    assert report.map_violation <= max(0.0, outside) + 0.05
+
+
+@given(case=motion_case(), step=st.floats(0.005, 2.0))
+def test_the_motion_is_the_kinematic_bicycle(case: tuple[Scenario, FloatArray, FloatArray, FloatArray], step: float) -> None:
+    """fsto.motion against textbook RK4 in steps of 0.1 ms: the same states at every sample."""
+    scenario, t, states, controls = case
+    times = sample_times(t, step)
+    motion = replay(t, states[0], controls, scenario.vehicle.wheelbase, times)
+    fine_times, fine = exact_motion(t, states[0], controls, scenario.vehicle.wheelbase, 1e-3)
+    at = np.searchsorted(fine_times, times - 1e-12)
+    close = np.abs(fine_times[at] - times) < 1e-9
+    assert close[np.searchsorted(times, t)].all()
+    assert np.abs(motion[close] - fine[at[close]]).max() < 1e-9
+
+
+@given(steps=st.lists(st.floats(0.01, 3.0), min_size=1, max_size=12), sample_step=st.floats(0.005, 4.0))
+def test_sample_times_cover_every_element_finely_and_keep_the_nodes(steps: list[float], sample_step: float) -> None:
     t = np.concatenate([[0.0], np.cumsum(steps)])
-    states = np.random.default_rng(len(steps)).normal(size=(len(t), 5))
-    times, dense = dense_states(t, states, sample_step)
-    assert np.all(np.diff(times) > 0) and np.diff(times).max() <= sample_step * (1 + 1e-12)
-    # Every node is a sample, with its own state, and between nodes the states are linear in time.
-    at = np.searchsorted(times, t)
-    assert np.allclose(times[at], t, rtol=0, atol=1e-12) and np.allclose(dense[at], states, rtol=0, atol=1e-12)
-    element = np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 2)
-    share = (times - t[element]) / (t[element + 1] - t[element])
-    assert np.allclose(dense, states[element] + share[:, None] * (states[element + 1] - states[element]), atol=1e-9)
+    extra = np.array([t[-1] / 3, t[-1] * 2, -1.0])
+    times = sample_times(t, sample_step, extra)
+    assert np.all(np.diff(times) > 0) and np.diff(times).max() <= sample_step * (1 + 1e-9)
+    assert np.isin(t, times).all() and times[0] == t[0] and times[-1] == t[-1]
+    assert t[-1] / 3 in times and t[-1] * 2 not in times and -1.0 not in times

@@ -69,6 +69,8 @@ class Vehicle:
     paper's covering circle of ``radius`` centred at G; n >= 2 cuts the rectangular body into n
     equal pieces along its axis and covers each with the smallest disc (:meth:`footprint`), a
     much tighter cover. Stage 1 always uses the covering circle: grid nodes carry no heading.
+    ``radius`` must cover the body (:meth:`min_covering_radius`, 1.581 m for Table I): a smaller
+    circle would let plans succeed while the body's corners overlap obstacles.
 
     >>> from fsto import Vehicle
     >>> offsets, radius = Vehicle(discs=2).footprint()
@@ -97,6 +99,13 @@ class Vehicle:
         if isinstance(discs, bool) or not isinstance(discs, (int, np.integer)) or not 1 <= discs <= MAX_DISCS:
             raise ScenarioError("vehicle.discs", f"must be an integer from 1 to {MAX_DISCS}, got {discs!r}")
         object.__setattr__(self, "discs", int(discs))
+        least = self.min_covering_radius()
+        if self.radius < least * (1.0 - 1e-12):
+            raise ScenarioError(
+                "vehicle.radius",
+                f"{self.radius:g} m does not cover the {self.length:g} m x {self.width:g} m body: the covering circle centred at G "
+                f"needs at least {least:.6g} m (for a tighter footprint use vehicle.discs)",
+            )
 
     @property
     def centre_offset(self) -> float:
@@ -196,9 +205,19 @@ class Bezier:
         second = np.linalg.norm(np.diff(self.points, n=2, axis=0), axis=1).max()
         return degree * (degree - 1) * float(second) / self.duration**2
 
-    def interpolation_error(self, step: float) -> float:
-        """Bound on the distance to its chord between samples ``step`` apart: |accel| step^2 / 8."""
-        return self._acceleration_bound * step**2 / 8.0
+    def acceleration_bound(self) -> float:
+        """A bound on the acceleration between breakpoints."""
+        return self._acceleration_bound
+
+    def breakpoints(self) -> FloatArray:
+        """Where the motion is not smooth: it starts at t = 0 and stops at ``duration``."""
+        return np.array([0.0, self.duration])
+
+    def chord_errors(self, starts: npt.ArrayLike, ends: npt.ArrayLike) -> FloatArray:
+        """Bounds on the distance from the chord over each interval ``[starts[i], ends[i]]``:
+        ``|accel| step^2 / 8`` within ``[0, duration]``, nothing where the curve holds still, and
+        on an interval across a breakpoint, where the velocity jumps, ``speed step / 2``."""
+        return _chord_errors(self, starts, ends, self._acceleration_bound)
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,8 +258,16 @@ class Waypoints:
             return 0.0
         return float((np.hypot(np.diff(self.x), np.diff(self.y)) / np.diff(self.t)).max())
 
-    def interpolation_error(self, step: float) -> float:
-        return self.speed_bound() * step / 2.0
+    def acceleration_bound(self) -> float:
+        return 0.0
+
+    def breakpoints(self) -> FloatArray:
+        """The waypoint times, where the velocity changes."""
+        return self.t
+
+    def chord_errors(self, starts: npt.ArrayLike, ends: npt.ArrayLike) -> FloatArray:
+        """Nothing on an interval between two waypoint times, ``speed step / 2`` across one."""
+        return _chord_errors(self, starts, ends, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -267,8 +294,14 @@ class ConstantVelocity:
     def speed_bound(self) -> float:
         return math.hypot(*self.velocity)
 
-    def interpolation_error(self, step: float) -> float:
+    def acceleration_bound(self) -> float:
         return 0.0
+
+    def breakpoints(self) -> FloatArray:
+        return np.empty(0)
+
+    def chord_errors(self, starts: npt.ArrayLike, ends: npt.ArrayLike) -> FloatArray:
+        return np.zeros(np.broadcast(np.asarray(starts), np.asarray(ends)).shape)
 
 
 @dataclass(frozen=True)
@@ -299,12 +332,41 @@ class Shifted:
     def speed_bound(self) -> float:
         return self.base.speed_bound() + math.hypot(*self.drift)
 
-    def interpolation_error(self, step: float) -> float:
+    def acceleration_bound(self) -> float:
+        return self.base.acceleration_bound()
+
+    def breakpoints(self) -> FloatArray:
+        breakpoints: FloatArray = self.base.breakpoints() - self.start
+        return breakpoints
+
+    def chord_errors(self, starts: npt.ArrayLike, ends: npt.ArrayLike) -> FloatArray:
         # A linear drift moves every chord with the path: the base's bound stands.
-        return self.base.interpolation_error(step)
+        return self.base.chord_errors(np.asarray(starts) + self.start, np.asarray(ends) + self.start)
 
 
 Trajectory = Union[Bezier, Waypoints, ConstantVelocity, Shifted]
+
+
+def _chord_errors(trajectory: Bezier | Waypoints, starts: npt.ArrayLike, ends: npt.ArrayLike, acceleration: float) -> FloatArray:
+    """For a motion smooth between its breakpoints, with ``|accel| <= acceleration`` there and at
+    rest before the first and after the last: bounds on its distance from the chord over each
+    interval. Within a smooth stretch the chord error is at most ``accel step^2 / 8``; across a
+    breakpoint only the speed bounds it, by ``speed step / 2`` (a path of speed at most V stays
+    within ``2 V s (step - s) / step`` of its chord)."""
+    starts, ends = np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64)
+    breakpoints = trajectory.breakpoints()
+    step = ends - starts
+    errors: FloatArray = acceleration / 8.0 * step * step
+    first, last = float(starts.min(initial=np.inf)), float(ends.max(initial=-np.inf))
+    if first >= breakpoints[0] and last <= breakpoints[-1] and len(breakpoints) <= 2:
+        return errors  # within the one smooth stretch (the common case: a Bézier over the horizon)
+    errors[(ends <= breakpoints[0]) | (starts >= breakpoints[-1])] = 0.0
+    # The intervals with a breakpoint strictly inside: none, where every breakpoint is a sample.
+    inside = breakpoints[(breakpoints > first) & (breakpoints < last)]
+    if len(inside):
+        across = np.searchsorted(inside, ends, side="left") > np.searchsorted(inside, starts, side="right")
+        errors[across] = trajectory.speed_bound() * step[across] / 2.0
+    return errors
 
 
 def _bezier_form(trajectory: Trajectory) -> tuple[Bezier, float, tuple[float, float]] | None:

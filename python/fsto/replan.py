@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +28,12 @@ from fsto.model import FloatArray, Obstacle, Scenario, Shifted, State
 from fsto.ocp import Guess
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, Trajectory
-from fsto.verify import Tolerances, dense_states, footprint_clearance
+from fsto.motion import replay
+from fsto.verify import certified_clearance
 
-FORMAT = "fsto.simulation/1"
+FORMAT = "fsto.simulation/2"
+# Simulations written before the executed trajectory described its motion.
+FORMAT_1 = "fsto.simulation/1"
 
 
 @dataclass(frozen=True)
@@ -105,7 +108,7 @@ class Simulation:
             "format": FORMAT,
             "safe": self.safe,
             "certified_clearance": self.certified_clearance,
-            "executed": {f.name: getattr(trajectory, f.name).tolist() for f in fields(Trajectory)},
+            "executed": PlanResult.trajectory_dict(trajectory),
             "cycles": [
                 {
                     "time": c.time, "status": c.status, "warm": c.warm, "executed": c.executed, "plan_time_s": c.plan_time_s,
@@ -123,9 +126,9 @@ class Simulation:
         """The executed trajectory of a saved simulation (for ``fsto show``)."""
         try:
             data = json.loads(Path(path).read_text())
-            if data.get("format") != FORMAT:
-                raise ValueError(f"format must be {FORMAT!r}, got {data.get('format')!r}")
-            return Trajectory(**data["executed"])
+            if data.get("format") not in (FORMAT, FORMAT_1):
+                raise ValueError(f"format must be {FORMAT!r} (or {FORMAT_1!r}), got {data.get('format')!r}")
+            return PlanResult.trajectory_from_dict(data["executed"])
         except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise InvalidInputError(f"{os.fspath(path)}: not a readable {FORMAT} document ({err})") from None
 
@@ -186,13 +189,16 @@ class Replanner:
                 last_plan, executed = None, "brake"
             if last_plan is not None:
                 offset = steps * (cycle - last_plan[0])
-                plan_states, plan_controls = last_plan[1].states, last_plan[1].controls
-                piece_states, piece_controls = plan_states[offset + 1 : offset + steps + 1], plan_controls[offset : offset + steps]
+                plan_controls = last_plan[1].controls
+                piece_controls = plan_controls[offset : offset + steps]
                 # The next plan starts with the control this one applies next.
                 control = plan_controls[offset + steps] if offset + steps < elements else np.zeros(2)
             else:
-                piece_states, piece_controls = _brake(scenario, state, h, steps)
+                piece_controls = _brake(scenario, state, h, steps)
                 control = np.zeros(2)
+            # The vehicle makes the motion of the controls it executes, from where it is.
+            nodes = np.arange(steps + 1, dtype=np.float64) * h
+            piece_states = replay(nodes, state, piece_controls, scenario.vehicle.wheelbase, nodes)[1:]
             executed_states.extend(piece_states)
             executed_controls.extend(piece_controls)
             state = piece_states[-1]
@@ -205,11 +211,8 @@ class Replanner:
         t: FloatArray = np.arange(len(states), dtype=np.float64) * h
         end = np.vstack([controls, [0.0, 0.0]])
         x, y, theta, v, phi = states.T
-        trajectory = Trajectory(t, x, y, theta, v, phi, end[:, 0], end[:, 1])
-        clearance = None
-        if scenario.obstacles:
-            times, dense = dense_states(t, states, Tolerances().sample_step)
-            clearance = footprint_clearance(scenario, times, dense)[3]
+        trajectory = Trajectory(t, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=scenario.vehicle.wheelbase, scheme="exact", substeps=0)
+        clearance = certified_clearance(scenario, t, states[0], controls) if scenario.obstacles else None
         return Simulation(tuple(cycles), trajectory, clearance)
 
 
@@ -241,15 +244,12 @@ def _shifted_guess(trajectory: Trajectory, duals: SolverDuals | None, steps: int
     return Guess(states, controls, None if duals is None else (duals, steps))
 
 
-def _brake(scenario: Scenario, state: FloatArray, h: float, steps: int) -> tuple[FloatArray, FloatArray]:
-    """``steps`` Euler elements of braking at up to ``a_max`` with the steering held."""
+def _brake(scenario: Scenario, state: FloatArray, h: float, steps: int) -> FloatArray:
+    """The controls of ``steps`` elements of braking at up to ``a_max`` with the steering held."""
     vehicle = scenario.vehicle
-    states, controls = [], []
-    current = state.copy()
+    controls, v = [], float(state[3])
     for _ in range(steps):
-        a = -math.copysign(min(vehicle.a_max, abs(current[3]) / h), current[3])
-        x, y, theta, v, phi = current
-        current = np.array([x + h * v * math.cos(theta), y + h * v * math.sin(theta), theta + h * v * math.tan(phi) / vehicle.wheelbase, v + h * a, phi])
-        states.append(current)
-        controls.append(np.array([a, 0.0]))
-    return np.array(states), np.array(controls)
+        a = -math.copysign(min(vehicle.a_max, abs(v) / h), v)
+        controls.append([a, 0.0])
+        v += h * a
+    return np.array(controls)

@@ -1,7 +1,8 @@
 """What a plan returns: an explicit status, per-stage reports, the trajectory and its verification.
 
 Ordinary failure is a status; :meth:`PlanResult.raise_for_status` turns it into an exception for
-callers who prefer one. Results round-trip through the ``fsto.result/1`` JSON document.
+callers who prefer one. Results round-trip through the ``fsto.result/2`` JSON document (and
+``fsto.result/1``, whose trajectories are explicit-Euler nodes, still reads).
 """
 
 from __future__ import annotations
@@ -14,13 +15,17 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from fsto._core import SolverDuals
 from fsto.errors import InvalidInputError, PlanningFailedError
 from fsto.model import FloatArray, arrays_equal
+from fsto.motion import replay
 from fsto.verify import Verification
 
-FORMAT = "fsto.result/1"
+FORMAT = "fsto.result/2"
+# Results written before the trajectory described its motion: explicit-Euler nodes, no wheelbase.
+FORMAT_1 = "fsto.result/1"
 
 
 class PlanStatus(str, Enum):
@@ -60,10 +65,22 @@ class Path:
     __hash__ = None  # type: ignore[assignment]
 
 
+_ARRAYS = ("t", "x", "y", "theta", "v", "phi", "a", "omega")
+
+
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """States at the NE + 1 nodes; ``a[k]``, ``omega[k]`` act on ``[t_k, t_k+1)`` and the last entry
-    is the value at t_f fixed by the terminal condition (4)."""
+    """A motion of the vehicle: the states ``x, y, theta, v, phi`` (P, the rear axle's midpoint,
+    and the heading in radians) at the NE + 1 nodes ``t``, and the controls ``a[k]``,
+    ``omega[k]`` held over ``[t_k, t_k+1)``; the last entry of each is the value at t_f fixed by the
+    terminal condition (4).
+
+    The motion is the kinematic bicycle of eq. (1a) with this ``wheelbase``, integrated from the
+    first node under the held controls: :meth:`sample` gives it at any time. ``scheme`` and
+    ``substeps`` say how the nodes were integrated: "rk4" with that many equal substeps per
+    element, the paper's "euler" (whose nodes are not that motion), or "exact" for a motion
+    integrated as :meth:`sample` does (the executed motion of a simulation). The verifier checks
+    the nodes against the exact motion."""
 
     t: FloatArray
     x: FloatArray
@@ -73,15 +90,20 @@ class Trajectory:
     phi: FloatArray
     a: FloatArray
     omega: FloatArray
+    wheelbase: float | None = None
+    scheme: str = "rk4"
+    substeps: int = 1
 
     def __post_init__(self) -> None:
-        for item in fields(self):
-            object.__setattr__(self, item.name, _frozen_array(getattr(self, item.name)))
-        if len({len(getattr(self, f.name)) for f in fields(self)}) != 1:
+        for name in _ARRAYS:
+            object.__setattr__(self, name, _frozen_array(getattr(self, name)))
+        if len({len(getattr(self, name)) for name in _ARRAYS}) != 1:
             raise ValueError("trajectory arrays must all have one entry per node")
 
     def __eq__(self, other: object) -> bool:
-        return arrays_equal(self, other, tuple(f.name for f in fields(self)))
+        return arrays_equal(self, other, _ARRAYS) and isinstance(other, Trajectory) and (self.wheelbase, self.scheme, self.substeps) == (
+            other.wheelbase, other.scheme, other.substeps
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -98,6 +120,30 @@ class Trajectory:
     def controls(self) -> FloatArray:
         """(nodes - 1, 2): a, omega held over each element."""
         return np.column_stack([self.a[:-1], self.omega[:-1]])
+
+    def sample(self, times: npt.ArrayLike) -> FloatArray:
+        """The states ``x, y, theta, v, phi`` (len(times), 5) of the motion at ``times`` (s, within
+        ``[t_0, t_f]``, in any order): the kinematic bicycle integrated from the first node with
+        the controls held, to within about a nanometre. A tracking controller reads its reference
+        here at any rate.
+
+        >>> import fsto
+        >>> from fsto.scenarios import paper_example
+        >>> trajectory = fsto.plan(paper_example(seed=0)).trajectory
+        >>> trajectory.sample([0.0, 10.25, 40.0]).shape
+        (3, 5)
+        """
+        if self.wheelbase is None:
+            raise InvalidInputError("this trajectory has no wheelbase (an fsto.result/1 document): its motion is not defined")
+        asked = np.asarray(times, dtype=np.float64)
+        flat = asked.ravel()
+        t = self.t
+        if not np.isfinite(flat).all() or (flat < t[0]).any() or (flat > t[-1]).any():
+            raise InvalidInputError(f"times: must be finite and within [{t[0]:g}, {t[-1]:g}] s")
+        samples = np.union1d(t, flat)
+        motion = replay(t, self.states[0], self.controls, self.wheelbase, samples)
+        states: FloatArray = motion[np.searchsorted(samples, flat)].reshape(*asked.shape, 5)
+        return states
 
 
 @dataclass(frozen=True)
@@ -198,16 +244,30 @@ class PlanResult:
             "verification": None if self.verification is None else self.verification.to_dict(),
         }
         if self.trajectory is not None:
-            data["trajectory"] = {f.name: getattr(self.trajectory, f.name).tolist() for f in fields(Trajectory)}
+            data["trajectory"] = self.trajectory_dict(self.trajectory)
         return data
+
+    @staticmethod
+    def trajectory_dict(trajectory: Trajectory) -> dict[str, Any]:
+        data: dict[str, Any] = {name: getattr(trajectory, name).tolist() for name in _ARRAYS}
+        data["motion"] = {"model": "kinematic_bicycle", "wheelbase": trajectory.wheelbase, "controls": "held", "scheme": trajectory.scheme, "substeps": trajectory.substeps}
+        return data
+
+    @staticmethod
+    def trajectory_from_dict(data: dict[str, Any]) -> Trajectory:
+        values = dict(data)
+        motion = values.pop("motion", None)
+        if motion is None:
+            return Trajectory(**values, scheme="euler")
+        return Trajectory(**values, wheelbase=motion["wheelbase"], scheme=motion["scheme"], substeps=motion["substeps"])
 
     def to_json(self, indent: int | None = None) -> str:
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PlanResult:
-        if data.get("format") != FORMAT:
-            raise ValueError(f"format must be {FORMAT!r}, got {data.get('format')!r}")
+        if data.get("format") not in (FORMAT, FORMAT_1):
+            raise ValueError(f"format must be {FORMAT!r} (or {FORMAT_1!r}), got {data.get('format')!r}")
         stage1 = dict(data["stage1"])
         path = stage1.pop("path", None)
         stage2 = dict(data["stage2"])
@@ -217,7 +277,7 @@ class PlanResult:
             status=PlanStatus(data["status"]),
             stage1=Stage1Report(**stage1, path=None if path is None else Path(**path)),
             stage2=Stage2Report(**stage2),
-            trajectory=None if trajectory is None else Trajectory(**trajectory),
+            trajectory=None if trajectory is None else cls.trajectory_from_dict(trajectory),
             verification=None if verification is None else Verification.from_dict(verification),
             time_s=data["time_s"],
             cpu_s=data["cpu_s"],

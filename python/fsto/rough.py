@@ -102,10 +102,21 @@ def grid_of(scenario: Scenario, settings: SearchSettings) -> Grid:
 
 def obstacle_samples(scenario: Scenario, grid: Grid, samples_per_step: int) -> tuple[FloatArray, FloatArray, list[float]]:
     """Shared sample times, positions (obstacles, times, 2) and radii grown by each trajectory's
-    distance bound from its sampled polyline."""
+    bound on its distance from the sampled polyline (:meth:`fsto.Bezier.chord_errors`). The
+    instants where an obstacle's motion is not smooth (a Bézier's ``duration``, waypoint times)
+    are samples too, unless there are more of them than regular samples: the bound then covers
+    them, only looser."""
     step = grid.dt / max(1, samples_per_step)
     times = np.linspace(0.0, grid.horizon, round(grid.horizon / step) + 1)
-    radii = [o.radius + o.trajectory.interpolation_error(float(times[1] - times[0])) for o in scenario.obstacles]
+    breakpoints = np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])
+    breakpoints = breakpoints[(breakpoints > 0.0) & (breakpoints < grid.horizon)]
+    if len(breakpoints) <= len(times):
+        spacing = float(times[1] - times[0])
+        times = np.union1d(times, breakpoints)
+        # Every obstacle is smooth between samples: its chord error is its acceleration's.
+        radii = [o.radius + o.trajectory.acceleration_bound() * spacing**2 / 8.0 for o in scenario.obstacles]
+    else:
+        radii = [o.radius + float(o.trajectory.chord_errors(times[:-1], times[1:]).max(initial=0.0)) for o in scenario.obstacles]
     return times, scenario.obstacle_positions(times), radii
 
 

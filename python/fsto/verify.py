@@ -1,13 +1,29 @@
 """An independent check of a trajectory against a scenario, with numpy alone.
 
-It shares no code with the optimal control problem: it recomputes the explicit-Euler dynamics, the
-bounds (1b)-(1e), the boundary conditions (3)-(4) and the collision constraints (2) in continuous
-time, for every disc of the vehicle's footprint. Between nodes the rear-axle point and the heading
-move linearly; the obstacles follow their true trajectories, sampled every ``sample_step`` seconds
-at most. Between two samples the offset between a disc centre and an obstacle is its chord plus a
-bow no larger than both paths' chord-error bounds,
-and on a chord ``|p(s)|^2 >= min(|p_0|^2, |p_1|^2) - |p_1 - p_0|^2 / 4``: the reported
-``certified_clearance`` is therefore a lower bound on the true minimum clearance, not an estimate.
+It shares no code with the optimal control problem. The motion it checks is the one the vehicle
+makes: the kinematic bicycle integrated from the scenario's start with the returned controls held
+over each element (:mod:`fsto.motion`). It requires that
+
+- each element's motion from its returned node reaches the next node (``dynamics``), and the
+  motion from the start stays close to every node (``drift``);
+- the bounds (1b)-(1e) and the boundary conditions (3)-(4) hold at the nodes (the motion's speed
+  and steering, linear within each element, meet the nodes' to the ``dynamics`` tolerance);
+- every footprint disc stays clear of every obstacle at every instant (``collision``), the body's
+  centre G stays in the map (``map``), and with terminal safety the vehicle braking after t_f
+  stays clear too (``terminal safety``).
+
+The clearance is certified between samples, not estimated. Samples fall on every node and every
+instant where an obstacle's motion is not smooth (a Bézier's start and ``duration``, waypoint and
+sample times). Over an interval of length ``tau`` between samples, a motion whose acceleration is
+at most ``A`` stays within ``A tau^2 / 8`` of its chord. A footprint disc's ``A`` comes from the
+interval's extreme speed and steering, both linear in time
+(:func:`fsto.motion.disc_acceleration`); an obstacle's bound is its own
+(:meth:`fsto.Bezier.chord_errors`). The offset between disc centre and obstacle centre therefore
+stays within the sum of both bounds of its chord, whose distance from the origin is computed
+exactly. ``certified_clearance`` is that distance less the bounds and the radii, minimized over
+intervals, discs and obstacles: a lower bound on the true least clearance. What it assumes: the
+obstacles follow their given trajectories, and the quadrature of :mod:`fsto.motion` is exact
+(its error is about 1e-10 m per interval).
 """
 
 from __future__ import annotations
@@ -18,16 +34,24 @@ from typing import cast
 import numpy as np
 
 from fsto.model import FloatArray, Scenario
+from fsto.motion import disc_acceleration, element_ends, replay, sample_times
 
 
 @dataclass(frozen=True)
 class Tolerances:
-    """``sample_step`` (s) is the spacing of the collision samples, widened where the horizon
-    would need more than ``max_samples``: the certified clearance stays a lower bound at any
-    spacing, only looser, and an hour-long horizon then costs milliseconds instead of 180,000
-    samples (0.1 s and more)."""
+    """What the verifier allows. ``dynamics`` (m, and m/s and rad for v and phi): how far each
+    element's motion from its node may end from the next node; ``heading`` (rad) the same for
+    the heading. ``drift`` (m): how far the motion from the start may pass from any node.
+    ``bounds`` and ``boundary``: violations of the bounds and of the boundary conditions.
+    ``clearance`` (m): how far inside an obstacle the certified clearance may go (0: not at all).
 
-    dynamics: float = 1e-6
+    ``sample_step`` (s) is the spacing of the clearance samples, widened where the horizon would
+    need more than ``max_samples``: the certified clearance stays a lower bound at any spacing,
+    only looser, and an hour-long horizon then costs milliseconds instead of 180,000 samples."""
+
+    dynamics: float = 1e-4
+    heading: float = 1e-5
+    drift: float = 0.01
     bounds: float = 1e-7
     boundary: float = 1e-6
     clearance: float = 0.0
@@ -39,9 +63,14 @@ class Tolerances:
 class Verification:
     """Worst violation of each requirement (0 when met) and the clearance figures, in SI units.
 
-    ``min_clearance`` is the least sampled clearance (at ``min_clearance_time``), ``certified_clearance``
-    a lower bound on the true least clearance between nodes, ``node_clearance`` the least clearance at
-    the nodes alone: the paper's feasibility test, reported for comparison and not used to pass.
+    ``dynamics_residual`` and ``heading_residual``: how far the motion of an element from its
+    node ends from the next node (m, or m/s and rad for v and phi; rad), the first also how far
+    the motion's v and phi pass the nodes'. ``drift``: how far the
+    motion from the start passes from a node (m). ``min_clearance`` is the least sampled
+    clearance of that motion (at ``min_clearance_time``), ``certified_clearance`` a lower bound on
+    its true least clearance at every instant, ``node_clearance`` the least clearance of the
+    returned states at the nodes alone: the paper's feasibility test, reported for comparison and
+    not used to pass.
 
     Figures that do not exist are ``None``: clearances without obstacles, everything when the
     trajectory holds a NaN or an infinity.
@@ -59,6 +88,8 @@ class Verification:
     certified_clearance: float | None = None
     node_clearance: float | None = None
     samples: int = 0
+    heading_residual: float | None = None
+    drift: float | None = None
 
     def to_dict(self) -> dict[str, object]:
         data = asdict(self)
@@ -105,75 +136,106 @@ def verify(
     t, states, controls = (np.asarray(a, dtype=np.float64) for a in (t, states, controls))
     if states.shape != (len(t), 5) or controls.shape != (len(t) - 1, 2) or len(t) < 2:
         raise ValueError(f"shapes do not fit: t {t.shape}, states {states.shape}, controls {controls.shape}")
-    failures: list[str] = []
-    if not (np.isfinite(states).all() and np.isfinite(controls).all()):
+    if not (np.isfinite(states).all() and np.isfinite(controls).all() and np.isfinite(t).all()):
         return Verification(False, ("not finite",))
+    failures: list[str] = []
+    if (np.diff(t) <= 0).any() or abs(t[0]) > 1e-12 or abs(t[-1] - scenario.horizon) > 1e-9 * max(1.0, scenario.horizon):
+        return Verification(False, ("time grid",))
 
-    x, y, theta, v, phi = states.T
-    a, omega = controls.T
-    h = np.diff(t)
-    if (h <= 0).any() or abs(t[0]) > 1e-12 or abs(t[-1] - scenario.horizon) > 1e-9 * max(1.0, scenario.horizon):
-        failures.append("time grid")
-    predicted = np.column_stack([
-        x[:-1] + h * v[:-1] * np.cos(theta[:-1]),
-        y[:-1] + h * v[:-1] * np.sin(theta[:-1]),
-        theta[:-1] + h * v[:-1] * np.tan(phi[:-1]) / vehicle.wheelbase,
-        v[:-1] + h * a,
-        phi[:-1] + h * omega,
-    ])
-    dynamics = float(np.abs(states[1:] - predicted).max())
-    if dynamics > tolerances.dynamics:
+    wheelbase = vehicle.wheelbase
+    ends = element_ends(t, states, controls, wheelbase)
+    residual = np.abs(ends - states[1:])
+    dynamics = float(max(np.hypot(residual[:, 0], residual[:, 1]).max(), residual[:, 3:].max()))
+    heading = float(residual[:, 2].max())
+    if dynamics > tolerances.dynamics or heading > tolerances.heading:
         failures.append("dynamics")
 
-    excess = [np.abs(v) - vehicle.v_max, np.abs(phi) - vehicle.phi_max, np.abs(a) - vehicle.a_max, np.abs(omega) - vehicle.omega_max]
+    initial = np.array([start.x, start.y, start.theta, start.v, start.phi])
+    obstacle_breakpoints = [o.trajectory.breakpoints() for o in scenario.obstacles]
+    breakpoints = np.concatenate([np.empty(0), *obstacle_breakpoints])
+    step = max(tolerances.sample_step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
+    breakpoints_sampled = len(breakpoints) <= tolerances.max_samples
+    times = sample_times(t, step, breakpoints if breakpoints_sampled else None)
+    motion = replay(t, initial, controls, wheelbase, times)
+    at_nodes = np.searchsorted(times, t)
+    # The motion's v and phi are sums of the controls: they must meet the nodes' as each element does.
+    offset = motion[at_nodes] - states
+    dynamics = max(dynamics, float(np.abs(offset[:, 3:]).max()))
+    if dynamics > tolerances.dynamics and "dynamics" not in failures:
+        failures.append("dynamics")
+    drift = float(np.hypot(offset[:, 0], offset[:, 1]).max())
+    if drift > tolerances.drift:
+        failures.append("drift")
+
+    # v and phi are linear within an element: their bounds hold wherever they hold at the nodes.
+    excess = [np.abs(states[:, 3]) - vehicle.v_max, np.abs(states[:, 4]) - vehicle.phi_max, np.abs(controls[:, 0]) - vehicle.a_max, np.abs(controls[:, 1]) - vehicle.omega_max]
     bound = max(0.0, max(float(e.max()) for e in excess))
     if bound > tolerances.bounds:
         failures.append("bounds")
 
-    initial = np.array([x[0] - start.x, y[0] - start.y, theta[0] - start.theta, v[0] - start.v, phi[0] - start.phi, a[0] - start.a, omega[0] - start.omega])
-    terminal = np.array([v[-1] - goal.v, phi[-1] - goal.phi])
-    boundary = float(np.abs(np.concatenate([initial, terminal])).max())
+    first = np.concatenate([states[0] - initial, [controls[0, 0] - start.a, controls[0, 1] - start.omega]])
+    last = np.array([states[-1, 3] - goal.v, states[-1, 4] - goal.phi])
+    boundary = float(np.abs(np.concatenate([first, last])).max())
     if boundary > tolerances.boundary:
         failures.append("boundary conditions")
 
-    step = max(tolerances.sample_step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
-    times, mixed = dense_states(t, states, step)
-    offsets, radius = vehicle.footprint()
+    element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
+    bows = disc_bows(scenario, motion, controls[element], np.diff(times))
     bounds = scenario.map
-    gx, gy = _disc_centre(mixed, vehicle.centre_offset)
-    outside = np.maximum.reduce([bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max])
-    map_violation = max(0.0, float(outside.max()))
+    gx, gy = _disc_centre(motion, vehicle.centre_offset)
+    centre_bow = disc_bows(scenario, motion, controls[element], np.diff(times), np.array([vehicle.centre_offset]))[0]
+    map_violation = max(0.0, max(_beyond(edge, centre_bow) for edge in (bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max)))
     if require_in_map and map_violation > tolerances.bounds:
         failures.append("map")
 
     clearance: tuple[float | None, float | None, int | None, float | None] = (None, None, None, None)
     node_clearance = None
     if scenario.obstacles:
-        clearance = footprint_clearance(scenario, times, mixed)
+        positions = scenario.obstacle_positions(times)
+        clearance = footprint_clearance(scenario, times, motion, bows, positions, breakpoints_sampled)
         if clearance[3] < -tolerances.clearance:
             failures.append("collision")
-        at_nodes = scenario.obstacle_positions(t)
+        offsets, radius = vehicle.footprint()
+        at = positions[:, at_nodes]
         obstacle_radii = np.array([o.radius for o in scenario.obstacles])[:, None]
-        for offset in offsets:
-            gx, gy = _disc_centre(states, offset)
-            gap = np.hypot(gx - at_nodes[..., 0], gy - at_nodes[..., 1]) - radius - obstacle_radii
-            node_clearance = min(float(gap.min()), np.inf if node_clearance is None else node_clearance)
-        if terminal_safety > 0 and braking_clearance(scenario, states[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
+        node_clearance = min(
+            float((np.hypot(gx_ - at[..., 0], gy_ - at[..., 1]) - radius - obstacle_radii).min())
+            for gx_, gy_ in (_disc_centre(states, offset) for offset in offsets)
+        )
+        if terminal_safety > 0 and braking_clearance(scenario, motion[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
             failures.append("terminal safety")
     return Verification(
         not failures, tuple(failures), dynamics, bound, boundary, map_violation, *clearance,
-        node_clearance=node_clearance, samples=len(times),
+        node_clearance=node_clearance, samples=len(times), heading_residual=heading, drift=drift,
     )
 
 
-def braking_states(scenario: Scenario, final: FloatArray, duration: float, step: float) -> tuple[FloatArray, FloatArray]:
+def disc_bows(scenario: Scenario, states: FloatArray, controls: FloatArray, steps: FloatArray, offsets: FloatArray | None = None) -> FloatArray:
+    """For each footprint disc (or each of ``offsets`` ahead of P) and each interval between the
+    samples ``states`` (samples, 5), ``steps`` long under ``controls`` (intervals, 2): how far the
+    disc centre can stray from its chord, ``|c''| steps^2 / 8``, with ``|c''|`` bounded from the
+    interval's extreme speed and steering. Shape (discs, intervals)."""
+    vehicle = scenario.vehicle
+    if offsets is None:
+        offsets = vehicle.footprint()[0]
+    speed = np.maximum(np.abs(states[:-1, 3]), np.abs(states[1:, 3]))
+    steer = np.maximum(np.abs(np.tan(states[:-1, 4])), np.abs(np.tan(states[1:, 4])))
+    acceleration = disc_acceleration(speed, steer, np.abs(controls[:, 0]), np.abs(controls[:, 1]), offsets[:, None], vehicle.wheelbase)
+    bows: FloatArray = acceleration * steps**2 / 8.0
+    return bows
+
+
+def braking_states(scenario: Scenario, final: FloatArray, duration: float, step: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The vehicle after t_f: from state ``final`` it brakes at ``a_max`` to a stop with the
-    steering held, integrated exactly on the arc; returns times after t_f, every ``step`` at most
-    over ``duration``, and the states (samples, 5) there."""
+    steering held, integrated exactly on the arc. Returns times after t_f (every ``step`` at most
+    over ``duration``, the stop included), the states (samples, 5) there, and the controls
+    (intervals, 2) between them."""
     vehicle = scenario.vehicle
     x0, y0, theta0, v0, phi = (float(value) for value in final)
-    after = np.linspace(0.0, duration, max(2, int(np.ceil(duration / step)) + 1))
     stop = abs(v0) / vehicle.a_max
+    after = np.linspace(0.0, duration, max(2, int(np.ceil(duration / step)) + 1))
+    if 0.0 < stop < duration:
+        after = np.union1d(after, [stop])
     moving = np.minimum(after, stop)
     speed = np.sign(v0) * np.maximum(0.0, abs(v0) - vehicle.a_max * after)
     travelled = np.sign(v0) * (abs(v0) * moving - vehicle.a_max * moving**2 / 2.0)
@@ -183,74 +245,95 @@ def braking_states(scenario: Scenario, final: FloatArray, duration: float, step:
     # stays exact as the curvature goes to 0 (numpy's sinc is sin(pi x) / (pi x)).
     chord = travelled * np.sinc(turn / (2 * np.pi))
     x, y = x0 + chord * np.cos(theta0 + turn / 2), y0 + chord * np.sin(theta0 + turn / 2)
-    return after, np.column_stack([x, y, theta, speed, np.full_like(after, phi)])
+    braking = np.where(after[:-1] < stop, -np.sign(v0) * vehicle.a_max, 0.0)
+    controls = np.column_stack([braking, np.zeros_like(braking)])
+    return after, np.column_stack([x, y, theta, speed, np.full_like(after, phi)]), controls
 
 
 def braking_clearance(scenario: Scenario, final: FloatArray, duration: float, step: float) -> float:
     """Certified least clearance from the obstacles of the vehicle braking from state ``final`` at
     t_f (:func:`braking_states`) over the next ``duration`` seconds."""
-    after, braking = braking_states(scenario, final, duration, step)
-    # P drives an arc, not a chord, between braking samples: its chord error is added.
-    arc_bow = float(np.abs(np.diff(braking[:, 2])).max()) * float(np.hypot(*np.diff(braking[:, :2], axis=0).T).max()) / 8.0
-    return footprint_clearance(scenario, scenario.horizon + after, braking, arc_bow)[3]
+    after, braking, controls = braking_states(scenario, final, duration, step)
+    times = scenario.horizon + after
+    bows = disc_bows(scenario, braking, controls, np.diff(after))
+    return footprint_clearance(scenario, times, braking, bows, scenario.obstacle_positions(times))[3]
 
 
-def footprint_clearance(scenario: Scenario, times: FloatArray, states: FloatArray, path_bow: float = 0.0) -> tuple[float, float, int, float]:
-    """Clearance of the vehicle's footprint from the obstacles along densely sampled ``states``
-    (P and heading linear between samples, or P within ``path_bow`` of its chord): the least
-    sampled clearance, its time and obstacle, and the certified lower bound on the least
-    clearance between samples (see the module)."""
+def certified_clearance(scenario: Scenario, t: FloatArray, start: FloatArray, controls: FloatArray, tolerances: Tolerances = Tolerances()) -> float:
+    """The certified least clearance of the motion from ``start`` (x, y, theta, v, phi) under
+    ``controls`` held over the elements of ``t``: what :func:`verify` requires of a plan."""
+    breakpoints = np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])
+    step = max(tolerances.sample_step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
+    times = sample_times(t, step, breakpoints)
+    motion = replay(t, start, controls, scenario.vehicle.wheelbase, times)
+    element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
+    bows = disc_bows(scenario, motion, controls[element], np.diff(times))
+    return footprint_clearance(scenario, times, motion, bows, scenario.obstacle_positions(times), breakpoints_sampled=True)[3]
+
+
+def footprint_clearance(
+    scenario: Scenario, times: FloatArray, states: FloatArray, bows: FloatArray, positions: FloatArray, breakpoints_sampled: bool = False
+) -> tuple[float, float, int, float]:
+    """Clearance of the vehicle's footprint along the sampled ``states`` at ``times`` from the
+    obstacles at ``positions`` (obstacles, samples, 2), each disc within its ``bows`` (discs,
+    intervals) of its chord between samples: the least sampled clearance, its time and obstacle,
+    and the certified lower bound on the least clearance at every instant (see the module). With
+    ``breakpoints_sampled``, every obstacle's breakpoints are among ``times``, so that each moves
+    smoothly between samples."""
     offsets, radius = scenario.vehicle.footprint()
+    obstacles = scenario.obstacles
+    radii = np.array([obstacle.radius for obstacle in obstacles])[:, None] + radius
+    steps = np.diff(times)
+    if breakpoints_sampled:
+        obstacle_bows = np.array([o.trajectory.acceleration_bound() for o in obstacles])[:, None] * (steps**2 / 8.0)[None, :]
+    else:
+        obstacle_bows = np.stack([o.trajectory.chord_errors(times[:-1], times[1:]) for o in obstacles])
+    # How far each offset can move over an interval: the disc's and the obstacle's travel.
+    obstacle_travel = np.array([o.trajectory.speed_bound() for o in obstacles])[:, None] * steps[None, :]
     worst: tuple[float, float, int, float] | None = None
     certified = np.inf
-    turn = np.abs(np.diff(states[:, 2]))
-    for offset in offsets:
+    for offset, bow in zip(offsets, bows):
         gx, gy = _disc_centre(states, offset)
-        found = _clearance(scenario, times, gx, gy, abs(offset) * turn**2 / 8.0 + path_bow, radius)
-        certified = min(certified, found[3])
-        if worst is None or found[0] < worst[0]:
-            worst = found
+        rx, ry = gx[None, :] - positions[:, :, 0], gy[None, :] - positions[:, :, 1]
+        distance = np.sqrt(rx * rx + ry * ry)
+        nearest = np.argmin(distance, axis=1)
+        gaps = distance[np.arange(len(radii)), nearest] - radii[:, 0]
+        obstacle = int(np.argmin(gaps))
+        if worst is None or gaps[obstacle] < worst[0]:
+            worst = (float(gaps[obstacle]), float(times[nearest[obstacle]]), obstacle, 0.0)
+        # A chord's distance from the origin lies between its nearer end's distance and that less
+        # half its length: only the chords whose lower end could be the least need it exactly.
+        margin = bow[None, :] + obstacle_bows + radii
+        nearer = np.minimum(distance[:, :-1], distance[:, 1:]) - margin
+        travel = np.hypot(np.diff(gx), np.diff(gy))[None, :] + obstacle_travel
+        candidates = np.nonzero(nearer - travel / 2.0 <= nearer.min())
+        chords = _segment_distance(rx[:, :-1][candidates], ry[:, :-1][candidates], rx[:, 1:][candidates], ry[:, 1:][candidates])
+        certified = min(certified, float((chords - margin[candidates]).min()))
     assert worst is not None
     return worst[0], worst[1], worst[2], float(certified)
 
 
-def dense_states(t: FloatArray, states: FloatArray, sample_step: float) -> tuple[FloatArray, FloatArray]:
-    """The states at times at most ``sample_step`` apart (nodes included), everything linear
-    between nodes: the motion the verifier checks."""
-    pieces = np.maximum(1, np.ceil(np.diff(t) / sample_step).astype(int))
-    element = np.append(np.repeat(np.arange(len(t) - 1), pieces), len(t) - 2)
-    # Sample i of element k sits i / pieces[k] of the way along it; the last sample ends the last element.
-    first = np.concatenate([[0], np.cumsum(pieces)[:-1]])
-    index = np.arange(len(element) - 1)
-    fraction = np.append((index - first[element[:-1]]) / pieces[element[:-1]], 1.0)
-    start, end = states[element], states[element + 1]
-    mixed = start + fraction[:, None] * (end - start)
-    times = t[element] + fraction * (t[element + 1] - t[element])
-    return times, mixed
+def _beyond(outside: FloatArray, bows: FloatArray) -> float:
+    """The most a motion can get past an edge between samples: ``outside`` is how far past it the
+    samples are (negative inside), and between two samples the motion strays from its chord by at
+    most ``4 bow u (1 - u)`` at the share ``u`` of the interval (``bow``, the bound at its middle)."""
+    start, change = outside[:-1], np.diff(outside)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.clip(0.5 + change / (8.0 * bows), 0.0, 1.0)
+    share = np.where(bows > 0.0, share, (change > 0).astype(np.float64))
+    return float((start + change * share + 4.0 * bows * share * (1.0 - share)).max())
+
+
+def _segment_distance(x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> FloatArray:
+    """The distance from the origin of each chord from ``(x0, y0)`` to ``(x1, y1)``."""
+    dx, dy = x1 - x0, y1 - y0
+    length = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.clip(-(x0 * dx + y0 * dy) / length, 0.0, 1.0)
+    share = np.where(length > 0.0, share, 0.0)
+    distance: FloatArray = np.hypot(x0 + share * dx, y0 + share * dy)
+    return distance
 
 
 def _disc_centre(states: FloatArray, offset: float) -> tuple[FloatArray, FloatArray]:
     return states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
-
-
-def _clearance(
-    scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray, ego_bow: FloatArray, radius: float
-) -> tuple[float, float, int, float]:
-    positions = scenario.obstacle_positions(times)
-    longest = float(np.diff(times).max())
-    radii = np.array([obstacle.radius for obstacle in scenario.obstacles])[:, None]
-    # The chord-error bounds grow with the step, so the longest step bounds every interval.
-    bows = np.array([obstacle.trajectory.interpolation_error(longest) for obstacle in scenario.obstacles])[:, None]
-    rx, ry = gx[None, :] - positions[:, :, 0], gy[None, :] - positions[:, :, 1]
-    squared = rx * rx + ry * ry
-    # Per obstacle the least of the gap to each sample's centre, which the radii shift alike.
-    nearest = np.argmin(squared, axis=1)
-    gaps = np.sqrt(squared[np.arange(len(radii)), nearest]) - radius - radii[:, 0]
-    obstacle = int(np.argmin(gaps))
-    drx, dry = rx[:, 1:] - rx[:, :-1], ry[:, 1:] - ry[:, :-1]
-    low = np.minimum(squared[:, :-1], squared[:, 1:])
-    low -= (drx * drx + dry * dry) / 4.0
-    np.sqrt(np.maximum(low, 0.0, out=low), out=low)
-    low -= ego_bow
-    certified = float((low.min(axis=1) - bows[:, 0] - radius - radii[:, 0]).min())
-    return float(gaps[obstacle]), float(times[nearest[obstacle]]), obstacle, certified

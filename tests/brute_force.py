@@ -1,0 +1,89 @@
+"""Brute-force references for the motion and its clearance: the kinematic bicycle integrated by
+textbook RK4 in tiny steps, and clearances taken at every one of them. Slow and plain on purpose,
+and sharing no code with fsto's motion, discretization or verifier, they are the oracles those are
+tested against."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fsto import Scenario, Trajectory
+from fsto.model import FloatArray
+
+
+def exact_motion(t: FloatArray, start: FloatArray, controls: FloatArray, wheelbase: float, step: float) -> tuple[FloatArray, FloatArray]:
+    """The states (samples, 5) of the kinematic bicycle from ``start`` with ``controls`` held over
+    the elements of ``t``, at times at most ``step`` apart (every node among them)."""
+    x, y, theta, v, phi = (float(value) for value in start)
+    times, states = [float(t[0])], [(x, y, theta, v, phi)]
+    for k in range(len(t) - 1):
+        a, omega = (float(value) for value in controls[k])
+        pieces = max(1, math.ceil((t[k + 1] - t[k]) / step))
+        d = (t[k + 1] - t[k]) / pieces
+
+        def rate(z: tuple[float, float, float, float, float]) -> tuple[float, ...]:
+            return (z[3] * math.cos(z[2]), z[3] * math.sin(z[2]), z[3] * math.tan(z[4]) / wheelbase, a, omega)
+
+        for piece in range(pieces):
+            z = (x, y, theta, v, phi)
+            k1 = rate(z)
+            k2 = rate(tuple(zi + d / 2 * ki for zi, ki in zip(z, k1)))  # type: ignore[arg-type]
+            k3 = rate(tuple(zi + d / 2 * ki for zi, ki in zip(z, k2)))  # type: ignore[arg-type]
+            k4 = rate(tuple(zi + d * ki for zi, ki in zip(z, k3)))  # type: ignore[arg-type]
+            x, y, theta, v, phi = (zi + d / 6 * (p + 2 * q + 2 * r + s) for zi, p, q, r, s in zip(z, k1, k2, k3, k4))
+            times.append(float(t[k]) + (piece + 1) * d)
+            states.append((x, y, theta, v, phi))
+    return np.array(times), np.array(states)
+
+
+def centre_clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: FloatArray, radius: float | None = None) -> float:
+    """Least clearance between a disc (the covering circle unless ``radius`` says otherwise)
+    centred at (gx, gy) and every obstacle on its true path, at ``times``."""
+    positions = scenario.obstacle_positions(times)
+    radius = scenario.vehicle.radius if radius is None else radius
+    return min(
+        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - radius - o.radius).min())
+        for o, p in zip(scenario.obstacles, positions)
+    )
+
+
+def footprint_clearance(scenario: Scenario, times: FloatArray, states: FloatArray) -> float:
+    """Least clearance of every footprint disc along ``states`` at ``times``."""
+    offsets, radius = scenario.vehicle.footprint()
+    return min(
+        centre_clearance(scenario, times, states[:, 0] + d * np.cos(states[:, 2]), states[:, 1] + d * np.sin(states[:, 2]), radius)
+        for d in offsets
+    )
+
+
+def motion_clearance(scenario: Scenario, t: FloatArray, start: FloatArray, controls: FloatArray, step: float) -> float:
+    """Least clearance of the footprint along the exact motion, sampled every ``step`` at most: it
+    can only overstate the true least clearance, by less the finer the step."""
+    times, states = exact_motion(t, start, controls, scenario.vehicle.wheelbase, step)
+    return footprint_clearance(scenario, times, states)
+
+
+def body_clearance(scenario: Scenario, t: FloatArray, start: FloatArray, controls: FloatArray, step: float) -> float:
+    """Least clearance of the rectangular body itself (points of its outline) along the exact
+    motion, every obstacle on its true path."""
+    vehicle = scenario.vehicle
+    times, states = exact_motion(t, start, controls, vehicle.wheelbase, step)
+    x, y, theta = (states[:, i][:, None] for i in range(3))
+    along = np.linspace(-vehicle.rear_hang, vehicle.wheelbase + vehicle.front_hang, 15)
+    across = np.linspace(-vehicle.width / 2, vehicle.width / 2, 7)
+    outline = np.array([(a, c) for a in along for c in across if a in (along[0], along[-1]) or c in (across[0], across[-1])])
+    bx = x + outline[:, 0] * np.cos(theta) - outline[:, 1] * np.sin(theta)
+    by = y + outline[:, 0] * np.sin(theta) + outline[:, 1] * np.cos(theta)
+    positions = scenario.obstacle_positions(times)
+    return min(
+        float((np.hypot(bx - p[:, None, 0], by - p[:, None, 1]) - o.radius).min())
+        for o, p in zip(scenario.obstacles, positions)
+    )
+
+
+def trajectory_clearance(scenario: Scenario, trajectory: Trajectory, step: float, body: bool = False) -> float:
+    """:func:`motion_clearance` (or with ``body``, :func:`body_clearance`) of a trajectory's motion."""
+    measure = body_clearance if body else motion_clearance
+    return measure(scenario, trajectory.t, trajectory.states[0], trajectory.controls, step)
