@@ -26,7 +26,7 @@ from fsto.scenarios import table2_case
 
 def build_in_fresh_process(solver: str) -> None:
     began = time.perf_counter()
-    problem = TrajectoryProblem(ProblemShape.for_obstacles(10, OcpSettings(solver=solver)))  # type: ignore[arg-type]
+    problem = TrajectoryProblem(ProblemShape.of(table2_case(10, seed=0), OcpSettings(solver=solver)))  # type: ignore[arg-type]
     if solver == "riccati":
         print(f"  riccati: nothing to build ({problem.build_time_s * 1e3:.2f} ms)")
         return

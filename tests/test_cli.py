@@ -46,14 +46,14 @@ def test_demo_writes_scenario_result_and_figures(demo_dir: Path, capsys: pytest.
 
 
 def test_the_summary_says_how_many_runs_a_plan_took_and_on_how_many_elements() -> None:
-    # Table II case (1, 279) verifies only on the last retry, on 160 elements (test_planner.py).
-    scenario = table2_case(1, 279)
+    # Table II case (2, 484) verifies only on 160 elements (test_planner.py).
+    scenario = table2_case(2, 484)
     text = describe(scenario, Planner().plan(scenario))
-    assert "status: success" in text and "; the last of 6 runs, " in text and "iterations on 160 elements" in text, text
+    assert "status: success" in text and "; the last of 7 runs, " in text and "iterations on 160 elements" in text, text
     assert "holding" not in text
     # Case (2, 298) verifies only from a rough path that holds at the start (test_planner.py).
     held = table2_case(2, 298)
-    assert "(31 nodes expanded), holding at the start through an obstacle there; the last of 7 runs" in describe(held, Planner().plan(held))
+    assert "(31 nodes expanded), holding at the start through an obstacle there; the last of 8 runs" in describe(held, Planner().plan(held))
 
 
 def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -61,12 +61,12 @@ def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest
     capsys.readouterr()
     assert main(["plan", str(scenario_file), "--json", "--output", str(tmp_path / "r.json"), "--plot", str(tmp_path / "p.png")]) == 0
     printed = json.loads(capsys.readouterr().out)
-    assert printed["format"] == "fsto.result/1" and printed["success"] is True
+    assert printed["format"] == "fsto.result/2" and printed["success"] is True
     assert PlanResult.load(tmp_path / "r.json").to_dict()["trajectory"] == printed["trajectory"]
     assert image_size(tmp_path / "p.png") == (1430, 935)
-    # The published formulation grazes an obstacle between two nodes of this example.
+    # The published formulation's explicit-Euler nodes are not the motion of its controls.
     assert main(["plan", str(scenario_file), "--paper"]) == 5
-    assert "verifier: rejects collision" in capsys.readouterr().out
+    assert "verifier: rejects dynamics, drift" in capsys.readouterr().out
 
     blocked = replace(paper_example(), obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),))
     blocked.save(tmp_path / "blocked.json")

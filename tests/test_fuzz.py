@@ -40,7 +40,7 @@ from fsto import (
 )
 from fsto.scenario_file import from_dict, to_dict
 from fsto.scenarios import paper_example
-from test_verify import dense_clearance
+from brute_force import trajectory_clearance
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
@@ -119,7 +119,7 @@ def scenarios(draw: st.DrawFn) -> Scenario:
     width, height = draw(st.floats(0.5, 400.0)), draw(st.floats(0.5, 120.0))
     horizon = draw(st.sampled_from([0.1, 1.0, 7.5, 40.0, 600.0, 3600.0]))
     bounds = MapBounds(0.0, width, 0.0, height)
-    vehicle = Vehicle(radius=draw(st.floats(0.05, 20.0)), v_max=draw(st.floats(0.01, 30.0)), discs=draw(st.integers(1, 4)))
+    vehicle = Vehicle(radius=draw(st.floats(Vehicle().min_covering_radius(), 20.0)), v_max=draw(st.floats(0.01, 30.0)), discs=draw(st.integers(1, 4)))
     # The start's body centre G lies in the map, anywhere up to its edges.
     theta = draw(st.floats(-7.0, 7.0))
     gx, gy = (size * (1e-9 + draw(st.floats(0.0, 1.0)) * (1 - 2e-9)) for size in (width, height))
@@ -205,4 +205,4 @@ def test_closed_loop_runs_on_adversarial_scenarios_are_honest(scenario: Scenario
         assert run.certified_clearance is not None
         # Whatever the planner did, "safe" is judged against the true motion: the brute-force
         # clearance can only be larger than the certified bound.
-        assert dense_clearance(scenario, executed.t, executed.states, step=executed.t[-1] / 20_000) >= run.certified_clearance - 1e-9
+        assert trajectory_clearance(scenario, executed, step=executed.t[-1] / 20_000) >= run.certified_clearance - 1e-9

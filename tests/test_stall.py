@@ -22,14 +22,16 @@ from fsto.scenarios import paper_example
 HERE = Path(__file__).parent
 
 # fatrop never returns on this fuzzed scenario (3600 s horizon, h = 45 s) with the paper's squared
-# collision rows: its search-direction loop keeps failing to factorize (with distance rows it
-# converges). The child process is ended after the test, stuck thread and all.
+# collision rows and explicit Euler: its search-direction loop keeps failing to factorize (with
+# distance rows it converges). The map is left out: over elements of 45 s the inset the nodes
+# would keep leaves no room in it. The child process is ended after the test, stuck thread and all.
 CHILD = """
 import json, sys, time
 from fsto import OcpSettings, Planner, PlannerSettings
 from fsto.scenario_file import load
 scenario = load(sys.argv[1])
-settings = PlannerSettings(ocp=OcpSettings(solver="fatrop", collision_rows="squared"))
+ocp = OcpSettings(solver="fatrop", collision_rows="squared", scheme="euler", keep_in_map=False)
+settings = PlannerSettings(ocp=ocp, retry_waits=(), retry_moves=(), retry_elements=(), retry_hold=False)
 report = {}
 for name, budget in (("budget", 0.5), ("none", None)):
     began = time.perf_counter()
@@ -46,11 +48,12 @@ def test_a_fatrop_stall_ends_in_the_budget_or_falls_back_to_ipopt() -> None:
     report = json.loads(run.stdout)
     status, stage2, solver, attempts, why, wall, build = report["budget"]
     assert (status, stage2, attempts) == ("deadline", "stalled", 1)
-    # The plan waits for a late solve at most the rest of its budget and a quarter of it.
+    # The plan waits for a late solve at most the rest of its budget and a millisecond.
     waited = re.search(r"fatrop did not return within ([0-9.]+) s", why)
-    assert waited is not None and float(waited.group(1)) <= 0.5 * 1.25
+    assert waited is not None and float(waited.group(1)) <= 0.5 + 0.001
+    # Without a budget IPOPT takes over; its explicit-Euler nodes do not verify.
     status, stage2, solver, attempts, why, wall, build = report["none"]
-    assert (status, stage2, solver, attempts) == ("success", "converged", "ipopt", 2)
+    assert (status, stage2, solver, attempts) == ("verification_failed", "converged", "ipopt", 2)
 
 
 def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,9 +1,11 @@
-"""Stage 2: the optimal control problem of the paper (eqs. 1-6), discretized with explicit Euler.
+"""Stage 2: the optimal control problem of the paper (eqs. 1-6).
 
 States ``[x, y, theta, v, phi]`` live at the NE + 1 nodes ``t_k = k h``, controls ``[a, omega]``
-are held constant over each element ``[t_k, t_k+1)``. The value of the controls *at* t_f, which the
-terminal condition (4) fixes, acts on no element and is therefore not a variable: the trajectory
-reports it as the goal's ``a`` and ``omega``.
+are held constant over each element ``[t_k, t_k+1)``, and each element's motion is integrated by
+the scheme of :mod:`fsto.discretization` (RK4 with substeps by default, so that the nodes are the
+motion the vehicle makes; the paper's explicit Euler as an option). The value of the controls *at*
+t_f, which the terminal condition (4) fixes, acts on no element and is therefore not a variable:
+the trajectory reports it as the goal's ``a`` and ``omega``.
 
 Variables and constraints are ordered stage by stage, ``X_0, U_0, X_1, U_1, ..., X_NE``, with each
 stage's dynamics gap first, so that fatrop's structure detection sees an optimal control problem.
@@ -26,8 +28,10 @@ import casadi as ca
 import numpy as np
 
 from fsto._core import SolverDuals, solve_trajectory
+from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
 from fsto.errors import InvalidInputError, SolverError
 from fsto.model import FloatArray, Scenario
+from fsto.motion import disc_acceleration
 
 STATE_NAMES = ("x", "y", "theta", "v", "phi")
 CONTROL_NAMES = ("a", "omega")
@@ -73,7 +77,13 @@ class OcpSettings:
     Collision rows cover the vehicle's footprint (:meth:`fsto.Vehicle.footprint`): the paper's
     covering circle, or several discs along the body.
 
-    ``elements``: NE of Table I. ``solver``: the interior-point method. "riccati", fsto's own (in
+    ``elements``: NE of Table I. ``scheme``: how each element's motion is integrated, "rk4" (classical
+    Runge-Kutta in ``substeps`` equal steps; None: the fewest whose error over an element stays
+    below ``integration_tolerance`` metres, :func:`fsto.discretization.substeps_for`; the default
+    6e-5 m leaves to the solver the rest of the 1e-4 m the verifier allows, and gives one substep
+    on Table II's 0.5 s elements) or the paper's "euler", whose nodes the verifier rejects as not a
+    motion the vehicle makes.
+    ``solver``: the interior-point method. "riccati", fsto's own (in
     Rust: exact Hessian, Newton steps by a Riccati recursion over the elements, a filter line
     search), is the default: on the Table II cases it verified as often as fatrop at a sixth of
     the time, and fatrop (CasADi's, which also exploits the stage structure) as often as IPOPT at a
@@ -112,6 +122,9 @@ class OcpSettings:
     """
 
     elements: int = 80
+    scheme: Scheme = "rk4"
+    substeps: int | None = None
+    integration_tolerance: float = 6e-5
     solver: Solver = "riccati"
     continuous_safety: bool = True
     safety_margin: float = 0.005
@@ -134,6 +147,12 @@ class OcpSettings:
             raise ValueError(f"elements must be an integer >= 2, got {self.elements!r}")
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if self.substeps is not None and (isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1):
+            raise ValueError(f"substeps must be None or an integer >= 1, got {self.substeps!r}")
+        if not (math.isfinite(self.integration_tolerance) and self.integration_tolerance > 0):
+            raise ValueError(f"integration_tolerance must be finite and > 0, got {self.integration_tolerance}")
         for name in ("safety_margin", "regularization", "terminal_safety"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
@@ -158,11 +177,21 @@ class OcpSettings:
         ``restart_barrier``, then each other fallback solver with the fallback's iteration cap."""
         return _attempts(self)
 
+    def substeps_for(self, scenario: Scenario) -> int:
+        """The RK4 substeps per element on ``scenario`` (1 with Euler)."""
+        if self.scheme == "euler":
+            return 1
+        if self.substeps is not None:
+            return self.substeps
+        return substeps_for(scenario.vehicle, scenario.horizon / self.elements, self.integration_tolerance)
+
     @classmethod
     def paper(cls, solver: Solver = "ipopt") -> OcpSettings:
-        """The formulation exactly as published: node-only collision constraints, no extras."""
+        """The formulation exactly as published: explicit Euler, node-only collision constraints,
+        no extras."""
         return cls(
-            solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False, collision_rows="squared", elastic=False, fallback=()
+            scheme="euler", solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False, collision_rows="squared",
+            elastic=False, fallback=(),
         )
 
 
@@ -191,17 +220,15 @@ class ProblemShape:
     discs: int = 1
     terminal_samples: int = 0
     warm: bool = False
+    scheme: Scheme = "rk4"
+    substeps: int = 1
 
     @classmethod
     def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
-        return cls.for_obstacles(len(scenario.obstacles), settings, scenario.vehicle.discs)
-
-    @classmethod
-    def for_obstacles(cls, count: int, settings: OcpSettings, discs: int = 1) -> ProblemShape:
         terminal = settings.terminal_samples if settings.terminal_safety > 0 else 0
         return cls(
-            settings.elements, count, settings.solver, settings.max_iterations, settings.tolerance, settings.collision_rows, settings.elastic, discs,
-            terminal,
+            settings.elements, len(scenario.obstacles), settings.solver, settings.max_iterations, settings.tolerance, settings.collision_rows,
+            settings.elastic, scenario.vehicle.discs, terminal, scheme=settings.scheme, substeps=settings.substeps_for(scenario),
         )
 
 
@@ -250,12 +277,13 @@ def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSetti
     """Distance (discs, obstacles, nodes) between each footprint disc's centre and each obstacle
     centre that node k must keep; ``positions``: the obstacles' at ``times``, if already known.
 
-    On an element a disc centre and an obstacle's chord both move linearly, so their offset
-    ``p(s) = (1 - s) p_k + s p_k+1`` obeys ``|p(s)|^2 >= min(|p_k|^2, |p_k+1|^2) - |p_k+1 - p_k|^2 / 4``.
+    On an element the chord between a disc centre's and an obstacle's places at the nodes,
+    ``p(s) = (1 - s) p_k + s p_k+1``, obeys ``|p(s)|^2 >= min(|p_k|^2, |p_k+1|^2) - |p_k+1 - p_k|^2 / 4``.
     Requiring ``D^2 = (R + r + e)^2 + delta^2 / 4`` at both ends, with ``delta`` bounding the offset's
     change over the element, keeps the chords ``R + r + e`` apart; ``e`` covers how far the true
-    obstacle strays from its chord, how far the disc centre strays from its chord while the heading
-    turns, and the safety margin.
+    obstacle strays from its chord over each element (:meth:`fsto.Bezier.chord_errors`), how far
+    the disc centre strays from its chord at the vehicle's bounds (``|accel| h^2 / 8``,
+    :func:`fsto.motion.disc_acceleration`), and the safety margin.
     """
     offsets, radius = scenario.vehicle.footprint()
     if not settings.continuous_safety:
@@ -264,7 +292,7 @@ def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSetti
     h = float(times[1] - times[0])
     ego_step, ego_bow = _disc_motion_bounds(scenario, h, offsets)
     at = scenario.obstacle_positions(times) if positions is None else positions
-    return _keep_apart(scenario, at, h, ego_step, ego_bow, settings.safety_margin)
+    return _keep_apart(scenario, times, at, ego_step, ego_bow, settings.safety_margin)
 
 
 def terminal_requirements(scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
@@ -283,30 +311,34 @@ def terminal_requirements(scenario: Scenario, settings: OcpSettings) -> tuple[Fl
     positions = scenario.obstacle_positions(times)
     braking = goal.v**2 / (2.0 * vehicle.a_max) * np.sqrt(1.0 + (offsets * math.tan(abs(goal.phi)) / vehicle.wheelbase) ** 2)
     # The disc is anywhere in its ball, not on a chord: it adds no travel between samples.
-    spacing = float(times[1] - times[0])
-    return positions, _keep_apart(scenario, positions, spacing, np.zeros_like(offsets), braking, settings.safety_margin)
+    return positions, _keep_apart(scenario, times, positions, np.zeros_like(offsets), braking, settings.safety_margin)
 
 
 def _keep_apart(
-    scenario: Scenario, positions: FloatArray, spacing: float, ego_step: FloatArray, ego_spread: FloatArray, margin: float
+    scenario: Scenario, times: FloatArray, positions: FloatArray, ego_step: FloatArray, ego_spread: FloatArray, margin: float
 ) -> FloatArray:
     """The distance ``sqrt((R + r + e)^2 + delta^2 / 4)`` (discs, obstacles, samples) that keeps a
-    footprint disc and an obstacle ``margin`` apart between samples ``spacing`` apart. ``e`` adds
-    the obstacle's chord error, each disc's ``ego_spread`` and the margin; ``delta`` is the most
-    their offset moves over the intervals on either side of a sample: each disc's ``ego_step``
-    plus the obstacle's travel between its ``positions`` (obstacles, samples, 2)."""
+    footprint disc and an obstacle ``margin`` apart between consecutive ``times``. ``e`` adds the
+    obstacle's chord error, each disc's ``ego_spread`` and the margin; ``delta`` the most their
+    offset moves: each disc's ``ego_step`` plus the obstacle's travel between its ``positions``
+    (obstacles, samples, 2). A sample bounds both the interval before it and the one after it,
+    so it keeps the larger of their figures."""
     _, radius = scenario.vehicle.footprint()
     radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
-    bows = np.array([o.trajectory.interpolation_error(spacing) for o in scenario.obstacles])[None, :, None]
+    bows = np.array([o.trajectory.chord_errors(times[:-1], times[1:]) for o in scenario.obstacles]).reshape(1, -1, len(times) - 1)
     travel = np.diff(positions, axis=1)
     delta = ego_step[:, None, None] + np.hypot(travel[..., 0], travel[..., 1])[None]
-    # A sample bounds both the interval before it and the one after it.
-    worst = np.empty(delta.shape[:2] + (delta.shape[2] + 1,))
-    worst[..., 0], worst[..., -1] = delta[..., 0], delta[..., -1]
-    np.maximum(delta[..., :-1], delta[..., 1:], out=worst[..., 1:-1])
-    keep = radii + bows + ego_spread[:, None, None] + margin
-    distances: FloatArray = np.sqrt(keep**2 + worst**2 / 4.0)
+    keep = radii + _either_side(bows) + ego_spread[:, None, None] + margin
+    distances: FloatArray = np.sqrt(keep**2 + _either_side(delta) ** 2 / 4.0)
     return distances
+
+
+def _either_side(per_interval: FloatArray) -> FloatArray:
+    """Per sample, the larger of the figures (along the last axis) of the intervals on either side."""
+    per_sample = np.empty(per_interval.shape[:-1] + (per_interval.shape[-1] + 1,))
+    per_sample[..., 0], per_sample[..., -1] = per_interval[..., 0], per_interval[..., -1]
+    np.maximum(per_interval[..., :-1], per_interval[..., 1:], out=per_sample[..., 1:-1])
+    return per_sample
 
 
 def map_inset(scenario: Scenario, settings: OcpSettings) -> float:
@@ -318,13 +350,14 @@ def map_inset(scenario: Scenario, settings: OcpSettings) -> float:
 
 
 def _disc_motion_bounds(scenario: Scenario, h: float, offsets: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Over one element, for disc centres at ``offsets`` ahead of P: the most each can move, and
-    the most it can stray from its chord while the heading turns at the largest rate
-    v_max tan(phi_max) / L."""
+    """Over one element, for disc centres at ``offsets`` ahead of P: the most each can move (its
+    speed is at most ``v_max sqrt(1 + (d tan(phi_max) / L)^2)``), and the most it can stray from its
+    chord, ``|accel| h^2 / 8`` at the vehicle's bounds."""
     vehicle = scenario.vehicle
-    turn = h * vehicle.v_max * math.tan(vehicle.phi_max) / vehicle.wheelbase
-    reach = np.abs(offsets)
-    return h * vehicle.v_max + reach * turn, reach * turn**2 / 8.0
+    steer = math.tan(vehicle.phi_max)
+    speed = vehicle.v_max * np.sqrt(1.0 + (offsets * steer / vehicle.wheelbase) ** 2)
+    acceleration = disc_acceleration(vehicle.v_max, steer, vehicle.a_max, vehicle.omega_max, offsets, vehicle.wheelbase)
+    return h * speed, acceleration * h**2 / 8.0
 
 
 class TrajectoryProblem:
@@ -345,7 +378,8 @@ class TrajectoryProblem:
         ne, n_obs, n_discs, n_term = shape.elements, shape.obstacles, shape.discs, shape.terminal_samples
         start = ca.SX.sym("start", NX + NU)  # x0..phi0, a0, omega0
         target = ca.SX.sym("target", 5)  # x_f, y_f, theta_f, v_f, phi_f
-        geometry = ca.SX.sym("geometry", 5)  # h, wheelbase, regularization weight, slack penalty, centre offset
+        # h, wheelbase, regularization weight, slack penalty, centre offset, 1 where the slack relaxes the map rows
+        geometry = ca.SX.sym("geometry", 6)
         offsets = ca.SX.sym("offsets", n_discs)  # footprint disc centres ahead of P
         # Per obstacle two rows x_i, y_i, a column per node; distances: a row per disc and obstacle.
         obstacles = ca.SX.sym("obstacles", 2 * n_obs, ne + 1)
@@ -355,9 +389,9 @@ class TrajectoryProblem:
         h, wheelbase, reg = geometry[0], geometry[1], geometry[2]
 
         state, control = ca.SX.sym("state", NX), ca.SX.sym("control", NU)
-        x, y, theta, v, phi = (state[i] for i in range(NX))
-        rate = ca.vertcat(v * ca.cos(theta), v * ca.sin(theta), v * ca.tan(phi) / wheelbase, control[0], control[1])
-        step = ca.Function("euler", [state, control, geometry], [state + h * rate])
+        x, y, theta = state[0], state[1], state[2]
+        advanced = element_map(state, control, h, wheelbase, shape.scheme, shape.substeps, cos=ca.cos, sin=ca.sin, tan=ca.tan)
+        step = ca.Function("element", [state, control, geometry], [ca.vertcat(*advanced)])
         discs = ca.Function("discs", [state, offsets], [ca.horzcat(x + offsets * ca.cos(theta), y + offsets * ca.sin(theta))])
 
         states = [ca.SX.sym(f"X{k}", NX) for k in range(ne + 1)]
@@ -366,7 +400,8 @@ class TrajectoryProblem:
         variables: list[ca.SX] = []
         rows: list[ca.SX] = []
         equality: list[bool] = []
-        # Rows are equalities (= 0), collision rows (>= 0) or map rows (G_x, G_y, bounded per call).
+        # Rows are equalities (= 0), collision rows (>= 0) or map rows (G_x + s, G_x - s, G_y + s, G_y - s
+        # with the stage's slack s, bounded per call from one side each).
         lower: list[float] = []
         upper: list[float] = []
         self._map_x_rows: list[int] = []
@@ -390,7 +425,8 @@ class TrajectoryProblem:
             centres = discs(states[k], offsets)
             if n_obs:
                 clearance_rows(centres, obstacles[:, k], distances[:, k], slack)
-            add(discs(states[k], geometry[4])[0, :].T, "map")
+            centre, relax = discs(states[k], geometry[4]), geometry[5] * slack
+            add(ca.vertcat(centre[0, 0] + relax, centre[0, 0] - relax, centre[0, 1] + relax, centre[0, 1] - relax), "map")
 
         for k in range(ne):
             variables += [states[k], controls[k], *slacks[k : k + 1]]
@@ -454,7 +490,7 @@ class TrajectoryProblem:
         parameters = np.concatenate([
             [start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega],
             [goal.x, goal.y, goal.theta, goal.v, goal.phi],
-            [h, vehicle.wheelbase, settings.regularization, settings.elastic_penalty, vehicle.centre_offset],
+            [h, vehicle.wheelbase, settings.regularization, settings.elastic_penalty, vehicle.centre_offset, float(self._map_slacked(scenario, settings))],
             vehicle.footprint()[0],
             _interleave(obstacle_positions).ravel(order="F"), required.ravel(order="F"),
             _interleave(terminal_positions).ravel(order="F"), terminal_distances.reshape(vehicle.discs * n_obs, self.shape.terminal_samples).ravel(order="F"),
@@ -500,13 +536,14 @@ class TrajectoryProblem:
     ) -> OcpSolution:
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
         area = self._map_area(scenario, settings) if settings.keep_in_map else None
+        map_slacked = self._map_slacked(scenario, settings)
         started = time.perf_counter()
         status, iterations, cost, states, controls, duals = solve_trajectory(
             guess.states, guess.controls,
-            step=scenario.horizon / self.shape.elements, wheelbase=vehicle.wheelbase,
+            step=scenario.horizon / self.shape.elements, wheelbase=vehicle.wheelbase, scheme=self.shape.scheme, substeps=self.shape.substeps,
             start=(start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega), target=(goal.x, goal.y, goal.theta, goal.v, goal.phi),
             v_max=vehicle.v_max, phi_max=vehicle.phi_max, a_max=vehicle.a_max, omega_max=vehicle.omega_max,
-            disc_offsets=list(vehicle.footprint()[0]), centre_offset=vehicle.centre_offset, map=area,
+            disc_offsets=list(vehicle.footprint()[0]), centre_offset=vehicle.centre_offset, map=area, map_slacked=map_slacked,
             positions=positions.transpose(1, 0, 2), distances=distances.transpose(2, 0, 1),
             terminal_positions=terminal_positions.transpose(1, 0, 2), terminal_distances=terminal_distances.transpose(2, 0, 1),
             regularization=settings.regularization, slack_penalty=settings.elastic_penalty if self.shape.elastic else None,
@@ -517,14 +554,23 @@ class TrajectoryProblem:
 
     def _row_bounds(self, scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
         lower, upper = self._lower_g.copy(), self._upper_g.copy()
-        x_rows = np.array(self._map_x_rows)
-        if settings.keep_in_map:
-            x_min, x_max, y_min, y_max = self._map_area(scenario, settings)
-            lower[x_rows], upper[x_rows] = x_min, x_max
-            lower[x_rows + 1], upper[x_rows + 1] = y_min, y_max
-        else:
-            lower[x_rows], lower[x_rows + 1] = -INF, -INF
+        first = np.array(self._map_x_rows)
+        x_min, x_max, y_min, y_max = self._map_area(scenario, settings) if settings.keep_in_map else (-INF, INF, -INF, INF)
+        lower[first], lower[first + 1], lower[first + 2], lower[first + 3] = x_min, -INF, y_min, -INF
+        upper[first], upper[first + 1], upper[first + 2], upper[first + 3] = INF, x_max, INF, y_max
         return lower, upper
+
+    def _map_slacked(self, scenario: Scenario, settings: OcpSettings) -> bool:
+        """Whether the elastic slack relaxes the map rows: where the start's G lies closer to the
+        map's edge than the nodes keep, their first rows could not hold, though the vehicle may
+        stand still or move in; elsewhere they are hard, so that the solver cannot trade the map
+        for clearance."""
+        if not (settings.keep_in_map and self.shape.elastic):
+            return False
+        x_min, x_max, y_min, y_max = self._map_area(scenario, settings)
+        start, offset = scenario.start, scenario.vehicle.centre_offset
+        gx, gy = start.x + offset * math.cos(start.theta), start.y + offset * math.sin(start.theta)
+        return not (x_min <= gx <= x_max and y_min <= gy <= y_max)
 
     def _map_area(self, scenario: Scenario, settings: OcpSettings) -> tuple[float, float, float, float]:
         """``x_min, x_max, y_min, y_max`` that G keeps to at the nodes, the map less the inset that

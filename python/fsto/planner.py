@@ -18,7 +18,7 @@ from fsto._core import SearchStatus
 from fsto.errors import InvalidInputError, StartBlockedError
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario, Vehicle
-from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, map_inset, node_times, required_distances, terminal_requirements
+from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances, terminal_requirements
 from fsto.reach import first_conflict
 from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
 from fsto.rough import RoughPlan, SearchSettings, rough_plan, start_hold_layers, start_wait_layers
@@ -76,7 +76,7 @@ class PlannerSettings:
     search: SearchSettings = field(default_factory=SearchSettings)
     ocp: OcpSettings = field(default_factory=OcpSettings)
     init: Init = "search"
-    retry_waits: tuple[float, ...] = (2.0, 4.0, 6.0)
+    retry_waits: tuple[float, ...] = (2.0, 4.0, 6.0, 8.0)
     retry_moves: tuple[Literal["forward", "omni"], ...] = ("omni",)
     retry_elements: tuple[int, ...] = (160,)
     retry_hold: bool = True
@@ -167,7 +167,7 @@ class Planner:
                 times = node_times(scenario, ocp.elements)
                 guess = straight_line_guess(scenario, times)
                 positions = scenario.obstacle_positions(times)
-                base = ProblemShape.for_obstacles(count, ocp, discs)
+                base = ProblemShape.of(scenario, ocp)
                 distances = required_distances(scenario, times, ocp)
                 terminal = terminal_requirements(scenario, ocp) if ocp.terminal_safety > 0 else None
 
@@ -310,8 +310,7 @@ class Planner:
         positions = scenario.obstacle_positions(times)
         distances = required_distances(scenario, times, first, positions)
         terminal = terminal_requirements(scenario, first) if first.terminal_safety > 0 else None
-        inset = map_inset(scenario, first) if first.keep_in_map else None
-        conflict = first_conflict(scenario, times, positions, distances, terminal, first.terminal_safety, inset, first.elastic)
+        conflict = first_conflict(scenario, times, positions, None if terminal is None else terminal[0], first.terminal_safety)
         if conflict is not None:
             wall, cpu = clock.read()
             proof = Stage2Report("infeasible", wall, first.solver, "warm" if warm else self.settings.init, return_status=conflict, cpu_s=cpu, elements=first.elements)
@@ -374,6 +373,7 @@ class Planner:
         trajectory = Trajectory(
             times, x, y, theta, v, phi,
             a=np.append(controls[:, 0], goal.a), omega=np.append(controls[:, 1], goal.omega),
+            wheelbase=scenario.vehicle.wheelbase, scheme=solved_by.scheme, substeps=solved_by.substeps_for(scenario),
         )
         verification = verify(scenario, times, states, controls, require_in_map=first.keep_in_map, terminal_safety=first.terminal_safety)
         if not solution.converged:
@@ -438,13 +438,13 @@ class Planner:
 
     def _stall_limit(self, shape: ProblemShape, solver_deadline: float | None) -> float:
         """How long a solve may take before it counts as stalled: four times its iteration cap at
-        the learnt time per iteration, and at least a second; with a deadline, until the deadline
-        and then a quarter of that time more, at least 50 ms. A solve that merely runs late keeps
-        its solver and its result this way; only a stuck one is left behind."""
+        the learnt time per iteration, and at least a second, so that a solve that merely runs late
+        keeps its solver and its result; with a deadline, until the deadline and
+        :data:`STALL_GRACE_PAST_DEADLINE_S` more, so that the plan keeps its budget. A solve that has
+        not returned by then is left to its thread."""
         if solver_deadline is None:
             return max(STALL_FLOOR_S, 4 * shape.max_iterations * self._rate(shape))
-        remaining = max(0.0, solver_deadline - time.perf_counter())
-        return remaining + max(STALL_FLOOR_PAST_DEADLINE_S, remaining / 4)
+        return max(0.0, solver_deadline - time.perf_counter()) + STALL_GRACE_PAST_DEADLINE_S
 
     # --- fitting solves into a deadline ---------------------------------------------------
 
@@ -495,7 +495,7 @@ RATE_SAFETY = 1.3
 LEARN_MIN_ITERATIONS = 5
 VERIFY_RESERVE_S = 0.002
 STALL_FLOOR_S = 1.0
-STALL_FLOOR_PAST_DEADLINE_S = 0.05
+STALL_GRACE_PAST_DEADLINE_S = 0.001
 
 
 class _SolverThread:

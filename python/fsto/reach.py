@@ -1,16 +1,19 @@
-"""Proofs, before any solver runs, that a Stage 2 problem has no solution.
+"""Proofs, before any solver runs, that no plan of a scenario can pass the verifier.
 
-From its start the vehicle can only get so far by each node: P travels at most
-``s_k = h sum_{m<k} min(v_max, |v_0| + m h a_max)`` under the Euler dynamics of the OCP, the heading
-turns by at most ``s_k tan(phi_max) / L``, and a point d ahead of P moves by at most
-``s_k + |d| min(2, s_k tan(phi_max) / L)``. A row that asks a footprint disc to keep farther from
-an obstacle than the farthest place it can reach, a map row the body's centre cannot reach, or an
-end speed or steering angle the bounded controls cannot reach, makes the problem infeasible whatever
-the solver and its start. Only hard rows prove anything: the elastic slack of fsto's default
-formulation lets the collision rows of the intermediate nodes always be met (and a plan whose slack
-stays within the rows' safety margins still verifies), so with it only the last node's rows count,
-with the terminal and map rows. Such a problem is reported as ``infeasible`` at once instead of being
-handed to a solver that would spend its budget, or, in fatrop's restoration phase, never return.
+A plan holds its controls over each element, the first element's at the start's ``a`` and
+``omega`` (eq. 3). Its speed then stays within ``min(v_max, |v_0 + a_0 t|)`` over the first
+element and grows by at most ``a_max`` per second after it, so P travels at most ``s(t)``, the
+integral of that bound; the heading turns by at most ``s(t) tan(phi_max) / L``, and a point d ahead
+of P moves by at most ``s(t) + |d| min(2, s(t) tan(phi_max) / L)``. These bounds hold for the
+motion itself, in continuous time, whatever the discretization.
+
+Three findings make every plan fail: an end speed or steering angle the bounded controls cannot
+reach by t_f; an instant at which a footprint disc cannot get as far as ``R + r`` from an
+obstacle, however the vehicle moves; and with terminal safety, an instant after t_f at which a
+disc braking from wherever it can be at t_f cannot. The requirements are the verifier's, not the
+optimal control problem's (whose rows keep larger distances, and whose map inset a vehicle parked
+at the map's edge cannot meet): a problem is ``infeasible`` only when the vehicle truly cannot
+make it, and is reported at once instead of being handed to a solver.
 """
 
 from __future__ import annotations
@@ -21,17 +24,22 @@ import numpy as np
 
 from fsto.model import FloatArray, Scenario
 
-# A row counts as out of reach only when it misses by more than this (relative and in metres), so
-# that a conflict is a proof, not a rounding artefact.
+# A requirement counts as out of reach only when it misses by more than this (relative and in
+# metres), so that a conflict is a proof, not a rounding artefact.
 TOLERANCE = 1e-9
 
 
 def travel(scenario: Scenario, times: FloatArray) -> FloatArray:
     """The most P can travel from the start by each node of ``times`` (equally spaced from 0)."""
-    vehicle = scenario.vehicle
+    vehicle, start = scenario.vehicle, scenario.start
     h = float(times[1] - times[0])
-    speeds = np.minimum(vehicle.v_max, abs(scenario.start.v) + h * vehicle.a_max * np.arange(len(times) - 1))
-    return np.concatenate([[0.0], np.cumsum(h * speeds)])
+    # The first element's speed is v_0 + a_0 s exactly; |v| is convex in s, so its ends bound it.
+    first = min(vehicle.v_max, max(abs(start.v), abs(start.v + h * start.a)))
+    # From node k >= 1 on, the speed starts within b_k and grows by a_max per second, up to v_max.
+    begin = np.minimum(vehicle.v_max, abs(start.v + h * start.a) + vehicle.a_max * h * np.arange(len(times) - 2))
+    until_cap = np.clip((vehicle.v_max - begin) / vehicle.a_max, 0.0, h)
+    later = begin * until_cap + vehicle.a_max * until_cap**2 / 2.0 + vehicle.v_max * (h - until_cap)
+    return np.concatenate([[0.0, h * first], h * first + np.cumsum(later)])
 
 
 def point_reach(scenario: Scenario, distance_travelled: FloatArray, offsets: FloatArray) -> FloatArray:
@@ -44,23 +52,13 @@ def point_reach(scenario: Scenario, distance_travelled: FloatArray, offsets: Flo
 
 
 def first_conflict(
-    scenario: Scenario,
-    times: FloatArray,
-    positions: FloatArray,
-    distances: FloatArray,
-    terminal: tuple[FloatArray, FloatArray] | None,
-    terminal_safety: float,
-    map_inset: float | None,
-    elastic: bool,
+    scenario: Scenario, times: FloatArray, positions: FloatArray, terminal_positions: FloatArray | None, terminal_safety: float
 ) -> str | None:
-    """Why the OCP on the nodes ``times`` has no solution, or None when this proves nothing.
+    """Why no plan on the nodes ``times`` passes the verifier, or None when this proves nothing.
 
-    ``positions`` (obstacles, nodes, 2) and ``distances`` (discs, obstacles, nodes) are the node
-    collision rows, imposed from node 1 on; ``terminal`` the rows at t_f for the obstacles over
-    ``[t_f, t_f + terminal_safety]``, as :func:`fsto.ocp.terminal_requirements` gives them;
-    ``map_inset`` how far inside the map the body's centre must stay at each node from node 1 on
-    (None: no map rows). With ``elastic`` the collision rows of nodes 1 to NE - 1 carry a slack
-    and can always be met, so only the last node's rows count."""
+    ``positions`` (obstacles, nodes, 2) are the obstacles at the nodes; ``terminal_positions``
+    (obstacles, samples, 2), with terminal safety, at instants spread over
+    ``[t_f, t_f + terminal_safety]``."""
     vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
     h = float(times[1] - times[0])
     # a_0 and omega_0 are the start's; the later elements' controls are free within their bounds.
@@ -71,43 +69,32 @@ def first_conflict(
                 f"the goal's {name} = {getattr(goal, name):g} cannot be reached from the start's {getattr(start, name):g} "
                 f"within the horizon of {scenario.horizon:g} s at the vehicle's bound {bound:g} on its rate"
             )
+    if not scenario.obstacles:
+        return None
     s = travel(scenario, times)
-    offsets, _ = vehicle.footprint()
+    offsets, radius = vehicle.footprint()
     reach = point_reach(scenario, s, offsets)
     angle = np.array([math.cos(start.theta), math.sin(start.theta)])
     origins = np.array([start.x, start.y])[None, :] + offsets[:, None] * angle[None, :]
-    # (where the disc is, obstacle instants, obstacle places, distances, reach, first row imposed)
-    checks = [("", times, positions, distances, reach, len(times) - 1 if elastic else 1)]
-    if terminal is not None:
-        samples = terminal[0].shape[1]
-        instants = scenario.horizon + np.linspace(0.0, terminal_safety, samples)
-        checks.append((f" at t_f = {scenario.horizon:g} s", instants, terminal[0], terminal[1], np.repeat(reach[:, -1:], samples, axis=1), 0))
-    for when, instants, places, required, reachable, first in checks:
-        if places.size == 0:
-            continue
-        # (discs, obstacles, samples from the first imposed): the farthest a disc centre can get from the obstacle.
-        gaps = places[None, :, first:, :] - origins[:, None, None, :]
-        farthest = np.sqrt(gaps[..., 0] ** 2 + gaps[..., 1] ** 2) + reachable[:, None, first:]
-        imposed = required[:, :, first:]
-        missing = imposed - farthest > TOLERANCE * (1.0 + imposed)
+    required = radius + np.array([o.radius for o in scenario.obstacles])
+    # (where, instants, obstacle places, how far each disc can get by then)
+    checks = [("", times, positions, reach)]
+    if terminal_positions is not None and terminal_positions.shape[1]:
+        # Braking from v_f at a_max, P travels v_f^2 / (2 a_max) and a disc d ahead of it at most
+        # that times sqrt(1 + (d tan(phi_f) / L)^2), wherever the vehicle is at t_f.
+        braking = goal.v**2 / (2.0 * vehicle.a_max) * np.sqrt(1.0 + (offsets * math.tan(abs(goal.phi)) / vehicle.wheelbase) ** 2)
+        instants = scenario.horizon + np.linspace(0.0, terminal_safety, terminal_positions.shape[1])
+        after = np.repeat(reach[:, -1:] + braking[:, None], len(instants), axis=1)
+        checks.append((" braking after t_f", instants, terminal_positions, after))
+    for when, instants, places, reachable in checks:
+        # (discs, obstacles, instants): the farthest a disc centre can get from the obstacle's centre.
+        gaps = places[None, :, :, :] - origins[:, None, None, :]
+        farthest = np.sqrt(gaps[..., 0] ** 2 + gaps[..., 1] ** 2) + reachable[:, None, :]
+        missing = required[None, :, None] - farthest > TOLERANCE * (1.0 + required[None, :, None])
         if missing.any():
             disc, obstacle, sample = (int(i) for i in np.argwhere(missing)[0])
             return (
-                f"footprint disc {disc}{when} must keep {imposed[disc, obstacle, sample]:.6g} m from where obstacle {obstacle} is "
-                f"at t = {instants[first + sample]:g} s, but no motion from the start gets it farther than {farthest[disc, obstacle, sample]:.6g} m"
-            )
-    bounds = scenario.map
-    # A map too small for the inset is an input error, which the OCP raises with its fix.
-    if map_inset is not None and 2 * map_inset <= min(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min):
-        centre = np.array([start.x, start.y]) + vehicle.centre_offset * angle
-        reach_g = point_reach(scenario, s, np.array([vehicle.centre_offset]))[0, 1:]
-        gap_x = max(bounds.x_min + map_inset - centre[0], centre[0] - (bounds.x_max - map_inset), 0.0)
-        gap_y = max(bounds.y_min + map_inset - centre[1], centre[1] - (bounds.y_max - map_inset), 0.0)
-        short = math.hypot(gap_x, gap_y) - reach_g
-        if (short > TOLERANCE * (1.0 + map_inset)).any():
-            k = int(np.argmax(short > TOLERANCE * (1.0 + map_inset))) + 1
-            return (
-                f"the body's centre must be {map_inset:.6g} m inside the map from t = {times[1]:g} s on, "
-                f"but at t = {times[k]:g} s it can be no closer than {short[k - 1]:.6g} m to that region"
+                f"footprint disc {disc}{when} must keep {required[obstacle]:.6g} m from obstacle {obstacle}'s centre "
+                f"at t = {instants[sample]:g} s, but no motion from the start gets it farther than {farthest[disc, obstacle, sample]:.6g} m"
             )
     return None
