@@ -24,10 +24,11 @@ from typing import Any, Literal, TextIO
 
 import numpy as np
 
+from fsto.discretization import SCHEMES, element_map
 from fsto.errors import FstoError
 from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.planner import Planner, PlannerSettings
-from fsto.result import PlanResult
+from fsto.result import PlanResult, Trajectory
 from fsto.scenarios import table2_case
 from fsto.verify import Tolerances, braking_clearance
 
@@ -108,18 +109,34 @@ def _planner(method: str, pipeline: Pipeline) -> Planner:
     return planner
 
 
+# How far the nodes may miss their own scheme's element map for the paper's node-only test.
+SCHEME_TOLERANCE = 1e-4
+
+
+def _scheme_residual(trajectory: Trajectory) -> float:
+    """How far each node misses where the trajectory's own scheme takes the one before it."""
+    if trajectory.wheelbase is None or trajectory.scheme not in SCHEMES:
+        return math.inf
+    states, controls = trajectory.states, trajectory.controls
+    h = np.diff(trajectory.t)
+    stepped = np.array(element_map(states[:-1].T, controls.T, h, trajectory.wheelbase, trajectory.scheme, trajectory.substeps)).T
+    return float(np.abs(stepped - states[1:]).max())
+
+
 # How long after t_f a plan's braking continuation is checked against the obstacles' motion.
 BRAKING_CHECK_S = 5.0
 
 
 def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float) -> dict[str, Any]:
     s1, s2, check = result.stage1, result.stage2, result.verification
+    trajectory = result.trajectory
+    # The paper's test: the NLP's own nodes, under its own scheme, keep clear and in bounds.
     node_feasible = (
-        s2.status == "converged" and check is not None
-        and not {"dynamics", "bounds", "boundary conditions", "not finite"} & set(check.failures)
+        s2.status == "converged" and check is not None and trajectory is not None
+        and not {"bounds", "boundary conditions", "not finite"} & set(check.failures)
+        and _scheme_residual(trajectory) <= SCHEME_TOLERANCE
         and (check.node_clearance is None or check.node_clearance >= -NODE_TOLERANCE)
     )
-    trajectory = result.trajectory
     return {
         "status": result.status.value,
         "verified": result.success,
@@ -132,6 +149,9 @@ def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float
         "min_clearance": None if check is None else check.min_clearance,
         "certified_clearance": None if check is None else check.certified_clearance,
         "node_clearance": None if check is None else check.node_clearance,
+        # How far the motion of the controls passes from the nodes (the verifier's drift).
+        "drift": None if check is None else check.drift,
+        "dynamics_residual": None if check is None else check.dynamics_residual,
         "final_distance": None if trajectory is None else math.hypot(trajectory.x[-1] - scenario.goal.x, trajectory.y[-1] - scenario.goal.y),
         # Negative when the plan ends where braking at a_max runs into an obstacle.
         "braking_clearance": None if trajectory is None or not scenario.obstacles
