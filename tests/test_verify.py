@@ -13,7 +13,7 @@ from brute_force import exact_motion, motion_clearance
 from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, Waypoints, verify
 from fsto.discretization import rollout
 from fsto.model import FloatArray
-from fsto.motion import replay, sample_times
+from fsto.motion import disc_acceleration, replay, sample_times
 from fsto.verify import Tolerances
 
 
@@ -174,11 +174,17 @@ def test_certified_clearance_never_exceeds_the_true_minimum(case: tuple[Scenario
     report = verify(scenario, t, states, controls)
     assert report.certified_clearance is not None and report.min_clearance is not None
     assert report.dynamics_residual is not None and report.dynamics_residual < 1e-9 and report.drift is not None and report.drift < 1e-9
-    # The brute force can only overstate the true minimum, the certified figure never may; it is
-    # a bound close to the truth, not a loose one.
+    # The brute force can only overstate the true minimum (by up to the closing speed times half
+    # its step), the certified figure never may; and it is no looser than both paths' chord errors
+    # twice over (the truth lies within them of the chord, the bound as far below it), at the
+    # vehicle's and the obstacles' acceleration bounds.
     assert report.certified_clearance <= truth + 1e-9
-    assert report.certified_clearance >= truth - 0.05
-    assert report.certified_clearance <= report.min_clearance
+    vehicle = scenario.vehicle
+    ego = disc_acceleration(vehicle.v_max, math.tan(vehicle.phi_max), vehicle.a_max, vehicle.omega_max, vehicle.footprint()[0], vehicle.wheelbase).max()
+    obstacles = max(o.trajectory.acceleration_bound() for o in scenario.obstacles)
+    closing = 2 * vehicle.v_max + max(o.trajectory.speed_bound() for o in scenario.obstacles)
+    assert report.certified_clearance >= truth - 2 * (ego + obstacles) * Tolerances().sample_step**2 / 8 - closing * 1e-3 / 2 - 1e-9
+    assert report.certified_clearance <= report.min_clearance + 1e-12
     assert ("collision" in report.failures) == (report.certified_clearance < 0.0)
     # Fewer samples than nodes and breakpoints (as on long horizons) loosen the figure, never break it.
     coarse = verify(scenario, t, states, controls, tolerances=Tolerances(max_samples=3))
