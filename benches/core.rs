@@ -6,8 +6,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use std::hint::black_box;
 
-use fsto::bicycle::Scheme;
-use fsto::interior_point::{self, MapRows, Problem, Settings};
+use fsto::stage2::{self, MapRows, Options, Problem, Scheme};
 use fsto::{rasterize, search, Cone, Ego, Grid, Mode, MoveSet, Obstacles, SearchParams, DEFAULT_MAX_MEMORY_BYTES};
 
 /// A small deterministic generator, so the benches need no random-number crate.
@@ -136,12 +135,12 @@ fn stage2(c: &mut Criterion) {
             obstacles: count, positions, distances, terminal_positions: Vec::new(), terminal_distances: Vec::new(),
             regularization: 0.0, slack_penalty: Some(1e3),
         };
-        let settings = Settings { max_iterations: 300, tolerance: 1e-6, mu_init: 0.1, deadline: None };
+        let options = Options::default();
         // The time per iteration is what compares across changes that move the iteration count.
-        let once = interior_point::solve(&problem, &states, &controls, &settings, None).unwrap();
+        let once = stage2::solve(&problem, &states, &controls, &options, None).unwrap();
         println!("stage2_paper/solve/{count}: {:?} after {} iterations", once.status, once.iterations);
         group.bench_with_input(BenchmarkId::new("solve", count), &problem, |b, problem| {
-            b.iter(|| interior_point::solve(black_box(problem), &states, &controls, &settings, None).unwrap())
+            b.iter(|| stage2::solve(black_box(problem), &states, &controls, &options, None).unwrap())
         });
     }
     group.finish();

@@ -1,4 +1,5 @@
-"""Stage 1 of fsto, compiled from Rust: the x-y-t grid, swept-circle occupancy and the 3D A*."""
+"""fsto's compiled core, in Rust: Stage 1 (the x-y-t grid, its swept-circle occupancy and the 3D
+A*) and Stage 2 (the optimal control problem and its Riccati interior-point solver)."""
 
 from collections.abc import Sequence
 from typing import ClassVar, Literal, final
@@ -15,11 +16,16 @@ __all__ = [
     "SearchResult",
     "SearchStatus",
     "SolverDuals",
+    "Stage2Options",
+    "Stage2Problem",
+    "Stage2Solution",
+    "Stage2Status",
+    "__version__",
     "rasterize",
     "search",
-    "solve_trajectory",
 ]
 
+__version__: str
 DEFAULT_MAX_MEMORY_BYTES: int
 DEFAULT_GOAL_WEIGHT: float
 
@@ -153,33 +159,112 @@ def search(
     start_moves: Sequence[bool] | None = None,
     time_limit_s: float | None = None,
 ) -> SearchResult: ...
-def solve_trajectory(
-    states: npt.ArrayLike,
-    controls: npt.ArrayLike,
-    *,
-    step: float,
-    wheelbase: float,
-    scheme: Literal["rk4", "euler"],
-    substeps: int,
-    start: tuple[float, float, float, float, float, float, float],
-    target: tuple[float, float, float, float, float],
-    v_max: float,
-    phi_max: float,
-    a_max: float,
-    omega_max: float,
-    disc_offsets: Sequence[float],
-    centre_offset: float,
-    map: tuple[float, float, float, float] | None,
-    map_slacked: bool,
-    positions: npt.ArrayLike,
-    distances: npt.ArrayLike,
-    terminal_positions: npt.ArrayLike,
-    terminal_distances: npt.ArrayLike,
-    regularization: float,
-    slack_penalty: float | None,
-    max_iterations: int,
-    tolerance: float,
-    mu_init: float,
-    time_limit_s: float | None = None,
-    warm: tuple[SolverDuals, int] | None = None,
-) -> tuple[str, int, float, npt.NDArray[np.float64], npt.NDArray[np.float64], SolverDuals]: ...
+@final
+class Stage2Status:
+    """How a Stage 2 solve ended."""
+
+    CONVERGED: ClassVar[Stage2Status]
+    ACCEPTABLE: ClassVar[Stage2Status]
+    MAX_ITERATIONS: ClassVar[Stage2Status]
+    DEADLINE: ClassVar[Stage2Status]
+    STALLED: ClassVar[Stage2Status]
+    @property
+    def value(self) -> str: ...
+    @property
+    def solved(self) -> bool: ...
+
+@final
+class Stage2Options:
+    """The interior-point solver's options, by keyword (the core's ``Options`` documents each)."""
+
+    def __new__(cls, **fields: float | int) -> Stage2Options: ...
+    max_iterations: int
+    tolerance: float
+    mu_init: float
+    dual_tolerance_factor: float
+    acceptable_primal: float
+    acceptable_complementarity: float
+    acceptable_dual: float
+    short_steps: int
+    short_step: float
+    barrier_error_factor: float
+    barrier_linear: float
+    barrier_superlinear: float
+    fraction_to_boundary: float
+    multiplier_spread: float
+    damping_first: float
+    damping_decrease: float
+    damping_min: float
+    damping_increase: float
+    damping_max: float
+    proximal: float
+    terminal_curvature: float
+    gamma_theta: float
+    gamma_phi: float
+    armijo: float
+    switching_objective: float
+    switching_infeasibility: float
+    theta_max_factor: float
+    theta_min_factor: float
+    second_order_corrections: int
+    correction_progress: float
+    backtrack: float
+    min_step: float
+    bound_push: float
+    slack_init: float
+    slack_floor: float
+    warm_bound_push: float
+    warm_floor: float
+    warm_complementarity: float
+    warm_active: float
+    warm_active_floor: float
+    warm_mu_infeasible: float
+
+@final
+class Stage2Solution:
+    status: Stage2Status
+    iterations: int
+    cost: float
+    states: npt.NDArray[np.float64]
+    controls: npt.NDArray[np.float64]
+    duals: SolverDuals
+
+@final
+class Stage2Problem:
+    """Stage 2's problem as plain data, copied and checked once, solved as often as needed."""
+
+    def __new__(
+        cls,
+        *,
+        step: float,
+        wheelbase: float,
+        scheme: Literal["rk4", "euler"],
+        substeps: int,
+        start: tuple[float, float, float, float, float, float, float],
+        target: tuple[float, float, float, float, float],
+        v_max: float,
+        phi_max: float,
+        a_max: float,
+        omega_max: float,
+        disc_offsets: Sequence[float],
+        centre_offset: float,
+        map: tuple[float, float, float, float] | None,
+        map_slacked: bool,
+        positions: npt.ArrayLike,
+        distances: npt.ArrayLike,
+        terminal_positions: npt.ArrayLike,
+        terminal_distances: npt.ArrayLike,
+        regularization: float,
+        slack_penalty: float | None,
+    ) -> Stage2Problem: ...
+    @property
+    def elements(self) -> int: ...
+    def solve(
+        self,
+        states: npt.ArrayLike,
+        controls: npt.ArrayLike,
+        options: Stage2Options,
+        *,
+        time_limit_s: float | None = None,
+        warm: tuple[SolverDuals, int] | None = None,
+    ) -> Stage2Solution: ...

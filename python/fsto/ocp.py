@@ -27,7 +27,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
-from fsto._core import SolverDuals, solve_trajectory
+from fsto._core import SolverDuals, Stage2Options, Stage2Problem
 from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
 from fsto.errors import InvalidInputError, SolverError
 from fsto.model import FloatArray, Scenario
@@ -536,21 +536,24 @@ class TrajectoryProblem:
     ) -> OcpSolution:
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
         area = self._map_area(scenario, settings) if settings.keep_in_map else None
-        map_slacked = self._map_slacked(scenario, settings)
-        started = time.perf_counter()
-        status, iterations, cost, states, controls, duals = solve_trajectory(
-            guess.states, guess.controls,
+        problem = Stage2Problem(
             step=scenario.horizon / self.shape.elements, wheelbase=vehicle.wheelbase, scheme=self.shape.scheme, substeps=self.shape.substeps,
             start=(start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega), target=(goal.x, goal.y, goal.theta, goal.v, goal.phi),
             v_max=vehicle.v_max, phi_max=vehicle.phi_max, a_max=vehicle.a_max, omega_max=vehicle.omega_max,
-            disc_offsets=list(vehicle.footprint()[0]), centre_offset=vehicle.centre_offset, map=area, map_slacked=map_slacked,
+            disc_offsets=list(vehicle.footprint()[0]), centre_offset=vehicle.centre_offset, map=area, map_slacked=self._map_slacked(scenario, settings),
             positions=positions.transpose(1, 0, 2), distances=distances.transpose(2, 0, 1),
             terminal_positions=terminal_positions.transpose(1, 0, 2), terminal_distances=terminal_distances.transpose(2, 0, 1),
             regularization=settings.regularization, slack_penalty=settings.elastic_penalty if self.shape.elastic else None,
-            max_iterations=self.shape.max_iterations, tolerance=self.shape.tolerance, mu_init=WARM_MU_INIT if self.shape.warm else settings.barrier_init,
-            time_limit_s=None if deadline is None else max(deadline - started, 0.0), warm=guess.duals,
         )
-        return OcpSolution(status in ("converged", "acceptable"), status, iterations, cost, states, controls, time.perf_counter() - started, duals)
+        options = _riccati_options(self.shape.max_iterations, self.shape.tolerance, WARM_MU_INIT if self.shape.warm else settings.barrier_init)
+        started = time.perf_counter()
+        solution = problem.solve(
+            guess.states, guess.controls, options, time_limit_s=None if deadline is None else max(deadline - started, 0.0), warm=guess.duals
+        )
+        elapsed = time.perf_counter() - started
+        return OcpSolution(
+            solution.status.solved, solution.status.value, solution.iterations, solution.cost, solution.states, solution.controls, elapsed, solution.duals
+        )
 
     def _row_bounds(self, scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
         lower, upper = self._lower_g.copy(), self._upper_g.copy()
@@ -584,6 +587,11 @@ class TrajectoryProblem:
                 "use more elements (OcpSettings.elements) or keep_in_map=False"
             )
         return bounds.x_min + inset, bounds.x_max - inset, bounds.y_min + inset, bounds.y_max - inset
+
+
+@functools.lru_cache(maxsize=64)
+def _riccati_options(max_iterations: int, tolerance: float, mu_init: float) -> Stage2Options:
+    return Stage2Options(max_iterations=max_iterations, tolerance=tolerance, mu_init=mu_init)
 
 
 def _interleave(positions: FloatArray) -> FloatArray:

@@ -1,24 +1,18 @@
-//! Stage 1 of fsto: swept-circle occupancy of an x-y-t grid and the 3D A* over it.
+//! fsto's core: Stage 1 ([`stage1`], the occupancy of an x-y-t grid and the 3D A* over it) and
+//! Stage 2 ([`stage2`], the optimal control problem and its interior-point solver) of first
+//! search, then optimize.
 //!
 //! The modules here know nothing of Python; `bindings` (behind the `python` feature) wraps them.
 
 pub mod error;
-pub mod grid;
-mod heuristic;
-pub mod bicycle;
-pub mod interior_point;
-mod jet;
-pub mod raster;
-pub mod search;
-mod visits;
+pub mod stage1;
+pub mod stage2;
 
 #[cfg(feature = "python")]
 mod bindings;
 
 pub use error::{Error, Result};
-pub use grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
-pub use raster::{rasterize, Ego, Mode, Obstacles};
-pub use search::{search, MoveSet, Outcome, SearchParams, Status};
+pub use stage1::{rasterize, search, Axis, Cone, Ego, Grid, Mode, MoveSet, Obstacles, Occupancy, Outcome, SearchParams, Status, DEFAULT_MAX_MEMORY_BYTES};
 
 #[cfg(test)]
 mod fuzz;

@@ -17,9 +17,9 @@ use std::collections::BinaryHeap;
 use std::time::{Duration, Instant};
 
 use crate::error::{finite, Error, Result};
-use crate::grid::{Grid, Occupancy};
-use crate::heuristic::{sweeps, CostToGo, FreeSpace, Reach};
-use crate::visits::{Arrays, MapThenArrays, Visits, ARRAYS_UP_TO};
+use crate::stage1::grid::{Grid, Occupancy};
+use crate::stage1::heuristic::{sweeps, CostToGo, FreeSpace, Reach};
+use crate::stage1::visits::{Arrays, MapThenArrays, Visits, ARRAYS_UP_TO};
 
 /// Moves as node steps `(di, dj)`; each also advances one time layer.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -434,8 +434,8 @@ fn backtrack(visits: &impl Visits, grid: &Grid, moves: &MoveSet, end: [usize; 3]
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::{Cone, DEFAULT_MAX_MEMORY_BYTES};
-    use crate::raster::{rasterize, Ego, Mode, Obstacles};
+    use crate::stage1::grid::{Cone, DEFAULT_MAX_MEMORY_BYTES};
+    use crate::stage1::raster::{rasterize, Ego, Mode, Obstacles};
 
     fn paper_grid() -> Grid {
         Grid::new(0.0, 40.0, 0.0, 10.0, 40.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap()

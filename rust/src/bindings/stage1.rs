@@ -1,81 +1,19 @@
-//! Thin PyO3 wrappers of the Stage 1 core: inputs are copied into owned buffers, the work runs
-//! with the GIL released, and every error (panics included) becomes an `fsto.errors` exception.
+//! Stage 1's bindings: the grid, the move sets, the occupancy, rasterization and the search.
 
-use std::panic::{self, AssertUnwindSafe};
-use std::time::{Duration, Instant};
-
-use numpy::ndarray::{Array, Array2, Array3, ArrayView, Dimension, Ix2, Ix3};
+use numpy::ndarray::{Array2, Array3};
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyType;
 
-use crate::bicycle::Scheme;
+use super::{core_error, detached, owned, time_limit};
 use crate::error::Error;
-use crate::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
-use crate::interior_point::{self, Duals, MapRows, Problem, WarmStart};
-use crate::raster::{self, Ego, Mode, Obstacles};
-use crate::search::{MoveSet, SearchParams, Status};
-
-fn raise(py: Python<'_>, class: &str, message: String) -> PyErr {
-    let class = py.import("fsto.errors").and_then(|module| module.getattr(class)).and_then(|c| Ok(c.cast_into::<PyType>()?));
-    match class {
-        Ok(class) => PyErr::from_type(class, message),
-        Err(err) => err,
-    }
-}
-
-fn core_error(py: Python<'_>, err: Error) -> PyErr {
-    let class = match err {
-        Error::InvalidInput { .. } => "InvalidInputError",
-        Error::GridTooLarge { .. } => "GridTooLargeError",
-        Error::StartBlocked { .. } => "StartBlockedError",
-    };
-    raise(py, class, err.to_string())
-}
-
-/// Runs core work without the GIL; a panic becomes `FstoError` instead of crossing into Python.
-fn detached<T: Send>(py: Python<'_>, work: impl FnOnce() -> crate::Result<T> + Send) -> PyResult<T> {
-    match py.detach(|| panic::catch_unwind(AssertUnwindSafe(work))) {
-        Ok(Ok(value)) => Ok(value),
-        Ok(Err(err)) => Err(core_error(py, err)),
-        Err(payload) => {
-            let reason = payload
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
-            Err(raise(py, "FstoError", format!("internal error in the Stage 1 core ({reason}); please report it with the inputs")))
-        }
-    }
-}
-
-/// Copies any array-like of numbers (any dtype, any strides) into an owned row-major buffer.
-fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, AllowTypeChange>, ndim: usize) -> PyResult<(Vec<f64>, Vec<usize>)> {
-    let shape = array.shape().to_vec();
-    if shape.len() != ndim {
-        return Err(core_error(py, Error::invalid(field, format!("must be a {ndim}-D array, got shape {shape:?}"))));
-    }
-    let view = array.as_array();
-    // Element by element through a dynamic-dimension view costs several times a copy, so strided
-    // 2-D and 3-D input goes through ndarray's assign, which walks it with fixed strides.
-    let values = match view.as_slice() {
-        Some(contiguous) => contiguous.to_vec(),
-        None => (view.view().into_dimensionality::<Ix2>().ok().map(fixed_stride_copy))
-            .or_else(|| view.view().into_dimensionality::<Ix3>().ok().map(fixed_stride_copy))
-            .unwrap_or_else(|| view.iter().copied().collect()),
-    };
-    Ok((values, shape))
-}
-
-fn fixed_stride_copy<D: Dimension>(view: ArrayView<'_, f64, D>) -> Vec<f64> {
-    let mut copy = Array::zeros(view.raw_dim());
-    copy.assign(&view);
-    copy.into_raw_vec_and_offset().0
-}
+use crate::stage1::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
+use crate::stage1::raster::{self, Ego, Mode, Obstacles};
+use crate::stage1::search::{MoveSet, SearchParams, Status};
 
 fn coords(py: Python<'_>, axis: Axis) -> Bound<'_, PyArray1<f64>> {
     PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
 }
+
 
 /// The x-y-t grid: nodes at both ends of every range, steps no coarser than the resolution given.
 #[pyclass(name = "Grid", module = "fsto._core", frozen, eq)]
@@ -379,14 +317,9 @@ fn search(
 ) -> PyResult<PySearchResult> {
     let occupancy = &occupancy.get().inner;
     let moves = moves.inner.clone();
-    let time_limit = match time_limit_s {
-        Some(seconds) if !(seconds >= 0.0 && seconds.is_finite()) => {
-            return Err(core_error(py, Error::invalid("time_limit_s", format!("must be a finite number >= 0, got {seconds}"))));
-        }
-        limit => limit.map(Duration::from_secs_f64),
-    };
+    let time_limit = time_limit(py, "time_limit_s", time_limit_s)?;
     let params = SearchParams { goal_weight, max_expansions, start_layer, start_moves, time_limit };
-    let outcome = detached(py, || crate::search::search(occupancy, &moves, start, goal, &params))?;
+    let outcome = detached(py, || crate::stage1::search::search(occupancy, &moves, start, goal, &params))?;
     let grid = occupancy.grid();
     let path = &outcome.path;
     let coords = |f: &dyn Fn(&[usize; 3]) -> f64| PyArray1::from_iter(py, path.iter().map(f)).unbind();
@@ -409,98 +342,8 @@ fn search(
     })
 }
 
-/// The Riccati solver's slacks and multipliers at a solution, for a later solve to start from.
-#[pyclass(name = "SolverDuals", module = "fsto._core", frozen)]
-pub struct PySolverDuals {
-    inner: Duals,
-}
 
-/// `(status, iterations, cost, states, controls, duals)` of a Stage 2 solve.
-type TrajectorySolution<'py> = (&'static str, usize, f64, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, PySolverDuals);
-
-/// Solves Stage 2's problem by the Riccati interior-point method from the guess `states`
-/// ((elements + 1) x 5) and `controls` (elements x 2). Obstacle `positions` are (nodes, obstacles, 2),
-/// `distances` (nodes, discs, obstacles); the terminal ones the same over their samples. Returns
-/// `(status, iterations, cost, states, controls, duals)`, status one of "converged", "acceptable", "max_iterations",
-/// "deadline" and "stalled".
-#[pyfunction]
-#[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (states, controls, *, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, max_iterations, tolerance, mu_init, time_limit_s = None, warm = None))]
-fn solve_trajectory<'py>(
-    py: Python<'py>,
-    states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    controls: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    step: f64,
-    wheelbase: f64,
-    scheme: &str,
-    substeps: usize,
-    start: [f64; 7],
-    target: [f64; 5],
-    v_max: f64,
-    phi_max: f64,
-    a_max: f64,
-    omega_max: f64,
-    disc_offsets: Vec<f64>,
-    centre_offset: f64,
-    map: Option<[f64; 4]>,
-    map_slacked: bool,
-    positions: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    distances: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    terminal_positions: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    terminal_distances: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    regularization: f64,
-    slack_penalty: Option<f64>,
-    max_iterations: usize,
-    tolerance: f64,
-    mu_init: f64,
-    time_limit_s: Option<f64>,
-    warm: Option<(PyRef<'py, PySolverDuals>, usize)>,
-) -> PyResult<TrajectorySolution<'py>> {
-    let (states, state_shape) = owned(py, "states", &states, 2)?;
-    let (controls, _) = owned(py, "controls", &controls, 2)?;
-    let (positions, position_shape) = owned(py, "positions", &positions, 3)?;
-    let (distances, _) = owned(py, "distances", &distances, 3)?;
-    let (terminal_positions, _) = owned(py, "terminal_positions", &terminal_positions, 3)?;
-    let (terminal_distances, _) = owned(py, "terminal_distances", &terminal_distances, 3)?;
-    let elements = state_shape[0].saturating_sub(1);
-    let deadline = match time_limit_s {
-        Some(seconds) if !(seconds >= 0.0 && seconds.is_finite()) => {
-            return Err(core_error(py, Error::invalid("time_limit_s", format!("must be a finite number >= 0, got {seconds}"))));
-        }
-        limit => limit.map(|seconds| Instant::now() + Duration::from_secs_f64(seconds)),
-    };
-    let scheme = match scheme {
-        "euler" => Scheme::Euler,
-        "rk4" => Scheme::Rk4 { substeps },
-        other => return Err(core_error(py, Error::invalid("scheme", format!("must be 'rk4' or 'euler', got {other:?}")))),
-    };
-    let map = map.map(|area| MapRows { area, slacked: map_slacked });
-    let problem = Problem {
-        elements, step, wheelbase, scheme, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map,
-        obstacles: position_shape[1], positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty,
-    };
-    let settings = interior_point::Settings { max_iterations, tolerance, mu_init, deadline };
-    // The duals are copied too: the solve runs without the GIL.
-    let warm = warm.map(|(duals, shift)| (duals.inner.clone(), shift));
-    let solution = detached(py, move || {
-        let warm = warm.as_ref().map(|(duals, shift)| WarmStart { duals, shift: *shift });
-        interior_point::solve(&problem, &states, &controls, &settings, warm)
-    })?;
-    let status = match solution.status {
-        interior_point::Status::Converged => "converged",
-        interior_point::Status::Acceptable => "acceptable",
-        interior_point::Status::MaxIterations => "max_iterations",
-        interior_point::Status::Deadline => "deadline",
-        interior_point::Status::Stalled => "stalled",
-    };
-    let states = Array2::from_shape_vec((elements + 1, interior_point::NX), solution.states).map_err(|err| raise(py, "FstoError", err.to_string()))?;
-    let controls = Array2::from_shape_vec((elements, 2), solution.controls).map_err(|err| raise(py, "FstoError", err.to_string()))?;
-    Ok((status, solution.iterations, solution.cost, states.into_pyarray(py), controls.into_pyarray(py), PySolverDuals { inner: solution.duals }))
-}
-
-#[pymodule]
-#[pyo3(name = "_core")]
-fn core_module(module: &Bound<'_, PyModule>) -> PyResult<()> {
+pub(super) fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("DEFAULT_MAX_MEMORY_BYTES", DEFAULT_MAX_MEMORY_BYTES)?;
     module.add("DEFAULT_GOAL_WEIGHT", SearchParams::default().goal_weight)?;
     module.add_class::<PyGrid>()?;
@@ -508,9 +351,7 @@ fn core_module(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyOccupancy>()?;
     module.add_class::<PySearchStatus>()?;
     module.add_class::<PySearchResult>()?;
-    module.add_class::<PySolverDuals>()?;
     module.add_function(wrap_pyfunction!(rasterize, module)?)?;
     module.add_function(wrap_pyfunction!(search, module)?)?;
-    module.add_function(wrap_pyfunction!(solve_trajectory, module)?)?;
     Ok(())
 }

@@ -22,7 +22,7 @@
 use std::cell::Cell;
 use std::time::Instant;
 
-use crate::grid::{Grid, Occupancy};
+use crate::stage1::grid::{Grid, Occupancy};
 
 /// Grids up to this many nodes are swept before the search.
 pub const SWEEP_UP_TO: usize = 1 << 16;

@@ -4,7 +4,7 @@
 //! 401 x 101 x 401 bench), and arrays spanning the grid then cost a page fault for nearly every
 //! node touched: 12 ms of a 15 ms search, serialized between threads by the kernel. Large grids
 //! therefore start with a hash map, which moves into the arrays once it holds a 64th of the nodes,
-//! so that memory stays within [`crate::grid::SEARCH_BYTES_PER_NODE`] per node.
+//! so that memory stays within [`crate::stage1::grid::SEARCH_BYTES_PER_NODE`] per node.
 
 use std::collections::HashMap;
 use std::hash::BuildHasherDefault;

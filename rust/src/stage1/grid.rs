@@ -1,7 +1,7 @@
 //! The uniform x-y-t grid and its flat bit-grid occupancy.
 
 use crate::error::{finite, positive, Error, Result};
-use crate::heuristic::{sweep_cells, SWEEP_BORDER, SWEEP_UP_TO};
+use crate::stage1::heuristic::{sweep_cells, SWEEP_BORDER, SWEEP_UP_TO};
 
 /// Bytes of search state per node: one byte for the parent move and closed flag, eight for g,
 /// and on large grids up to one more for the hash map the search starts with (`visits`).

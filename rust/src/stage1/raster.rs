@@ -16,7 +16,7 @@
 use nalgebra::Vector2;
 
 use crate::error::{finite, Error, Result};
-use crate::grid::{Cone, Grid, Occupancy};
+use crate::stage1::grid::{Cone, Grid, Occupancy};
 
 type Point = Vector2<f64>;
 
@@ -540,7 +540,7 @@ fn outer_tangents((c0, r0): (Point, f64), (c1, r1): (Point, f64)) -> [Option<(Po
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::DEFAULT_MAX_MEMORY_BYTES;
+    use crate::stage1::grid::DEFAULT_MAX_MEMORY_BYTES;
 
     fn grid() -> Grid {
         Grid::new(0.0, 40.0, 0.0, 10.0, 40.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap()

@@ -22,7 +22,7 @@ use std::ops::{Add, AddAssign, Mul};
 use nalgebra::{SMatrix, SVector};
 
 use crate::error::{Error, Result};
-use crate::jet::Jet;
+use crate::stage2::jet::Jet;
 
 pub const NX: usize = 5;
 
