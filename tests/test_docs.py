@@ -14,7 +14,7 @@ README = Path(__file__).parents[1] / "README.md"
 
 
 # By module path: the package root exports a function named ``verify`` too.
-MODULES = ["fsto.planner", "fsto.verify", "fsto.model", "fsto.replan"]
+MODULES = ["fsto.planner.pipeline", "fsto.verify", "fsto.model", "fsto.replan", "fsto.result"]
 
 
 def module(name: str) -> ModuleType:
@@ -29,7 +29,7 @@ def test_docstring_examples(name: str) -> None:
 
 def test_planner_and_verifier_have_examples() -> None:
     finder = doctest.DocTestFinder()
-    assert sum(len(t.examples) for t in finder.find(module("fsto.planner"))) >= 8
+    assert sum(len(t.examples) for t in finder.find(module("fsto.planner.pipeline"))) >= 8
     assert sum(len(t.examples) for t in finder.find(module("fsto.verify"))) >= 4
 
 

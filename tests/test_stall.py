@@ -16,7 +16,7 @@ import pytest
 
 from fsto import OcpSettings, Planner, PlannerSettings, PlanStatus
 from fsto.ocp import ProblemShape, TrajectoryProblem
-from fsto.planner import STALLED_NICENESS
+from fsto.planner.watchdog import STALLED_NICENESS
 from fsto.scenarios import paper_example
 
 HERE = Path(__file__).parent

@@ -2,6 +2,7 @@
 moving obstacles whose future paths are known."""
 
 from fsto._core import (
+    __version__,
     DEFAULT_GOAL_WEIGHT,
     DEFAULT_MAX_MEMORY_BYTES,
     Grid,
@@ -30,11 +31,12 @@ from fsto.model import (
 from fsto.ocp import OcpSettings
 from fsto.planner import Planner, PlannerSettings, plan
 from fsto.replan import Cycle, PredictionNoise, Replanner, ReplanSettings, Simulation
-from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage2Report, Trajectory
+from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage1Status, Stage2Report, Stage2Status, Trajectory
 from fsto.rough import SearchSettings
 from fsto.verify import Tolerances, Verification, verify
 
 __all__ = [
+    "__version__",
     "Cycle",
     "PredictionNoise",
     "Replanner",
@@ -50,7 +52,9 @@ __all__ = [
     "SearchSettings",
     "SolverError",
     "Stage1Report",
+    "Stage1Status",
     "Stage2Report",
+    "Stage2Status",
     "Tolerances",
     "Trajectory",
     "Verification",

@@ -19,7 +19,7 @@ __all__ = [
     "Stage2Options",
     "Stage2Problem",
     "Stage2Solution",
-    "Stage2Status",
+    "SolverStatus",
     "__version__",
     "rasterize",
     "search",
@@ -160,14 +160,14 @@ def search(
     time_limit_s: float | None = None,
 ) -> SearchResult: ...
 @final
-class Stage2Status:
+class SolverStatus:
     """How a Stage 2 solve ended."""
 
-    CONVERGED: ClassVar[Stage2Status]
-    ACCEPTABLE: ClassVar[Stage2Status]
-    MAX_ITERATIONS: ClassVar[Stage2Status]
-    DEADLINE: ClassVar[Stage2Status]
-    STALLED: ClassVar[Stage2Status]
+    CONVERGED: ClassVar[SolverStatus]
+    ACCEPTABLE: ClassVar[SolverStatus]
+    MAX_ITERATIONS: ClassVar[SolverStatus]
+    DEADLINE: ClassVar[SolverStatus]
+    STALLED: ClassVar[SolverStatus]
     @property
     def value(self) -> str: ...
     @property
@@ -222,7 +222,7 @@ class Stage2Options:
 
 @final
 class Stage2Solution:
-    status: Stage2Status
+    status: SolverStatus
     iterations: int
     cost: float
     states: npt.NDArray[np.float64]

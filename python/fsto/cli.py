@@ -46,11 +46,11 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     s1, s2 = result.stage1, result.stage2
     retried = f"; the last of {s1.retries + 1} runs, {result.time_s * 1e3:.1f} ms in all" if s1.retries else ""
     held = ", holding at the start through an obstacle there" if s1.hold else ""
-    lines.append(f"stage 1: {s1.status} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded){held}{retried}")
+    lines.append(f"stage 1: {s1.status.value} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded){held}{retried}")
     if s2.status != "skipped":
         built = f", of which {s2.build_time_s * 1e3:.0f} ms building the solver" if s2.build_time_s else ""
         lines.append(
-            f"stage 2: {s2.status} ({s2.solver}: {s2.return_status}) after {s2.iterations} iterations on {s2.elements} elements "
+            f"stage 2: {s2.status.value} ({s2.solver}: {s2.return_status}) after {s2.iterations} iterations on {s2.elements} elements "
             f"in {s2.time_s * 1e3:.1f} ms{built}"
         )
     if result.trajectory is not None:

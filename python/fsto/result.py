@@ -29,13 +29,44 @@ FORMAT_1 = "fsto.result/1"
 
 
 class PlanStatus(str, Enum):
+    """How a plan ended (the CLI's exit codes follow it)."""
+
+    #: A verified trajectory: a motion the vehicle can drive that keeps clear at every instant.
     SUCCESS = "success"
+    #: Stage 1 found no rough path, or the start is blocked.
     SEARCH_FAILED = "search_failed"
+    #: The optimal control problem did not converge.
     NLP_FAILED = "nlp_failed"
+    #: Stage 2 converged, but the verifier rejects the trajectory.
     VERIFICATION_FAILED = "verification_failed"
+    #: The time budget ran out.
     DEADLINE = "deadline"
-    # Proved before solving (fsto.reach): no trajectory from the start meets the constraints.
+    #: Proved before solving (:mod:`fsto.reach`): no plan can pass the verifier.
     INFEASIBLE = "infeasible"
+
+
+class Stage1Status(str, Enum):
+    """How Stage 1 ended."""
+
+    FOUND = "found"
+    NO_PATH = "no_path"
+    EXPANSION_LIMIT = "expansion_limit"
+    TIME_LIMIT = "time_limit"
+    START_BLOCKED = "start_blocked"
+    #: No search ran: the warm start came from the straight line or a given guess.
+    SKIPPED = "skipped"
+
+
+class Stage2Status(str, Enum):
+    """How Stage 2 ended."""
+
+    CONVERGED = "converged"
+    NOT_CONVERGED = "not_converged"
+    #: No solver ran: ``return_status`` says which requirement no motion from the start can meet.
+    INFEASIBLE = "infeasible"
+    #: No solver returned in time, and the plan went on without it.
+    STALLED = "stalled"
+    SKIPPED = "skipped"
 
 
 def _frozen_array(values: object) -> FloatArray:
@@ -148,7 +179,7 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class Stage1Report:
-    """``status``: found, no_path, expansion_limit, start_blocked, or skipped (straight-line start).
+    """``status``: how Stage 1 ended (:class:`Stage1Status`).
     ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time. ``retries``: how many times
     the plan ran Stage 1 again, with a longer start wait (``PlannerSettings.retry_waits``), other
     moves (``PlannerSettings.retry_moves``) or for another discretization of Stage 2
@@ -159,7 +190,7 @@ class Stage1Report:
     (``PlannerSettings.retry_hold``), so unlike other rough paths this one may run through an
     obstacle there."""
 
-    status: str
+    status: Stage1Status
     time_s: float
     cpu_s: float = 0.0
     expanded: int = 0
@@ -168,12 +199,14 @@ class Stage1Report:
     mode: str = "swept"
     hold: bool = False
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Stage1Status(self.status))
+
 
 @dataclass(frozen=True)
 class Stage2Report:
-    """``status``: converged, not_converged, infeasible (no solver ran: ``return_status`` says which
-    constraint no motion from the start can meet), stalled (no solver returned in time, and the plan
-    went on without it) or skipped; ``return_status`` is the solver's own word.
+    """``status``: how Stage 2 ended (:class:`Stage2Status`); ``return_status`` is the solver's own
+    word, or the proof of infeasibility.
     ``solver``, ``iterations`` and ``return_status`` are those of the last of ``attempts`` solves
     (the first solver, then its fallbacks until one converges); the times cover all of them.
     ``time_s`` covers the whole stage (warm start, parameters, solve); ``build_time_s`` is the part
@@ -181,7 +214,7 @@ class Stage2Report:
     ``elements``: NE of the discretization the solves ran on (``PlannerSettings.retry_elements``
     may change it from ``OcpSettings.elements``); 0 when no Stage 2 was set up."""
 
-    status: str
+    status: Stage2Status
     time_s: float
     solver: str
     init: str
@@ -193,6 +226,9 @@ class Stage2Report:
     cpu_s: float = 0.0
     attempts: int = 0
     elements: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Stage2Status(self.status))
 
 
 @dataclass(frozen=True)
@@ -220,8 +256,8 @@ class PlanResult:
         return self
 
     def summary(self) -> str:
-        parts = [f"{self.status.value}", f"stage 1 {self.stage1.status} in {self.stage1.time_s * 1e3:.2f} ms"]
-        parts.append(f"stage 2 {self.stage2.status} ({self.stage2.return_status or '-'}) after {self.stage2.iterations} iterations in {self.stage2.time_s * 1e3:.1f} ms")
+        parts = [f"{self.status.value}", f"stage 1 {self.stage1.status.value} in {self.stage1.time_s * 1e3:.2f} ms"]
+        parts.append(f"stage 2 {self.stage2.status.value} ({self.stage2.return_status or '-'}) after {self.stage2.iterations} iterations in {self.stage2.time_s * 1e3:.1f} ms")
         if self.verification is not None and self.verification.failures:
             parts.append("verifier rejects: " + ", ".join(self.verification.failures))
         return "; ".join(parts)

@@ -192,11 +192,18 @@ def clearance_bounds(
     return bounds
 
 
-def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: int, step: float = 0.02) -> list[bool]:
+@dataclass(frozen=True)
+class Blocked:
+    """Stage 1 found no way out of the start; ``reason`` says why."""
+
+    reason: str
+
+
+def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: int, step: float = 0.02) -> list[bool] | Blocked:
     """Checks exactly what the grid would only bound: the wait at the start until layer ``wait``
-    and the first half of each move out of it. Raises :class:`StartBlockedError` when the wait
-    itself is hit (unless ``settings.check_wait`` is off) or no move may leave; returns which
-    moves may leave."""
+    and the first half of each move out of it. Returns which moves may leave, or
+    :class:`Blocked` when the wait itself is hit (unless ``settings.check_wait`` is off) or no
+    move may leave."""
     here, inflation = _start_circle(scenario, settings)
     until = float(grid.ts()[wait])
     checked = wait > 0 and settings.check_wait
@@ -208,13 +215,13 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     if checked:
         still = np.broadcast_to(here, (1, len(waiting), 2))
         if clearance_bounds(scenario, waiting, still, inflation, positions[:, : len(waiting)])[0] < 0.0:
-            raise StartBlockedError(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
+            return Blocked(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
     offsets = np.array([[di * grid.dx, dj * grid.dy] for di, dj in settings.move_set().steps])
     centres = here + half[None, :, None] * offsets[:, None, :]
     bounds = clearance_bounds(scenario, leaving, centres, inflation, positions[:, len(waiting) :])
     allowed = [bool(ok) for ok in bounds >= 0.0]
     if not any(allowed):
-        raise StartBlockedError(f"every move out of the start is hit by an obstacle just after t = {until:g} s")
+        return Blocked(f"every move out of the start is hit by an obstacle just after t = {until:g} s")
     return allowed
 
 
@@ -238,6 +245,14 @@ def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings(), 
     during its wait at the start or every move out of it (with ``check_wait`` off, when no layer
     of the hold lets the vehicle leave). With ``time_limit_s`` the search stops
     with ``TIME_LIMIT`` once that much time has passed since the call."""
+    plan = plan_rough(scenario, settings, time_limit_s)
+    if isinstance(plan, Blocked):
+        raise StartBlockedError(plan.reason)
+    return plan
+
+
+def plan_rough(scenario: Scenario, settings: SearchSettings = SearchSettings(), time_limit_s: float | None = None) -> RoughPlan | Blocked:
+    """:func:`rough_plan`, with a blocked start as a value instead of an exception."""
     began = time.perf_counter()
     start, goal = searched_point(scenario, settings, scenario.start), searched_point(scenario, settings, scenario.goal)
     occupancy = occupancy_of(scenario, settings, reachable_from=start)
@@ -248,25 +263,27 @@ def rough_plan(scenario: Scenario, settings: SearchSettings = SearchSettings(), 
     blocked = ""
     for wait in range(first, last + 1):
         left = None if time_limit_s is None else max(0.0, time_limit_s - (time.perf_counter() - began))
+        # The paper's point mode keeps its own start test; the swept grid's is conservative for
+        # any move at once, so the start is checked exactly, move by move.
+        allowed = start_moves(scenario, settings, grid, wait) if settings.mode == "swept" else None
+        if isinstance(allowed, Blocked):
+            if not settings.check_wait:
+                blocked = allowed.reason
+                continue  # holding through: leave from a later layer
+            if result is None:
+                return allowed
+            break  # waiting longer runs into an obstacle: the last search stands
         try:
-            # The paper's point mode keeps its own start test; the swept grid's is conservative
-            # for any move at once, so the start is checked exactly, move by move.
-            allowed = start_moves(scenario, settings, grid, wait) if settings.mode == "swept" else None
             result = search(
                 occupancy, settings.move_set(), start, goal, goal_weight=settings.goal_weight,
                 max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed, time_limit_s=left,
             )
-        except StartBlockedError as err:
-            if not settings.check_wait:
-                blocked = str(err)
-                continue  # holding through: leave from a later layer
-            if result is None:
-                raise
-            break  # waiting longer runs into an obstacle: the last search stands
+        except StartBlockedError as err:  # the core's own test of the start node (point mode)
+            return Blocked(str(err))
         # Stuck right after the start: an obstacle beside it may pass if the vehicle waits longer.
         if result.found or result.deepest_layer > wait + 1:
             break
     if result is None:
         held = f"from t = {grid.ts()[first]:g} s to {grid.ts()[last]:g} s"
-        raise StartBlockedError(f"holding at the start {held}, the vehicle can leave it from no layer ({blocked})")
+        return Blocked(f"holding at the start {held}, the vehicle can leave it from no layer ({blocked})")
     return RoughPlan(grid, occupancy, result, settings.node_point)

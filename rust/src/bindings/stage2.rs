@@ -20,9 +20,9 @@ pub struct PySolverDuals {
 }
 
 /// How a Stage 2 solve ended.
-#[pyclass(name = "Stage2Status", module = "fsto._core", frozen, eq, eq_int)]
+#[pyclass(name = "SolverStatus", module = "fsto._core", frozen, eq, eq_int)]
 #[derive(Clone, Copy, PartialEq, Eq)]
-pub enum PyStage2Status {
+pub enum PySolverStatus {
     /// The KKT error is below the tolerance.
     #[pyo3(name = "CONVERGED")]
     Converged,
@@ -41,34 +41,34 @@ pub enum PyStage2Status {
 }
 
 #[pymethods]
-impl PyStage2Status {
+impl PySolverStatus {
     /// The status's name in lower case, as results and reports spell it.
     #[getter]
     fn value(&self) -> &'static str {
         match self {
-            PyStage2Status::Converged => "converged",
-            PyStage2Status::Acceptable => "acceptable",
-            PyStage2Status::MaxIterations => "max_iterations",
-            PyStage2Status::Deadline => "deadline",
-            PyStage2Status::Stalled => "stalled",
+            PySolverStatus::Converged => "converged",
+            PySolverStatus::Acceptable => "acceptable",
+            PySolverStatus::MaxIterations => "max_iterations",
+            PySolverStatus::Deadline => "deadline",
+            PySolverStatus::Stalled => "stalled",
         }
     }
 
     /// Whether the solve ended at a solution (converged or acceptable).
     #[getter]
     fn solved(&self) -> bool {
-        matches!(self, PyStage2Status::Converged | PyStage2Status::Acceptable)
+        matches!(self, PySolverStatus::Converged | PySolverStatus::Acceptable)
     }
 }
 
-impl From<Status> for PyStage2Status {
+impl From<Status> for PySolverStatus {
     fn from(status: Status) -> Self {
         match status {
-            Status::Converged => PyStage2Status::Converged,
-            Status::Acceptable => PyStage2Status::Acceptable,
-            Status::MaxIterations => PyStage2Status::MaxIterations,
-            Status::Deadline => PyStage2Status::Deadline,
-            Status::Stalled => PyStage2Status::Stalled,
+            Status::Converged => PySolverStatus::Converged,
+            Status::Acceptable => PySolverStatus::Acceptable,
+            Status::MaxIterations => PySolverStatus::MaxIterations,
+            Status::Deadline => PySolverStatus::Deadline,
+            Status::Stalled => PySolverStatus::Stalled,
         }
     }
 }
@@ -236,7 +236,7 @@ impl PyStage2Problem {
 /// and the duals a later solve may start from.
 #[pyclass(name = "Stage2Solution", module = "fsto._core", frozen, get_all)]
 pub struct PyStage2Solution {
-    status: PyStage2Status,
+    status: PySolverStatus,
     iterations: usize,
     cost: f64,
     states: Py<PyArray2<f64>>,
@@ -246,7 +246,7 @@ pub struct PyStage2Solution {
 
 pub(super) fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PySolverDuals>()?;
-    module.add_class::<PyStage2Status>()?;
+    module.add_class::<PySolverStatus>()?;
     module.add_class::<PyStage2Options>()?;
     module.add_class::<PyStage2Problem>()?;
     module.add_class::<PyStage2Solution>()?;

@@ -1,8 +1,7 @@
 //! What the search remembers of each node it reaches: how it got there and the cost so far.
 //!
-//! A search on a large grid reaches few of its nodes (about 20,000 of 16 million on the
-//! 401 x 101 x 401 bench), and arrays spanning the grid then cost a page fault for nearly every
-//! node touched: 12 ms of a 15 ms search, serialized between threads by the kernel. Large grids
+//! A search on a large grid reaches few of its nodes, and arrays spanning the grid then cost a
+//! page fault for nearly every node touched, serialized between threads by the kernel. Large grids
 //! therefore start with a hash map, which moves into the arrays once it holds a 64th of the nodes,
 //! so that memory stays within [`crate::stage1::grid::SEARCH_BYTES_PER_NODE`] per node.
 

@@ -1,0 +1,168 @@
+"""The planner's strategy as data: the settings, and the ordered list of attempts a plan makes.
+
+A plan runs its attempts in turn (:func:`fsto.planner.pipeline.Planner.plan`). Each attempt makes
+a warm start for Stage 2 (from a rough path of Stage 1, the straight line, or a given guess) and
+runs Stage 2's chain of solves on it, then the verifier. Later attempts run only while the plan
+has not succeeded, and only when their :class:`When` holds; a budget stops the list early. The
+list, in order, with the reason for each:
+
+1. ``warm start`` (only with ``Planner.plan(warm_start=...)``): the given guess, the first solver
+   alone from a small barrier. Ends the plan when it verifies, or proves the problem infeasible.
+2. ``search`` (or ``straight line`` with ``init="straight"``, the paper's competitor, after which
+   nothing else runs): the rough path of Stage 1, with the paper's point test when the swept
+   search finds none (``SearchSettings.point_fallback``): the swept occupancy closes gaps the
+   vehicle can pass, and the rough path is only a warm start.
+3. ``wait N s`` for each of ``retry_waits`` longer than the wait already tried: a vehicle at rest
+   lags a path that leaves early, and the warm start then threads a gap it cannot reach in time.
+4. ``moves omni`` for each of ``retry_moves``: the paper's forward moves never turn back or step
+   aside in place, and a warm start that cannot may lead Stage 2 into an obstacle it cannot leave.
+5. ``N elements`` for each of ``retry_elements`` (plans without a budget only: their solvers have
+   no iteration caps for deadlines): shorter elements need less room between the nodes.
+6. ``hold`` and ``hold on N elements`` (``retry_hold``; also from a start Stage 1 calls blocked):
+   the rough path holds at the start through the first obstacle that reaches the vehicle there,
+   and Stage 2 may back off or edge aside, which no grid path expresses at a start on the map's
+   edge. From a blocked start such a plan stands only where it verifies.
+
+Within each attempt Stage 2 tries the solves of :meth:`fsto.OcpSettings.attempts` in turn until one
+converges: the first solver, the Riccati solver's restart from a larger barrier, then each
+fallback solver. ``docs/benchmarks.md`` gives what each step buys on the Table II cases.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from enum import Enum
+from typing import Literal
+
+from fsto.errors import InvalidInputError
+from fsto.ocp import OcpSettings
+from fsto.rough import SearchSettings
+
+Init = Literal["search", "straight"]
+
+
+class When(str, Enum):
+    """When an attempt runs."""
+
+    #: Only with a warm start given, before every other attempt.
+    WARM = "warm"
+    #: As the plan's first attempt without a warm start (or after a warm start that fell short).
+    FIRST = "first"
+    #: While the plan so far failed in Stage 2 (nlp_failed or verification_failed).
+    STAGE2_FAILED = "stage2_failed"
+    #: While the plan so far failed in Stage 2, or Stage 1 called the start blocked.
+    STAGE2_FAILED_OR_BLOCKED = "stage2_failed_or_blocked"
+
+
+class Rough(str, Enum):
+    """Where an attempt's warm start for Stage 2 comes from."""
+
+    SEARCH = "search"
+    STRAIGHT = "straight"
+    GIVEN = "given"
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One way of planning: its ``label`` (as reports name it), when it runs, where its warm
+    start comes from (``searches``, tried in turn until one finds a path, for a rough path of
+    Stage 1), the Stage 2 chain ``solves`` (tried in turn until one converges), and its
+    conditions: ``wait_s``, a start wait that must be longer than any tried before; ``hold``, the
+    rough path holds at the start through an obstacle there (only where one reaches it, or the
+    start is blocked); ``unbudgeted``, skipped under a budget."""
+
+    label: str
+    when: When
+    rough: Rough
+    solves: tuple[OcpSettings, ...]
+    searches: tuple[SearchSettings, ...] = ()
+    wait_s: float | None = None
+    hold: bool = False
+    unbudgeted: bool = False
+
+    @property
+    def ocp(self) -> OcpSettings:
+        """The discretization every solve of the chain shares: the first's."""
+        return self.solves[0]
+
+
+def _check(name: str, ok: bool, message: str) -> None:
+    if not ok:
+        raise InvalidInputError(f"PlannerSettings.{name}: {message}")
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """What a plan tries, and in which order (the module's list says why).
+
+    ``search`` and ``ocp``: Stage 1 and Stage 2. ``init``: "search" (FSTO: Stage 2 warm-started
+    from Stage 1's rough path) or "straight" (the paper's competitor: from the straight line from
+    start to goal, Stage 1 skipped, no retries). ``retry_waits`` (s): start waits to retry with, each
+    tried only when longer than the wait already tried. ``retry_moves``: move sets to retry with
+    ("forward", "omni"). ``retry_elements``: element counts NE to retry Stage 2 on, with the first
+    solver alone, from the first rough path (plans without a budget only). ``retry_hold``: last,
+    hold at the start through an obstacle that reaches it, on NE and on each of ``retry_elements``.
+    """
+
+    search: SearchSettings = field(default_factory=SearchSettings)
+    ocp: OcpSettings = field(default_factory=OcpSettings)
+    init: Init = "search"
+    retry_waits: tuple[float, ...] = (2.0, 4.0, 6.0, 8.0)
+    retry_moves: tuple[Literal["forward", "omni"], ...] = ("omni",)
+    retry_elements: tuple[int, ...] = (160,)
+    retry_hold: bool = True
+
+    def __post_init__(self) -> None:
+        _check("init", self.init in ("search", "straight"), f"must be 'search' or 'straight', got {self.init!r}")
+        _check(
+            "retry_waits", all(isinstance(w, (int, float)) and math.isfinite(w) and w >= 0 for w in self.retry_waits),
+            f"must be finite seconds >= 0, got {self.retry_waits!r}",
+        )
+        _check("retry_moves", all(moves in ("forward", "omni") for moves in self.retry_moves), f"must name move sets 'forward' or 'omni', got {self.retry_moves!r}")
+        _check(
+            "retry_elements", all(isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in self.retry_elements),
+            f"must be element counts >= 2, got {self.retry_elements!r}",
+        )
+
+    @classmethod
+    def paper(cls, init: Init = "search") -> PlannerSettings:
+        """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
+        only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`, and
+        nothing is retried."""
+        return cls(
+            search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=(),
+            retry_elements=(), retry_hold=False,
+        )
+
+    def element_retries(self) -> list[OcpSettings]:
+        """Stage 2 of the ``retry_elements`` retries: the first solver alone on each other NE."""
+        return [replace(self.ocp, elements=n, fallback=()) for n in self.retry_elements if n != self.ocp.elements]
+
+    def solve_settings(self) -> list[OcpSettings]:
+        """Every discretization and solver a plan may run Stage 2 with."""
+        return [*self.ocp.attempts(), *(solve for ocp in self.element_retries() for solve in ocp.attempts())]
+
+    def strategy(self, warm: bool = False) -> tuple[Attempt, ...]:
+        """The attempts a plan makes, in order (see the module); ``warm``: a warm start is given."""
+        first = self.ocp.attempts()
+        attempts = [Attempt("warm start", When.WARM, Rough.GIVEN, first[:1])] if warm else []
+        if self.init == "straight":
+            return (*attempts, Attempt("straight line", When.FIRST, Rough.STRAIGHT, first))
+        search = self.search
+        searches = (search, replace(search, mode="point")) if search.mode == "swept" and search.point_fallback else (search,)
+        attempts.append(Attempt("search", When.FIRST, Rough.SEARCH, first, searches))
+        failed = When.STAGE2_FAILED
+        attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
+        attempts += [
+            Attempt(f"moves {moves}", failed, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
+            for moves in self.retry_moves if moves != search.moves
+        ]
+        finer = self.element_retries()
+        attempts += [Attempt(f"{ocp.elements} elements", failed, Rough.SEARCH, ocp.attempts(), searches, unbudgeted=True) for ocp in finer]
+        if self.retry_hold:
+            held = tuple(replace(s, check_wait=False) for s in searches)
+            blocked = When.STAGE2_FAILED_OR_BLOCKED
+            attempts.append(Attempt("hold", blocked, Rough.SEARCH, replace(self.ocp, fallback=()).attempts(), held, hold=True))
+            attempts += [Attempt(f"hold on {ocp.elements} elements", blocked, Rough.SEARCH, ocp.attempts(), held, hold=True, unbudgeted=True) for ocp in finer]
+        return tuple(attempts)
