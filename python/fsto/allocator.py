@@ -2,11 +2,10 @@
 
 IPOPT and MUMPS allocate and free work arrays of megabytes on every solve. glibc raises its mmap
 threshold each time such a block is freed, so later ones come from the heap, and the heap keeps
-what fragments: in one process, 500 IPOPT plans of the same 20 scenarios grew the resident set by
-9 MB, while Python's own objects stayed flat.
-Fixed thresholds (what ``MALLOC_MMAP_THRESHOLD_`` and ``MALLOC_TRIM_THRESHOLD_`` set at process
-start) keep large blocks in mmap and return freed heap tops; the same 500 plans then grew it by
-0.5 MB (the README has the figures, ``benches/soak.py`` measures them).
+what fragments: the resident set of a long-running process grows while Python's own objects stay
+flat. Fixed thresholds (what ``MALLOC_MMAP_THRESHOLD_`` and ``MALLOC_TRIM_THRESHOLD_`` set at
+process start) keep large blocks in mmap and return freed heap tops (``benches/soak.py`` measures
+the difference, ``docs/benchmarks.md`` has the figures).
 
 The settings are process-wide: every later allocation of the threshold or more costs an mmap, so
 fsto never applies them on its own.

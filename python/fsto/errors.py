@@ -1,4 +1,7 @@
-"""The exceptions fsto raises. Catch :class:`FstoError` for all of them."""
+"""The exceptions fsto raises (catch :class:`FstoError` for all of them), and the checks that
+raise them for bad settings."""
+
+import math
 
 
 class FstoError(Exception):
@@ -28,3 +31,19 @@ class PlanningFailedError(FstoError):
         super().__init__(message)
         self.status = status
         self.result = result
+
+
+def require(ok: bool, field: str, message: str) -> None:
+    """Raises :class:`InvalidInputError` naming ``field`` (``OcpSettings.elements``) unless ``ok``."""
+    if not ok:
+        raise InvalidInputError(f"{field}: {message}")
+
+
+def is_number(value: object) -> bool:
+    """A finite real number, not a bool."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def is_count(value: object, least: int) -> bool:
+    """An integer (not a bool) of at least ``least``."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= least

@@ -29,7 +29,7 @@ import numpy as np
 
 from fsto._core import SolverDuals, Stage2Options, Stage2Problem
 from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
-from fsto.errors import InvalidInputError, SolverError
+from fsto.errors import InvalidInputError, SolverError, is_count, is_number, require
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration
 
@@ -46,79 +46,66 @@ CollisionRows = Literal["distance", "squared"]
 # iterate puts a disc centre on an obstacle's; on both sides, so the row is exactly |c - o| >= d.
 ROOT_SMOOTHING = 1e-6
 
-# fatrop's initial barrier parameter. Warm starts from a rough path are far from the dynamics, and a
-# larger start keeps the iterates central: on 40 Table II cases per N_obs this cut the median
-# iteration count from 74 to 43 at N_obs = 10 and changed little at N_obs = 1 (21 against 20). With
-# distance rows, 0.1 took the median on 300 cases at N_obs = 10 from 41 to 35 iterations but left
-# more solves at the cap: the Table II bench's plan p99 at N_obs = 10 rose from 299 to 458 ms.
+# fatrop's initial barrier parameter from a rough path: far from the dynamics, a larger start keeps
+# the iterates central.
 FATROP_MU_INIT = 3.0
-# fatrop's initial barrier parameter for warm starts (a previous solution shifted in time). In
-# closed loop on 10 Table II runs at N_obs = 10 (benches/replan_latency.py, 390 replans each), the
-# warm solve ended verified in 93.1 % of the replans from 0.1, 95.4 % from 0.01, 98.7 % from 0.001
-# and 99.2 % from 0.0001, at a median of 31-34 iterations in every case (p90 116, 93, 69, 67 ms),
-# with squared rows. With distance rows, on 30 runs (1170 replans): 96.2 % from 0.01, 99.2 % from
-# 0.001 and 99.7 % from 0.0001, median 22.1 / 24.4 / 23.2 ms, p90 67.4 / 63.0 / 48.9 ms.
-# CasADi's fatrop interface takes primal values only, no multipliers.
+# The initial barrier parameter of a warm start (a previous solution shifted in time), for every
+# solver: near a solution a small one keeps the iterates there. CasADi's fatrop interface takes
+# primal values only, no multipliers.
 WARM_MU_INIT = 0.0001
 # The Riccati solver's initial barrier parameter, and the one it restarts from when the first solve
-# does not converge. Alone on 300 Table II cases at N_obs = 10, from 0.1 the solver verified 285,
-# from 0.03 285 and from 0.01 282, at median 40, 43 and 48 iterations. Of the 32 cases at N_obs =
-# 7-10 of 500 that it left without a verified plan from 0.1, a restart from 0.3, 1, 3 or 10 converged
-# to verified plans in 25 to 27 (10: 27, at a median of 10.8 ms, 51.8 ms at most), fatrop in 30 at
-# a median of 55 ms (434 ms at most).
+# does not converge: a large barrier crosses the slow nonconvex valleys the small one stalls in.
 RICCATI_MU_INIT = 0.1
 RICCATI_RESTART_MU = 10.0
 
 
 @dataclass(frozen=True)
 class OcpSettings:
-    """How Stage 2 discretizes and solves the problem.
+    """How Stage 2 discretizes and solves the problem (``docs/benchmarks.md`` measures the choices).
 
-    Collision rows cover the vehicle's footprint (:meth:`fsto.Vehicle.footprint`): the paper's
-    covering circle, or several discs along the body.
+    Discretization:
 
-    ``elements``: NE of Table I. ``scheme``: how each element's motion is integrated, "rk4" (classical
-    Runge-Kutta in ``substeps`` equal steps; None: the fewest whose error over an element stays
-    below ``integration_tolerance`` metres, :func:`fsto.discretization.substeps_for`; the default
-    6e-5 m leaves to the solver the rest of the 1e-4 m the verifier allows, and gives one substep
-    on Table II's 0.5 s elements) or the paper's "euler", whose nodes the verifier rejects as not a
-    motion the vehicle makes.
-    ``solver``: the interior-point method. "riccati", fsto's own (in
-    Rust: exact Hessian, Newton steps by a Riccati recursion over the elements, a filter line
-    search), is the default: on the Table II cases it verified as often as fatrop at a sixth of
-    the time, and fatrop (CasADi's, which also exploits the stage structure) as often as IPOPT at a
-    third of its time (``benches/plan_latency.py``). "riccati" imposes distance rows only.
-    ``barrier_init``: the Riccati solver's initial barrier parameter; when that solve fails it
-    restarts once from ``restart_barrier`` (None: no restart) before the fallbacks. ``continuous_safety``: raise
-    the distance each node must keep so that the motion between nodes, with the ego linear and the
-    obstacles on their true trajectories, stays clear (off = the paper's node-only constraint (2)).
-    ``safety_margin`` (m) is kept on top of that. ``keep_in_map``: the covering circle's centre G
-    stays inside the map at every node (the paper does not ask for it). ``regularization``: weight of
-    ``h * sum(a^2 + omega^2)`` added to the cost (5); zero in the paper.
+    - ``elements`` (>= 2, default 80): NE of Table I.
+    - ``scheme`` ("rk4", default; or "euler"): how each element's motion is integrated with the
+      controls held. "rk4" is classical Runge-Kutta in ``substeps`` equal steps (None, default:
+      the fewest whose error over an element stays below ``integration_tolerance`` metres,
+      :func:`fsto.discretization.substeps_for`); its nodes are the motion the vehicle makes.
+      "euler" is the paper's first-order step, whose nodes the verifier rejects as not that motion.
+    - ``integration_tolerance`` (m, > 0, default 6e-5): leaves to the solver the rest of the
+      1e-4 m the verifier allows an element; one substep on Table II's 0.5 s elements.
 
-    ``collision_rows``: ``"distance"`` imposes ``|G - o_i| >= d`` as
-    ``sqrt(|G - o_i|^2 + e) - sqrt(d^2 + e) >= 0``, ``"squared"`` as the paper's (2),
-    ``|G - o_i|^2 - d^2 >= 0``: the same set, but the squared rows' gradients grow with the
-    distance, 2 |G - o_i|, up to 80 across the map, while the distance rows' stay 1. On 300 Table II
-    cases at N_obs = 10 (fatrop alone, no retries) distance rows verified 97.0 % against 92.6 %, at a
-    median of 41 against 49 iterations and a p90 of 79 against 172; 0.7 % against 5.4 % reached the
-    300-iteration cap.
+    Rows (the footprint's discs, :meth:`fsto.Vehicle.footprint`, against each obstacle at every node):
 
-    ``elastic``: each stage's collision rows share a slack ``s_k >= 0`` (m; m^2 with squared rows)
-    priced at ``elastic_penalty * sum(s_k)`` in the cost, so that the NLP stays feasible while the
-    iterates pass through obstacles; an exact penalty, so a solution with zero slack solves the hard
-    problem, and any slack left shows up in the verifier as a collision. The last node keeps hard
-    rows. ``fallback``: solvers tried in turn, from the same warm start and with up to
-    ``fallback_iterations`` iterations, when the first does not converge: the cases fatrop leaves
-    are slow valleys that need hundreds of iterations, and IPOPT's adaptive barrier crosses them
-    (30 of 30 such Table II cases, median 0.25 s, against 29 for fatrop allowed 1000 iterations).
+    - ``collision_rows`` ("distance", default; or "squared", the paper's (2)): ``|c - o| >= d`` as
+      ``sqrt(|c - o|^2 + e) - sqrt(d^2 + e) >= 0`` with unit gradients, or as
+      ``|c - o|^2 - d^2 >= 0``, whose gradients grow with the distance and slow the solvers.
+    - ``continuous_safety`` (default on; off: the paper's node-only constraint): each node keeps
+      the distance (:func:`required_distances`) that keeps the motion between nodes clear.
+    - ``safety_margin`` (m, >= 0, default 0.005): kept on top, room for solver tolerances.
+    - ``keep_in_map`` (default on): the body's centre G stays in the map between nodes too.
+    - ``elastic`` (default on) with ``elastic_penalty`` (per metre, > 0, default 1e3): each stage's
+      collision rows share a slack ``s_k >= 0`` priced in the cost, so that the NLP stays feasible
+      while the iterates pass through obstacles; an exact penalty, so a solution with zero slack
+      solves the hard problem, and slack left shows in the verifier. The last node keeps hard rows.
+    - ``terminal_safety`` (s, >= 0, default 0 = off; the paper's Section V.C): braking at ``a_max``
+      from t_f, anywhere within its stopping distance, the vehicle stays ``safety_margin`` clear
+      of every obstacle's predicted motion for that long, checked at ``terminal_samples`` (>= 2,
+      default 21) instants with the obstacles' travel between them accounted for.
+    - ``regularization`` (>= 0, default 0, as the paper): weight of ``h * sum(a^2 + omega^2)`` in
+      the cost (5).
 
-    ``terminal_safety`` (s, 0 = off) addresses the paper's Section V.C: a plan may end where an
-    obstacle runs over the vehicle right after t_f. When on, the vehicle braking at ``a_max`` from
-    t_f, anywhere within its stopping distance, must stay ``safety_margin`` clear of every
-    obstacle's predicted motion for that many seconds more; ``terminal_samples`` instants spread
-    over that window carry the rows, and the obstacles' travel between them is accounted for as
-    between nodes, so the guarantee holds in continuous time.
+    Solvers (:meth:`attempts` gives the chain a plan tries):
+
+    - ``solver`` ("riccati", default; "fatrop" or "ipopt"): the first solve. "riccati" is fsto's
+      own (Rust: exact Hessian, Newton steps by a Riccati recursion over the elements, a filter
+      line search), and imposes distance rows only; fatrop exploits the stage structure too.
+    - ``max_iterations`` (>= 1, default 300) and ``tolerance`` (> 0, default 1e-6) of that solve.
+    - ``barrier_init`` (> 0, default 0.1): the Riccati solver's first barrier parameter;
+      ``restart_barrier`` (> 0 or None, default 10): it restarts once from there when that solve
+      does not converge.
+    - ``fallback`` (solvers, default fatrop then IPOPT): tried in turn from the same warm start,
+      with up to ``fallback_iterations`` (>= 1, default 1000) iterations, while none converged:
+      IPOPT's adaptive barrier crosses the slow valleys the others stall in.
     """
 
     elements: int = 80
@@ -143,34 +130,31 @@ class OcpSettings:
     restart_barrier: float | None = RICCATI_RESTART_MU
 
     def __post_init__(self) -> None:
-        if not isinstance(self.elements, int) or self.elements < 2:
-            raise ValueError(f"elements must be an integer >= 2, got {self.elements!r}")
-        if self.solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
-        if self.substeps is not None and (isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1):
-            raise ValueError(f"substeps must be None or an integer >= 1, got {self.substeps!r}")
-        if not (math.isfinite(self.integration_tolerance) and self.integration_tolerance > 0):
-            raise ValueError(f"integration_tolerance must be finite and > 0, got {self.integration_tolerance}")
+        def check(name: str, ok: bool, expected: str) -> None:
+            require(ok, f"OcpSettings.{name}", f"must be {expected}, got {getattr(self, name)!r}")
+
+        check("elements", is_count(self.elements, 2), "an integer >= 2")
+        check("scheme", self.scheme in SCHEMES, f"one of {SCHEMES}")
+        check("substeps", self.substeps is None or is_count(self.substeps, 1), "None or an integer >= 1")
+        check("integration_tolerance", is_number(self.integration_tolerance) and self.integration_tolerance > 0, "a finite number > 0")
+        check("solver", self.solver in SOLVERS, f"one of {SOLVERS}")
         for name in ("safety_margin", "regularization", "terminal_safety"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be finite and >= 0, got {value}")
-        if self.max_iterations < 1 or self.fallback_iterations < 1 or not self.tolerance > 0:
-            raise ValueError("max_iterations and fallback_iterations must be >= 1 and tolerance > 0")
-        if self.collision_rows not in ("distance", "squared"):
-            raise ValueError(f"collision_rows must be 'distance' or 'squared', got {self.collision_rows!r}")
-        if not all(name in SOLVERS for name in self.fallback):
-            raise ValueError(f"fallback solvers must be among {SOLVERS}, got {self.fallback!r}")
-        if self.collision_rows == "squared" and "riccati" in (self.solver, *self.fallback):
-            raise ValueError("the riccati solver imposes distance collision rows only; use collision_rows='distance' or another solver")
-        if not isinstance(self.terminal_samples, int) or self.terminal_samples < 2:
-            raise ValueError(f"terminal_samples must be an integer >= 2, got {self.terminal_samples!r}")
-        if not (math.isfinite(self.barrier_init) and self.barrier_init > 0) or not (self.restart_barrier is None or (math.isfinite(self.restart_barrier) and self.restart_barrier > 0)):
-            raise ValueError(f"barrier_init and restart_barrier must be finite and > 0, got {self.barrier_init} and {self.restart_barrier}")
-        if not math.isfinite(self.elastic_penalty) or self.elastic_penalty <= 0:
-            raise ValueError(f"elastic_penalty must be finite and > 0, got {self.elastic_penalty}")
+            check(name, is_number(getattr(self, name)) and getattr(self, name) >= 0, "a finite number >= 0")
+        for name in ("continuous_safety", "keep_in_map", "elastic"):
+            check(name, isinstance(getattr(self, name), bool), "True or False")
+        check("max_iterations", is_count(self.max_iterations, 1), "an integer >= 1")
+        check("fallback_iterations", is_count(self.fallback_iterations, 1), "an integer >= 1")
+        check("tolerance", is_number(self.tolerance) and self.tolerance > 0, "a finite number > 0")
+        check("collision_rows", self.collision_rows in ("distance", "squared"), "'distance' or 'squared'")
+        check("fallback", isinstance(self.fallback, tuple) and all(name in SOLVERS for name in self.fallback), f"a tuple of solvers among {SOLVERS}")
+        require(
+            not (self.collision_rows == "squared" and "riccati" in (self.solver, *self.fallback)), "OcpSettings.collision_rows",
+            "the riccati solver imposes distance collision rows only; use collision_rows='distance' or another solver",
+        )
+        check("terminal_samples", is_count(self.terminal_samples, 2), "an integer >= 2")
+        check("barrier_init", is_number(self.barrier_init) and self.barrier_init > 0, "a finite number > 0")
+        check("restart_barrier", self.restart_barrier is None or (is_number(self.restart_barrier) and self.restart_barrier > 0), "None or a finite number > 0")
+        check("elastic_penalty", is_number(self.elastic_penalty) and self.elastic_penalty > 0, "a finite number > 0")
 
     def attempts(self) -> tuple[OcpSettings, ...]:
         """The solves a plan tries in turn: these settings, for the Riccati solver a restart from
@@ -197,8 +181,8 @@ class OcpSettings:
 
 @functools.lru_cache(maxsize=256)
 def _attempts(settings: OcpSettings) -> tuple[OcpSettings, ...]:
-    # Settings are frozen and each plan asks again: building the variants took 0.08 ms of a warm
-    # re-solve at N_obs = 10. Bounded, since a service may make settings on the fly.
+    # Settings are frozen and each plan asks again: cached, and bounded, since a service may make
+    # settings on the fly.
     restart = [replace(settings, barrier_init=settings.restart_barrier)] if settings.solver == "riccati" and settings.restart_barrier is not None else []
     others = dict.fromkeys(solver for solver in settings.fallback if solver != settings.solver)
     return (settings, *restart, *(replace(settings, solver=solver, max_iterations=settings.fallback_iterations) for solver in others))
@@ -647,13 +631,10 @@ def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]
                 "max_iter": shape.max_iterations,
                 "tol": shape.tolerance,
                 "linear_solver": "mumps",
-                # Measured on 40 Table II cases at N_obs = 10: 46 median iterations against 73 for
-                # the monotone default, and 97 % converged against 87 %.
+                # Fewer iterations and more solves converged than the monotone default.
                 "mu_strategy": "adaptive",
                 # MUMPS's work space over its estimate; IPOPT's 1000 % allocates and frees megabytes
-                # per solve, which glibc's heap keeps. 10,000 Table II plans (benches/soak.py) grew
-                # the resident set by 15.3 MB at 100 % against 26.9 MB, with the same outcomes.
-                # IPOPT raises it itself when MUMPS runs short.
+                # per solve, which glibc's heap keeps. IPOPT raises it itself when MUMPS runs short.
                 "mumps_mem_percent": 100,
             }
         }

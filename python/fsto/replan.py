@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from fsto._core import SolverDuals
-from fsto.errors import FstoError, InvalidInputError
+from fsto.errors import FstoError, InvalidInputError, is_count, is_number, require
 from fsto.model import FloatArray, Obstacle, Scenario, Shifted, State
 from fsto.ocp import Guess
 from fsto.planner import Planner, PlannerSettings
@@ -47,8 +47,8 @@ class PredictionNoise:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not math.isfinite(self.speed_sigma) or self.speed_sigma < 0:
-            raise InvalidInputError(f"speed_sigma must be finite and >= 0, got {self.speed_sigma}")
+        require(is_number(self.speed_sigma) and self.speed_sigma >= 0, "PredictionNoise.speed_sigma", f"must be a finite number >= 0, got {self.speed_sigma!r}")
+        require(is_count(self.seed, 0), "PredictionNoise.seed", f"must be an integer >= 0, got {self.seed!r}")
 
 
 @dataclass(frozen=True)
@@ -63,10 +63,11 @@ class ReplanSettings:
     budget_s: float | None = None
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.period) and self.period > 0):
-            raise InvalidInputError(f"period must be a finite number > 0, got {self.period}")
-        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
-            raise InvalidInputError(f"duration must be a finite number > 0, got {self.duration}")
+        require(is_number(self.period) and self.period > 0, "ReplanSettings.period", f"must be a finite number of seconds > 0, got {self.period!r}")
+        for name in ("duration", "budget_s"):
+            value = getattr(self, name)
+            require(value is None or (is_number(value) and value > 0), f"ReplanSettings.{name}", f"must be None or a finite number of seconds > 0, got {value!r}")
+        require(isinstance(self.noise, PredictionNoise), "ReplanSettings.noise", f"must be a PredictionNoise, got {self.noise!r}")
 
 
 @dataclass(frozen=True)

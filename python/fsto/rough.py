@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 
 from fsto._core import DEFAULT_GOAL_WEIGHT, DEFAULT_MAX_MEMORY_BYTES, Grid, MoveSet, Occupancy, SearchResult, rasterize, search
-from fsto.errors import StartBlockedError
+from fsto.errors import StartBlockedError, is_count, is_number, require
 from fsto.model import FloatArray, Scenario, State
 
 
@@ -61,6 +61,24 @@ class SearchSettings:
     max_extra_wait: float = 10.0
     check_wait: bool = True
     point_fallback: bool = True
+
+    def __post_init__(self) -> None:
+        def check(name: str, ok: bool, expected: str) -> None:
+            require(ok, f"SearchSettings.{name}", f"must be {expected}, got {getattr(self, name)!r}")
+
+        for name in ("dx", "dy", "dt"):
+            check(name, is_number(getattr(self, name)) and getattr(self, name) > 0, "a finite number > 0")
+        check("moves", self.moves in ("forward", "omni"), "'forward' or 'omni'")
+        check("mode", self.mode in ("swept", "point"), "'swept' or 'point'")
+        check("goal_weight", is_number(self.goal_weight) and self.goal_weight >= 0, "a finite number >= 0")
+        check("samples_per_step", is_count(self.samples_per_step, 1), "an integer >= 1")
+        check("max_expansions", self.max_expansions is None or is_count(self.max_expansions, 0), "None or an integer >= 0")
+        check("max_memory_bytes", is_count(self.max_memory_bytes, 1), "an integer >= 1")
+        check("node_point", self.node_point in ("centre", "rear_axle"), "'centre' or 'rear_axle'")
+        check("start_wait", self.start_wait is None or is_count(self.start_wait, 0), "None or an integer >= 0 (time layers)")
+        check("max_extra_wait", is_number(self.max_extra_wait) and self.max_extra_wait >= 0, "a finite number >= 0 (s)")
+        for name in ("check_wait", "point_fallback"):
+            check(name, isinstance(getattr(self, name), bool), "True or False")
 
     def move_set(self) -> MoveSet:
         return MoveSet.forward() if self.moves == "forward" else MoveSet.omni()

@@ -33,6 +33,7 @@ from typing import cast
 
 import numpy as np
 
+from fsto.errors import is_count, is_number, require
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration, element_ends, replay, sample_times
 
@@ -57,6 +58,13 @@ class Tolerances:
     clearance: float = 0.0
     sample_step: float = 0.02
     max_samples: int = 20_000
+
+    def __post_init__(self) -> None:
+        for name in ("dynamics", "heading", "drift", "bounds", "boundary", "clearance"):
+            value = getattr(self, name)
+            require(is_number(value) and value >= 0, f"Tolerances.{name}", f"must be a finite number >= 0, got {value!r}")
+        require(is_number(self.sample_step) and self.sample_step > 0, "Tolerances.sample_step", f"must be a finite number > 0, got {self.sample_step!r}")
+        require(is_count(self.max_samples, 1), "Tolerances.max_samples", f"must be an integer >= 1, got {self.max_samples!r}")
 
 
 @dataclass(frozen=True)
