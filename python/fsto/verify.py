@@ -326,7 +326,7 @@ def _beyond(outside: FloatArray, bows: FloatArray) -> float:
     samples are (negative inside), and between two samples the motion strays from its chord by at
     most ``4 bow u (1 - u)`` at the share ``u`` of the interval (``bow``, the bound at its middle)."""
     start, change = outside[:-1], np.diff(outside)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         share = np.clip(0.5 + change / (8.0 * bows), 0.0, 1.0)
     share = np.where(bows > 0.0, share, (change > 0).astype(np.float64))
     return float((start + change * share + 4.0 * bows * share * (1.0 - share)).max())
