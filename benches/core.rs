@@ -127,13 +127,30 @@ fn stage2(c: &mut Criterion) {
         }
         let controls = vec![0.0; 2 * elements];
         let (xs, ys) = (&xs, &ys);
-        let positions = (0..=elements).flat_map(|k| (0..count).flat_map(move |i| [xs[i * (elements + 1) + k], ys[i * (elements + 1) + k]])).collect();
+        let positions =
+            (0..=elements).flat_map(|k| (0..count).flat_map(move |i| [xs[i * (elements + 1) + k], ys[i * (elements + 1) + k]])).collect();
         let distances = (0..=elements).flat_map(|_| radii.iter().map(|r| 2.0 + r + 0.005)).collect();
         let problem = Problem {
-            elements, step: h, wheelbase: 1.414, scheme: Scheme::Rk4 { substeps: 2 }, start: [0.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0], target: [40.0, 5.0, 0.0, 0.0, 0.0],
-            v_max: 1.0, phi_max: 0.35, a_max: 1.0, omega_max: 0.3, disc_offsets: vec![0.707], centre_offset: 0.707, map: Some(MapRows { area: [0.005, 39.995, 0.005, 9.995], slacked: false }),
-            obstacles: count, positions, distances, terminal_positions: Vec::new(), terminal_distances: Vec::new(),
-            regularization: 0.0, slack_penalty: Some(1e3),
+            elements,
+            step: h,
+            wheelbase: 1.414,
+            scheme: Scheme::Rk4 { substeps: 2 },
+            start: [0.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            target: [40.0, 5.0, 0.0, 0.0, 0.0],
+            v_max: 1.0,
+            phi_max: 0.35,
+            a_max: 1.0,
+            omega_max: 0.3,
+            disc_offsets: vec![0.707],
+            centre_offset: 0.707,
+            map: Some(MapRows { area: [0.005, 39.995, 0.005, 9.995], slacked: false }),
+            obstacles: count,
+            positions,
+            distances,
+            terminal_positions: Vec::new(),
+            terminal_distances: Vec::new(),
+            regularization: 0.0,
+            slack_penalty: Some(1e3),
         };
         let options = Options::default();
         // The time per iteration is what compares across changes that move the iteration count.

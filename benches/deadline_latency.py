@@ -45,8 +45,10 @@ def main() -> None:
             safe += result.status is PlanStatus.DEADLINE and result.verification is not None and result.verification.passed
         ms = np.array(times)
         late = int((ms > budget + 5.0).sum())
-        print(f"budget {budget:.0f} ms, {len(ms)} plans: p50 {np.median(ms):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, "
-              f"max {ms.max():.1f} ms, over budget + 5 ms: {late}; {dict(outcomes)}; deadline results with a verified trajectory: {safe}")
+        print(
+            f"budget {budget:.0f} ms, {len(ms)} plans: p50 {np.median(ms):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, "
+            f"max {ms.max():.1f} ms, over budget + 5 ms: {late}; {dict(outcomes)}; deadline results with a verified trajectory: {safe}"
+        )
 
 
 if __name__ == "__main__":

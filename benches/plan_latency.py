@@ -30,8 +30,10 @@ def build_in_fresh_process(solver: str) -> None:
     if solver == "riccati":
         print(f"  riccati: nothing to build ({problem.build_time_s * 1e3:.2f} ms)")
         return
-    print(f"  {solver}: build {problem.build_time_s * 1e3:.0f} ms ({problem.n_variables} variables, "
-          f"{problem.n_rows} constraints; import to built {time.perf_counter() - began:.2f} s after import)")
+    print(
+        f"  {solver}: build {problem.build_time_s * 1e3:.0f} ms ({problem.n_variables} variables, "
+        f"{problem.n_rows} constraints; import to built {time.perf_counter() - began:.2f} s after import)"
+    )
 
 
 def main() -> None:
@@ -49,8 +51,10 @@ def main() -> None:
     print("solver build, N_obs = 10, NE = 80, each in a fresh interpreter:")
     for solver in args.solvers:
         subprocess.run([sys.executable, __file__, "--build-only", solver], check=True)
-    print(f"\n{'N_obs':>5} {'solver':>7} {'cases':>5} {'s1 ok':>5} {'s2 ok|s1':>9} {'s2 median':>9} {'s2 p99':>8} "
-          f"{'s2 max':>8} {'plan median':>11} {'plan p99':>8} {'iters med':>9}  outcomes (times in ms)")
+    print(
+        f"\n{'N_obs':>5} {'solver':>7} {'cases':>5} {'s1 ok':>5} {'s2 ok|s1':>9} {'s2 median':>9} {'s2 p99':>8} "
+        f"{'s2 max':>8} {'plan median':>11} {'plan p99':>8} {'iters med':>9}  outcomes (times in ms)"
+    )
     for n in args.obstacles:
         for solver in args.solvers:
             ocp = OcpSettings(solver=solver) if args.fallback else OcpSettings(solver=solver, fallback=(), restart_barrier=None)
@@ -67,9 +71,11 @@ def main() -> None:
             ms, plan_ms = np.array(times), np.array(totals)
             reached = len(times)
             success = outcomes[PlanStatus.SUCCESS.value] / max(reached, 1)
-            print(f"{n:>5} {solver:>7} {args.cases:>5} {reached:>5} {success:>9.1%} {np.median(ms):>9.1f} "
-                  f"{np.percentile(ms, 99):>8.1f} {ms.max():>8.1f} {np.median(plan_ms):>11.1f} {np.percentile(plan_ms, 99):>8.1f} "
-                  f"{np.median(iterations):>9.0f}  {dict(outcomes)}")
+            print(
+                f"{n:>5} {solver:>7} {args.cases:>5} {reached:>5} {success:>9.1%} {np.median(ms):>9.1f} "
+                f"{np.percentile(ms, 99):>8.1f} {ms.max():>8.1f} {np.median(plan_ms):>11.1f} {np.percentile(plan_ms, 99):>8.1f} "
+                f"{np.median(iterations):>9.0f}  {dict(outcomes)}"
+            )
 
 
 if __name__ == "__main__":

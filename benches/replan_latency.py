@@ -28,8 +28,11 @@ def main() -> None:
     parser.add_argument("--period", type=float, default=1.0)
     parser.add_argument("--noise", type=float, default=0.0, help="prediction noise, m/s (PredictionNoise.speed_sigma)")
     args = parser.parse_args()
-    print(f"{'N_obs':>5} {'runs':>4} {'safe':>5} {'cycles':>6} {'warm ok':>7} {'warm med':>8} {'warm p90':>8} {'warm p99':>8} "
-          f"{'warm iters':>10} {'warm S2 med':>11} {'warm solve med':>14} {'fallback med':>12} {'cold med':>8} {'cold iters':>10}  (times in ms)")
+    print(
+        f"{'N_obs':>5} {'runs':>4} {'safe':>5} {'cycles':>6} {'warm ok':>7} {'warm med':>8} {'warm p90':>8} {'warm p99':>8} "
+        f"{'warm iters':>10} {'warm S2 med':>11} {'warm solve med':>14} {'fallback med':>12} {'cold med':>8} "
+        f"{'cold iters':>10}  (times in ms)"
+    )
     for n in args.obstacles:
         warm: list[float] = []
         fallback: list[float] = []
@@ -52,10 +55,12 @@ def main() -> None:
                     warm_stage2.append(cycle.plan.stage2.time_s * 1e3)
                     warm_solve.append(cycle.plan.stage2.solve_time_s * 1e3)
         w = np.array(warm)
-        print(f"{n:>5} {args.cases:>4} {safe:>5} {cycles:>6} {len(w) / max(cycles, 1):>7.1%} {np.median(w):>8.1f} "
-              f"{np.percentile(w, 90):>8.1f} {np.percentile(w, 99):>8.1f} {np.median(warm_iterations):>10.0f} "
-              f"{np.median(warm_stage2):>11.2f} {np.median(warm_solve):>14.2f} "
-              f"{np.median(fallback) if fallback else float('nan'):>12.1f} {np.median(cold):>8.1f} {np.median(cold_iterations):>10.0f}")
+        print(
+            f"{n:>5} {args.cases:>4} {safe:>5} {cycles:>6} {len(w) / max(cycles, 1):>7.1%} {np.median(w):>8.1f} "
+            f"{np.percentile(w, 90):>8.1f} {np.percentile(w, 99):>8.1f} {np.median(warm_iterations):>10.0f} "
+            f"{np.median(warm_stage2):>11.2f} {np.median(warm_solve):>14.2f} "
+            f"{np.median(fallback) if fallback else float('nan'):>12.1f} {np.median(cold):>8.1f} {np.median(cold_iterations):>10.0f}"
+        )
 
 
 if __name__ == "__main__":

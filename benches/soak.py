@@ -77,9 +77,12 @@ def main() -> None:
     (after, blocks_after), elapsed = readings[-1], time.perf_counter() - began
     print("RSS after each tenth (MB): " + " ".join(f"{r:.1f}" for r, _ in readings))
     print("Python blocks after each tenth: " + " ".join(str(b) for _, b in readings))
-    print(f"{args.plans} plans on {args.threads} thread(s) after {args.warm_up} warm-up plans{' (malloc_trim)' if trim else ''}{' (tuned allocator)' if args.tune_allocator else ''}: "
-          f"{elapsed:.0f} s, RSS {before:.1f} MB -> {after:.1f} MB (drift {after - before:+.1f} MB), Python blocks "
-          f"{blocks_before} -> {blocks_after}; outcomes {dict(outcomes)}")
+    print(
+        f"{args.plans} plans on {args.threads} thread(s) after {args.warm_up} warm-up plans"
+        f"{' (malloc_trim)' if trim else ''}{' (tuned allocator)' if args.tune_allocator else ''}: "
+        f"{elapsed:.0f} s, RSS {before:.1f} MB -> {after:.1f} MB (drift {after - before:+.1f} MB), Python blocks "
+        f"{blocks_before} -> {blocks_after}; outcomes {dict(outcomes)}"
+    )
 
 
 if __name__ == "__main__":

@@ -21,10 +21,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
 
-import fsto  # noqa: E402
-import reference  # noqa: E402
-from fsto.rough import SearchSettings, obstacle_samples, rough_plan  # noqa: E402
-from fsto.scenarios import table2_case  # noqa: E402
+import fsto
+import reference
+from fsto.rough import SearchSettings, obstacle_samples, rough_plan
+from fsto.scenarios import table2_case
 
 
 def stage1(scenario: fsto.model.Scenario, settings: SearchSettings) -> fsto.SearchResult | None:
@@ -43,9 +43,7 @@ def large_scenario(seed: int) -> fsto.model.Scenario:
         fsto.model.Obstacle(o.radius, fsto.model.Bezier(o.trajectory.points * scale, 400.0))  # type: ignore[union-attr]
         for o in scenario.obstacles
     )
-    return fsto.model.Scenario(
-        fsto.model.MapBounds(0, 400, 0, 100), 400.0, fsto.model.State(0, 50), fsto.model.State(400, 50), obstacles
-    )
+    return fsto.model.Scenario(fsto.model.MapBounds(0, 400, 0, 100), 400.0, fsto.model.State(0, 50), fsto.model.State(400, 50), obstacles)
 
 
 def large_grid() -> None:
@@ -57,9 +55,11 @@ def large_grid() -> None:
     occupancy, result = plan.occupancy, plan.result
     elapsed = time.perf_counter() - began
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(f"large grid {occupancy.grid.nx} x {occupancy.grid.ny} x {occupancy.grid.nt}: {elapsed * 1e3:.1f} ms "
-          f"({result.status}, {result.expanded} expanded), peak RSS {peak / 1024:.1f} MB "
-          f"(+{(peak - before) / 1024:.1f} MB over the interpreter with numpy and fsto loaded)")
+    print(
+        f"large grid {occupancy.grid.nx} x {occupancy.grid.ny} x {occupancy.grid.nt}: {elapsed * 1e3:.1f} ms "
+        f"({result.status}, {result.expanded} expanded), peak RSS {peak / 1024:.1f} MB "
+        f"(+{(peak - before) / 1024:.1f} MB over the interpreter with numpy and fsto loaded)"
+    )
 
 
 def main() -> None:
@@ -80,12 +80,22 @@ def main() -> None:
     forward = fsto.MoveSet.forward()
     samples = [obstacle_samples(scenario, grid, settings.samples_per_step) for scenario in scenarios]
 
-    def core(scenario: fsto.model.Scenario, sample: tuple[np.ndarray, np.ndarray, list[float]],
-             reachable_from: tuple[float, float] | None) -> tuple[float, fsto.SearchResult | None]:
+    def core(
+        scenario: fsto.model.Scenario, sample: tuple[np.ndarray, np.ndarray, list[float]], reachable_from: tuple[float, float] | None
+    ) -> tuple[float, fsto.SearchResult | None]:
         t, positions, radii = sample
         began = time.perf_counter()
-        occupancy = fsto.rasterize(grid, t, positions[..., 0], positions[..., 1], radii, ego_radius=2.0,
-                                   ego_offset=scenario.vehicle.centre_offset, moves=forward, reachable_from=reachable_from)
+        occupancy = fsto.rasterize(
+            grid,
+            t,
+            positions[..., 0],
+            positions[..., 1],
+            radii,
+            ego_radius=2.0,
+            ego_offset=scenario.vehicle.centre_offset,
+            moves=forward,
+            reachable_from=reachable_from,
+        )
         try:
             result = fsto.search(occupancy, forward, (0.0, 5.0), (40.0, 5.0))
         except fsto.StartBlockedError:
@@ -108,11 +118,15 @@ def main() -> None:
             results.append(result)
         for when, values in (("after Stage 1", after_stage1), ("back to back", back_to_back)):
             ms = np.array(values) * 1e3
-            print(f"rasterize ({label}) + search calls {when}, paper grid, {args.obstacles} obstacles, {args.cases} cases: "
-                  f"median {np.median(ms):.4f} ms, p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms")
+            print(
+                f"rasterize ({label}) + search calls {when}, paper grid, {args.obstacles} obstacles, {args.cases} cases: "
+                f"median {np.median(ms):.4f} ms, p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms"
+            )
     ms = np.array(full_times) * 1e3
-    print(f"scenario to path (with sampling), paper grid, {args.obstacles} obstacles, {len(ms)} runs: median {np.median(ms):.4f} ms, "
-          f"p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms")
+    print(
+        f"scenario to path (with sampling), paper grid, {args.obstacles} obstacles, {len(ms)} runs: median {np.median(ms):.4f} ms, "
+        f"p99 {np.percentile(ms, 99):.4f} ms, max {ms.max():.4f} ms"
+    )
     found = sum(result is not None and result.found for result in results[: args.cases])
     blocked = sum(result is None for result in results[: args.cases])
     print(f"found {found}, start blocked {blocked} of {args.cases}")
@@ -124,8 +138,15 @@ def main() -> None:
         t, positions, radii = sample
         began = time.perf_counter()
         occupied = reference.rasterize(
-            ref_grid, t.tolist(), positions[..., 0].tolist(), positions[..., 1].tolist(), radii,
-            scenario.vehicle.radius, scenario.vehicle.centre_offset, math.sqrt(2.0), "swept",
+            ref_grid,
+            t.tolist(),
+            positions[..., 0].tolist(),
+            positions[..., 1].tolist(),
+            radii,
+            scenario.vehicle.radius,
+            scenario.vehicle.centre_offset,
+            math.sqrt(2.0),
+            "swept",
         )
         if not occupied[0, 5, 0]:
             reference.search(ref_grid, occupied, moves, (0.0, 5.0), (40.0, 5.0), fsto.DEFAULT_GOAL_WEIGHT)
@@ -134,9 +155,11 @@ def main() -> None:
         fast_times.append(core(scenario, sample, (0.0, 5.0))[0])
         warm_times.append(core(scenario, sample, (0.0, 5.0))[0])
     warm = np.median(warm_times)
-    print(f"pure-Python reference on {args.reference_cases} of the cases: median {np.median(ref_times) * 1e3:.1f} ms; "
-          f"fsto on the same cases {warm * 1e3:.4f} ms back to back ({np.median(ref_times) / warm:.0f}x faster), "
-          f"{np.median(fast_times) * 1e3:.4f} ms right after each reference run ({np.median(ref_times) / np.median(fast_times):.0f}x)")
+    print(
+        f"pure-Python reference on {args.reference_cases} of the cases: median {np.median(ref_times) * 1e3:.1f} ms; "
+        f"fsto on the same cases {warm * 1e3:.4f} ms back to back ({np.median(ref_times) / warm:.0f}x faster), "
+        f"{np.median(fast_times) * 1e3:.4f} ms right after each reference run ({np.median(ref_times) / np.median(fast_times):.0f}x)"
+    )
     subprocess.run([sys.executable, __file__, "--large-only"], check=True)
     released_gil()
 
@@ -168,6 +191,7 @@ def released_gil() -> None:
     with the GIL released around the Rust work, the threads take about half the time. The same
     measurement of SHA-256 over 64 MiB (hashlib releases the GIL too) shows what the machine's two
     cores give a job that shares nothing."""
+
     def stage1_job(seed: int) -> Callable[[], None]:
         big = large_scenario(seed)
         grid = fsto.Grid(0, 400, 0, 100, 400, 1, 1, 1)
@@ -182,11 +206,15 @@ def released_gil() -> None:
         return run
 
     data = bytes(64 << 20)
-    for label, jobs in (("large-grid rasterize + search, 20 calls a thread", [stage1_job(1), stage1_job(2)]),
-                        ("sha256 of 64 MiB, twice a thread", [lambda: [hashlib.sha256(data).digest() for _ in range(2)]] * 2)):
+    for label, jobs in (
+        ("large-grid rasterize + search, 20 calls a thread", [stage1_job(1), stage1_job(2)]),
+        ("sha256 of 64 MiB, twice a thread", [lambda: [hashlib.sha256(data).digest() for _ in range(2)]] * 2),
+    ):
         sequential, parallel, ratio = two_thread_ratio(jobs)
-        print(f"two threads, {label}: sequential {sequential * 1e3:.1f} ms, two threads {parallel * 1e3:.1f} ms "
-              f"(median ratio of 7 runs {ratio:.2f})")
+        print(
+            f"two threads, {label}: sequential {sequential * 1e3:.1f} ms, two threads {parallel * 1e3:.1f} ms "
+            f"(median ratio of 7 runs {ratio:.2f})"
+        )
 
 
 if __name__ == "__main__":

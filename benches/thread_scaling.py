@@ -42,7 +42,10 @@ def main() -> None:
             list(pool.map(planner.plan, cases))
             shared = time.perf_counter() - started
         ratios.append(shared / alone)
-        print(f"{len(cases)} plans: one after another {alone * 1e3:.0f} ms, on {args.threads} threads {shared * 1e3:.0f} ms, ratio {shared / alone:.2f}")
+        print(
+            f"{len(cases)} plans: one after another {alone * 1e3:.0f} ms, on {args.threads} threads {shared * 1e3:.0f} ms, "
+            f"ratio {shared / alone:.2f}"
+        )
     print(f"median ratio {statistics.median(ratios):.2f} over {args.rounds} rounds")
 
 

@@ -23,7 +23,7 @@ def exact_motion(t: FloatArray, start: FloatArray, controls: FloatArray, wheelba
         pieces = max(1, math.ceil((t[k + 1] - t[k]) / step))
         d = (t[k + 1] - t[k]) / pieces
 
-        def rate(z: tuple[float, float, float, float, float]) -> tuple[float, ...]:
+        def rate(z: tuple[float, float, float, float, float], a: float = a, omega: float = omega) -> tuple[float, ...]:
             return (z[3] * math.cos(z[2]), z[3] * math.sin(z[2]), z[3] * math.tan(z[4]) / wheelbase, a, omega)
 
         for piece in range(pieces):
@@ -43,10 +43,7 @@ def centre_clearance(scenario: Scenario, times: FloatArray, gx: FloatArray, gy: 
     centred at (gx, gy) and every obstacle on its true path, at ``times``."""
     positions = scenario.obstacle_positions(times)
     radius = scenario.vehicle.radius if radius is None else radius
-    return min(
-        float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - radius - o.radius).min())
-        for o, p in zip(scenario.obstacles, positions)
-    )
+    return min(float((np.hypot(gx - p[:, 0], gy - p[:, 1]) - radius - o.radius).min()) for o, p in zip(scenario.obstacles, positions))
 
 
 def footprint_clearance(scenario: Scenario, times: FloatArray, states: FloatArray) -> float:
@@ -77,10 +74,7 @@ def body_clearance(scenario: Scenario, t: FloatArray, start: FloatArray, control
     bx = x + outline[:, 0] * np.cos(theta) - outline[:, 1] * np.sin(theta)
     by = y + outline[:, 0] * np.sin(theta) + outline[:, 1] * np.cos(theta)
     positions = scenario.obstacle_positions(times)
-    return min(
-        float((np.hypot(bx - p[:, None, 0], by - p[:, None, 1]) - o.radius).min())
-        for o, p in zip(scenario.obstacles, positions)
-    )
+    return min(float((np.hypot(bx - p[:, None, 0], by - p[:, None, 1]) - o.radius).min()) for o, p in zip(scenario.obstacles, positions))
 
 
 def trajectory_clearance(scenario: Scenario, trajectory: Trajectory, step: float, body: bool = False) -> float:

@@ -9,6 +9,7 @@ A* with `heapq` and dictionaries, with the same cost and heuristic as documented
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -99,7 +100,7 @@ def rasterize(
             moments = [(s, reach * abs(s - t_k) / dt) for s in sorted({start, t_k, end, *inner})]
         for xs, ys, r in zip(obstacle_x, obstacle_y, radii):
             discs = [(position(times, xs, ys, s), ego_radius + ego_offset + r + extra) for s, extra in moments]
-            pieces = list(zip(discs, discs[1:])) or [(discs[0], discs[0])]
+            pieces = list(itertools.pairwise(discs)) or [(discs[0], discs[0])]
             for (c0, r0), (c1, r1) in pieces:
                 x_lo, x_hi = min(c0[0] - r0, c1[0] - r1), max(c0[0] + r0, c1[0] + r1)
                 y_lo, y_hi = min(c0[1] - r0, c1[1] - r1), max(c0[1] + r0, c1[1] + r1)

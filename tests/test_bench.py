@@ -24,13 +24,23 @@ def test_records_one_line_per_case(process_records: tuple[Path, list[dict[str, o
     results, records = process_records
     lines = results.read_text().splitlines()
     assert len(lines) == len(records) == 6
-    assert {(r["n_obs"], r["seed"]) for r in map(json.loads, lines)} == set(PLAN.keys())
+    assert {(r["n_obs"], r["seed"]) for r in map(json.loads, lines)} == set(PLAN.case_keys())
     record = records[0]
     assert (record["n_obs"], record["seed"]) == (1, 5)
     for method in bench.METHODS:
         part = record[method]
         assert isinstance(part, dict)
-        assert {"status", "verified", "node_feasible", "cpu_s", "wall_s", "stage1", "stage2", "min_clearance", "certified_clearance"} <= set(part)
+        assert {
+            "status",
+            "verified",
+            "node_feasible",
+            "cpu_s",
+            "wall_s",
+            "stage1",
+            "stage2",
+            "min_clearance",
+            "certified_clearance",
+        } <= set(part)
         assert part["cpu_s"] > 0 and part["stage2"]["iterations"] > 0
     assert record["straight"]["stage1"]["status"] == "skipped"
 
@@ -70,11 +80,23 @@ def test_the_paper_pipeline_runs_apart(tmp_path: Path) -> None:
 def synthetic(n_obs: int, seed: int, found: bool, verified: bool, node: bool, straight: bool, cost: float = 1.0) -> dict[str, object]:
     def method(stage1: str, ok: bool, node_ok: bool, cpu: float) -> dict[str, object]:
         # The whole plan took 2 ms more than its stages: a retry whose Stage 2 the report drops.
-        return {"verified": ok, "node_feasible": node_ok, "cpu_s": cpu + 0.003, "wall_s": cpu + 0.003,
-                "stage1": {"status": stage1, "cpu_s": 0.001, "wall_s": 0.001},
-                "stage2": {"status": "converged", "cpu_s": cpu, "wall_s": cpu, "cost": cost}, "final_distance": cost**0.5}
-    return {"n_obs": n_obs, "seed": seed, "pipeline": "fsto", "fsto": method("found" if found else "no_path", verified, node, 0.010),
-            "straight": method("skipped", straight, straight, 0.030)}
+        return {
+            "verified": ok,
+            "node_feasible": node_ok,
+            "cpu_s": cpu + 0.003,
+            "wall_s": cpu + 0.003,
+            "stage1": {"status": stage1, "cpu_s": 0.001, "wall_s": 0.001},
+            "stage2": {"status": "converged", "cpu_s": cpu, "wall_s": cpu, "cost": cost},
+            "final_distance": cost**0.5,
+        }
+
+    return {
+        "n_obs": n_obs,
+        "seed": seed,
+        "pipeline": "fsto",
+        "fsto": method("found" if found else "no_path", verified, node, 0.010),
+        "straight": method("skipped", straight, straight, 0.030),
+    }
 
 
 def test_table_counts_success_both_ways_beside_the_paper() -> None:
@@ -117,11 +139,30 @@ def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert "3/3 cases" in stream.getvalue() and stream.getvalue().endswith("\n")
     assert bench.Progress(io.StringIO()).enabled is False
     table = tmp_path / "table.md"
-    code = main(["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(tmp_path / "r.jsonl"), "--output", str(table)])
+    code = main(
+        ["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(tmp_path / "r.jsonl"), "--output", str(table)]
+    )
     assert code == 0 and "| 2 | 1 |" in table.read_text() and "Table II reproduced" in capsys.readouterr().out
     variant = tmp_path / "variant.jsonl"
-    code = main(["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(variant),
-                 "--discs", "2", "--terminal-safety", "4", "--against", str(tmp_path / "r.jsonl")])
+    code = main(
+        [
+            "bench",
+            "--cases",
+            "1",
+            "--obstacles",
+            "2",
+            "--workers",
+            "1",
+            "--results",
+            str(variant),
+            "--discs",
+            "2",
+            "--terminal-safety",
+            "4",
+            "--against",
+            str(tmp_path / "r.jsonl"),
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0 and "fsto-discs2-terminal4 pipeline" in out and "fsto-discs2-terminal4 against fsto" in out
     (record,) = bench.read_results(variant)

@@ -11,8 +11,7 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
-from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanResult, PlanStatus
-from fsto import plot
+from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanResult, PlanStatus, plot
 from fsto.cli import EXIT_CODES, describe, main
 from fsto.scenario_file import to_dict
 from fsto.scenarios import paper_example, table2_case
@@ -40,7 +39,14 @@ def test_demo_writes_scenario_result_and_figures(demo_dir: Path, capsys: pytest.
         assert image_size(demo_dir / name) == size, name
     assert main(["demo", "--seed", "0"]) == 0
     out = capsys.readouterr().out
-    for phrase in ("status: success", "stage 1: found", "iterations on 80 elements", "m from the goal", "minimum clearance", "verifier: passed"):
+    for phrase in (
+        "status: success",
+        "stage 1: found",
+        "iterations on 80 elements",
+        "m from the goal",
+        "minimum clearance",
+        "verifier: passed",
+    ):
         assert phrase in out
     assert "runs," not in out  # no retry
 

@@ -6,10 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsto import ConstantVelocity, MapBounds, Obstacle, Planner, PlanStatus, Scenario, State, Vehicle, verify
-from fsto.model import FloatArray
-from fsto.scenarios import table2_case
 from brute_force import trajectory_clearance
+from fsto import ConstantVelocity, MapBounds, Obstacle, Planner, PlanStatus, Scenario, State, Vehicle, verify
+from fsto.scenarios import table2_case
 
 
 def test_verifier_judges_the_footprint_the_vehicle_declares() -> None:
@@ -25,7 +24,9 @@ def test_verifier_judges_the_footprint_the_vehicle_declares() -> None:
         reports[discs] = verify(scenario, t, states, controls)
     assert reports[1].failures == ("collision",) and reports[1].min_clearance == pytest.approx(-0.3)
     for discs in (2, 3):
-        assert reports[discs].passed and reports[discs].min_clearance == pytest.approx(2.2 - 0.5 - Vehicle(discs=discs).footprint()[1], abs=1e-3)
+        assert reports[discs].passed and reports[discs].min_clearance == pytest.approx(
+            2.2 - 0.5 - Vehicle(discs=discs).footprint()[1], abs=1e-3
+        )
 
 
 @pytest.mark.parametrize("discs", [2, 3])

@@ -9,6 +9,7 @@ campaign (100,000 per test, 20,000 plans).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -17,6 +18,7 @@ import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from brute_force import trajectory_clearance
 from fsto import (
     Bezier,
     ConstantVelocity,
@@ -40,7 +42,6 @@ from fsto import (
 )
 from fsto.scenario_file import from_dict, to_dict
 from fsto.scenarios import paper_example
-from brute_force import trajectory_clearance
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
@@ -83,15 +84,13 @@ def test_mutated_documents_load_or_fail_clearly(path: list[object], value: objec
 
 @given(content=st.binary(max_size=200) | st.text(max_size=200).map(str.encode) | json_values.map(lambda v: json.dumps(v).encode()))
 def test_arbitrary_files_load_or_fail_clearly(content: bytes, tmp_path_factory: object) -> None:
-    path = Path(str(getattr(tmp_path_factory, "mktemp")("fuzz"))) / "scenario.json"
+    path = Path(str(tmp_path_factory.mktemp("fuzz"))) / "scenario.json"
     path.write_bytes(content)
-    try:
+    with contextlib.suppress(ScenarioError):
         Scenario.load(path)
-    except ScenarioError:
-        pass
 
 
-anything = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-10**6, 10**6)
+anything = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-(10**6), 10**6)
 coordinate = st.floats(-200.0, 200.0)
 
 
@@ -119,17 +118,16 @@ def scenarios(draw: st.DrawFn) -> Scenario:
     width, height = draw(st.floats(0.5, 400.0)), draw(st.floats(0.5, 120.0))
     horizon = draw(st.sampled_from([0.1, 1.0, 7.5, 40.0, 600.0, 3600.0]))
     bounds = MapBounds(0.0, width, 0.0, height)
-    vehicle = Vehicle(radius=draw(st.floats(Vehicle().min_covering_radius(), 20.0)), v_max=draw(st.floats(0.01, 30.0)), discs=draw(st.integers(1, 4)))
+    vehicle = Vehicle(
+        radius=draw(st.floats(Vehicle().min_covering_radius(), 20.0)), v_max=draw(st.floats(0.01, 30.0)), discs=draw(st.integers(1, 4))
+    )
     # The start's body centre G lies in the map, anywhere up to its edges.
     theta = draw(st.floats(-7.0, 7.0))
     gx, gy = (size * (1e-9 + draw(st.floats(0.0, 1.0)) * (1 - 2e-9)) for size in (width, height))
     start = State(gx - vehicle.centre_offset * math.cos(theta), gy - vehicle.centre_offset * math.sin(theta), theta)
     goal = State(draw(coordinate), draw(coordinate), draw(st.floats(-7.0, 7.0)))
     # Obstacles may sit on the start or the goal, be tiny or huge, slow or fast.
-    obstacles = tuple(
-        Obstacle(draw(st.floats(1e-3, 50.0)), draw(trajectories(horizon)))
-        for _ in range(draw(st.integers(0, 12)))
-    )
+    obstacles = tuple(Obstacle(draw(st.floats(1e-3, 50.0)), draw(trajectories(horizon))) for _ in range(draw(st.integers(0, 12))))
     return Scenario(bounds, horizon, start, goal, obstacles, vehicle)
 
 

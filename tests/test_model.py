@@ -6,12 +6,11 @@ import json
 import math
 from pathlib import Path
 
+import jsonschema
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-
-import jsonschema
 
 import fsto.scenario_file as scenario_file
 from fsto.model import Bezier, ConstantVelocity, MapBounds, Obstacle, Samples, Scenario, ScenarioError, Shifted, State, Vehicle, Waypoints
@@ -100,10 +99,10 @@ def test_vehicle_defaults_are_table_one() -> None:
     assert (vehicle.wheelbase, vehicle.radius, vehicle.v_max, vehicle.phi_max, vehicle.omega_max) == (1.414, 2.0, 1.0, 0.35, 0.3)
     assert vehicle.centre_offset == pytest.approx(0.707)
     assert vehicle.min_covering_radius() == pytest.approx(np.hypot(1.414, 0.707))
-    with pytest.raises(ScenarioError, match="vehicle.width"):
+    with pytest.raises(ScenarioError, match=r"vehicle\.width"):
         Vehicle(width=-1.0)
     for discs in (0, 9, 1.5, True):
-        with pytest.raises(ScenarioError, match="vehicle.discs"):
+        with pytest.raises(ScenarioError, match=r"vehicle\.discs"):
             Vehicle(discs=discs)  # type: ignore[arg-type]
     # A covering circle smaller than the body would let its corners into obstacles.
     with pytest.raises(ScenarioError, match=r"vehicle.radius: 1.5 m does not cover .* at least 1.5809 m"):
@@ -112,8 +111,13 @@ def test_vehicle_defaults_are_table_one() -> None:
 
 
 @given(
-    st.floats(0.1, 5), st.floats(0.05, 3), st.floats(0.05, 3), st.floats(0.1, 4), st.integers(2, 8),
-    st.floats(0, 1), st.floats(0, 1),
+    st.floats(0.1, 5),
+    st.floats(0.05, 3),
+    st.floats(0.05, 3),
+    st.floats(0.1, 4),
+    st.integers(2, 8),
+    st.floats(0, 1),
+    st.floats(0, 1),
 )
 def test_footprint_discs_cover_the_body_and_no_more_than_needed(
     wheelbase: float, front: float, rear: float, width: float, discs: int, u: float, w: float
@@ -186,7 +190,9 @@ def scenarios(draw: st.DrawFn) -> Scenario:
     for _ in range(draw(st.integers(0, 4))):
         kind = draw(st.sampled_from(["bezier", "waypoints", "samples", "position"]))
         if kind == "bezier":
-            trajectory: object = Bezier(draw(st.lists(st.tuples(number, number), min_size=2, max_size=5)), draw(st.sampled_from([horizon, 7.5])))
+            trajectory: object = Bezier(
+                draw(st.lists(st.tuples(number, number), min_size=2, max_size=5)), draw(st.sampled_from([horizon, 7.5]))
+            )
         elif kind == "position":
             trajectory = ConstantVelocity((draw(number), draw(number)), (draw(number), draw(number)))
         else:
@@ -204,8 +210,11 @@ def scenarios(draw: st.DrawFn) -> Scenario:
     return Scenario(bounds, horizon, start, State(draw(number), draw(number)), tuple(obstacles), vehicle)
 
 
-@given(scenarios(), st.lists(st.tuples(st.booleans(), st.sampled_from([0.0, 2.5]), st.floats(-1, 1)), min_size=4, max_size=4),
-       st.lists(st.floats(-10, 1100), max_size=6))
+@given(
+    scenarios(),
+    st.lists(st.tuples(st.booleans(), st.sampled_from([0.0, 2.5]), st.floats(-1, 1)), min_size=4, max_size=4),
+    st.lists(st.floats(-10, 1100), max_size=6),
+)
 def test_obstacle_positions_are_each_obstacles_own(scenario: Scenario, shifts: list[tuple[bool, float, float]], times: list[float]) -> None:
     # Bézier curves of one degree and duration seen from one clock share a basis: the positions
     # must still be each trajectory's own, bit for bit.

@@ -33,8 +33,10 @@ def replay_from_json(document: str, substeps: int = 64) -> tuple[np.ndarray, np.
         a, omega = data["a"][k], data["omega"][k]
         d = (t[k + 1] - t[k]) / substeps
         for _ in range(substeps):
-            def rate(z: np.ndarray) -> np.ndarray:
+
+            def rate(z: np.ndarray, a: float = a, omega: float = omega) -> np.ndarray:
                 return np.array([z[3] * np.cos(z[2]), z[3] * np.sin(z[2]), z[3] * np.tan(z[4]) / wheelbase, a, omega])
+
             k1 = rate(state)
             k2 = rate(state + d / 2 * k1)
             k3 = rate(state + d / 2 * k2)
@@ -95,7 +97,7 @@ def test_rk4_substeps_meet_the_integration_tolerance() -> None:
 
 def test_an_element_rk4_cannot_integrate_is_an_input_error() -> None:
     scenario = paper_example()
-    with pytest.raises(fsto.InvalidInputError, match="OcpSettings.elements"):
+    with pytest.raises(fsto.InvalidInputError, match=r"OcpSettings\.elements"):
         Planner(PlannerSettings(ocp=OcpSettings(elements=2, integration_tolerance=1e-12))).plan(scenario)
 
 

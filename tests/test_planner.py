@@ -13,14 +13,15 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import fsto
+from brute_force import trajectory_clearance
 from fsto import (
     ConstantVelocity,
     Obstacle,
     OcpSettings,
-    PlanResult,
     Planner,
     PlannerSettings,
     PlanningFailedError,
+    PlanResult,
     PlanStatus,
     SearchSettings,
     StartBlockedError,
@@ -33,7 +34,6 @@ from fsto.model import FloatArray, Scenario
 from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, collision_row, node_times
 from fsto.rough import rough_plan, start_hold_layers
 from fsto.scenarios import paper_example, table2_case
-from brute_force import trajectory_clearance
 
 FSTO = Planner()
 
@@ -103,7 +103,8 @@ def test_paper_formulation_is_reported_when_it_cuts_corners() -> None:
 def test_distance_rows_are_the_squared_rows_in_fewer_iterations() -> None:
     # The same constraint set in two forms: from the same warm start both reach the same optimum.
     plans = {
-        form: Planner(PlannerSettings(ocp=OcpSettings(solver="fatrop", collision_rows=form))).plan(table2_case(10, 2)) for form in ("distance", "squared")
+        form: Planner(PlannerSettings(ocp=OcpSettings(solver="fatrop", collision_rows=form))).plan(table2_case(10, 2))
+        for form in ("distance", "squared")
     }
     distance, squared = plans["distance"], plans["squared"]
     assert distance.success and squared.success
@@ -143,7 +144,10 @@ def test_straight_line_competitor_skips_the_search() -> None:
 
 
 def test_result_round_trips_through_json() -> None:
-    for result in (FSTO.plan(paper_example()), FSTO.plan(replace(paper_example(), obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),)))):
+    for result in (
+        FSTO.plan(paper_example()),
+        FSTO.plan(replace(paper_example(), obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),))),
+    ):
         text = result.to_json()
         data = json.loads(text)
         assert data["format"] == "fsto.result/2" and data["status"] == result.status.value
@@ -151,7 +155,7 @@ def test_result_round_trips_through_json() -> None:
         back = PlanResult.from_json(text)
         assert back == result
     assert set(data["stage2"]) >= {"status", "time_s", "iterations", "cost", "solver"}
-    with pytest.raises(ValueError, match="fsto.result/1"):
+    with pytest.raises(ValueError, match=r"fsto\.result/1"):
         PlanResult.from_dict({"format": "something else"})
 
 
@@ -171,15 +175,23 @@ def test_solvers_are_built_once_per_shape_and_both_solvers_work() -> None:
 
 @pytest.mark.parametrize(
     ("options", "vehicle"),
-    [({}, Vehicle()), ({}, Vehicle(discs=3)), ({"terminal_safety": 3.0}, Vehicle()), ({"keep_in_map": False}, Vehicle()),
-     ({"elastic": False}, Vehicle()), ({"regularization": 0.1}, Vehicle())],
+    [
+        ({}, Vehicle()),
+        ({}, Vehicle(discs=3)),
+        ({"terminal_safety": 3.0}, Vehicle()),
+        ({"keep_in_map": False}, Vehicle()),
+        ({"elastic": False}, Vehicle()),
+        ({"regularization": 0.1}, Vehicle()),
+    ],
 )
 def test_the_riccati_solver_finds_fatrops_optimum(options: dict[str, object], vehicle: Vehicle) -> None:
     """The Rust interior-point solver imposes the same problem as the CasADi one: from the same
     rough path both end at the same local optimum, which the verifier accepts. (It stops at its
     first acceptable iterate: costs agree to 1e-3, not to fatrop's tolerance.)"""
     alone = {"retry_waits": (), "retry_moves": (), "retry_elements": (), "retry_hold": False}
-    solvers = {name: Planner(PlannerSettings(ocp=OcpSettings(solver=name, fallback=(), **options), **alone)) for name in ("fatrop", "riccati")}  # type: ignore[arg-type]
+    solvers = {
+        name: Planner(PlannerSettings(ocp=OcpSettings(solver=name, fallback=(), **options), **alone)) for name in ("fatrop", "riccati")
+    }  # type: ignore[arg-type]
     for seed in (1, 2, 7):
         scenario = table2_case(5, seed, vehicle=vehicle)
         fatrop, riccati = (solvers[name].plan(scenario) for name in ("fatrop", "riccati"))

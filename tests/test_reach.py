@@ -13,19 +13,21 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanStatus, Scenario, State, Vehicle
-from fsto.cli import EXIT_CODES
+from brute_force import exact_motion
+from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanStatus, State, Vehicle
 from fsto.ocp import node_times
 from fsto.reach import point_reach, travel
 from fsto.scenario_file import from_dict
 from fsto.scenarios import paper_example, table2_case
-from brute_force import exact_motion
 
 HERE = Path(__file__).parent
 
 
 @given(
-    v0=st.floats(-1.0, 1.0), a0=st.floats(-1.0, 1.0), theta=st.floats(-4.0, 4.0), phi0=st.floats(-0.35, 0.35),
+    v0=st.floats(-1.0, 1.0),
+    a0=st.floats(-1.0, 1.0),
+    theta=st.floats(-4.0, 4.0),
+    phi0=st.floats(-0.35, 0.35),
     controls=st.lists(st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)), min_size=40, max_size=40),
     offset=st.floats(-3.0, 3.0),
 )

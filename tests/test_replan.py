@@ -8,10 +8,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fsto import ConstantVelocity, InvalidInputError, MapBounds, Obstacle, PredictionNoise, Replanner, ReplanSettings, Scenario, State, verify
+from brute_force import trajectory_clearance
+from fsto import (
+    ConstantVelocity,
+    InvalidInputError,
+    MapBounds,
+    Obstacle,
+    PredictionNoise,
+    Replanner,
+    ReplanSettings,
+    Scenario,
+    State,
+    verify,
+)
 from fsto.cli import main
 from fsto.scenarios import table2_case
-from brute_force import trajectory_clearance
 
 PERIOD = 2.0
 
@@ -50,15 +61,16 @@ def test_noise_is_seeded_and_changes_the_predictions() -> None:
 
 def test_a_vehicle_run_over_at_the_start_brakes_and_is_reported_unsafe() -> None:
     # A large obstacle drives through the start within the first second: no plan exists.
-    scenario = Scenario(MapBounds(0, 40, 0, 10), 10.0, State(1, 5), State(30, 5),
-                        (Obstacle(3.0, ConstantVelocity((10.0, 5.0), (-10.0, 0.0))),))
+    scenario = Scenario(
+        MapBounds(0, 40, 0, 10), 10.0, State(1, 5), State(30, 5), (Obstacle(3.0, ConstantVelocity((10.0, 5.0), (-10.0, 0.0))),)
+    )
     run = Replanner(replan=ReplanSettings(period=PERIOD)).run(scenario)
     assert run.cycles[0].status == "search_failed" and run.cycles[0].executed == "brake"
     assert not run.safe and run.certified_clearance is not None and run.certified_clearance < 0
 
 
 def test_period_must_be_whole_elements() -> None:
-    with pytest.raises(InvalidInputError, match="whole number of NLP elements of 0.5 s"):
+    with pytest.raises(InvalidInputError, match=r"whole number of NLP elements of 0\.5 s"):
         Replanner(replan=ReplanSettings(period=0.7)).run(table2_case(1, 0))
     with pytest.raises(InvalidInputError, match="period"):
         ReplanSettings(period=-1.0)

@@ -9,11 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from brute_force import centre_clearance
 from fsto import ConstantVelocity, Obstacle, SearchSettings, SearchStatus, StartBlockedError, State, Waypoints
 from fsto.model import Scenario
 from fsto.rough import grid_of, rough_plan, searched_point, start_hold_layers, start_wait_layers
 from fsto.scenarios import paper_example, table2_case
-from brute_force import centre_clearance
 
 
 def path_clearance(scenario: Scenario, t: np.ndarray, x: np.ndarray, y: np.ndarray, step: float = 1e-3) -> float:

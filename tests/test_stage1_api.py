@@ -101,7 +101,7 @@ def test_bad_obstacles_are_rejected(change: dict[str, object], message: str) -> 
 
 def test_bad_search_input_is_rejected() -> None:
     occupancy = paper_occupancy()
-    with pytest.raises(fsto.InvalidInputError, match="start: .* outside the grid"):
+    with pytest.raises(fsto.InvalidInputError, match=r"start: .* outside the grid"):
         fsto.search(occupancy, FORWARD, (-1.0, 5.0), (40.0, 5.0))
     with pytest.raises(fsto.InvalidInputError, match="goal: must be a finite number"):
         fsto.search(occupancy, FORWARD, (0.0, 5.0), (40.0, float("nan")))
@@ -111,7 +111,7 @@ def test_bad_search_input_is_rejected() -> None:
         fsto.search(occupancy, fsto.MoveSet([(2, 0), (0, 0)]), (0.0, 5.0), (40.0, 5.0))
     with pytest.raises(fsto.InvalidInputError, match="listed twice"):
         fsto.MoveSet([(1, 0), (1, 0)])
-    with pytest.raises(fsto.InvalidInputError, match="node: .* outside the grid"):
+    with pytest.raises(fsto.InvalidInputError, match=r"node: .* outside the grid"):
         occupancy.is_occupied(41, 0, 0)
     blocked = fsto.rasterize(fsto.Grid(*PAPER), [0.0], [[1.0]], [[5.0]], [0.5], ego_radius=2.0, moves=FORWARD)
     with pytest.raises(fsto.StartBlockedError, match="t=0 is occupied"):
@@ -137,7 +137,7 @@ def test_occupancy_reachable_from_a_start() -> None:
     with pytest.raises(fsto.InvalidInputError, match=r"start: .*may leave"):
         fsto.search(reachable, fsto.MoveSet.omni(), (0.0, 5.0), (40.0, 5.0))
     for bad in ((-1.0, 5.0), (0.0, float("nan"))):
-        with pytest.raises(fsto.InvalidInputError, match="reachable_from: .* outside the grid"):
+        with pytest.raises(fsto.InvalidInputError, match=r"reachable_from: .* outside the grid"):
             fsto.rasterize(grid, TIMES, x, y, r, ego_radius=2.0, moves=FORWARD, reachable_from=bad)
 
 
@@ -188,9 +188,7 @@ def test_threads_share_an_occupancy() -> None:
 
 
 def test_stub_matches_the_compiled_module() -> None:
-    run = subprocess.run(
-        [sys.executable, "-m", "mypy.stubtest", "fsto._core"], capture_output=True, text=True, check=False
-    )
+    run = subprocess.run([sys.executable, "-m", "mypy.stubtest", "fsto._core"], capture_output=True, text=True, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
 
 

@@ -32,7 +32,9 @@ def test_occupancy_matches_reference(case: Case) -> None:
 
 def search_outcome(case: Case, occupancy: fsto.Occupancy) -> tuple[object, ...]:
     try:
-        result = fsto.search(occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight, start_layer=case.start_layer)
+        result = fsto.search(
+            occupancy, case.move_set(), case.start(), case.goal, goal_weight=case.goal_weight, start_layer=case.start_layer
+        )
     except fsto.StartBlockedError as err:
         return ("blocked", str(err))
     return (result.status, result.cost, result.nodes.tolist(), result.deepest_layer)

@@ -3,8 +3,8 @@
 import numpy as np
 from hypothesis import given
 
-from stage1_cases import Case, cases
 import fsto
+from stage1_cases import Case, cases
 
 SAMPLES_PER_STEP = 200
 

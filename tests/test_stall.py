@@ -43,16 +43,18 @@ print(json.dumps(report))
 
 
 def test_a_fatrop_stall_ends_in_the_budget_or_falls_back_to_ipopt() -> None:
-    run = subprocess.run([sys.executable, "-c", CHILD, str(HERE / "data" / "fatrop_stall.json")], capture_output=True, text=True, timeout=240)
+    run = subprocess.run(
+        [sys.executable, "-c", CHILD, str(HERE / "data" / "fatrop_stall.json")], capture_output=True, text=True, timeout=240
+    )
     assert run.returncode == 0, run.stderr
     report = json.loads(run.stdout)
-    status, stage2, solver, attempts, why, wall, build = report["budget"]
+    status, stage2, solver, attempts, why, *_ = report["budget"]
     assert (status, stage2, attempts) == ("deadline", "stalled", 1)
     # The plan waits for a late solve at most the rest of its budget and a millisecond.
     waited = re.search(r"fatrop did not return within ([0-9.]+) s", why)
     assert waited is not None and float(waited.group(1)) <= 0.5 + 0.001
     # Without a budget IPOPT takes over; its explicit-Euler nodes do not verify.
-    status, stage2, solver, attempts, why, wall, build = report["none"]
+    status, stage2, solver, attempts, *_ = report["none"]
     assert (status, stage2, solver, attempts) == ("verification_failed", "converged", "ipopt", 2)
 
 
@@ -68,7 +70,9 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
         return original(self, *args, **kwargs)  # type: ignore[arg-type]
 
     # fatrop runs on a watched thread (the Riccati solver, which cannot stall, on the caller's).
-    planner = Planner(PlannerSettings(ocp=OcpSettings(solver="fatrop", fallback=()), retry_waits=(), retry_moves=(), retry_hold=False, retry_elements=()))
+    planner = Planner(
+        PlannerSettings(ocp=OcpSettings(solver="fatrop", fallback=()), retry_waits=(), retry_moves=(), retry_hold=False, retry_elements=())
+    )
     scenario = paper_example()
     assert planner.plan(scenario).success
     shape = ProblemShape.of(scenario, planner.settings.ocp)

@@ -16,7 +16,10 @@ from fsto.verify import braking_states
 # A 3 m obstacle sweeps across the goal at 5 m/s, 2 s after t_f: a vehicle at rest there cannot
 # get out of its way.
 SWEEP = Scenario(
-    MapBounds(0, 40, 0, 10), 20.0, State(0, 5), State(15, 5),
+    MapBounds(0, 40, 0, 10),
+    20.0,
+    State(0, 5),
+    State(15, 5),
     (Obstacle(3.0, Waypoints([0, 20, 30], [15.7, 15.7, 15.7], [40, 15, -35])),),
 )
 

@@ -20,7 +20,10 @@ from fsto.verify import Tolerances
 def straight_drive() -> tuple[Scenario, FloatArray, FloatArray, FloatArray]:
     """One 10 s element at 1 m/s along y = 0, with a static obstacle at x = 5 beside the path."""
     scenario = Scenario(
-        MapBounds(-5.0, 20.0, -5.0, 5.0), 10.0, State(0.0, 0.0, v=1.0), State(10.0, 0.0, v=1.0),
+        MapBounds(-5.0, 20.0, -5.0, 5.0),
+        10.0,
+        State(0.0, 0.0, v=1.0),
+        State(10.0, 0.0, v=1.0),
         (Obstacle(0.5, ConstantVelocity((5.707, 0.0))),),
     )
     t = np.array([0.0, 10.0])
@@ -103,7 +106,10 @@ def test_an_obstacle_that_stops_between_samples_is_not_cut_short() -> None:
     gx = 20.0 + reach - 0.005 - 2.01  # G at t = 2.01 s
     start = State(gx - vehicle.centre_offset, 0.0, v=1.0)
     scenario = Scenario(
-        MapBounds(-5.0, 40.0, -5.0, 5.0), 4.0, start, State(30.0, 0.0, v=1.0),
+        MapBounds(-5.0, 40.0, -5.0, 5.0),
+        4.0,
+        start,
+        State(30.0, 0.0, v=1.0),
         (Obstacle(0.5, Bezier([[0.0, 0.0], [20.0, 0.0]], duration=2.01)),),
     )
     t = np.linspace(0.0, 4.0, 9)
@@ -180,10 +186,12 @@ def test_certified_clearance_never_exceeds_the_true_minimum(case: tuple[Scenario
     # vehicle's and the obstacles' acceleration bounds.
     assert report.certified_clearance <= truth + 1e-9
     vehicle = scenario.vehicle
-    ego = disc_acceleration(vehicle.v_max, math.tan(vehicle.phi_max), vehicle.a_max, vehicle.omega_max, vehicle.footprint()[0], vehicle.wheelbase).max()
+    ego = disc_acceleration(
+        vehicle.v_max, math.tan(vehicle.phi_max), vehicle.a_max, vehicle.omega_max, vehicle.footprint()[0], vehicle.wheelbase
+    ).max()
     obstacles = max(o.trajectory.acceleration_bound() for o in scenario.obstacles)
     closing = 2 * vehicle.v_max + max(o.trajectory.speed_bound() for o in scenario.obstacles)
-    assert report.certified_clearance >= truth - 2 * (ego + obstacles) * Tolerances().sample_step**2 / 8 - closing * 1e-3 / 2 - 1e-9
+    assert report.certified_clearance >= truth - 2 * (ego + obstacles) * Tolerances().sample_step ** 2 / 8 - closing * 1e-3 / 2 - 1e-9
     assert report.certified_clearance <= report.min_clearance + 1e-12
     assert ("collision" in report.failures) == (report.certified_clearance < 0.0)
     # Fewer samples than nodes and breakpoints (as on long horizons) loosen the figure, never break it.

@@ -16,10 +16,10 @@ __all__ = [
     "SearchResult",
     "SearchStatus",
     "SolverDuals",
+    "SolverStatus",
     "Stage2Options",
     "Stage2Problem",
     "Stage2Solution",
-    "SolverStatus",
     "__version__",
     "rasterize",
     "search",
@@ -159,6 +159,7 @@ def search(
     start_moves: Sequence[bool] | None = None,
     time_limit_s: float | None = None,
 ) -> SearchResult: ...
+
 @final
 class SolverStatus:
     """How a Stage 2 solve ended."""

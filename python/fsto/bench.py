@@ -57,6 +57,7 @@ class BenchError(FstoError):
 
 # --- one case, in a worker -------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Pipeline:
     """What a run plans with: fsto's settings or the paper's formulation
@@ -132,7 +133,9 @@ def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float
     trajectory = result.trajectory
     # The paper's test: the NLP's own nodes, under its own scheme, keep clear and in bounds.
     node_feasible = (
-        s2.status == "converged" and check is not None and trajectory is not None
+        s2.status == "converged"
+        and check is not None
+        and trajectory is not None
         and not {"bounds", "boundary conditions", "not finite"} & set(check.failures)
         and _scheme_residual(trajectory) <= SCHEME_TOLERANCE
         and (check.node_clearance is None or check.node_clearance >= -NODE_TOLERANCE)
@@ -144,17 +147,27 @@ def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float
         "cpu_s": cpu_s,
         "wall_s": wall_s,
         "stage1": {"status": s1.status.value, "cpu_s": s1.cpu_s, "wall_s": s1.time_s, "expanded": s1.expanded, "retries": s1.retries},
-        "stage2": {"status": s2.status.value, "cpu_s": s2.cpu_s, "wall_s": s2.time_s, "iterations": s2.iterations,
-                   "cost": s2.cost, "return_status": s2.return_status, "elements": s2.elements},
+        "stage2": {
+            "status": s2.status.value,
+            "cpu_s": s2.cpu_s,
+            "wall_s": s2.time_s,
+            "iterations": s2.iterations,
+            "cost": s2.cost,
+            "return_status": s2.return_status,
+            "elements": s2.elements,
+        },
         "min_clearance": None if check is None else check.min_clearance,
         "certified_clearance": None if check is None else check.certified_clearance,
         "node_clearance": None if check is None else check.node_clearance,
         # How far the motion of the controls passes from the nodes (the verifier's drift).
         "drift": None if check is None else check.drift,
         "dynamics_residual": None if check is None else check.dynamics_residual,
-        "final_distance": None if trajectory is None else math.hypot(trajectory.x[-1] - scenario.goal.x, trajectory.y[-1] - scenario.goal.y),
+        "final_distance": None
+        if trajectory is None
+        else math.hypot(trajectory.x[-1] - scenario.goal.x, trajectory.y[-1] - scenario.goal.y),
         # Negative when the plan ends where braking at a_max runs into an obstacle.
-        "braking_clearance": None if trajectory is None or not scenario.obstacles
+        "braking_clearance": None
+        if trajectory is None or not scenario.obstacles
         else braking_clearance(scenario, trajectory.states[-1], BRAKING_CHECK_S, Tolerances().sample_step),
     }
 
@@ -180,6 +193,7 @@ def warm_up(obstacle_counts: Iterable[int], pipeline: Pipeline = FSTO) -> None:
 
 def deterministic_part(record: dict[str, Any]) -> dict[str, Any]:
     """A record without its timings: what must agree between executors and runs."""
+
     def strip(value: Any) -> Any:
         if isinstance(value, dict):
             return {k: strip(v) for k, v in value.items() if k not in ("cpu_s", "wall_s")}
@@ -200,7 +214,7 @@ class BenchPlan:
     seed: int = 0
     pipeline: Pipeline = FSTO
 
-    def keys(self) -> list[tuple[int, int]]:
+    def case_keys(self) -> list[tuple[int, int]]:
         return [(n, self.seed + i) for n in self.obstacles for i in range(self.cases)]
 
 
@@ -236,9 +250,11 @@ def run(
     existing = read_results(results)
     others = {r.get("pipeline", "fsto") for r in existing} - {plan.pipeline.label}
     if others:
-        raise BenchError(f"{results} holds records of the {sorted(others)} pipeline; use another --results file for {plan.pipeline.label!r}")
+        raise BenchError(
+            f"{results} holds records of the {sorted(others)} pipeline; use another --results file for {plan.pipeline.label!r}"
+        )
     done = {(r["n_obs"], r["seed"]): r for r in existing}
-    todo = [key for key in plan.keys() if key not in done]
+    todo = [key for key in plan.case_keys() if key not in done]
     runner = _dask_records if executor == "dask" else _process_records
     with results.open("a") as sink:
         if progress:
@@ -249,7 +265,7 @@ def run(
             done[(record["n_obs"], record["seed"])] = record
             if progress:
                 progress(count, len(todo))
-    return [done[key] for key in plan.keys()]
+    return [done[key] for key in plan.case_keys()]
 
 
 def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None, pipeline: Pipeline) -> Iterator[dict[str, Any]]:
@@ -257,7 +273,9 @@ def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str |
         return
     # Spawned workers start clean instead of inheriting the parent's CasADi state.
     counts = sorted({n for n, _ in todo})
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=warm_up, initargs=(counts, pipeline)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=get_context("spawn"), initializer=warm_up, initargs=(counts, pipeline)
+    ) as pool:
         pending: set[Future[dict[str, Any]]] = set()
         queue = iter(todo)
         window = 4 * workers
@@ -284,7 +302,9 @@ def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | No
         return
     cluster = None
     if scheduler is None:
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1")
+        cluster = distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
+        )
     client = distributed.Client(scheduler or cluster)
     try:
         client.run(warm_up, sorted({n for n, _ in todo}), pipeline)
@@ -304,7 +324,12 @@ def _stats(values: Iterable[float]) -> dict[str, float]:
     array = np.asarray(list(values), dtype=np.float64)
     if array.size == 0:
         return {"mean": math.nan, "median": math.nan, "max": math.nan, "p99": math.nan}
-    return {"mean": float(array.mean()), "median": float(np.median(array)), "max": float(array.max()), "p99": float(np.percentile(array, 99))}
+    return {
+        "mean": float(array.mean()),
+        "median": float(np.median(array)),
+        "max": float(array.max()),
+        "p99": float(np.percentile(array, 99)),
+    }
 
 
 def summarize(records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
@@ -352,7 +377,8 @@ def compare(records: list[dict[str, Any]], baseline: list[dict[str, Any]]) -> st
         f"{label} against {other} on the cases both ran (FSTO method). Differences are {label} minus {other}, over the",
         f"cases both solved ({label} verified, {other} node-feasible): cost (5) in m^2 + rad^2, final distance of P to the goal in m.",
         "",
-        f"| N_obs | cases | {label} verified | {other} verified | {other} node-feasible | both solved | cost diff median | cost diff p10 / p90 "
+        f"| N_obs | cases | {label} verified | {other} verified | {other} node-feasible | both solved | cost diff median "
+        "| cost diff p10 / p90 "
         "| cost no worse | distance diff median | distance diff p90 |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -363,12 +389,25 @@ def compare(records: list[dict[str, Any]], baseline: list[dict[str, Any]]) -> st
         both = [(a, b) for a, b in pairs if a["verified"] and b["node_feasible"]]
         cost = np.array([a["stage2"]["cost"] - b["stage2"]["cost"] for a, b in both])
         distance = np.array([a["final_distance"] - b["final_distance"] for a, b in both])
-        lines.append("| " + " | ".join([
-            str(n), str(len(pairs)), _pct(sum(a["verified"] for a, _ in pairs) / len(pairs)),
-            _pct(sum(b["verified"] for _, b in pairs) / len(pairs)), _pct(sum(b["node_feasible"] for _, b in pairs) / len(pairs)), str(len(both)),
-            _percentile(cost, 50), f"{_percentile(cost, 10)} / {_percentile(cost, 90)}",
-            "-" if not len(cost) else _pct(float(np.mean(cost <= 1e-6))), _percentile(distance, 50), _percentile(distance, 90),
-        ]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    str(n),
+                    str(len(pairs)),
+                    _pct(sum(a["verified"] for a, _ in pairs) / len(pairs)),
+                    _pct(sum(b["verified"] for _, b in pairs) / len(pairs)),
+                    _pct(sum(b["node_feasible"] for _, b in pairs) / len(pairs)),
+                    str(len(both)),
+                    _percentile(cost, 50),
+                    f"{_percentile(cost, 10)} / {_percentile(cost, 90)}",
+                    "-" if not len(cost) else _pct(float(np.mean(cost <= 1e-6))),
+                    _percentile(distance, 50),
+                    _percentile(distance, 90),
+                ]
+            )
+            + " |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -393,7 +432,11 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
     for n, row in table.items():
         paper = PAPER_TABLE2.get(n)
         cells = [str(n), str(row["cases"])]
-        for key, success, index in (("stage1", "stage1_success", 0), ("stage2", "stage2_verified", 1), ("straight", "straight_verified", 2)):
+        for key, success, index in (
+            ("stage1", "stage1_success", 0),
+            ("stage2", "stage2_verified", 1),
+            ("straight", "straight_verified", 2),
+        ):
             ours = [_pct(row[success]), _ms(row[key]["mean"]), _ms(row[key]["max"]), _ms(row[key]["p99"])]
             if paper is None:
                 cells += ours
@@ -409,18 +452,36 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
         "(Stage 1 + Stage 2) to the competitor's, the median cost (5) of FSTO's verified plans, and the share of those",
         f"that end where braking at a_max runs into an obstacle within {BRAKING_CHECK_S:g} s after t_f (ends unsafe).",
         "",
-        "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | plan wall median | plan wall p99 | comp. wall median "
+        "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | plan wall median | plan wall p99 "
+        "| comp. wall median "
         "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time | S2 cost median | S2 ends unsafe |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, row in table.items():
-        lines.append("| " + " | ".join([
-            str(n), _ms(row["stage1"]["median"]), _ms(row["stage2"]["median"]), _ms(row["straight"]["median"]),
-            _ms(row["stage2_wall"]["median"]), _ms(row["stage2_wall"]["p99"]), _ms(row["plan_wall"]["median"]), _ms(row["plan_wall"]["p99"]),
-            _ms(row["straight_wall"]["median"]),
-            _pct(row["stage2_node"]), _pct(row["stage2_verified"]), _pct(row["straight_node"]), _pct(row["straight_verified"]),
-            f"{row['ratio']:.2f}", "-" if math.isnan(row["cost"]["median"]) else f"{row['cost']['median']:.2f}", _pct(row["braking_unsafe"]),
-        ]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    str(n),
+                    _ms(row["stage1"]["median"]),
+                    _ms(row["stage2"]["median"]),
+                    _ms(row["straight"]["median"]),
+                    _ms(row["stage2_wall"]["median"]),
+                    _ms(row["stage2_wall"]["p99"]),
+                    _ms(row["plan_wall"]["median"]),
+                    _ms(row["plan_wall"]["p99"]),
+                    _ms(row["straight_wall"]["median"]),
+                    _pct(row["stage2_node"]),
+                    _pct(row["stage2_verified"]),
+                    _pct(row["straight_node"]),
+                    _pct(row["straight_verified"]),
+                    f"{row['ratio']:.2f}",
+                    "-" if math.isnan(row["cost"]["median"]) else f"{row['cost']['median']:.2f}",
+                    _pct(row["braking_unsafe"]),
+                ]
+            )
+            + " |"
+        )
     return "\n".join(lines) + "\n"
 
 

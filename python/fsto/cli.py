@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
-import json
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -20,7 +20,16 @@ from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, PlanStatus, Trajectory
 from fsto.scenarios import paper_example
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE, EXIT_UNSAFE, EXIT_INFEASIBLE = 0, 2, 3, 4, 5, 6, 7, 8
+EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE, EXIT_UNSAFE, EXIT_INFEASIBLE = (
+    0,
+    2,
+    3,
+    4,
+    5,
+    6,
+    7,
+    8,
+)
 EXIT_CODES = {
     PlanStatus.SUCCESS: EXIT_OK,
     PlanStatus.SEARCH_FAILED: EXIT_SEARCH_FAILED,
@@ -60,8 +69,10 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     check = result.verification
     if check is not None:
         if check.min_clearance is not None:
-            lines.append(f"minimum clearance {check.min_clearance:.3f} m at t = {check.min_clearance_time:.2f} s "
-                         f"(certified lower bound {check.certified_clearance:.3f} m)")
+            lines.append(
+                f"minimum clearance {check.min_clearance:.3f} m at t = {check.min_clearance_time:.2f} s "
+                f"(certified lower bound {check.certified_clearance:.3f} m)"
+            )
         lines.append("verifier: " + ("passed" if check.passed else "rejects " + ", ".join(check.failures)))
     return "\n".join(lines)
 
@@ -116,7 +127,8 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _load_motion(path: Path) -> PlanResult | Trajectory:
     """A result file, or the executed motion of a simulation file."""
-    from fsto.replan import FORMAT as SIMULATION, Simulation
+    from fsto.replan import FORMAT as SIMULATION
+    from fsto.replan import Simulation
 
     try:
         is_simulation = json.loads(path.read_text()).get("format") == SIMULATION
@@ -136,20 +148,27 @@ def _simulate(args: argparse.Namespace) -> int:
     run = replanner.run(scenario)
     warm = run.warm_solve_times() * 1e3
     statuses = sorted({c.status for c in run.cycles})
-    print(f"{len(run.cycles)} cycles every {args.period:g} s: plans {', '.join(statuses)}; "
-          f"executed: {sum(c.executed == 'plan' for c in run.cycles)} new plan, "
-          f"{sum(c.executed == 'previous' for c in run.cycles)} previous plan, {sum(c.executed == 'brake' for c in run.cycles)} braking")
+    print(
+        f"{len(run.cycles)} cycles every {args.period:g} s: plans {', '.join(statuses)}; "
+        f"executed: {sum(c.executed == 'plan' for c in run.cycles)} new plan, "
+        f"{sum(c.executed == 'previous' for c in run.cycles)} previous plan, {sum(c.executed == 'brake' for c in run.cycles)} braking"
+    )
     if len(warm):
         print(f"warm re-solves: {len(warm)}, median {np.median(warm):.1f} ms, p90 {np.percentile(warm, 90):.1f} ms")
     end = run.executed
-    print(f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}) at t = {end.t[-1]:g} s, "
-          f"{math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y):.2f} m from the goal")
+    print(
+        f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}) at t = {end.t[-1]:g} s, "
+        f"{math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y):.2f} m from the goal"
+    )
     clearance = "no obstacles" if run.certified_clearance is None else f"certified clearance {run.certified_clearance:.3f} m"
     print(f"closed loop: {'safe' if run.safe else 'NOT SAFE'} ({clearance} from the true obstacle motion)")
     if args.output is not None:
         args.output.mkdir(parents=True, exist_ok=True)
         run.save(args.output / "simulation.json")
-        print(f"wrote {args.output / 'simulation.json'}; animate it with: fsto show {args.scenario} {args.output / 'simulation.json'} --output run.gif")
+        print(
+            f"wrote {args.output / 'simulation.json'}; animate it with: "
+            f"fsto show {args.scenario} {args.output / 'simulation.json'} --output run.gif"
+        )
     return EXIT_OK if run.safe else EXIT_UNSAFE
 
 
@@ -192,8 +211,11 @@ def _bench(args: argparse.Namespace) -> int:
     pipeline = bench.Pipeline("paper" if args.paper else "fsto", args.discs, args.terminal_safety, args.motion_scale)
     plan = bench.BenchPlan(args.cases, args.obstacles, args.seed, pipeline)
     results = args.results or Path(f"fsto-bench-{pipeline.label}-seed{args.seed}.jsonl")
-    print(f"{len(plan.keys())} cases ({args.cases} per N_obs for N_obs in {list(args.obstacles)}), "
-          f"{workers} workers ({args.executor}); records in {results}", file=sys.stderr)
+    print(
+        f"{len(plan.case_keys())} cases ({args.cases} per N_obs for N_obs in {list(args.obstacles)}), "
+        f"{workers} workers ({args.executor}); records in {results}",
+        file=sys.stderr,
+    )
     began = time.perf_counter()
     records = bench.run(plan, results, workers=workers, executor=args.executor, scheduler=args.scheduler, progress=bench.Progress())
     text = bench.render(bench.summarize(records), bench.machine_description(workers) + f", {pipeline.label} pipeline")
@@ -208,13 +230,17 @@ def _bench(args: argparse.Namespace) -> int:
 
 def parser() -> argparse.ArgumentParser:
     root = argparse.ArgumentParser(
-        prog="fsto", description="First search, then optimize: trajectory planning for a car-like AGV among moving obstacles.",
-        epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+        prog="fsto",
+        description="First search, then optimize: trajectory planning for a car-like AGV among moving obstacles.",
+        epilog=EXIT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     root.add_argument("--debug", action="store_true", help="show tracebacks")
     commands = root.add_subparsers(dest="command", required=True)
 
-    demo = commands.add_parser("demo", help="plan the paper's Section V.A example", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    demo = commands.add_parser(
+        "demo", help="plan the paper's Section V.A example", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     demo.add_argument("--seed", type=int, default=0, help="seed of the obstacle draw (default 0)")
     demo.add_argument("--obstacles", type=int, default=3, help="number of obstacles (default 3)")
     demo.add_argument("--output", type=Path, default=None, help="directory for scenario.json, result.json and the figures")
@@ -225,31 +251,51 @@ def parser() -> argparse.ArgumentParser:
     plan.add_argument("--output", type=Path, help="write the fsto.result/1 JSON here")
     plan.add_argument("--plot", type=Path, help="draw the plan (PNG) here")
     plan.add_argument("--solver", choices=SOLVERS, help="NLP solver (default riccati; ipopt with --paper)")
-    plan.add_argument("--init", choices=["search", "straight"], default="search", help="warm start: Stage 1 path (default) or the straight line")
+    plan.add_argument(
+        "--init", choices=["search", "straight"], default="search", help="warm start: Stage 1 path (default) or the straight line"
+    )
     plan.add_argument("--paper", action="store_true", help="the formulation exactly as published (node-only collision checks)")
     plan.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
     plan.add_argument("--budget-ms", type=float, help="time budget of the plan in ms (solvers are built before it starts)")
-    plan.add_argument("--terminal-safety", type=float, default=0.0, metavar="SECONDS",
-                      help="keep clear of the obstacles' predicted motion for this long after t_f, braking (default 0, off)")
+    plan.add_argument(
+        "--terminal-safety",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="keep clear of the obstacles' predicted motion for this long after t_f, braking (default 0, off)",
+    )
     plan.set_defaults(run=_plan)
 
-    show = commands.add_parser("show", help="draw a scenario and, if given, a result", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    show = commands.add_parser(
+        "show", help="draw a scenario and, if given, a result", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     show.add_argument("scenario", type=Path)
     show.add_argument("result", type=Path, nargs="?")
     show.add_argument("--output", type=Path, required=True, help="FILE.png for a picture, FILE.gif for an animation")
     show.set_defaults(run=_show)
 
     simulate = commands.add_parser(
-        "simulate", help="replan every period in closed loop while the obstacles move (receding horizon)",
-        epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+        "simulate",
+        help="replan every period in closed loop while the obstacles move (receding horizon)",
+        epilog=EXIT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     simulate.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
-    simulate.add_argument("--period", type=float, default=1.0, help="seconds executed between replans (default 1.0; a whole number of NLP elements)")
+    simulate.add_argument(
+        "--period", type=float, default=1.0, help="seconds executed between replans (default 1.0; a whole number of NLP elements)"
+    )
     simulate.add_argument("--duration", type=float, help="seconds simulated (default: the scenario's horizon)")
-    simulate.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
-                          help="prediction error: each cycle, each obstacle's predicted path drifts at a normal velocity of SIGMA m/s per axis")
+    simulate.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="prediction error: each cycle, each obstacle's predicted path drifts at a normal velocity of SIGMA m/s per axis",
+    )
     simulate.add_argument("--seed", type=int, default=0, help="seed of the prediction noise (default 0)")
-    simulate.add_argument("--terminal-safety", type=float, default=0.0, metavar="SECONDS", help="terminal safety window of each plan (default 0, off)")
+    simulate.add_argument(
+        "--terminal-safety", type=float, default=0.0, metavar="SECONDS", help="terminal safety window of each plan (default 0, off)"
+    )
     simulate.add_argument("--budget-ms", type=float, help="time budget of each replan in ms")
     simulate.add_argument("--output", type=Path, help="directory for simulation.json (executed motion, every cycle and plan)")
     simulate.set_defaults(run=_simulate)
@@ -264,13 +310,29 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--results", type=Path, help="JSON-lines file of per-case records, appended to and resumed from")
     bench.add_argument("--output", type=Path, help="write the table (Markdown) here")
     bench.add_argument("--paper", action="store_true", help="run the paper's formulation (PlannerSettings.paper) instead of fsto's")
-    bench.add_argument("--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)")
-    bench.add_argument("--terminal-safety", type=float, default=0.0, metavar="SECONDS",
-                       help="terminal safety window (OcpSettings.terminal_safety; default 0, off)")
-    bench.add_argument("--motion-scale", type=float, default=1.0, metavar="K",
-                       help="obstacles take K horizons to travel their curves (default 1, the paper's: all stop at t_f)")
-    bench.add_argument("--against", type=Path, metavar="RESULTS",
-                       help="another run's records: add a table of success and cost differences on the same cases")
+    bench.add_argument(
+        "--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)"
+    )
+    bench.add_argument(
+        "--terminal-safety",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="terminal safety window (OcpSettings.terminal_safety; default 0, off)",
+    )
+    bench.add_argument(
+        "--motion-scale",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="obstacles take K horizons to travel their curves (default 1, the paper's: all stop at t_f)",
+    )
+    bench.add_argument(
+        "--against",
+        type=Path,
+        metavar="RESULTS",
+        help="another run's records: add a table of success and cost differences on the same cases",
+    )
     bench.set_defaults(run=_bench)
     return root
 

@@ -28,8 +28,15 @@ MAX_SUBSTEPS = 64
 
 
 def element_map(
-    state: Any, control: Any, h: Any, wheelbase: Any, scheme: Scheme, substeps: int,
-    cos: Callable[[Any], Any] = np.cos, sin: Callable[[Any], Any] = np.sin, tan: Callable[[Any], Any] = np.tan,
+    state: Any,
+    control: Any,
+    h: Any,
+    wheelbase: Any,
+    scheme: Scheme,
+    substeps: int,
+    cos: Callable[[Any], Any] = np.cos,
+    sin: Callable[[Any], Any] = np.sin,
+    tan: Callable[[Any], Any] = np.tan,
 ) -> list[Any]:
     """The states ``[x, y, theta, v, phi]`` one element after ``state`` under ``control``
     ``[a, omega]``: numpy arrays (any shape, broadcast together) or CasADi symbols, with the
@@ -75,7 +82,10 @@ def _substeps_for(wheelbase: float, v_max: float, a_max: float, phi_max: float, 
 
     # Element starts and controls that keep v and phi within their bounds at both nodes.
     v0, a, phi0, omega = np.meshgrid(
-        np.linspace(-v_max, v_max, 5), np.linspace(-a_max, a_max, 5), np.linspace(-phi_max, phi_max, 5), np.linspace(-omega_max, omega_max, 5),
+        np.linspace(-v_max, v_max, 5),
+        np.linspace(-a_max, a_max, 5),
+        np.linspace(-phi_max, phi_max, 5),
+        np.linspace(-omega_max, omega_max, 5),
         indexing="ij",
     )
     a = np.clip(a, (-v_max - v0) / h, (v_max - v0) / h)

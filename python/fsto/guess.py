@@ -18,7 +18,11 @@ _STILL = 1e-9
 
 
 def guess_from_path(
-    scenario: Scenario, times: FloatArray, path_t: FloatArray, path_x: FloatArray, path_y: FloatArray,
+    scenario: Scenario,
+    times: FloatArray,
+    path_t: FloatArray,
+    path_x: FloatArray,
+    path_y: FloatArray,
     point: Literal["rear_axle", "centre"] = "rear_axle",
 ) -> Guess:
     """Resamples the path to the node ``times`` and derives heading, speed, steering and controls

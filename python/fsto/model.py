@@ -10,7 +10,7 @@ import math
 import os
 from dataclasses import dataclass, field, fields
 from functools import cached_property
-from typing import ClassVar, Union
+from typing import ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -242,7 +242,9 @@ class Waypoints:
             speeds = np.hypot(np.diff(self.x), np.diff(self.y)) / steps
         if not np.isfinite(speeds).all():
             bad = int(np.argmax(~np.isfinite(speeds))) + 1
-            raise ScenarioError(f"{self.key}.t", f"t[{bad}] = {self.t[bad]} is too close to t[{bad - 1}] for the move between them: the speed overflows")
+            raise ScenarioError(
+                f"{self.key}.t", f"t[{bad}] = {self.t[bad]} is too close to t[{bad - 1}] for the move between them: the speed overflows"
+            )
 
     def __eq__(self, other: object) -> bool:
         return arrays_equal(self, other, ("t", "x", "y"))
@@ -344,7 +346,7 @@ class Shifted:
         return self.base.chord_errors(np.asarray(starts) + self.start, np.asarray(ends) + self.start)
 
 
-Trajectory = Union[Bezier, Waypoints, ConstantVelocity, Shifted]
+Trajectory = Bezier | Waypoints | ConstantVelocity | Shifted
 
 
 def _chord_errors(trajectory: Bezier | Waypoints, starts: npt.ArrayLike, ends: npt.ArrayLike, acceleration: float) -> FloatArray:
@@ -442,7 +444,10 @@ class Scenario:
         offset = self.vehicle.centre_offset
         gx, gy = self.start.x + offset * math.cos(self.start.theta), self.start.y + offset * math.sin(self.start.theta)
         if not self.map.contains(gx, gy):
-            raise ScenarioError("start", f"the body's centre ({gx:.6g}, {gy:.6g}) of the start ({self.start.x}, {self.start.y}) lies outside the map {self.map}")
+            raise ScenarioError(
+                "start",
+                f"the body's centre ({gx:.6g}, {gy:.6g}) of the start ({self.start.x}, {self.start.y}) lies outside the map {self.map}",
+            )
         limits = {"v": self.vehicle.v_max, "phi": self.vehicle.phi_max, "a": self.vehicle.a_max, "omega": self.vehicle.omega_max}
         for name, bound in limits.items():
             for role, state in (("start", self.start), ("goal", self.goal)):

@@ -53,7 +53,9 @@ def integration_step(states: FloatArray, controls: FloatArray, wheelbase: float)
     return min(MAX_STEP, MAX_TURN / max(rate, steer, 1e-12))
 
 
-def increments(v: FloatArray, phi: FloatArray, a: FloatArray, omega: FloatArray, length: FloatArray, wheelbase: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+def increments(
+    v: FloatArray, phi: FloatArray, a: FloatArray, omega: FloatArray, length: FloatArray, wheelbase: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Over intervals of ``length`` seconds that start at speed ``v`` and steering angle ``phi``
     with ``a`` and ``omega`` held: the turn of the heading and P's displacement along and across
     the interval's first heading (1-D arrays of one length)."""
@@ -105,14 +107,16 @@ def replay(t: FloatArray, start: FloatArray, controls: FloatArray, wheelbase: fl
     y = start[1] + np.concatenate([[0.0], np.cumsum(sin * along + cos * across)])
     # The last sample is t[-1], the end of the last element.
     element, offset = np.append(element, len(t) - 2), np.append(offset, h[-1])
-    states = np.column_stack([x, y, theta, v_nodes[element] + controls[element, 0] * offset, phi_nodes[element] + controls[element, 1] * offset])
+    states = np.column_stack(
+        [x, y, theta, v_nodes[element] + controls[element, 0] * offset, phi_nodes[element] + controls[element, 1] * offset]
+    )
     return states if times is asked else states[np.searchsorted(times, asked)]
 
 
 def element_ends(t: FloatArray, states: FloatArray, controls: FloatArray, wheelbase: float) -> FloatArray:
     """Where each element's motion from its own node in ``states`` (nodes, 5) ends: (elements, 5)."""
     times = sample_times(t, integration_step(states, controls, wheelbase))
-    element, offset, turn, along, across = _intervals(t, states[:, 3], states[:, 4], controls, wheelbase, times)
+    element, _, turn, along, across = _intervals(t, states[:, 3], states[:, 4], controls, wheelbase, times)
     # Sums that restart where an element starts: each row's running sum less the sum before its element.
     first = np.searchsorted(times, t[:-1])
 
@@ -127,7 +131,9 @@ def element_ends(t: FloatArray, states: FloatArray, controls: FloatArray, wheelb
     x, y = states[element, 0] + within(dx) + dx, states[element, 1] + within(dy) + dy
     last = np.append(first[1:], len(times) - 1) - 1
     h = np.diff(t)
-    return np.column_stack([x[last], y[last], (theta + turn)[last], states[:-1, 3] + h * controls[:, 0], states[:-1, 4] + h * controls[:, 1]])
+    return np.column_stack(
+        [x[last], y[last], (theta + turn)[last], states[:-1, 3] + h * controls[:, 0], states[:-1, 4] + h * controls[:, 1]]
+    )
 
 
 def _intervals(
@@ -138,11 +144,15 @@ def _intervals(
     element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
     a, omega = controls[element, 0], controls[element, 1]
     offset = times[:-1] - t[element]
-    turn, along, across = increments(v_nodes[element] + a * offset, phi_nodes[element] + omega * offset, a, omega, np.diff(times), wheelbase)
+    turn, along, across = increments(
+        v_nodes[element] + a * offset, phi_nodes[element] + omega * offset, a, omega, np.diff(times), wheelbase
+    )
     return element, offset, turn, along, across
 
 
-def disc_acceleration(speed: npt.ArrayLike, steer: npt.ArrayLike, a: npt.ArrayLike, omega: npt.ArrayLike, offset: npt.ArrayLike, wheelbase: float) -> FloatArray:
+def disc_acceleration(
+    speed: npt.ArrayLike, steer: npt.ArrayLike, a: npt.ArrayLike, omega: npt.ArrayLike, offset: npt.ArrayLike, wheelbase: float
+) -> FloatArray:
     """A bound on the acceleration of the point ``offset`` ahead of P while ``|v| <= speed``,
     ``|tan(phi)| <= steer``, ``|a|`` and ``|omega|`` at most the given values (arrays broadcast
     together). With ``u`` the heading's unit vector and ``n`` its normal, the point's acceleration

@@ -20,8 +20,8 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass, replace
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import casadi as ca
@@ -146,14 +146,23 @@ class OcpSettings:
         check("fallback_iterations", is_count(self.fallback_iterations, 1), "an integer >= 1")
         check("tolerance", is_number(self.tolerance) and self.tolerance > 0, "a finite number > 0")
         check("collision_rows", self.collision_rows in ("distance", "squared"), "'distance' or 'squared'")
-        check("fallback", isinstance(self.fallback, tuple) and all(name in SOLVERS for name in self.fallback), f"a tuple of solvers among {SOLVERS}")
+        check(
+            "fallback",
+            isinstance(self.fallback, tuple) and all(name in SOLVERS for name in self.fallback),
+            f"a tuple of solvers among {SOLVERS}",
+        )
         require(
-            not (self.collision_rows == "squared" and "riccati" in (self.solver, *self.fallback)), "OcpSettings.collision_rows",
+            not (self.collision_rows == "squared" and "riccati" in (self.solver, *self.fallback)),
+            "OcpSettings.collision_rows",
             "the riccati solver imposes distance collision rows only; use collision_rows='distance' or another solver",
         )
         check("terminal_samples", is_count(self.terminal_samples, 2), "an integer >= 2")
         check("barrier_init", is_number(self.barrier_init) and self.barrier_init > 0, "a finite number > 0")
-        check("restart_barrier", self.restart_barrier is None or (is_number(self.restart_barrier) and self.restart_barrier > 0), "None or a finite number > 0")
+        check(
+            "restart_barrier",
+            self.restart_barrier is None or (is_number(self.restart_barrier) and self.restart_barrier > 0),
+            "None or a finite number > 0",
+        )
         check("elastic_penalty", is_number(self.elastic_penalty) and self.elastic_penalty > 0, "a finite number > 0")
 
     def attempts(self) -> tuple[OcpSettings, ...]:
@@ -174,8 +183,14 @@ class OcpSettings:
         """The formulation exactly as published: explicit Euler, node-only collision constraints,
         no extras."""
         return cls(
-            scheme="euler", solver=solver, continuous_safety=False, safety_margin=0.0, keep_in_map=False, collision_rows="squared",
-            elastic=False, fallback=(),
+            scheme="euler",
+            solver=solver,
+            continuous_safety=False,
+            safety_margin=0.0,
+            keep_in_map=False,
+            collision_rows="squared",
+            elastic=False,
+            fallback=(),
         )
 
 
@@ -183,7 +198,11 @@ class OcpSettings:
 def _attempts(settings: OcpSettings) -> tuple[OcpSettings, ...]:
     # Settings are frozen and each plan asks again: cached, and bounded, since a service may make
     # settings on the fly.
-    restart = [replace(settings, barrier_init=settings.restart_barrier)] if settings.solver == "riccati" and settings.restart_barrier is not None else []
+    restart = (
+        [replace(settings, barrier_init=settings.restart_barrier)]
+        if settings.solver == "riccati" and settings.restart_barrier is not None
+        else []
+    )
     others = dict.fromkeys(solver for solver in settings.fallback if solver != settings.solver)
     return (settings, *restart, *(replace(settings, solver=solver, max_iterations=settings.fallback_iterations) for solver in others))
 
@@ -211,8 +230,17 @@ class ProblemShape:
     def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
         terminal = settings.terminal_samples if settings.terminal_safety > 0 else 0
         return cls(
-            settings.elements, len(scenario.obstacles), settings.solver, settings.max_iterations, settings.tolerance, settings.collision_rows,
-            settings.elastic, scenario.vehicle.discs, terminal, scheme=settings.scheme, substeps=settings.substeps_for(scenario),
+            settings.elements,
+            len(scenario.obstacles),
+            settings.solver,
+            settings.max_iterations,
+            settings.tolerance,
+            settings.collision_rows,
+            settings.elastic,
+            scenario.vehicle.discs,
+            terminal,
+            scheme=settings.scheme,
+            substeps=settings.substeps_for(scenario),
         )
 
 
@@ -319,7 +347,7 @@ def _keep_apart(
 
 def _either_side(per_interval: FloatArray) -> FloatArray:
     """Per sample, the larger of the figures (along the last axis) of the intervals on either side."""
-    per_sample = np.empty(per_interval.shape[:-1] + (per_interval.shape[-1] + 1,))
+    per_sample = np.empty((*per_interval.shape[:-1], per_interval.shape[-1] + 1))
     per_sample[..., 0], per_sample[..., -1] = per_interval[..., 0], per_interval[..., -1]
     np.maximum(per_interval[..., :-1], per_interval[..., 1:], out=per_sample[..., 1:-1])
     return per_sample
@@ -463,22 +491,39 @@ class TrajectoryProblem:
         ``deadline`` (a ``time.perf_counter()`` instant)."""
         ne, n_obs = self.shape.elements, self.shape.obstacles
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
-        if (vehicle.discs, len(scenario.obstacles)) != (self.shape.discs, n_obs) or (terminal is None) != (self.shape.terminal_samples == 0):
+        if (vehicle.discs, len(scenario.obstacles)) != (self.shape.discs, n_obs) or (terminal is None) != (
+            self.shape.terminal_samples == 0
+        ):
             raise ValueError(f"this solver was built for {self.shape}, which the scenario or its terminal rows do not fit")
         h = scenario.horizon / ne
-        terminal_positions, terminal_distances = terminal if terminal is not None else (np.zeros((n_obs, 0, 2)), np.zeros((vehicle.discs, n_obs, 0)))
+        terminal_positions, terminal_distances = (
+            terminal if terminal is not None else (np.zeros((n_obs, 0, 2)), np.zeros((vehicle.discs, n_obs, 0)))
+        )
         if self.shape.solver == "riccati":
-            return self._solve_riccati(scenario, settings, guess, obstacle_positions, distances, deadline, terminal_positions, terminal_distances)
+            return self._solve_riccati(
+                scenario, settings, guess, obstacle_positions, distances, deadline, terminal_positions, terminal_distances
+            )
         required = np.zeros((max(vehicle.discs * n_obs, 1), ne + 1))
         required[: vehicle.discs * n_obs] = distances.reshape(-1, ne + 1)
-        parameters = np.concatenate([
-            [start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega],
-            [goal.x, goal.y, goal.theta, goal.v, goal.phi],
-            [h, vehicle.wheelbase, settings.regularization, settings.elastic_penalty, vehicle.centre_offset, float(self._map_slacked(scenario, settings))],
-            vehicle.footprint()[0],
-            _interleave(obstacle_positions).ravel(order="F"), required.ravel(order="F"),
-            _interleave(terminal_positions).ravel(order="F"), terminal_distances.reshape(vehicle.discs * n_obs, self.shape.terminal_samples).ravel(order="F"),
-        ])
+        parameters = np.concatenate(
+            [
+                [start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega],
+                [goal.x, goal.y, goal.theta, goal.v, goal.phi],
+                [
+                    h,
+                    vehicle.wheelbase,
+                    settings.regularization,
+                    settings.elastic_penalty,
+                    vehicle.centre_offset,
+                    float(self._map_slacked(scenario, settings)),
+                ],
+                vehicle.footprint()[0],
+                _interleave(obstacle_positions).ravel(order="F"),
+                required.ravel(order="F"),
+                _interleave(terminal_positions).ravel(order="F"),
+                terminal_distances.reshape(vehicle.discs * n_obs, self.shape.terminal_samples).ravel(order="F"),
+            ]
+        )
         state_bound = np.array([INF, INF, INF, vehicle.v_max, vehicle.phi_max])
         control_bound = np.array([vehicle.a_max, vehicle.omega_max])
         stage_upper = np.concatenate([state_bound, control_bound, [INF] if self.shape.elastic else []])
@@ -506,7 +551,9 @@ class TrajectoryProblem:
         return OcpSolution(
             converged=bool(stats.get("success", False)),
             # fatrop reports a number; CasADi's unified status is the readable word for it.
-            return_status=str(stats["return_status"] if isinstance(stats.get("return_status"), str) else stats.get("unified_return_status", "unknown")),
+            return_status=str(
+                stats["return_status"] if isinstance(stats.get("return_status"), str) else stats.get("unified_return_status", "unknown")
+            ),
             iterations=int(stats.get("iter_count", -1)),
             cost=float(solution["f"]) - penalty,
             states=states,
@@ -515,28 +562,57 @@ class TrajectoryProblem:
         )
 
     def _solve_riccati(
-        self, scenario: Scenario, settings: OcpSettings, guess: Guess, positions: FloatArray, distances: FloatArray, deadline: float | None,
-        terminal_positions: FloatArray, terminal_distances: FloatArray,
+        self,
+        scenario: Scenario,
+        settings: OcpSettings,
+        guess: Guess,
+        positions: FloatArray,
+        distances: FloatArray,
+        deadline: float | None,
+        terminal_positions: FloatArray,
+        terminal_distances: FloatArray,
     ) -> OcpSolution:
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
         area = self._map_area(scenario, settings) if settings.keep_in_map else None
         problem = Stage2Problem(
-            step=scenario.horizon / self.shape.elements, wheelbase=vehicle.wheelbase, scheme=self.shape.scheme, substeps=self.shape.substeps,
-            start=(start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega), target=(goal.x, goal.y, goal.theta, goal.v, goal.phi),
-            v_max=vehicle.v_max, phi_max=vehicle.phi_max, a_max=vehicle.a_max, omega_max=vehicle.omega_max,
-            disc_offsets=list(vehicle.footprint()[0]), centre_offset=vehicle.centre_offset, map=area, map_slacked=self._map_slacked(scenario, settings),
-            positions=positions.transpose(1, 0, 2), distances=distances.transpose(2, 0, 1),
-            terminal_positions=terminal_positions.transpose(1, 0, 2), terminal_distances=terminal_distances.transpose(2, 0, 1),
-            regularization=settings.regularization, slack_penalty=settings.elastic_penalty if self.shape.elastic else None,
+            step=scenario.horizon / self.shape.elements,
+            wheelbase=vehicle.wheelbase,
+            scheme=self.shape.scheme,
+            substeps=self.shape.substeps,
+            start=(start.x, start.y, start.theta, start.v, start.phi, start.a, start.omega),
+            target=(goal.x, goal.y, goal.theta, goal.v, goal.phi),
+            v_max=vehicle.v_max,
+            phi_max=vehicle.phi_max,
+            a_max=vehicle.a_max,
+            omega_max=vehicle.omega_max,
+            disc_offsets=list(vehicle.footprint()[0]),
+            centre_offset=vehicle.centre_offset,
+            map=area,
+            map_slacked=self._map_slacked(scenario, settings),
+            positions=positions.transpose(1, 0, 2),
+            distances=distances.transpose(2, 0, 1),
+            terminal_positions=terminal_positions.transpose(1, 0, 2),
+            terminal_distances=terminal_distances.transpose(2, 0, 1),
+            regularization=settings.regularization,
+            slack_penalty=settings.elastic_penalty if self.shape.elastic else None,
         )
-        options = _riccati_options(self.shape.max_iterations, self.shape.tolerance, WARM_MU_INIT if self.shape.warm else settings.barrier_init)
+        options = _riccati_options(
+            self.shape.max_iterations, self.shape.tolerance, WARM_MU_INIT if self.shape.warm else settings.barrier_init
+        )
         started = time.perf_counter()
         solution = problem.solve(
             guess.states, guess.controls, options, time_limit_s=None if deadline is None else max(deadline - started, 0.0), warm=guess.duals
         )
         elapsed = time.perf_counter() - started
         return OcpSolution(
-            solution.status.solved, solution.status.value, solution.iterations, solution.cost, solution.states, solution.controls, elapsed, solution.duals
+            solution.status.solved,
+            solution.status.value,
+            solution.iterations,
+            solution.cost,
+            solution.states,
+            solution.controls,
+            elapsed,
+            solution.duals,
         )
 
     def _row_bounds(self, scenario: Scenario, settings: OcpSettings) -> tuple[FloatArray, FloatArray]:
@@ -641,5 +717,10 @@ def _solver_options(shape: ProblemShape, equality: list[bool]) -> dict[str, Any]
     return common | {
         "structure_detection": "auto",
         "equality": equality,
-        "fatrop": {"print_level": 0, "max_iter": shape.max_iterations, "tol": shape.tolerance, "mu_init": WARM_MU_INIT if shape.warm else FATROP_MU_INIT},
+        "fatrop": {
+            "print_level": 0,
+            "max_iter": shape.max_iterations,
+            "tol": shape.tolerance,
+            "mu_init": WARM_MU_INIT if shape.warm else FATROP_MU_INIT,
+        },
     }

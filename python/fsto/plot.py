@@ -48,7 +48,11 @@ def _times(scenario: Scenario, count: int = DENSE) -> FloatArray:
 
 def _frame_map(ax: Any, scenario: Scenario) -> None:
     bounds = scenario.map
-    ax.add_patch(_pyplot().Rectangle((bounds.x_min, bounds.y_min), bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min, fill=False, lw=1.0, color="0.3"))
+    ax.add_patch(
+        _pyplot().Rectangle(
+            (bounds.x_min, bounds.y_min), bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min, fill=False, lw=1.0, color="0.3"
+        )
+    )
     ax.plot(scenario.start.x, scenario.start.y, "o", color="tab:green", label="start")
     ax.plot(scenario.goal.x, scenario.goal.y, "*", color="tab:red", ms=12, label="goal")
     margin = 0.05 * max(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min)
@@ -105,7 +109,7 @@ def _obstacle_tubes(ax: Any, scenario: Scenario) -> None:
         _tube(ax, points, times, obstacle.radius, "tab:orange", 0.45)
 
 
-def occupancy_views(scenario: Scenario, settings: SearchSettings = SearchSettings()) -> Figure:
+def occupancy_views(scenario: Scenario, settings: SearchSettings | None = None) -> Figure:
     """Fig. 3: (a) the obstacles as tubes in x-y-t, (b) the grid nodes Stage 1 treats as occupied
     (the swept, inflated abstraction the search runs on)."""
     plt = _pyplot()
@@ -115,7 +119,7 @@ def occupancy_views(scenario: Scenario, settings: SearchSettings = SearchSetting
     _xyt_axes(continuous, scenario)
     continuous.set_title("(a) continuous x-y-t space")
     grid_ax = fig.add_subplot(1, 2, 2, projection="3d")
-    occupancy = occupancy_of(scenario, settings)
+    occupancy = occupancy_of(scenario, settings or SearchSettings())
     occupied = occupancy.to_numpy()  # [k, j, i]
     k, j, i = np.nonzero(occupied)
     grid = occupancy.grid
@@ -199,7 +203,12 @@ def profiles(scenario: Scenario, result: PlanResult) -> Figure:
     plt = _pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True, layout="constrained")
     trajectory, vehicle = result.trajectory, scenario.vehicle
-    rows = [("v", "v (m/s)", vehicle.v_max), ("phi", "phi (rad)", vehicle.phi_max), ("a", "a (m/s²)", vehicle.a_max), ("omega", "omega (rad/s)", vehicle.omega_max)]
+    rows = [
+        ("v", "v (m/s)", vehicle.v_max),
+        ("phi", "phi (rad)", vehicle.phi_max),
+        ("a", "a (m/s²)", vehicle.a_max),
+        ("omega", "omega (rad/s)", vehicle.omega_max),
+    ]
     for ax, (name, label, bound) in zip(axes, rows):
         if trajectory is not None:
             values = getattr(trajectory, name)
@@ -217,12 +226,14 @@ def profiles(scenario: Scenario, result: PlanResult) -> Figure:
     return cast("Figure", fig)
 
 
-def animate(scenario: Scenario, result: PlanResult | Trajectory | None, path: str | os.PathLike[str], frames: int = 61, fps: int = 10) -> None:
+def animate(
+    scenario: Scenario, result: PlanResult | Trajectory | None, path: str | os.PathLike[str], frames: int = 61, fps: int = 10
+) -> None:
     """Writes a GIF of the obstacles and, given a result or a trajectory, the AGV moving along it."""
     plt = _pyplot()
     try:
-        from matplotlib.animation import FuncAnimation, PillowWriter
         import PIL  # noqa: F401
+        from matplotlib.animation import FuncAnimation, PillowWriter
     except ImportError:
         raise PlottingUnavailableError('GIFs need Pillow: pip install "fsto[plot]"') from None
     fig, ax = plt.subplots(figsize=(10, 3.4), layout="constrained")

@@ -25,10 +25,10 @@ import numpy as np
 from fsto._core import SolverDuals
 from fsto.errors import FstoError, InvalidInputError, is_count, is_number, require
 from fsto.model import FloatArray, Obstacle, Scenario, Shifted, State
+from fsto.motion import replay
 from fsto.ocp import Guess
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, Trajectory
-from fsto.motion import replay
 from fsto.verify import certified_clearance
 
 FORMAT = "fsto.simulation/2"
@@ -47,7 +47,11 @@ class PredictionNoise:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        require(is_number(self.speed_sigma) and self.speed_sigma >= 0, "PredictionNoise.speed_sigma", f"must be a finite number >= 0, got {self.speed_sigma!r}")
+        require(
+            is_number(self.speed_sigma) and self.speed_sigma >= 0,
+            "PredictionNoise.speed_sigma",
+            f"must be a finite number >= 0, got {self.speed_sigma!r}",
+        )
         require(is_count(self.seed, 0), "PredictionNoise.seed", f"must be an integer >= 0, got {self.seed!r}")
 
 
@@ -63,10 +67,18 @@ class ReplanSettings:
     budget_s: float | None = None
 
     def __post_init__(self) -> None:
-        require(is_number(self.period) and self.period > 0, "ReplanSettings.period", f"must be a finite number of seconds > 0, got {self.period!r}")
+        require(
+            is_number(self.period) and self.period > 0,
+            "ReplanSettings.period",
+            f"must be a finite number of seconds > 0, got {self.period!r}",
+        )
         for name in ("duration", "budget_s"):
             value = getattr(self, name)
-            require(value is None or (is_number(value) and value > 0), f"ReplanSettings.{name}", f"must be None or a finite number of seconds > 0, got {value!r}")
+            require(
+                value is None or (is_number(value) and value > 0),
+                f"ReplanSettings.{name}",
+                f"must be None or a finite number of seconds > 0, got {value!r}",
+            )
         require(isinstance(self.noise, PredictionNoise), "ReplanSettings.noise", f"must be a PredictionNoise, got {self.noise!r}")
 
 
@@ -112,8 +124,14 @@ class Simulation:
             "executed": PlanResult.trajectory_dict(trajectory),
             "cycles": [
                 {
-                    "time": c.time, "status": c.status, "warm": c.warm, "executed": c.executed, "plan_time_s": c.plan_time_s,
-                    "iterations": c.iterations, "error": c.error, "plan": None if c.plan is None else c.plan.to_dict(),
+                    "time": c.time,
+                    "status": c.status,
+                    "warm": c.warm,
+                    "executed": c.executed,
+                    "plan_time_s": c.plan_time_s,
+                    "iterations": c.iterations,
+                    "error": c.error,
+                    "plan": None if c.plan is None else c.plan.to_dict(),
                 }
                 for c in self.cycles
             ],
@@ -203,16 +221,25 @@ class Replanner:
             executed_states.extend(piece_states)
             executed_controls.extend(piece_controls)
             state = piece_states[-1]
-            cycles.append(Cycle(
-                now, "error" if result is None else result.status.value,
-                result is not None and result.success and result.stage2.init == "warm", executed,
-                0.0 if result is None else result.time_s, 0 if result is None else result.stage2.iterations, result, error,
-            ))
+            cycles.append(
+                Cycle(
+                    now,
+                    "error" if result is None else result.status.value,
+                    result is not None and result.success and result.stage2.init == "warm",
+                    executed,
+                    0.0 if result is None else result.time_s,
+                    0 if result is None else result.stage2.iterations,
+                    result,
+                    error,
+                )
+            )
         states, controls = np.array(executed_states), np.array(executed_controls)
         t: FloatArray = np.arange(len(states), dtype=np.float64) * h
         end = np.vstack([controls, [0.0, 0.0]])
         x, y, theta, v, phi = states.T
-        trajectory = Trajectory(t, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=scenario.vehicle.wheelbase, scheme="exact", substeps=0)
+        trajectory = Trajectory(
+            t, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=scenario.vehicle.wheelbase, scheme="exact", substeps=0
+        )
         clearance = certified_clearance(scenario, t, states[0], controls) if scenario.obstacles else None
         return Simulation(tuple(cycles), trajectory, clearance)
 
@@ -227,10 +254,7 @@ def _cycle_scenario(scenario: Scenario, now: float, state: FloatArray, control: 
     a = float(np.clip(control[0], -vehicle.a_max, vehicle.a_max))
     omega = float(np.clip(control[1], -vehicle.omega_max, vehicle.omega_max))
     start = State(float(state[0]), float(state[1]), float(state[2]), v, phi, a, omega)
-    obstacles = tuple(
-        Obstacle(o.radius, Shifted(o.trajectory, now, (float(d[0]), float(d[1]))))
-        for o, d in zip(scenario.obstacles, drift)
-    )
+    obstacles = tuple(Obstacle(o.radius, Shifted(o.trajectory, now, (float(d[0]), float(d[1])))) for o, d in zip(scenario.obstacles, drift))
     return replace(scenario, start=start, obstacles=obstacles)
 
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path as Path_
 from dataclasses import dataclass, field, fields
 from enum import Enum
+from pathlib import Path as Path_
 from typing import Any
 
 import numpy as np
@@ -75,7 +75,6 @@ def _frozen_array(values: object) -> FloatArray:
     return array
 
 
-
 @dataclass(frozen=True, eq=False)
 class Path:
     """Stage 1's rough path, one entry per grid time step, of the vehicle's ``point``: "centre"
@@ -132,8 +131,10 @@ class Trajectory:
             raise ValueError("trajectory arrays must all have one entry per node")
 
     def __eq__(self, other: object) -> bool:
-        return arrays_equal(self, other, _ARRAYS) and isinstance(other, Trajectory) and (self.wheelbase, self.scheme, self.substeps) == (
-            other.wheelbase, other.scheme, other.substeps
+        return (
+            arrays_equal(self, other, _ARRAYS)
+            and isinstance(other, Trajectory)
+            and (self.wheelbase, self.scheme, self.substeps) == (other.wheelbase, other.scheme, other.substeps)
         )
 
     __hash__ = None  # type: ignore[assignment]
@@ -257,7 +258,10 @@ class PlanResult:
 
     def summary(self) -> str:
         parts = [f"{self.status.value}", f"stage 1 {self.stage1.status.value} in {self.stage1.time_s * 1e3:.2f} ms"]
-        parts.append(f"stage 2 {self.stage2.status.value} ({self.stage2.return_status or '-'}) after {self.stage2.iterations} iterations in {self.stage2.time_s * 1e3:.1f} ms")
+        parts.append(
+            f"stage 2 {self.stage2.status.value} ({self.stage2.return_status or '-'}) after {self.stage2.iterations} iterations "
+            f"in {self.stage2.time_s * 1e3:.1f} ms"
+        )
         if self.verification is not None and self.verification.failures:
             parts.append("verifier rejects: " + ", ".join(self.verification.failures))
         return "; ".join(parts)
@@ -286,7 +290,13 @@ class PlanResult:
     @staticmethod
     def trajectory_dict(trajectory: Trajectory) -> dict[str, Any]:
         data: dict[str, Any] = {name: getattr(trajectory, name).tolist() for name in _ARRAYS}
-        data["motion"] = {"model": "kinematic_bicycle", "wheelbase": trajectory.wheelbase, "controls": "held", "scheme": trajectory.scheme, "substeps": trajectory.substeps}
+        data["motion"] = {
+            "model": "kinematic_bicycle",
+            "wheelbase": trajectory.wheelbase,
+            "controls": "held",
+            "scheme": trajectory.scheme,
+            "substeps": trajectory.substeps,
+        }
         return data
 
     @staticmethod

@@ -115,7 +115,9 @@ def grid_of(scenario: Scenario, settings: SearchSettings) -> Grid:
     x0, y0 = searched_point(scenario, settings, scenario.start)
     x_min, x_max = _aligned_axis(bounds.x_min, bounds.x_max, settings.dx, x0)
     y_min, y_max = _aligned_axis(bounds.y_min, bounds.y_max, settings.dy, y0)
-    return Grid(x_min, x_max, y_min, y_max, scenario.horizon, settings.dx, settings.dy, settings.dt, max_memory_bytes=settings.max_memory_bytes)
+    return Grid(
+        x_min, x_max, y_min, y_max, scenario.horizon, settings.dx, settings.dy, settings.dt, max_memory_bytes=settings.max_memory_bytes
+    )
 
 
 def obstacle_samples(scenario: Scenario, grid: Grid, samples_per_step: int) -> tuple[FloatArray, FloatArray, list[float]]:
@@ -251,10 +253,16 @@ def occupancy_of(
     grid = grid_of(scenario, settings)
     times, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
     return rasterize(
-        grid, times, positions[..., 0], positions[..., 1], radii,
+        grid,
+        times,
+        positions[..., 0],
+        positions[..., 1],
+        radii,
         ego_radius=scenario.vehicle.radius,
         ego_offset=scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0,
-        moves=settings.move_set(), mode=settings.mode, reachable_from=reachable_from,
+        moves=settings.move_set(),
+        mode=settings.mode,
+        reachable_from=reachable_from,
     )
 
 
@@ -293,8 +301,15 @@ def plan_rough(scenario: Scenario, settings: SearchSettings = SearchSettings(), 
             break  # waiting longer runs into an obstacle: the last search stands
         try:
             result = search(
-                occupancy, settings.move_set(), start, goal, goal_weight=settings.goal_weight,
-                max_expansions=settings.max_expansions, start_layer=wait, start_moves=allowed, time_limit_s=left,
+                occupancy,
+                settings.move_set(),
+                start,
+                goal,
+                goal_weight=settings.goal_weight,
+                max_expansions=settings.max_expansions,
+                start_layer=wait,
+                start_moves=allowed,
+                time_limit_s=left,
             )
         except StartBlockedError as err:  # the core's own test of the start node (point mode)
             return Blocked(str(err))

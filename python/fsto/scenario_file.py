@@ -8,6 +8,7 @@ points, with an optional ``duration`` that defaults to the horizon), ``waypoints
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -95,7 +96,7 @@ def from_dict(document: Any) -> Scenario:
         path = f"obstacles[{index}]"
         entry = _object(raw, path, {"radius"}, {"bezier", "duration", "waypoints", "samples", "position", "velocity"})
         trajectory = _trajectory(entry, path, horizon)
-        obstacles.append(_build(path, lambda: Obstacle(entry["radius"], trajectory)))
+        obstacles.append(_build(path, functools.partial(Obstacle, entry["radius"], trajectory)))
     start, goal = _state(data["start"], "start"), _state(data["goal"], "goal")
     return _build("", lambda: Scenario(bounds, horizon, start, goal, tuple(obstacles), vehicle))
 
@@ -133,9 +134,7 @@ def to_dict(scenario: Scenario) -> dict[str, Any]:
         "vehicle": values(scenario.vehicle),
         "start": values(scenario.start),
         "goal": values(scenario.goal),
-        "obstacles": [
-            {"radius": o.radius, **_trajectory_dict(o.trajectory, scenario.horizon)} for o in scenario.obstacles
-        ],
+        "obstacles": [{"radius": o.radius, **_trajectory_dict(o.trajectory, scenario.horizon)} for o in scenario.obstacles],
     }
 
 

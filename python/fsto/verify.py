@@ -63,7 +63,11 @@ class Tolerances:
         for name in ("dynamics", "heading", "drift", "bounds", "boundary", "clearance"):
             value = getattr(self, name)
             require(is_number(value) and value >= 0, f"Tolerances.{name}", f"must be a finite number >= 0, got {value!r}")
-        require(is_number(self.sample_step) and self.sample_step > 0, "Tolerances.sample_step", f"must be a finite number > 0, got {self.sample_step!r}")
+        require(
+            is_number(self.sample_step) and self.sample_step > 0,
+            "Tolerances.sample_step",
+            f"must be a finite number > 0, got {self.sample_step!r}",
+        )
         require(is_count(self.max_samples, 1), "Tolerances.max_samples", f"must be an integer >= 1, got {self.max_samples!r}")
 
 
@@ -176,7 +180,12 @@ def verify(
         failures.append("drift")
 
     # v and phi are linear within an element: their bounds hold wherever they hold at the nodes.
-    excess = [np.abs(states[:, 3]) - vehicle.v_max, np.abs(states[:, 4]) - vehicle.phi_max, np.abs(controls[:, 0]) - vehicle.a_max, np.abs(controls[:, 1]) - vehicle.omega_max]
+    excess = [
+        np.abs(states[:, 3]) - vehicle.v_max,
+        np.abs(states[:, 4]) - vehicle.phi_max,
+        np.abs(controls[:, 0]) - vehicle.a_max,
+        np.abs(controls[:, 1]) - vehicle.omega_max,
+    ]
     bound = max(0.0, max(float(e.max()) for e in excess))
     if bound > tolerances.bounds:
         failures.append("bounds")
@@ -192,7 +201,9 @@ def verify(
     bounds = scenario.map
     gx, gy = _disc_centre(motion, vehicle.centre_offset)
     centre_bow = disc_bows(scenario, motion, controls[element], np.diff(times), np.array([vehicle.centre_offset]))[0]
-    map_violation = max(0.0, max(_beyond(edge, centre_bow) for edge in (bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max)))
+    map_violation = max(
+        0.0, max(_beyond(edge, centre_bow) for edge in (bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max))
+    )
     if require_in_map and map_violation > tolerances.bounds:
         failures.append("map")
 
@@ -213,12 +224,23 @@ def verify(
         if terminal_safety > 0 and braking_clearance(scenario, motion[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
             failures.append("terminal safety")
     return Verification(
-        not failures, tuple(failures), dynamics, bound, boundary, map_violation, *clearance,
-        node_clearance=node_clearance, samples=len(times), heading_residual=heading, drift=drift,
+        not failures,
+        tuple(failures),
+        dynamics,
+        bound,
+        boundary,
+        map_violation,
+        *clearance,
+        node_clearance=node_clearance,
+        samples=len(times),
+        heading_residual=heading,
+        drift=drift,
     )
 
 
-def disc_bows(scenario: Scenario, states: FloatArray, controls: FloatArray, steps: FloatArray, offsets: FloatArray | None = None) -> FloatArray:
+def disc_bows(
+    scenario: Scenario, states: FloatArray, controls: FloatArray, steps: FloatArray, offsets: FloatArray | None = None
+) -> FloatArray:
     """For each footprint disc (or each of ``offsets`` ahead of P) and each interval between the
     samples ``states`` (samples, 5), ``steps`` long under ``controls`` (intervals, 2): how far the
     disc centre can stray from its chord, ``|c''| steps^2 / 8``, with ``|c''|`` bounded from the
@@ -267,7 +289,9 @@ def braking_clearance(scenario: Scenario, final: FloatArray, duration: float, st
     return footprint_clearance(scenario, times, braking, bows, scenario.obstacle_positions(times))[3]
 
 
-def certified_clearance(scenario: Scenario, t: FloatArray, start: FloatArray, controls: FloatArray, tolerances: Tolerances = Tolerances()) -> float:
+def certified_clearance(
+    scenario: Scenario, t: FloatArray, start: FloatArray, controls: FloatArray, tolerances: Tolerances = Tolerances()
+) -> float:
     """The certified least clearance of the motion from ``start`` (x, y, theta, v, phi) under
     ``controls`` held over the elements of ``t``: what :func:`verify` requires of a plan."""
     breakpoints = np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])

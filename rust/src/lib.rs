@@ -12,7 +12,9 @@ pub mod stage2;
 mod bindings;
 
 pub use error::{Error, Result};
-pub use stage1::{rasterize, search, Axis, Cone, Ego, Grid, Mode, MoveSet, Obstacles, Occupancy, Outcome, SearchParams, Status, DEFAULT_MAX_MEMORY_BYTES};
+pub use stage1::{
+    rasterize, search, Axis, Cone, Ego, Grid, Mode, MoveSet, Obstacles, Occupancy, Outcome, SearchParams, Status, DEFAULT_MAX_MEMORY_BYTES,
+};
 
 #[cfg(test)]
 mod fuzz;

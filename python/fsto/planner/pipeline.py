@@ -77,8 +77,13 @@ class Planner:
                 terminal = terminal_requirements(scenario, ocp) if ocp.terminal_safety > 0 else None
 
                 def first_solve(
-                    problem: TrajectoryProblem, ocp: OcpSettings = ocp, terminal: Any = terminal, distances: Any = distances,
-                    guess: Guess = guess, positions: FloatArray = positions,
+                    problem: TrajectoryProblem,
+                    ocp: OcpSettings = ocp,
+                    terminal: Any = terminal,
+                    distances: Any = distances,
+                    guess: Guess = guess,
+                    positions: FloatArray = positions,
+                    scenario: Scenario = scenario,
                 ) -> OcpSolution:
                     return problem.solve(scenario, ocp, guess, positions, distances, None, terminal)
 
@@ -86,7 +91,11 @@ class Planner:
                 # Budgeted plans skip the attempts on other element counts: those need no caps.
                 capped = ocp.elements == self.settings.ocp.elements
                 for kind in kinds:
-                    shapes = [replace(kind, max_iterations=cap) for cap in self._pool.caps(kind)] if kind.solver == "fatrop" and capped else [kind]
+                    shapes = (
+                        [replace(kind, max_iterations=cap) for cap in self._pool.caps(kind)]
+                        if kind.solver == "fatrop" and capped
+                        else [kind]
+                    )
                     for shape in shapes:
                         if self._pool.count(shape):
                             continue
@@ -243,13 +252,16 @@ class _Run:
         conflict = first_conflict(scenario, times, positions, None if terminal is None else terminal[0], first.terminal_safety)
         if conflict is not None:
             wall, cpu = clock.read()
-            proof = Stage2Report(Stage2Status.INFEASIBLE, wall, first.solver, init, return_status=conflict, cpu_s=cpu, elements=first.elements)
+            proof = Stage2Report(
+                Stage2Status.INFEASIBLE, wall, first.solver, init, return_status=conflict, cpu_s=cpu, elements=first.elements
+            )
             return PlanResult(PlanStatus.INFEASIBLE, stage1, proof, None, None, *total.read())
         solver_deadline = None if self.deadline is None else self.deadline - VERIFY_RESERVE_S
         build_time = solve_time = 0.0
         solution, ran_out, count, solved_by = None, False, 0, first
         stalled: list[str] = []
-        for count, ocp in enumerate(attempt.solves, start=1):
+        for ocp in attempt.solves:
+            count += 1
             shape = replace(ProblemShape.of(scenario, ocp), warm=warm)
             if solver_deadline is not None:
                 cap = pool.fitting_cap(shape, solver_deadline - time.perf_counter())
@@ -286,22 +298,46 @@ class _Run:
                 skipped = Stage2Report(Stage2Status.SKIPPED, wall, first.solver, init, cpu_s=cpu, elements=first.elements)
                 return PlanResult(PlanStatus.DEADLINE, stage1, skipped, None, None, *total.read())
             lost = Stage2Report(
-                Stage2Status.STALLED, wall, first.solver, init, return_status="; ".join(stalled) + " (its thread was left to it)",
-                build_time_s=build_time, cpu_s=cpu, attempts=count, elements=first.elements,
+                Stage2Status.STALLED,
+                wall,
+                first.solver,
+                init,
+                return_status="; ".join(stalled) + " (its thread was left to it)",
+                build_time_s=build_time,
+                cpu_s=cpu,
+                attempts=count,
+                elements=first.elements,
             )
             return PlanResult(PlanStatus.DEADLINE if ran_out else PlanStatus.NLP_FAILED, stage1, lost, None, None, *total.read())
         stage2 = Stage2Report(
-            Stage2Status.CONVERGED if solution.converged else Stage2Status.NOT_CONVERGED, wall, solved_by.solver, init,
-            iterations=solution.iterations, cost=solution.cost, return_status=solution.return_status,
-            solve_time_s=solve_time, build_time_s=build_time, cpu_s=cpu, attempts=count, elements=first.elements,
+            Stage2Status.CONVERGED if solution.converged else Stage2Status.NOT_CONVERGED,
+            wall,
+            solved_by.solver,
+            init,
+            iterations=solution.iterations,
+            cost=solution.cost,
+            return_status=solution.return_status,
+            solve_time_s=solve_time,
+            build_time_s=build_time,
+            cpu_s=cpu,
+            attempts=count,
+            elements=first.elements,
         )
         states, controls = solution.states, solution.controls
         goal = scenario.goal
         x, y, theta, v, phi = states.T
         trajectory = Trajectory(
-            times, x, y, theta, v, phi,
-            a=np.append(controls[:, 0], goal.a), omega=np.append(controls[:, 1], goal.omega),
-            wheelbase=scenario.vehicle.wheelbase, scheme=solved_by.scheme, substeps=solved_by.substeps_for(scenario),
+            times,
+            x,
+            y,
+            theta,
+            v,
+            phi,
+            a=np.append(controls[:, 0], goal.a),
+            omega=np.append(controls[:, 1], goal.omega),
+            wheelbase=scenario.vehicle.wheelbase,
+            scheme=solved_by.scheme,
+            substeps=solved_by.substeps_for(scenario),
         )
         verification = verify(scenario, times, states, controls, require_in_map=first.keep_in_map, terminal_safety=first.terminal_safety)
         if not solution.converged:
@@ -333,7 +369,9 @@ _DEFAULT_PLANNERS: dict[PlannerSettings, Planner] = {}
 _DEFAULT_LOCK = threading.Lock()
 
 
-def plan(scenario: Scenario, settings: PlannerSettings | None = None, *, budget_s: float | None = None, warm_start: Guess | None = None) -> PlanResult:
+def plan(
+    scenario: Scenario, settings: PlannerSettings | None = None, *, budget_s: float | None = None, warm_start: Guess | None = None
+) -> PlanResult:
     """Plans one scenario as :meth:`Planner.plan` does, with a shared :class:`Planner` per settings,
     so repeated calls reuse the built solvers.
 

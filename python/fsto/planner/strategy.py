@@ -116,12 +116,18 @@ class PlannerSettings:
     def __post_init__(self) -> None:
         _check("init", self.init in ("search", "straight"), f"must be 'search' or 'straight', got {self.init!r}")
         _check(
-            "retry_waits", all(isinstance(w, (int, float)) and math.isfinite(w) and w >= 0 for w in self.retry_waits),
+            "retry_waits",
+            all(isinstance(w, (int, float)) and math.isfinite(w) and w >= 0 for w in self.retry_waits),
             f"must be finite seconds >= 0, got {self.retry_waits!r}",
         )
-        _check("retry_moves", all(moves in ("forward", "omni") for moves in self.retry_moves), f"must name move sets 'forward' or 'omni', got {self.retry_moves!r}")
         _check(
-            "retry_elements", all(isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in self.retry_elements),
+            "retry_moves",
+            all(moves in ("forward", "omni") for moves in self.retry_moves),
+            f"must name move sets 'forward' or 'omni', got {self.retry_moves!r}",
+        )
+        _check(
+            "retry_elements",
+            all(isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in self.retry_elements),
             f"must be element counts >= 2, got {self.retry_elements!r}",
         )
 
@@ -131,8 +137,13 @@ class PlannerSettings:
         only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`, and
         nothing is retried."""
         return cls(
-            search=SearchSettings(mode="point", start_wait=0), ocp=OcpSettings.paper(), init=init, retry_waits=(), retry_moves=(),
-            retry_elements=(), retry_hold=False,
+            search=SearchSettings(mode="point", start_wait=0),
+            ocp=OcpSettings.paper(),
+            init=init,
+            retry_waits=(),
+            retry_moves=(),
+            retry_elements=(),
+            retry_hold=False,
         )
 
     def element_retries(self) -> list[OcpSettings]:
@@ -156,7 +167,8 @@ class PlannerSettings:
         attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
         attempts += [
             Attempt(f"moves {moves}", failed, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
-            for moves in self.retry_moves if moves != search.moves
+            for moves in self.retry_moves
+            if moves != search.moves
         ]
         finer = self.element_retries()
         attempts += [Attempt(f"{ocp.elements} elements", failed, Rough.SEARCH, ocp.attempts(), searches, unbudgeted=True) for ocp in finer]
@@ -164,5 +176,8 @@ class PlannerSettings:
             held = tuple(replace(s, check_wait=False) for s in searches)
             blocked = When.STAGE2_FAILED_OR_BLOCKED
             attempts.append(Attempt("hold", blocked, Rough.SEARCH, replace(self.ocp, fallback=()).attempts(), held, hold=True))
-            attempts += [Attempt(f"hold on {ocp.elements} elements", blocked, Rough.SEARCH, ocp.attempts(), held, hold=True, unbudgeted=True) for ocp in finer]
+            attempts += [
+                Attempt(f"hold on {ocp.elements} elements", blocked, Rough.SEARCH, ocp.attempts(), held, hold=True, unbudgeted=True)
+                for ocp in finer
+            ]
         return tuple(attempts)

@@ -11,7 +11,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, ClassVar
 
 from fsto.ocp import OcpSolution, ProblemShape, TrajectoryProblem
 from fsto.planner.pool import SolverPool
@@ -81,7 +81,7 @@ class _SolverThread:
     """A thread that runs solves handed to it, one at a time. The threads are shared by every
     planner and kept between solves, since starting one per solve costs a millisecond."""
 
-    _idle: list[_SolverThread] = []
+    _idle: ClassVar[list[_SolverThread]] = []
     _lock = threading.Lock()
 
     def __init__(self) -> None:

@@ -48,7 +48,12 @@ pub(super) fn detached<T: Send>(py: Python<'_>, work: impl FnOnce() -> crate::Re
 }
 
 /// Copies any array-like of numbers (any dtype, any strides) into an owned row-major buffer.
-pub(super) fn owned(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, AllowTypeChange>, ndim: usize) -> PyResult<(Vec<f64>, Vec<usize>)> {
+pub(super) fn owned(
+    py: Python<'_>,
+    field: &'static str,
+    array: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    ndim: usize,
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
     let shape = array.shape().to_vec();
     if shape.len() != ndim {
         return Err(core_error(py, Error::invalid(field, format!("must be a {ndim}-D array, got shape {shape:?}"))));
@@ -75,7 +80,9 @@ fn fixed_stride_copy<D: Dimension>(view: ArrayView<'_, f64, D>) -> Vec<f64> {
 /// (some 584 billion years), which no work here outlasts.
 pub(super) fn time_limit(py: Python<'_>, field: &'static str, seconds: Option<f64>) -> PyResult<Option<Duration>> {
     match seconds {
-        Some(seconds) if !(seconds >= 0.0 && seconds.is_finite()) => Err(core_error(py, Error::invalid(field, format!("must be a finite number >= 0, got {seconds}")))),
+        Some(seconds) if !(seconds >= 0.0 && seconds.is_finite()) => {
+            Err(core_error(py, Error::invalid(field, format!("must be a finite number >= 0, got {seconds}"))))
+        }
         Some(seconds) => Ok(Duration::try_from_secs_f64(seconds).ok()),
         None => Ok(None),
     }

@@ -14,7 +14,6 @@ fn coords(py: Python<'_>, axis: Axis) -> Bound<'_, PyArray1<f64>> {
     PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
 }
 
-
 /// The x-y-t grid: nodes at both ends of every range, steps no coarser than the resolution given.
 #[pyclass(name = "Grid", module = "fsto._core", frozen, eq)]
 #[derive(Clone, PartialEq)]
@@ -27,7 +26,18 @@ impl PyGrid {
     #[new]
     #[pyo3(signature = (x_min, x_max, y_min, y_max, horizon, dx, dy, dt, *, max_memory_bytes = DEFAULT_MAX_MEMORY_BYTES))]
     #[allow(clippy::too_many_arguments)]
-    fn new(py: Python<'_>, x_min: f64, x_max: f64, y_min: f64, y_max: f64, horizon: f64, dx: f64, dy: f64, dt: f64, max_memory_bytes: u64) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        x_min: f64,
+        x_max: f64,
+        y_min: f64,
+        y_max: f64,
+        horizon: f64,
+        dx: f64,
+        dy: f64,
+        dt: f64,
+        max_memory_bytes: u64,
+    ) -> PyResult<Self> {
         Grid::new(x_min, x_max, y_min, y_max, horizon, dx, dy, dt, max_memory_bytes)
             .map(|inner| PyGrid { inner })
             .map_err(|err| core_error(py, err))
@@ -99,7 +109,17 @@ impl PyGrid {
         let g = &self.inner;
         format!(
             "Grid(x=[{}, {}] step {} ({} nodes), y=[{}, {}] step {} ({} nodes), t=[0, {}] step {} ({} nodes))",
-            g.x.min, g.x.max(), g.x.step, g.x.count, g.y.min, g.y.max(), g.y.step, g.y.count, g.t.max(), g.t.step, g.t.count
+            g.x.min,
+            g.x.max(),
+            g.x.step,
+            g.x.count,
+            g.y.min,
+            g.y.max(),
+            g.y.step,
+            g.y.count,
+            g.t.max(),
+            g.t.step,
+            g.t.count
         )
     }
 }
@@ -169,7 +189,10 @@ impl PyOccupancy {
         if i >= grid.x.count || j >= grid.y.count || k >= grid.t.count {
             return Err(core_error(
                 py,
-                Error::invalid("node", format!("({i}, {j}, {k}) is outside the grid of {} x {} x {} nodes", grid.x.count, grid.y.count, grid.t.count)),
+                Error::invalid(
+                    "node",
+                    format!("({i}, {j}, {k}) is outside the grid of {} x {} x {} nodes", grid.x.count, grid.y.count, grid.t.count),
+                ),
             ));
         }
         Ok(self.inner.is_occupied(i, j, k))
@@ -221,7 +244,14 @@ fn rasterize(
     if x_shape != y_shape || x_shape.first() != Some(&radii.len()) {
         return Err(core_error(
             py,
-            Error::invalid("obstacle_x", format!("obstacle_x {x_shape:?} and obstacle_y {y_shape:?} must both have shape (len(radii), len(times)) = ({}, {})", radii.len(), times.len())),
+            Error::invalid(
+                "obstacle_x",
+                format!(
+                    "obstacle_x {x_shape:?} and obstacle_y {y_shape:?} must both have shape (len(radii), len(times)) = ({}, {})",
+                    radii.len(),
+                    times.len()
+                ),
+            ),
         ));
     }
     let grid = grid.inner;
@@ -341,7 +371,6 @@ fn search(
         time_s: outcome.elapsed.as_secs_f64(),
     })
 }
-
 
 pub(super) fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("DEFAULT_MAX_MEMORY_BYTES", DEFAULT_MAX_MEMORY_BYTES)?;

@@ -178,9 +178,25 @@ impl PyStage2Problem {
         };
         let inner = Problem {
             elements: position_shape[0].saturating_sub(1),
-            step, wheelbase, scheme, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset,
+            step,
+            wheelbase,
+            scheme,
+            start,
+            target,
+            v_max,
+            phi_max,
+            a_max,
+            omega_max,
+            disc_offsets,
+            centre_offset,
             map: map.map(|area| MapRows { area, slacked: map_slacked }),
-            obstacles: position_shape[1], positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty,
+            obstacles: position_shape[1],
+            positions,
+            distances,
+            terminal_positions,
+            terminal_distances,
+            regularization,
+            slack_penalty,
         };
         inner.validate().map_err(|err| core_error(py, err))?;
         Ok(PyStage2Problem { inner })
@@ -207,7 +223,10 @@ impl PyStage2Problem {
         let (states, _) = owned(py, "states", &states, 2)?;
         let (controls, _) = owned(py, "controls", &controls, 2)?;
         let started = Instant::now();
-        let options = Options { deadline: time_limit(py, "time_limit_s", time_limit_s)?.and_then(|limit| started.checked_add(limit)), ..options.inner };
+        let options = Options {
+            deadline: time_limit(py, "time_limit_s", time_limit_s)?.and_then(|limit| started.checked_add(limit)),
+            ..options.inner
+        };
         // The duals are copied too: the solve runs without the GIL.
         let warm = warm.map(|(duals, shift)| (duals.inner.clone(), shift));
         let problem = &self.inner;
@@ -217,7 +236,9 @@ impl PyStage2Problem {
         })?;
         let n = problem.elements;
         let array = |values: Vec<f64>, columns: usize| {
-            Array2::from_shape_vec((values.len() / columns, columns), values).map(|array| array.into_pyarray(py).unbind()).map_err(|err| raise(py, "FstoError", err.to_string()))
+            Array2::from_shape_vec((values.len() / columns, columns), values)
+                .map(|array| array.into_pyarray(py).unbind())
+                .map_err(|err| raise(py, "FstoError", err.to_string()))
         };
         debug_assert_eq!((solution.states.len(), solution.controls.len()), ((n + 1) * NX, 2 * n));
         Ok(PyStage2Solution {

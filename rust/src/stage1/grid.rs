@@ -85,11 +85,8 @@ impl Grid {
         max_memory_bytes: u64,
     ) -> Result<Grid> {
         positive("horizon", horizon)?;
-        let grid = Grid {
-            x: Axis::new("x", x_min, x_max, dx)?,
-            y: Axis::new("y", y_min, y_max, dy)?,
-            t: Axis::new("t", 0.0, horizon, dt)?,
-        };
+        let grid =
+            Grid { x: Axis::new("x", x_min, x_max, dx)?, y: Axis::new("y", y_min, y_max, dy)?, t: Axis::new("t", 0.0, horizon, dt)? };
         let nodes = grid.x.count as u64 * grid.y.count as u64 * grid.t.count as u64;
         let bytes = grid.memory_bytes();
         if nodes > MAX_NODES || bytes > max_memory_bytes {
@@ -157,7 +154,10 @@ impl Cone {
         let other = Cone::new(self.apex, steps);
         let ([i_lo, i_hi], [j_lo, j_hi]) = self.bounds(grid, k);
         let within = |(lo, hi): (i64, i64), (outer_lo, outer_hi): (i64, i64)| lo >= outer_lo && hi <= outer_hi;
-        (i_lo..=i_hi).contains(&i) && (j_lo..=j_hi).contains(&j) && within(other.x_steps, self.x_steps) && within(other.y_steps, self.y_steps)
+        (i_lo..=i_hi).contains(&i)
+            && (j_lo..=j_hi).contains(&j)
+            && within(other.x_steps, self.x_steps)
+            && within(other.y_steps, self.y_steps)
     }
 }
 

@@ -182,7 +182,9 @@ impl Reach {
                     any |= *reached;
                 }
             } else {
-                for (row, (reached, blocked)) in next.chunks_exact_mut(width).zip(reached.chunks_exact_mut(width).zip(occupancy.layer_words(k + 1).chunks_exact(width))) {
+                for (row, (reached, blocked)) in
+                    next.chunks_exact_mut(width).zip(reached.chunks_exact_mut(width).zip(occupancy.layer_words(k + 1).chunks_exact(width)))
+                {
                     row[width - 1] &= tail;
                     for ((reached, &touched), &blocked) in reached.iter_mut().zip(row.iter()).zip(blocked) {
                         *reached = touched & !blocked;
@@ -273,7 +275,11 @@ fn relax(layer: &mut [f64], next: &[f64], moves: &[(isize, f64)], lo: usize, hi:
     let cell = |c: usize| {
         moves.iter().fold(f64::INFINITY, |best, &(offset, length)| {
             let through = next[c.wrapping_add_signed(offset)] + length;
-            if through < best { through } else { best }
+            if through < best {
+                through
+            } else {
+                best
+            }
         })
     };
     if hi - lo < LANES {
@@ -336,7 +342,8 @@ impl CostToGo {
         }
         let mut cost_to_go = CostToGo { values, shape };
         let layer_size = shape.layer();
-        let moves: Vec<(isize, f64)> = steps.iter().zip(lengths).map(|(&(di, dj), &length)| (di as isize * shape.height as isize + dj as isize, length)).collect();
+        let moves: Vec<(isize, f64)> =
+            steps.iter().zip(lengths).map(|(&(di, dj), &length)| (di as isize * shape.height as isize + dj as isize, length)).collect();
         let last = nt - 1;
         // Occupied touched nodes must read as blocked; free ones got their value.
         let block = |layer: &mut [f64], k: usize| {

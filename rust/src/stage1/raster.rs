@@ -181,7 +181,10 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
     }
     if let Some(Cone { apex: [i, j], .. }) = cone {
         if i >= grid.x.count || j >= grid.y.count {
-            return Err(Error::invalid("cone", format!("apex node ({i}, {j}) lies outside the grid of {} x {} nodes", grid.x.count, grid.y.count)));
+            return Err(Error::invalid(
+                "cone",
+                format!("apex node ({i}, {j}) lies outside the grid of {} x {} nodes", grid.x.count, grid.y.count),
+            ));
         }
     }
     let mut occupancy = Occupancy::empty(*grid, if mode == Mode::Swept { Some(reach) } else { None });
@@ -273,7 +276,13 @@ impl Sweep {
     /// Marks the nodes of layer `k` inside the swept set of `chain`, at least those within
     /// `within` (first and last column, first and last row).
     #[inline(always)]
-    fn fill(&mut self, occupancy: &mut Occupancy, k: usize, chain: &[(Point, f64)], ([first_column, last_column], [first, last]): ([usize; 2], [usize; 2])) {
+    fn fill(
+        &mut self,
+        occupancy: &mut Occupancy,
+        k: usize,
+        chain: &[(Point, f64)],
+        ([first_column, last_column], [first, last]): ([usize; 2], [usize; 2]),
+    ) {
         let grid = occupancy.grid();
         let (x_axis, y_axis) = (grid.x, grid.y);
         let extent = |axis: fn(&Point) -> f64| {
@@ -307,7 +316,13 @@ impl Sweep {
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn fill_rows(
-    occupancy: &mut Occupancy, k: usize, first_row: usize, last_row: usize, chords: &[Chord], edges: &[[Edge; 2]], lows: &mut [Lanes],
+    occupancy: &mut Occupancy,
+    k: usize,
+    first_row: usize,
+    last_row: usize,
+    chords: &[Chord],
+    edges: &[[Edge; 2]],
+    lows: &mut [Lanes],
     highs: &mut [Lanes],
 ) {
     let grid = *occupancy.grid();
@@ -332,7 +347,9 @@ fn fill_rows(
             let (lo, hi) = hull_span(&y, lows, highs, edges, pair);
             for lane in 0..ROWS {
                 // Empty spans are (inf, -inf) and come apart from nothing.
-                let gap = ((lo[lane] > union_hi[lane]) | (union_lo[lane] > hi[lane])) & (hi[lane] != f64::NEG_INFINITY) & (union_hi[lane] != f64::NEG_INFINITY);
+                let gap = ((lo[lane] > union_hi[lane]) | (union_lo[lane] > hi[lane]))
+                    & (hi[lane] != f64::NEG_INFINITY)
+                    & (union_hi[lane] != f64::NEG_INFINITY);
                 gaps[lane] |= u64::from(gap);
                 union_lo[lane] = lower(union_lo[lane], lo[lane]);
                 union_hi[lane] = upper(union_hi[lane], hi[lane]);
@@ -381,12 +398,20 @@ fn fill_block(occupancy: &mut Occupancy, columns: &NodeRange, j: usize, k: usize
 /// gets here (the inputs are checked finite).
 #[inline(always)]
 fn lower(a: f64, b: f64) -> f64 {
-    if b < a { b } else { a }
+    if b < a {
+        b
+    } else {
+        a
+    }
 }
 
 #[inline(always)]
 fn upper(a: f64, b: f64) -> f64 {
-    if b > a { b } else { a }
+    if b > a {
+        b
+    } else {
+        a
+    }
 }
 
 /// Adding 2^52 to a non-negative double below 2^52 and subtracting it again rounds it to an
@@ -444,8 +469,20 @@ impl NodeRange {
             // Exact where used: a in (0, top] and b in [0, top).
             let near_a = (a + ROUNDING) - ROUNDING;
             let near_b = (b + ROUNDING) - ROUNDING;
-            let up = if a <= 0.0 { 0.0 } else if near_a < a { near_a + 1.0 } else { near_a };
-            let down = if b >= self.top { self.top } else if near_b > b { near_b - 1.0 } else { near_b };
+            let up = if a <= 0.0 {
+                0.0
+            } else if near_a < a {
+                near_a + 1.0
+            } else {
+                near_a
+            };
+            let down = if b >= self.top {
+                self.top
+            } else if near_b > b {
+                near_b - 1.0
+            } else {
+                near_b
+            };
             let some = b >= 0.0 && a <= self.top && a <= b && up <= down;
             first[lane] = if some { up } else { 1.0 };
             last[lane] = if some { down } else { 0.0 };
@@ -503,7 +540,11 @@ impl Edge {
     /// [`Edge::NONE`] for a horizontal segment: a row meets it only at its end points.
     fn new((p0, p1): (Point, Point)) -> Edge {
         let (low, high) = if p0.y <= p1.y { (p0, p1) } else { (p1, p0) };
-        if high.y > low.y { Edge { y0: low.y, y1: high.y, x0: low.x, slope: (high.x - low.x) / (high.y - low.y) } } else { Edge::NONE }
+        if high.y > low.y {
+            Edge { y0: low.y, y1: high.y, x0: low.x, slope: (high.x - low.x) / (high.y - low.y) }
+        } else {
+            Edge::NONE
+        }
     }
 
     /// Widens each row's span to where the row crosses the segment.

@@ -66,10 +66,7 @@ impl MoveSet {
     }
 
     fn lengths(&self, grid: &Grid) -> Vec<f64> {
-        self.steps
-            .iter()
-            .map(|&(di, dj)| (di as f64 * grid.x.step).hypot(dj as f64 * grid.y.step))
-            .collect()
+        self.steps.iter().map(|&(di, dj)| (di as f64 * grid.x.step).hypot(dj as f64 * grid.y.step)).collect()
     }
 
     /// The longest move in metres on `grid`: what swept rasterization must cover.
@@ -569,11 +566,9 @@ mod tests {
         // At layer 3 the cone spans x in [0, 3] and y in [2, 8]: a start there stays inside.
         let later = SearchParams { start_layer: 3, ..SearchParams::default() };
         assert!(search(&occupancy, &MoveSet::forward(), (3.0, 2.0), (40.0, 5.0), &later).is_ok());
-        for (moves, start, params) in [
-            (MoveSet::forward(), (5.0, 5.0), &params),
-            (MoveSet::omni(), (0.0, 5.0), &params),
-            (MoveSet::forward(), (3.0, 1.0), &later),
-        ] {
+        for (moves, start, params) in
+            [(MoveSet::forward(), (5.0, 5.0), &params), (MoveSet::omni(), (0.0, 5.0), &params), (MoveSet::forward(), (3.0, 1.0), &later)]
+        {
             let err = search(&occupancy, &moves, start, (40.0, 5.0), params).unwrap_err().to_string();
             assert!(err.contains("the whole grid") && err.contains("(0, 5)"), "{err}");
         }
@@ -647,9 +642,18 @@ mod tests {
         let forward = MoveSet::forward();
         assert!(matches!(search(&occupancy, &forward, (0.0, 5.0), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "moves", .. })));
         let straight = MoveSet::new(vec![(1, 0), (0, 0)]).unwrap();
-        assert!(matches!(search(&occupancy, &straight, (-1.0, 5.0), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "start", .. })));
-        assert!(matches!(search(&occupancy, &straight, (0.0, f64::NAN), (40.0, 5.0), &params), Err(Error::InvalidInput { field: "start", .. })));
-        assert!(matches!(search(&occupancy, &straight, (0.0, 5.0), (f64::INFINITY, 5.0), &params), Err(Error::InvalidInput { field: "goal", .. })));
+        assert!(matches!(
+            search(&occupancy, &straight, (-1.0, 5.0), (40.0, 5.0), &params),
+            Err(Error::InvalidInput { field: "start", .. })
+        ));
+        assert!(matches!(
+            search(&occupancy, &straight, (0.0, f64::NAN), (40.0, 5.0), &params),
+            Err(Error::InvalidInput { field: "start", .. })
+        ));
+        assert!(matches!(
+            search(&occupancy, &straight, (0.0, 5.0), (f64::INFINITY, 5.0), &params),
+            Err(Error::InvalidInput { field: "goal", .. })
+        ));
         let bad_weight = SearchParams { goal_weight: -1.0, ..params.clone() };
         assert!(search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &bad_weight).is_err());
         assert!(MoveSet::new(vec![]).is_err());
@@ -659,8 +663,14 @@ mod tests {
         assert!(matches!(search(&blocked, &straight, (0.0, 5.0), (40.0, 5.0), &params), Err(Error::StartBlocked { .. })));
         let too_late = SearchParams { start_layer: 41, ..params.clone() };
         let wrong_flags = SearchParams { start_moves: Some(vec![true]), ..params.clone() };
-        assert!(matches!(search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &wrong_flags), Err(Error::InvalidInput { field: "start_moves", .. })));
-        assert!(matches!(search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &too_late), Err(Error::InvalidInput { field: "start_layer", .. })));
+        assert!(matches!(
+            search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &wrong_flags),
+            Err(Error::InvalidInput { field: "start_moves", .. })
+        ));
+        assert!(matches!(
+            search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &too_late),
+            Err(Error::InvalidInput { field: "start_layer", .. })
+        ));
     }
 
     #[test]
@@ -671,7 +681,8 @@ mod tests {
         let obstacles = Obstacles::new(vec![0.0, 2.0, 2.0 + 1e-9], vec![0.0, 0.0, 100.0], vec![5.0, 5.0, 5.0], vec![1.0]).unwrap();
         let straight = MoveSet::new(vec![(1, 0), (0, 0)]).unwrap();
         let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept, None).unwrap();
-        let from = |layer| search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &SearchParams { start_layer: layer, ..SearchParams::default() });
+        let from =
+            |layer| search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &SearchParams { start_layer: layer, ..SearchParams::default() });
         assert!(matches!(from(2), Err(Error::StartBlocked { t, .. }) if t == 2.0));
         let outcome = from(3).unwrap();
         assert_eq!(outcome.status, Status::Found);

@@ -291,7 +291,13 @@ mod tests {
     fn euler_is_the_papers_step() {
         let x = State::new(1.0, 2.0, 0.3, 0.8, 0.2);
         let model = Discretization { scheme: Scheme::Euler, step: 0.5, wheelbase: L };
-        let expected = State::new(1.0 + 0.5 * 0.8 * 0.3f64.cos(), 2.0 + 0.5 * 0.8 * 0.3f64.sin(), 0.3 + 0.5 * 0.8 * 0.2f64.tan() / L, 0.8 + 0.5 * 0.4, 0.2 + 0.5 * -0.1);
+        let expected = State::new(
+            1.0 + 0.5 * 0.8 * 0.3f64.cos(),
+            2.0 + 0.5 * 0.8 * 0.3f64.sin(),
+            0.3 + 0.5 * 0.8 * 0.2f64.tan() / L,
+            0.8 + 0.5 * 0.4,
+            0.2 + 0.5 * -0.1,
+        );
         assert!((model.advance(&x, 0.4, -0.1) - expected).amax() <= 1e-15);
     }
 

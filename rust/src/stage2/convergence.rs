@@ -6,7 +6,15 @@ use super::riccati::Dynamics;
 use super::{Iterate, Options, Vec3, Vec5, NU, NX};
 
 /// The stationarity error of the Lagrangian at `iterate` with multipliers `nu`, `eta`.
-pub(super) fn dual_infeasibility(problem: &Problem, layout: &Layout, iterate: &Iterate, eval: &Evaluation, dynamics: &Dynamics, nu: &[Vec5], eta: [f64; 2]) -> f64 {
+pub(super) fn dual_infeasibility(
+    problem: &Problem,
+    layout: &Layout,
+    iterate: &Iterate,
+    eval: &Evaluation,
+    dynamics: &Dynamics,
+    nu: &[Vec5],
+    eta: [f64; 2],
+) -> f64 {
     let n = problem.elements;
     let mut worst: f64 = 0.0;
     for k in 1..=n {
@@ -49,7 +57,15 @@ pub(super) struct KktError<'a> {
 }
 
 impl<'a> KktError<'a> {
-    pub(super) fn measure(problem: &Problem, layout: &Layout, iterate: &'a Iterate, eval: &Evaluation, dynamics: &Dynamics, nu: &[Vec5], eta: [f64; 2]) -> Self {
+    pub(super) fn measure(
+        problem: &Problem,
+        layout: &Layout,
+        iterate: &'a Iterate,
+        eval: &Evaluation,
+        dynamics: &Dynamics,
+        nu: &[Vec5],
+        eta: [f64; 2],
+    ) -> Self {
         let (nonlinear, linear) = eval.infeasibility_parts(iterate);
         let dual = dual_infeasibility(problem, layout, iterate, eval, dynamics, nu, eta);
         let multipliers: f64 = iterate.lambda.iter().sum::<f64>() + nu.iter().map(|v| v.abs().sum()).sum::<f64>();

@@ -129,7 +129,8 @@ impl Mul for Jet {
             out.gradient[i] = a.value * b.gradient[i] + b.value * a.gradient[i];
         }
         for (at, &(i, j)) in PAIR.iter().enumerate() {
-            out.hessian[at] = a.value * b.hessian[at] + b.value * a.hessian[at] + a.gradient[i] * b.gradient[j] + a.gradient[j] * b.gradient[i];
+            out.hessian[at] =
+                a.value * b.hessian[at] + b.value * a.hessian[at] + a.gradient[i] * b.gradient[j] + a.gradient[j] * b.gradient[i];
         }
         out
     }

@@ -84,7 +84,9 @@ impl Layout {
         let mut rows = Vec::new();
         let mut general = 0;
         // Each bounded variable has its upper bound (bound - z) and its lower bound (bound + z).
-        let bounds = |indices: [usize; 2]| indices.into_iter().flat_map(|index| [-1.0, 1.0].map(|coefficient| Dependence::Bound { index, coefficient }));
+        let bounds = |indices: [usize; 2]| {
+            indices.into_iter().flat_map(|index| [-1.0, 1.0].map(|coefficient| Dependence::Bound { index, coefficient }))
+        };
         for k in 1..=n {
             let [clearances, map, state, control, slack] = Self::kinds(problem, k);
             rows.extend((general..general + clearances + map).map(|slot| Dependence::General { slot }));
@@ -136,10 +138,18 @@ pub(super) struct Iterate {
 impl Iterate {
     pub(super) fn slacks_changed(&mut self) {
         // One logarithm per 16 slacks, of their product, unless it leaves the normal range.
-        self.log_t = self.t.chunks(16).map(|chunk| {
-            let product: f64 = chunk.iter().product();
-            if product.is_normal() { product.ln() } else { chunk.iter().map(|t| t.ln()).sum() }
-        }).sum();
+        self.log_t = self
+            .t
+            .chunks(16)
+            .map(|chunk| {
+                let product: f64 = chunk.iter().product();
+                if product.is_normal() {
+                    product.ln()
+                } else {
+                    chunk.iter().map(|t| t.ln()).sum()
+                }
+            })
+            .sum();
     }
 }
 

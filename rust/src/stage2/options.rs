@@ -162,13 +162,25 @@ impl Options {
     /// Rejects options a solve cannot run with, naming the field.
     pub fn validate(&self) -> Result<()> {
         let positive = [
-            ("tolerance", self.tolerance), ("mu_init", self.mu_init), ("dual_tolerance_factor", self.dual_tolerance_factor),
-            ("acceptable_primal", self.acceptable_primal), ("acceptable_complementarity", self.acceptable_complementarity),
-            ("acceptable_dual", self.acceptable_dual), ("barrier_error_factor", self.barrier_error_factor),
-            ("multiplier_spread", self.multiplier_spread), ("damping_first", self.damping_first), ("damping_min", self.damping_min),
-            ("damping_max", self.damping_max), ("theta_max_factor", self.theta_max_factor), ("theta_min_factor", self.theta_min_factor),
-            ("bound_push", self.bound_push), ("slack_floor", self.slack_floor), ("warm_bound_push", self.warm_bound_push),
-            ("warm_floor", self.warm_floor), ("warm_complementarity", self.warm_complementarity), ("warm_active_floor", self.warm_active_floor),
+            ("tolerance", self.tolerance),
+            ("mu_init", self.mu_init),
+            ("dual_tolerance_factor", self.dual_tolerance_factor),
+            ("acceptable_primal", self.acceptable_primal),
+            ("acceptable_complementarity", self.acceptable_complementarity),
+            ("acceptable_dual", self.acceptable_dual),
+            ("barrier_error_factor", self.barrier_error_factor),
+            ("multiplier_spread", self.multiplier_spread),
+            ("damping_first", self.damping_first),
+            ("damping_min", self.damping_min),
+            ("damping_max", self.damping_max),
+            ("theta_max_factor", self.theta_max_factor),
+            ("theta_min_factor", self.theta_min_factor),
+            ("bound_push", self.bound_push),
+            ("slack_floor", self.slack_floor),
+            ("warm_bound_push", self.warm_bound_push),
+            ("warm_floor", self.warm_floor),
+            ("warm_complementarity", self.warm_complementarity),
+            ("warm_active_floor", self.warm_active_floor),
             ("min_step", self.min_step),
         ];
         for (field, value) in positive {
@@ -177,8 +189,11 @@ impl Options {
             }
         }
         let shares = [
-            ("barrier_linear", self.barrier_linear), ("fraction_to_boundary", self.fraction_to_boundary), ("backtrack", self.backtrack),
-            ("correction_progress", self.correction_progress), ("armijo", self.armijo),
+            ("barrier_linear", self.barrier_linear),
+            ("fraction_to_boundary", self.fraction_to_boundary),
+            ("backtrack", self.backtrack),
+            ("correction_progress", self.correction_progress),
+            ("armijo", self.armijo),
         ];
         for (field, value) in shares {
             if !(value > 0.0 && value < 1.0) {

@@ -79,7 +79,9 @@ impl Problem {
                 format!("positions and distances must have shapes ({nodes}, {obstacles}, 2) and ({nodes}, {discs}, {obstacles})"),
             ));
         }
-        if self.terminal_positions.len() != self.samples() * obstacles * 2 || self.terminal_distances.len() != self.samples() * discs * obstacles {
+        if self.terminal_positions.len() != self.samples() * obstacles * 2
+            || self.terminal_distances.len() != self.samples() * discs * obstacles
+        {
             return Err(Error::invalid("terminal_positions", "terminal positions and distances must describe the same samples"));
         }
         self.scheme.validate()?;
@@ -158,7 +160,12 @@ impl Problem {
         let terminal = (0..samples).map(move |n| {
             let (sample, j, i) = (n / (discs * obstacles), (n / obstacles) % discs, n % obstacles);
             let at = 2 * (sample * obstacles + i);
-            (self.disc_offsets[j], [self.terminal_positions[at], self.terminal_positions[at + 1]], self.terminal_distances[(sample * discs + j) * obstacles + i], false)
+            (
+                self.disc_offsets[j],
+                [self.terminal_positions[at], self.terminal_positions[at + 1]],
+                self.terminal_distances[(sample * discs + j) * obstacles + i],
+                false,
+            )
         });
         node.chain(terminal)
     }
@@ -206,7 +213,14 @@ impl Problem {
 
     /// `-sum(lambda_r * Hessian of row r)` over stage k's rows, in the order of [`Problem::rows`],
     /// from their `gradient` and `inverse_root` there; the bounds are linear and add nothing.
-    pub(super) fn row_curvature(&self, k: usize, pose: &Pose, lambda: &[f64], gradient: &[Vec8], inverse_root: &[f64]) -> SMatrix<f64, 3, 3> {
+    pub(super) fn row_curvature(
+        &self,
+        k: usize,
+        pose: &Pose,
+        lambda: &[f64],
+        gradient: &[Vec8],
+        inverse_root: &[f64],
+    ) -> SMatrix<f64, 3, 3> {
         let (sin, cos) = (pose.sin, pose.cos);
         let count = self.clearance_count(k);
         // A clearance's Hessian is (J'J - g g') / root, less offset (dx cos + dy sin) / root in
@@ -230,9 +244,15 @@ impl Problem {
             }
         }
         let mut curvature = SMatrix::<f64, 3, 3>::new(
-            outer[0] - plain, outer[1], outer[2] + first * sin,
-            outer[1], outer[3] - plain, outer[4] - first * cos,
-            outer[2] + first * sin, outer[4] - first * cos, outer[5] - second,
+            outer[0] - plain,
+            outer[1],
+            outer[2] + first * sin,
+            outer[1],
+            outer[3] - plain,
+            outer[4] - first * cos,
+            outer[2] + first * sin,
+            outer[4] - first * cos,
+            outer[5] - second,
         );
         if self.map_rows(k).is_some() {
             let m = &lambda[count..count + 4];
@@ -391,5 +411,4 @@ pub(super) mod tests {
         hessian[(2, 2)] -= offset * (dx * cos + dy * sin) / root;
         hessian
     }
-
 }

@@ -121,7 +121,13 @@ impl Linearization<'_> {
             let stage = layout.stage(k);
             let mut curved = w.fixed_view_mut::<3, 3>(0, 0);
             let rows = &self.eval.rows;
-            curved += problem.row_curvature(k, &self.eval.poses[k], &iterate.lambda[stage.clone()], &rows.gradient[layout.general(k)], &rows.inverse_root[layout.general(k)]);
+            curved += problem.row_curvature(
+                k,
+                &self.eval.poses[k],
+                &iterate.lambda[stage.clone()],
+                &rows.gradient[layout.general(k)],
+                &rows.inverse_root[layout.general(k)],
+            );
             if k < n {
                 // The element map is nonlinear in theta, v, phi, a and omega (z[2..7]).
                 let mut nonlinear = w.fixed_view_mut::<5, 5>(2, 2);
@@ -199,7 +205,11 @@ impl Linearization<'_> {
             for i in 0..3 {
                 // X_k+1 = f + A dx + B du - defect: the defect enters the main right-hand side only.
                 let (shifted, r_vec, q_vec) = if i == 0 {
-                    (value_gradient[0] - value_hessian * residuals.defects[k], q_k.fixed_rows::<NU>(NX).into_owned(), q_k.fixed_rows::<NX>(0).into_owned())
+                    (
+                        value_gradient[0] - value_hessian * residuals.defects[k],
+                        q_k.fixed_rows::<NU>(NX).into_owned(),
+                        q_k.fixed_rows::<NX>(0).into_owned(),
+                    )
                 } else {
                     (value_gradient[i], Vec3::zeros(), Vec5::zeros())
                 };
@@ -253,4 +263,3 @@ impl Linearization<'_> {
         Some(Step { dx, du, nu, eta: [eta[0], eta[1]], dt, dlambda, slope })
     }
 }
-

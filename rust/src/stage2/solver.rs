@@ -76,7 +76,17 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], options: &Opti
             break Status::Deadline;
         }
         let residuals = Residuals::of(&eval, &iterate);
-        let mut linearization = Linearization { problem, layout: &layout, options, iterate: &iterate, eval: &eval, dynamics: &dynamics, nu: &nu, mu, damping: 0.0 };
+        let mut linearization = Linearization {
+            problem,
+            layout: &layout,
+            options,
+            iterate: &iterate,
+            eval: &eval,
+            dynamics: &dynamics,
+            nu: &nu,
+            mu,
+            damping: 0.0,
+        };
         let condensed = linearization.condense();
         let Some(step) = linearization.corrected_step(&condensed, &residuals, &mut last_damping) else { break Status::Stalled };
         let search = LineSearch { linearization: &linearization, condensed: &condensed, residuals: &residuals, filter: &filter };
@@ -106,7 +116,8 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], options: &Opti
     let cost = eval.cost - eval.penalty;
     let states = iterate.x.iter().flat_map(|x| x.iter().copied()).collect();
     let controls = iterate.u.iter().flat_map(|u| [u[0], u[1]]).collect();
-    let duals = Duals { shape: layout.shape(problem), slacks: iterate.u.iter().map(|u| u[2]).collect(), lambda: iterate.lambda, nu, eta, mu };
+    let duals =
+        Duals { shape: layout.shape(problem), slacks: iterate.u.iter().map(|u| u[2]).collect(), lambda: iterate.lambda, nu, eta, mu };
     Ok(Solution { status, iterations, cost, states, controls, duals })
 }
 
@@ -117,7 +128,6 @@ mod tests {
     use crate::stage2::problem::{clearance, MapRows, Pose};
     use crate::stage2::{Vec3, Vec5};
     use proptest::prelude::*;
-
 
     /// A straight guess from the start to the goal at constant speed, controls zero.
     fn guess(problem: &Problem) -> (Vec<f64>, Vec<f64>) {
@@ -224,7 +234,9 @@ mod tests {
             states.extend_from_within(n * NX - NX * shift..n * NX - NX * shift + NX);
             controls.extend([0.0, 0.0]);
         }
-        let warm = solve(&shifted, &states, &controls, &Options { mu_init: 1e-4, ..settings() }, Some(WarmStart { duals: &cold.duals, shift })).unwrap();
+        let warm =
+            solve(&shifted, &states, &controls, &Options { mu_init: 1e-4, ..settings() }, Some(WarmStart { duals: &cold.duals, shift }))
+                .unwrap();
         let fresh = solve(&shifted, &guess(&shifted).0, &guess(&shifted).1, &settings(), None).unwrap();
         assert!(solved(warm.status) && solved(fresh.status));
         assert!(warm.iterations < fresh.iterations, "warm {} against cold {}", warm.iterations, fresh.iterations);
@@ -280,4 +292,3 @@ mod tests {
         }
     }
 }
-

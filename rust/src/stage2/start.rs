@@ -33,7 +33,14 @@ pub struct WarmStart<'a> {
 /// took a multiplier.
 // k indexes the stages of the rows, the slacks and the dynamics multipliers alike.
 #[allow(clippy::needless_range_loop)]
-fn copy_duals(problem: &Problem, layout: &Layout, iterate: &mut Iterate, nu: &mut [Vec5], eta: &mut [f64; 2], warm: WarmStart<'_>) -> (f64, Vec<bool>) {
+fn copy_duals(
+    problem: &Problem,
+    layout: &Layout,
+    iterate: &mut Iterate,
+    nu: &mut [Vec5],
+    eta: &mut [f64; 2],
+    warm: WarmStart<'_>,
+) -> (f64, Vec<bool>) {
     let (n, old) = (problem.elements, warm.duals);
     let mut copied = vec![false; layout.rows.len()];
     for k in 1..=n {
@@ -70,7 +77,14 @@ pub(super) struct Start {
 impl Start {
     /// From the guess `states` and `controls` (checked by the caller), and the duals of `warm` if
     /// they fit the problem's shape.
-    pub(super) fn new(problem: &Problem, layout: &Layout, states: &[f64], controls: &[f64], options: &Options, warm: Option<WarmStart<'_>>) -> Self {
+    pub(super) fn new(
+        problem: &Problem,
+        layout: &Layout,
+        states: &[f64],
+        controls: &[f64],
+        options: &Options,
+        warm: Option<WarmStart<'_>>,
+    ) -> Self {
         let n = problem.elements;
         let warm = warm.filter(|warm| warm.duals.shape == layout.shape(problem));
         // A warm start comes from a solution whose bounds hold to rounding: it stays where it is.
@@ -78,7 +92,8 @@ impl Start {
         let push = |value: f64, bound: f64| value.clamp(-inside * bound, inside * bound);
         let start = &problem.start;
         let mut x: Vec<Vec5> = (0..=n).map(|k| Vec5::from_column_slice(&states[k * NX..(k + 1) * NX])).collect();
-        let mut u: Vec<Vec3> = (0..n).map(|k| Vec3::new(push(controls[2 * k], problem.a_max), push(controls[2 * k + 1], problem.omega_max), 0.0)).collect();
+        let mut u: Vec<Vec3> =
+            (0..n).map(|k| Vec3::new(push(controls[2 * k], problem.a_max), push(controls[2 * k + 1], problem.omega_max), 0.0)).collect();
         x[0] = Vec5::from_column_slice(&start[..NX]);
         u[0] = Vec3::new(start[5], start[6], 0.0);
         x[1] = problem.advance(&x[0], &u[0]);
@@ -97,7 +112,8 @@ impl Start {
                     // Each stage's slack starts just above its deepest overlap, so that its rows start feasible.
                     for k in 1..n {
                         let clearances = problem.clearance_count(k);
-                        let deepest = eval.rows.value[layout.start[k]..layout.start[k] + clearances].iter().fold(0.0_f64, |worst, g| worst.min(*g));
+                        let deepest =
+                            eval.rows.value[layout.start[k]..layout.start[k] + clearances].iter().fold(0.0_f64, |worst, g| worst.min(*g));
                         iterate.u[k][2] = options.slack_init - deepest;
                     }
                     eval = Evaluation::new(problem, layout, &iterate);
