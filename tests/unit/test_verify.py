@@ -173,6 +173,7 @@ def motion_case(draw: st.DrawFn) -> tuple[Scenario, FloatArray, FloatArray, Floa
     return scenario, t, states, control_array
 
 
+@pytest.mark.slow
 @given(case=motion_case())
 def test_certified_clearance_never_exceeds_the_true_minimum(case: tuple[Scenario, FloatArray, FloatArray, FloatArray]) -> None:
     scenario, t, states, controls = case
@@ -200,6 +201,7 @@ def test_certified_clearance_never_exceeds_the_true_minimum(case: tuple[Scenario
     assert coarse.certified_clearance is not None and coarse.certified_clearance <= truth + 1e-9
 
 
+@pytest.mark.slow
 @given(case=motion_case())
 def test_the_map_check_bounds_the_motion_between_samples(case: tuple[Scenario, FloatArray, FloatArray, FloatArray]) -> None:
     scenario, t, states, controls = case
@@ -216,6 +218,7 @@ def test_the_map_check_bounds_the_motion_between_samples(case: tuple[Scenario, F
     assert report.map_violation <= max(0.0, outside) + 0.05
 
 
+@pytest.mark.slow
 @given(case=motion_case(), step=st.floats(0.005, 2.0))
 def test_the_motion_is_the_kinematic_bicycle(case: tuple[Scenario, FloatArray, FloatArray, FloatArray], step: float) -> None:
     """fsto.motion against textbook RK4 in steps of 0.1 ms: the same states at every sample."""

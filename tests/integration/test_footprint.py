@@ -29,6 +29,7 @@ def test_verifier_judges_the_footprint_the_vehicle_declares() -> None:
         )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("discs", [2, 3])
 def test_disc_footprint_plans_keep_the_body_clear_and_end_nearer_the_goal(discs: int) -> None:
     covering, tight = Planner(), Planner()

@@ -14,7 +14,8 @@ from PIL import Image
 from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanResult, PlanStatus, plot
 from fsto.cli import EXIT_CODES, describe, main
 from fsto.scenario_file import to_dict
-from fsto.scenarios import paper_example, table2_case
+from fsto.scenarios import paper_example
+from regressions import REGRESSIONS, planned
 
 
 @pytest.fixture(scope="module")
@@ -52,14 +53,13 @@ def test_demo_writes_scenario_result_and_figures(demo_dir: Path, capsys: pytest.
 
 
 def test_the_summary_says_how_many_runs_a_plan_took_and_on_how_many_elements() -> None:
-    # Table II case (2, 484) verifies only on 160 elements (test_planner.py).
-    scenario = table2_case(2, 484)
-    text = describe(scenario, Planner().plan(scenario))
+    # Verifies only on 160 elements (tests/data/regressions.json).
+    text = describe(REGRESSIONS["elements_retry"].scenario(), planned("elements_retry"))
     assert "status: success" in text and "; the last of 7 runs, " in text and "iterations on 160 elements" in text, text
     assert "holding" not in text
-    # Case (2, 298) verifies only from a rough path that holds at the start (test_planner.py).
-    held = table2_case(2, 298)
-    assert "(31 nodes expanded), holding at the start through an obstacle there; the last of 8 runs" in describe(held, Planner().plan(held))
+    # Verifies only from a rough path that holds at the start.
+    held = describe(REGRESSIONS["hold_through_obstacle"].scenario(), planned("hold_through_obstacle"))
+    assert "(31 nodes expanded), holding at the start through an obstacle there; the last of 8 runs" in held
 
 
 def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -77,7 +77,10 @@ def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest
     blocked = replace(paper_example(), obstacles=(Obstacle(1.0, ConstantVelocity((2.0, 5.0))),))
     blocked.save(tmp_path / "blocked.json")
     assert main(["plan", str(tmp_path / "blocked.json")]) == 3
-    assert main(["plan", str(scenario_file), "--init", "straight", "--solver", "ipopt"]) in (0, 4, 5)
+    # The straight-line start leads IPOPT through an obstacle (the paper's competitor).
+    capsys.readouterr()
+    assert main(["plan", str(scenario_file), "--init", "straight", "--solver", "ipopt"]) == 5
+    assert "stage 1: skipped" in (out := capsys.readouterr().out) and "verifier: rejects collision" in out
 
 
 def test_nlp_failure_has_its_own_code_and_the_fallback_rescues_it() -> None:

@@ -10,7 +10,6 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
@@ -18,8 +17,7 @@ from fsto import OcpSettings, Planner, PlannerSettings, PlanStatus
 from fsto.ocp import ProblemShape, TrajectoryProblem
 from fsto.planner.watchdog import STALLED_NICENESS
 from fsto.scenarios import paper_example
-
-HERE = Path(__file__).parent
+from regressions import DATA
 
 # fatrop never returns on this fuzzed scenario (3600 s horizon, h = 45 s) with the paper's squared
 # collision rows and explicit Euler: its search-direction loop keeps failing to factorize (with
@@ -42,10 +40,9 @@ print(json.dumps(report))
 """
 
 
+@pytest.mark.slow
 def test_a_fatrop_stall_ends_in_the_budget_or_falls_back_to_ipopt() -> None:
-    run = subprocess.run(
-        [sys.executable, "-c", CHILD, str(HERE / "data" / "fatrop_stall.json")], capture_output=True, text=True, timeout=240
-    )
+    run = subprocess.run([sys.executable, "-c", CHILD, str(DATA / "fatrop_stall.json")], capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stderr
     report = json.loads(run.stdout)
     status, stage2, solver, attempts, why, *_ = report["budget"]

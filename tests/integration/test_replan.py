@@ -50,6 +50,7 @@ def test_closed_loop_run_executes_verified_plans_warm_and_safely() -> None:
         np.testing.assert_allclose(cycle.plan.trajectory.states[0], executed.states[k], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_noise_is_seeded_and_changes_the_predictions() -> None:
     scenario = table2_case(3, seed=0)
     settings = ReplanSettings(period=4.0, duration=12.0, noise=PredictionNoise(0.3, seed=7))
@@ -76,6 +77,7 @@ def test_period_must_be_whole_elements() -> None:
         ReplanSettings(period=-1.0)
 
 
+@pytest.mark.slow
 def test_simulate_command_writes_a_run_that_show_animates(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     scenario_file = tmp_path / "scenario.json"
     table2_case(2, seed=4).save(scenario_file)

@@ -14,6 +14,7 @@ from fsto import ConstantVelocity, Obstacle, SearchSettings, SearchStatus, Start
 from fsto.model import Scenario
 from fsto.rough import grid_of, rough_plan, searched_point, start_hold_layers, start_wait_layers
 from fsto.scenarios import paper_example, table2_case
+from regressions import REGRESSIONS
 
 
 def path_clearance(scenario: Scenario, t: np.ndarray, x: np.ndarray, y: np.ndarray, step: float = 1e-3) -> float:
@@ -85,9 +86,9 @@ def test_a_hold_at_the_start_ends_once_the_vehicle_can_leave() -> None:
 
 
 def test_a_longer_wait_lets_an_obstacle_beside_the_start_pass() -> None:
-    # Table II case (1, 214): the obstacle starts 0.4 m from touching, just ahead, and every node
-    # a first move reaches is swept by it; waiting at the start until it has gone on is clear.
-    scenario = table2_case(1, 214)
+    # The obstacle starts 0.4 m from touching, just ahead, and every node a first move reaches is
+    # swept by it; waiting at the start until it has gone on is clear.
+    scenario = REGRESSIONS["longer_first_wait"].scenario()
     assert not rough_plan(scenario, SearchSettings(max_extra_wait=0.0)).result.found
     result = rough_plan(scenario).result
     assert result.found

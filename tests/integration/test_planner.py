@@ -34,6 +34,7 @@ from fsto.model import FloatArray, Scenario
 from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, collision_row, node_times
 from fsto.rough import rough_plan, start_hold_layers
 from fsto.scenarios import paper_example, table2_case
+from regressions import REGRESSIONS, planned
 
 FSTO = Planner()
 
@@ -97,7 +98,7 @@ def test_paper_formulation_is_reported_when_it_cuts_corners() -> None:
     with pytest.raises(PlanningFailedError, match="verifier rejects: dynamics, drift") as raised:
         plans[-1].raise_for_status()
     assert raised.value.status == "verification_failed" and raised.value.result is plans[-1]
-    assert FSTO.plan(table2_case(10, 39)).success
+    assert table2_case(10, 39) == REGRESSIONS["paper_cuts_corners"].scenario() and planned("paper_cuts_corners").success
 
 
 def test_distance_rows_are_the_squared_rows_in_fewer_iterations() -> None:
@@ -282,24 +283,21 @@ def test_budgets_cut_plans_short_honestly() -> None:
 
 
 def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
-    # Table II case (2, 55): from the 1 s wait the rough path threads a gap the vehicle, still
-    # accelerating, reaches too late; Stage 2 converges with slack, which the verifier rejects.
-    scenario = table2_case(2, 55)
+    # From the 1 s wait Stage 2 converges with slack the verifier rejects (tests/data/regressions.json).
+    scenario = REGRESSIONS["start_wait_retry"].scenario()
     once = Planner(PlannerSettings(retry_waits=(), retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
     assert once.status is PlanStatus.VERIFICATION_FAILED and once.stage1.retries == 0
-    result = FSTO.plan(scenario)
+    result = planned("start_wait_retry")
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
     path = result.stage1.path
     assert path is not None and path.t[np.argmax(path.x != path.x[0])] == 3.0  # waits 2 s, leaves at the third layer
-    assert fsto.PlanResult.from_json(result.to_json()) == result
 
 
 def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -> None:
-    # Table II case (10, 484): from every forward rough path, whatever the start wait, Stage 2
-    # converges with slack left inside an obstacle; a rough path that steps sideways in place
-    # (move (0, 1)) leads it to a verified trajectory.
-    # Pinned to fatrop, whose optimum from each rough path this history describes.
-    scenario, fatrop = table2_case(10, 484), OcpSettings(solver="fatrop")
+    # With fatrop, from every forward rough path, whatever the start wait, Stage 2 converges with
+    # slack left inside an obstacle; a rough path that steps sideways in place (move (0, 1)) leads
+    # it to a verified trajectory.
+    scenario, fatrop = REGRESSIONS["sideways_moves_retry"].scenario(), OcpSettings(solver="fatrop")
     forward = Planner(PlannerSettings(ocp=fatrop, retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
     assert forward.status is PlanStatus.VERIFICATION_FAILED and forward.stage1.retries == 4, forward.summary()
     result = Planner(PlannerSettings(ocp=fatrop)).plan(scenario)
@@ -313,36 +311,33 @@ def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -
 
 
 def test_a_plan_no_rough_path_verifies_retries_on_twice_the_elements() -> None:
-    # Table II case (2, 484): on 80 elements every retry ends a millimetre inside an obstacle, on
-    # 160 the vehicle passes it.
-    scenario = table2_case(2, 484)
+    # On 80 elements every retry ends a millimetre inside an obstacle, on 160 the vehicle passes it.
+    scenario = REGRESSIONS["elements_retry"].scenario()
     coarse = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
     assert coarse.status is PlanStatus.VERIFICATION_FAILED and coarse.stage1.retries == 5, coarse.summary()
     assert coarse.verification is not None and -0.01 < coarse.verification.min_clearance < 0.0
-    fine = Planner(PlannerSettings(retry_hold=False))
-    result = fine.plan(scenario)
+    result = planned("elements_retry")
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 6, result.summary()
     assert result.stage2.elements == 160 and result.trajectory is not None and len(result.trajectory.t) == 161
-    assert coarse.stage2.elements == 80 and fsto.PlanResult.from_json(result.to_json()) == result
+    assert coarse.stage2.elements == 80
     # A budgeted plan has no deadline caps for 160 elements and stops at the other retries.
-    assert fine.plan(scenario, budget_s=30.0).stage1.retries == 5
+    assert Planner(PlannerSettings(retry_hold=False)).plan(scenario, budget_s=30.0).stage1.retries == 5
     for bad in ((1,), (80.0,)):
         with pytest.raises(ValueError, match="retry_elements"):
             PlannerSettings(retry_elements=bad)  # type: ignore[arg-type]
 
 
 def test_a_plan_the_other_retries_leave_unverified_holds_at_the_start_through_the_obstacle() -> None:
-    # Table II case (2, 298): an obstacle comes up from below onto the vehicle at rest from
-    # t = 2.6 s to 7.3 s. Every rough path that leaves early leads Stage 2 into it, on 80 or 160
-    # elements; the grid calls a longer wait hit, yet the vehicle backing off by 0.7 m lets the
-    # obstacle pass.
-    scenario = table2_case(2, 298)
+    # An obstacle comes up from below onto the vehicle at rest from t = 2.6 s to 7.3 s. Every rough
+    # path that leaves early leads Stage 2 into it, on 80 or 160 elements; the grid calls a longer
+    # wait hit, yet the vehicle backing off by 0.7 m lets the obstacle pass.
+    scenario = REGRESSIONS["hold_through_obstacle"].scenario()
     assert start_hold_layers(scenario, SearchSettings()) == 8
     with pytest.raises(StartBlockedError, match="waiting at the start"):
         rough_plan(scenario, SearchSettings(start_wait=8))
     others = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
     assert others.status is PlanStatus.VERIFICATION_FAILED and others.stage1.retries == 5, others.summary()
-    result = FSTO.plan(scenario)
+    result = planned("hold_through_obstacle")
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 7 and result.stage2.elements == 80, result.summary()
     path, trajectory = result.stage1.path, result.trajectory
     assert path is not None and trajectory is not None
@@ -353,31 +348,31 @@ def test_a_plan_the_other_retries_leave_unverified_holds_at_the_start_through_th
 
 
 def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies() -> None:
-    # Table II case (3, 139): an obstacle closes in on the start from t = 1 s, so Stage 1 finds no
-    # clear move out of it; holding until it has passed at t = 6 s, Stage 2 lets it pass.
-    scenario = table2_case(3, 139)
+    # An obstacle closes in on the start from t = 1 s, so Stage 1 finds no clear move out of it;
+    # holding until it has passed at t = 6 s, Stage 2 lets it pass.
+    scenario = REGRESSIONS["blocked_start_hold"].scenario()
     with pytest.raises(StartBlockedError, match="every move out of the start is hit"):
         rough_plan(scenario)
     assert start_hold_layers(scenario, SearchSettings()) == 6
     without = Planner(PlannerSettings(retry_hold=False)).plan(scenario)
     assert without.status is PlanStatus.SEARCH_FAILED and without.stage1.status == "start_blocked" and without.stage1.retries == 0
-    result = FSTO.plan(scenario)
+    result = planned("blocked_start_hold")
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
     assert result.stage1.hold and not without.stage1.hold and PlanResult.from_json(result.to_json()).stage1.hold
-    # Case (5, 308): no obstacle reaches the vehicle at rest after t = 1 s, but every move out of
-    # the start is hit then; unchecked, the search leaves from a later layer.
-    assert start_hold_layers(table2_case(5, 308), SearchSettings()) == 1
-    later = FSTO.plan(table2_case(5, 308))
+    # No obstacle reaches the vehicle at rest after t = 1 s, but every move out of the start is hit
+    # then; unchecked, the search leaves from a later layer.
+    assert start_hold_layers(REGRESSIONS["blocked_moves_hold"].scenario(), SearchSettings()) == 1
+    later = planned("blocked_moves_hold")
     assert later.status is PlanStatus.SUCCESS and later.stage1.hold and later.stage1.retries == 1, later.summary()
-    # Case (2, 897): the hold does not verify at all, and the plan reports the blocked start.
-    blocked = FSTO.plan(table2_case(2, 897))
+    # The hold does not verify at all, and the plan reports the blocked start.
+    blocked = planned("blocked_start_reported")
     assert blocked.status is PlanStatus.SEARCH_FAILED and blocked.stage1.status == "start_blocked" and blocked.stage1.retries == 2
 
 
 def test_the_reported_cost_is_the_papers_without_the_elastic_penalty() -> None:
-    # Case (7, 139) verifies with slack left within the margins of its collision rows, which the
-    # NLP's objective prices at elastic_penalty per metre.
-    for scenario in (table2_case(7, 139), table2_case(5, 1)):
+    # The first verifies with slack left within the margins of its collision rows, which the NLP's
+    # objective prices at elastic_penalty per metre.
+    for scenario in (REGRESSIONS["slack_within_margins"].scenario(), table2_case(5, 1)):
         result = FSTO.plan(scenario)
         assert result.success and result.trajectory is not None and result.stage2.cost is not None
         end, goal = result.trajectory, scenario.goal
@@ -386,12 +381,12 @@ def test_the_reported_cost_is_the_papers_without_the_elastic_penalty() -> None:
 
 
 def test_a_swept_search_without_a_path_falls_back_to_the_point_test() -> None:
-    # Table II case (10, 166): the conservative swept occupancy closes every gap, the paper's
-    # point test leaves one, and Stage 2 turns that rough path into a verified trajectory.
-    scenario = table2_case(10, 166)
+    # The conservative swept occupancy closes every gap, the paper's point test leaves one, and
+    # Stage 2 turns that rough path into a verified trajectory.
+    scenario = REGRESSIONS["point_fallback"].scenario()
     strict = Planner(PlannerSettings(search=SearchSettings(point_fallback=False))).plan(scenario)
     assert strict.status is PlanStatus.SEARCH_FAILED and strict.stage1.status == "no_path"
-    result = FSTO.plan(scenario)
+    result = planned("point_fallback")
     assert result.status is PlanStatus.SUCCESS and result.verification is not None and result.verification.passed
     assert (result.stage1.status, result.stage1.mode) == ("found", "point")
     assert PlanResult.from_dict(result.to_dict()).stage1.mode == "point"

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,8 +18,7 @@ from fsto.ocp import node_times
 from fsto.reach import point_reach, travel
 from fsto.scenario_file import from_dict
 from fsto.scenarios import paper_example, table2_case
-
-HERE = Path(__file__).parent
+from regressions import DATA, planned
 
 
 @given(
@@ -65,7 +63,7 @@ def test_a_problem_once_claimed_infeasible_plans() -> None:
     from the map's edge, closer than the inset the nodes keep. Both were the optimal control
     problem's margins, not the vehicle's: nothing is infeasible, and the vehicle moves in and
     plans, with terminal safety and without."""
-    scenario = from_dict(json.loads((HERE / "data" / "unreachable_terminal.json").read_text()))
+    scenario = from_dict(json.loads((DATA / "unreachable_terminal.json").read_text()))
     for ocp in (OcpSettings(terminal_safety=5.0), OcpSettings()):
         result = Planner(PlannerSettings(ocp=ocp)).plan(scenario, budget_s=0.5)
         assert result.success, result.summary()
@@ -86,9 +84,9 @@ def test_an_obstacle_parked_on_the_start_is_infeasible_however_the_rows_are_rela
 
 
 def test_the_proof_never_blocks_a_plan_that_verifies() -> None:
-    """Table II case (3, 702): the rows of node 1 ask 1.5 cm more than the vehicle at rest can give,
-    but they carry the elastic slack, and the plan verifies with the true obstacle motion."""
-    result = Planner().plan(table2_case(3, 702))
+    """The rows of node 1 ask 1.5 cm more than the vehicle at rest can give, but they carry the
+    elastic slack, and the plan verifies with the true obstacle motion."""
+    result = planned("unprovable_node_rows")
     assert result.success and result.verification is not None and result.verification.min_clearance > 0
 
 

@@ -228,6 +228,7 @@ def test_obstacle_positions_are_each_obstacles_own(scenario: Scenario, shifts: l
         assert np.array_equal(scenario.obstacle_positions(t), expected)
 
 
+@pytest.mark.slow
 @given(scenarios())
 def test_round_trip_is_exact(scenario: Scenario) -> None:
     document = json.loads(json.dumps(scenario_file.to_dict(scenario)))

@@ -187,12 +187,14 @@ def test_threads_share_an_occupancy() -> None:
     assert [results[n] for n in range(len(goals))] == sequential
 
 
+@pytest.mark.slow
 def test_stub_matches_the_compiled_module() -> None:
     run = subprocess.run([sys.executable, "-m", "mypy.stubtest", "fsto._core"], capture_output=True, text=True, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
 
 
+@pytest.mark.slow
 def test_package_type_checks_strictly() -> None:
-    root = __import__("pathlib").Path(__file__).parents[1]
+    root = __import__("pathlib").Path(__file__).parents[2]
     run = subprocess.run([sys.executable, "-m", "mypy"], cwd=root, capture_output=True, text=True, check=False)
     assert run.returncode == 0, run.stdout + run.stderr

@@ -10,9 +10,11 @@ import pytest
 
 import fsto
 
-# Frees one 4 MiB block and allocates another, then prints how many mmapped blocks glibc holds. The
-# blocks are larger than any free chunk importing fsto leaves in the heap, which would serve a
-# smaller request whatever the thresholds (256 KiB blocks did, depending on the import).
+# Frees one 4 MiB block and allocates another, then prints whether glibc mmapped the second: bit 1
+# (IS_MMAPPED) of the size word glibc keeps just before the block. Reading the block's own header,
+# not a process-wide count, leaves other threads' allocations out. The blocks are larger than any
+# free chunk importing fsto leaves in the heap, which would serve a smaller request whatever the
+# thresholds (256 KiB blocks did, depending on the import).
 PROBE = """
 import ctypes, sys
 import fsto
@@ -20,15 +22,11 @@ if sys.argv[1] == "tuned":
     assert fsto.tune_allocator()
 libc = ctypes.CDLL(None)
 libc.malloc.restype = ctypes.c_void_p
+libc.malloc.argtypes = [ctypes.c_size_t]
 libc.free.argtypes = [ctypes.c_void_p]
-class Info(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_size_t) for name in
-                ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
-libc.mallinfo2.restype = Info
 libc.free(libc.malloc(4 << 20))
-before = libc.mallinfo2().hblks
 block = libc.malloc(4 << 20)
-print(libc.mallinfo2().hblks - before)
+print((ctypes.c_size_t.from_address(block - ctypes.sizeof(ctypes.c_size_t)).value >> 1) & 1)
 libc.free(block)
 """
 

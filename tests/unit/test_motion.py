@@ -77,6 +77,7 @@ def test_the_solver_integrates_the_scheme_the_reference_integrates() -> None:
         assert np.abs(stepped - states[1:]).max() < 2e-5, seed
 
 
+@pytest.mark.slow
 def test_rk4_substeps_meet_the_integration_tolerance() -> None:
     vehicle = Vehicle()
     assert substeps_for(vehicle, 0.5, 6e-5) == 1 and substeps_for(vehicle, 0.5, 1e-5) == 2 and substeps_for(vehicle, 0.25, 1e-5) == 1

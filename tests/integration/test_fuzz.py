@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -153,6 +154,7 @@ def plans_honestly(planner: Planner, scenario: Scenario) -> None:
         assert verify(scenario, trajectory.t, trajectory.states, trajectory.controls, terminal_safety=window).passed
 
 
+@pytest.mark.slow
 @settings(max_examples=PLAN_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
@@ -177,6 +179,7 @@ def test_constructors_reject_non_finite_and_out_of_range_values(fields: dict[str
 TERMINAL_PLANNER = Planner(PlannerSettings(ocp=OcpSettings(terminal_safety=5.0)))
 
 
+@pytest.mark.slow
 @settings(max_examples=max(10, PLAN_EXAMPLES // 2), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_terminal_safe_plans_on_adversarial_scenarios_are_honest(scenario: Scenario) -> None:
@@ -186,6 +189,7 @@ def test_terminal_safe_plans_on_adversarial_scenarios_are_honest(scenario: Scena
 REPLANNER = Replanner()
 
 
+@pytest.mark.slow
 @settings(max_examples=max(10, PLAN_EXAMPLES // 4), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(), st.integers(1, 40), st.floats(0.0, 2.0))
 def test_closed_loop_runs_on_adversarial_scenarios_are_honest(scenario: Scenario, elements: int, noise: float) -> None:

@@ -10,7 +10,7 @@ from types import ModuleType
 
 import pytest
 
-README = Path(__file__).parents[1] / "README.md"
+README = Path(__file__).parents[2] / "README.md"
 
 
 # By module path: the package root exports a function named ``verify`` too.
@@ -33,6 +33,7 @@ def test_planner_and_verifier_have_examples() -> None:
     assert sum(len(t.examples) for t in finder.find(module("fsto.verify"))) >= 4
 
 
+@pytest.mark.slow
 def test_readme_python_examples_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
     assert len(blocks) >= 2
