@@ -54,7 +54,9 @@ def case(rng: np.random.Generator) -> tuple[Scenario, FloatArray, FloatArray, Fl
     control_array = np.array(controls)
     state = State(*start, control_array[0, 0], control_array[0, 1])
     obstacles = tuple(obstacle(rng, horizon) for _ in range(int(rng.integers(1, 4))))
-    scenario = Scenario(MapBounds(-60, 60, -60, 60), horizon, state, State(0, 0, v=v, phi=phi), obstacles, vehicle)
+    # The end speed and steering, within their bounds up to rounding: the goal only has to be valid.
+    goal = State(0, 0, v=float(np.clip(v, -vehicle.v_max, vehicle.v_max)), phi=float(np.clip(phi, -vehicle.phi_max, vehicle.phi_max)))
+    scenario = Scenario(MapBounds(-60, 60, -60, 60), horizon, state, goal, obstacles, vehicle)
     t = np.linspace(0.0, horizon, elements + 1)
     return scenario, t, rollout(start, control_array, h, vehicle.wheelbase, "rk4", 64), control_array
 
