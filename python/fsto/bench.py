@@ -373,6 +373,8 @@ def compare(records: list[dict[str, Any]], baseline: list[dict[str, Any]]) -> st
     distribution of the differences in cost (5) and in final distance to the goal."""
     base = {(r["n_obs"], r["seed"]): r["fsto"] for r in baseline}
     label, other = records[0]["pipeline"] if records else "-", baseline[0]["pipeline"] if baseline else "-"
+    if label == other:
+        label, other = "this run", "the other run"
     lines = [
         f"{label} against {other} on the cases both ran (FSTO method). Differences are {label} minus {other}, over the",
         f"cases both solved ({label} verified, {other} node-feasible): cost (5) in m^2 + rad^2, final distance of P to the goal in m.",

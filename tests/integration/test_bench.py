@@ -129,6 +129,8 @@ def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:
     # distances +1, +1 and -1.
     assert "| 2 | 4 | 75.0 % | 75.0 % | 100.0 % | 3 | +1.00 | -5.40 / +2.60 | 33.3 % | +1.00 | +1.00 |" in text, text
     assert text.startswith("fsto against paper")
+    # Two runs of one pipeline are told apart by which run they are.
+    assert bench.compare(ours, ours).startswith("this run against the other run")
 
 
 def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
