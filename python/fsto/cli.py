@@ -248,7 +248,7 @@ def parser() -> argparse.ArgumentParser:
 
     plan = commands.add_parser("plan", help="plan a scenario file", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
-    plan.add_argument("--output", type=Path, help="write the fsto.result/1 JSON here")
+    plan.add_argument("--output", type=Path, help="write the fsto.result/2 JSON here")
     plan.add_argument("--plot", type=Path, help="draw the plan (PNG) here")
     plan.add_argument("--solver", choices=SOLVERS, help="NLP solver (default riccati; ipopt with --paper)")
     plan.add_argument(

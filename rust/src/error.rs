@@ -1,4 +1,4 @@
-//! Errors of the Stage 1 core. Every message says what was wrong and how to fix it, because the
+//! Errors of fsto's core, both stages. Every message says what was wrong and how to fix it, because the
 //! bindings pass it to Python users unchanged.
 
 use std::fmt;
