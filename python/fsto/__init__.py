@@ -14,7 +14,7 @@ from fsto._core import (
     search,
 )
 from fsto.allocator import tune_allocator
-from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, PlanningFailedError, SolverError, StartBlockedError
+from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, OutputError, PlanningFailedError, SolverError, StartBlockedError
 from fsto.model import (
     Bezier,
     ConstantVelocity,
@@ -50,6 +50,7 @@ __all__ = [
     "Obstacle",
     "Occupancy",
     "OcpSettings",
+    "OutputError",
     "Path",
     "PlanResult",
     "PlanStatus",

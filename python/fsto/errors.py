@@ -2,6 +2,7 @@
 raise them for bad settings."""
 
 import math
+import os
 
 
 class FstoError(Exception):
@@ -22,6 +23,16 @@ class StartBlockedError(InvalidInputError):
 
 class SolverError(FstoError):
     """The NLP solver raised instead of returning (an internal error, reported with its message)."""
+
+
+class OutputError(FstoError, OSError):
+    """A file could not be written; the message names the path and why. What was there before is
+    left as it was."""
+
+    def __init__(self, path: "os.PathLike[str] | str", reason: str) -> None:
+        super().__init__(f"cannot write {os.fspath(path)!r}: {reason}")
+        self.path = os.fspath(path)
+        self.reason = reason
 
 
 class PlanningFailedError(FstoError):

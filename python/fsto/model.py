@@ -461,10 +461,11 @@ class Scenario:
 
         return load(path)
 
-    def save(self, path: str | os.PathLike[str]) -> None:
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+        """Writes the fsto.scenario/1 file atomically; ``overwrite=False`` keeps an existing file."""
         from fsto.scenario_file import save
 
-        save(self, path)
+        save(self, path, overwrite=overwrite)
 
     def obstacle_positions(self, t: npt.ArrayLike) -> FloatArray:
         """Positions of every obstacle at times ``t``: shape (obstacles, len(t), 2). Bézier

@@ -8,15 +8,19 @@ Every function draws on a new figure and returns it, so that callers save, show 
   and covering circle at a few instants (Figs. 4-5);
 - :func:`profiles`: v, phi, a, omega over time with their bounds;
 - :func:`animate`: the AGV and the obstacles moving, written as a GIF.
+
+:func:`save_figure`, :func:`save_figures` and :func:`animate` write atomically (:mod:`fsto.output`).
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from fsto import output
 from fsto.errors import FstoError
 from fsto.model import FloatArray, Scenario
 from fsto.result import PlanResult, Trajectory
@@ -227,9 +231,16 @@ def profiles(scenario: Scenario, result: PlanResult) -> Figure:
 
 
 def animate(
-    scenario: Scenario, result: PlanResult | Trajectory | None, path: str | os.PathLike[str], frames: int = 61, fps: int = 10
+    scenario: Scenario,
+    result: PlanResult | Trajectory | None,
+    path: str | os.PathLike[str],
+    frames: int = 61,
+    fps: int = 10,
+    *,
+    overwrite: bool = True,
 ) -> None:
-    """Writes a GIF of the obstacles and, given a result or a trajectory, the AGV moving along it."""
+    """Writes a GIF of the obstacles and, given a result or a trajectory, the AGV moving along it
+    (atomically, :mod:`fsto.output`; ``overwrite=False`` keeps an existing file)."""
     plt = _pyplot()
     try:
         import PIL  # noqa: F401
@@ -264,22 +275,43 @@ def animate(
         label.set_text(f"t = {times[frame]:.1f} s")
         return [*circles, body, *discs, label]
 
-    FuncAnimation(fig, draw, frames=frames, blit=False).save(os.fspath(path), writer=PillowWriter(fps=fps), dpi=80)
-    plt.close(fig)
-
-
-def save_figures(scenario: Scenario, result: PlanResult | None, directory: str | os.PathLike[str]) -> list[str]:
-    """Writes every figure that applies as PNG into ``directory``; returns the file names."""
-    plt = _pyplot()
-    os.makedirs(directory, exist_ok=True)
-    figures = {"obstacles.png": obstacle_paths(scenario), "occupancy.png": occupancy_views(scenario)}
-    if result is not None:
-        figures["plan.png"] = plan_views(scenario, result)
-        figures["profiles.png"] = profiles(scenario, result)
-    written = []
-    for name, fig in figures.items():
-        target = os.path.join(directory, name)
-        fig.savefig(target, dpi=110)
+    animation = FuncAnimation(fig, draw, frames=frames, blit=False)
+    try:
+        writer = PillowWriter(fps=fps)
+        output.write_with(path, lambda temporary: animation.save(os.fspath(temporary), writer=writer, dpi=80), overwrite=overwrite)
+    finally:
         plt.close(fig)
+
+
+def save_figure(figure: Any, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+    """Writes a figure (the format by the name's suffix) atomically, then closes it."""
+    plt = _pyplot()
+    try:
+        output.write_with(path, lambda temporary: figure.savefig(temporary, dpi=110), overwrite=overwrite)
+    finally:
+        plt.close(figure)
+
+
+def figure_names(with_result: bool) -> list[str]:
+    """The files :func:`save_figures` writes: the obstacles and occupancy, and the plan's with a result."""
+    return ["obstacles.png", "occupancy.png", *(["plan.png", "profiles.png"] if with_result else [])]
+
+
+def save_figures(scenario: Scenario, result: PlanResult | None, directory: str | os.PathLike[str], *, overwrite: bool = True) -> list[str]:
+    """Writes every figure that applies (:func:`figure_names`) as PNG into ``directory``; returns
+    the paths."""
+    _pyplot()
+    output.makedirs(directory)
+    draw: dict[str, Callable[[], Any]] = {
+        "obstacles.png": lambda: obstacle_paths(scenario),
+        "occupancy.png": lambda: occupancy_views(scenario),
+    }
+    if result is not None:
+        draw["plan.png"] = lambda: plan_views(scenario, result)
+        draw["profiles.png"] = lambda: profiles(scenario, result)
+    written = []
+    for name in figure_names(result is not None):
+        target = os.path.join(directory, name)
+        save_figure(draw[name](), target, overwrite=overwrite)
         written.append(target)
     return written

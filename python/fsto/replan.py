@@ -137,8 +137,11 @@ class Simulation:
             ],
         }
 
-    def save(self, path: str | os.PathLike[str]) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), allow_nan=False) + "\n")
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+        """Writes the fsto.simulation/2 file atomically; ``overwrite=False`` keeps an existing file."""
+        from fsto import output
+
+        output.write_text(path, json.dumps(self.to_dict(), allow_nan=False) + "\n", overwrite=overwrite)
 
     @staticmethod
     def load_executed(path: str | os.PathLike[str]) -> Trajectory:

@@ -333,8 +333,11 @@ class PlanResult:
     def from_json(cls, text: str) -> PlanResult:
         return cls.from_dict(json.loads(text))
 
-    def save(self, path: str | os.PathLike[str]) -> None:
-        Path_(path).write_text(self.to_json(indent=1) + "\n")
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+        """Writes the fsto.result/2 file atomically; ``overwrite=False`` keeps an existing file."""
+        from fsto import output
+
+        output.write_text(path, self.to_json(indent=1) + "\n", overwrite=overwrite)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> PlanResult:

@@ -149,7 +149,9 @@ def load(path: str | os.PathLike[str]) -> Scenario:
     return from_dict(document)
 
 
-def save(scenario: Scenario, path: str | os.PathLike[str]) -> None:
-    with open(path, "w", encoding="utf-8") as file:
-        json.dump(to_dict(scenario), file, indent=1)
-        file.write("\n")
+def save(scenario: Scenario, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+    """Writes ``scenario`` to ``path`` atomically (:mod:`fsto.output`); with ``overwrite`` off an
+    existing file is an :class:`fsto.OutputError`."""
+    from fsto import output
+
+    output.write_text(path, json.dumps(to_dict(scenario), indent=1) + "\n", overwrite=overwrite)
