@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from fsto.errors import FstoError
+from fsto import output
+from fsto.errors import FstoError, InvalidInputError, OutputError
 from fsto.model import Scenario
 from fsto.ocp import SOLVERS, OcpSettings
 from fsto.planner import Planner, PlannerSettings
@@ -30,6 +33,7 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_
     7,
     8,
 )
+EXIT_OUTPUT, EXIT_INTERRUPTED = 9, 130
 EXIT_CODES = {
     PlanStatus.SUCCESS: EXIT_OK,
     PlanStatus.SEARCH_FAILED: EXIT_SEARCH_FAILED,
@@ -46,7 +50,12 @@ EXIT_HELP = """exit codes:
   5  the verifier rejected the optimized trajectory
   6  the time budget ran out first (--budget-ms)
   7  simulate: the executed motion came closer to an obstacle than allowed (not safe)
-  8  Stage 2 is infeasible: no motion from the start can meet some constraint (proved, no solve)"""
+  8  Stage 2 is infeasible: no motion from the start can meet some constraint (proved, no solve)
+  9  an output could not be written (the message says where the result was kept)
+130  interrupted (Ctrl-C)
+
+outputs: --output DIR is a folder in every command; file options (--result, --plot, --image,
+--table) name single files. Existing files are never replaced without --force, inputs never."""
 
 
 def describe(scenario: Scenario, result: PlanResult) -> str:
@@ -77,33 +86,96 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     return "\n".join(lines)
 
 
-def _figures(scenario: Scenario, result: PlanResult, directory: Path, required: bool) -> None:
+# What a file option's name ends with: a folder given with one of these is a file meant.
+FILE_SUFFIXES = (".json", ".jsonl", ".png", ".gif", ".md")
+
+
+class Outputs:
+    """The files a command writes, each checked before the command starts its work: not one of
+    its inputs, not an existing file unless ``--force``, in a writable folder."""
+
+    def __init__(self, args: argparse.Namespace, *inputs: Path | None) -> None:
+        self.force: bool = args.force
+        self.inputs = tuple(path for path in inputs if path is not None)
+
+    def file(self, path: Path) -> Path:
+        return output.check_target(path, overwrite=self.force, inputs=self.inputs)
+
+    def folder(self, directory: Path, names: list[str], option: str | None = None) -> list[Path]:
+        """Creates ``directory`` and checks the files ``names`` in it; ``option`` is the command's
+        file option, named when a file seems meant."""
+        if directory.suffix.lower() in FILE_SUFFIXES and not directory.is_dir():
+            instead = f"for one file use {option}" if option else "give a folder name"
+            raise OutputError(directory, f"--output is a folder in every command; {instead}")
+        output.makedirs(directory)
+        return [self.file(directory / name) for name in names]
+
+
+def _wrote(path: str | os.PathLike[str]) -> None:
+    """Notices go to stderr, so that stdout holds only what the command prints (--json, the table)."""
+    print(f"wrote {os.fspath(path)}", file=sys.stderr)
+
+
+def _plotting_available() -> bool:
+    return importlib.util.find_spec("matplotlib") is not None
+
+
+def _save_result(result: PlanResult, path: Path, force: bool) -> None:
+    """Writes the result; if it cannot, keeps it in a new file in the temporary folder (or, failing
+    that, on stdout) and raises :class:`OutputError` saying where."""
+    try:
+        result.save(path, overwrite=force)
+        _wrote(path)
+    except OutputError as err:
+        text = result.to_json(indent=1) + "\n"
+        try:
+            handle, kept = tempfile.mkstemp(prefix="fsto-result-", suffix=".json")
+            with os.fdopen(handle, "w") as file:
+                file.write(text)
+        except OSError:
+            sys.stdout.write(text)
+            raise OutputError(path, f"{err.reason}; the result is printed above") from None
+        raise OutputError(path, f"{err.reason}; the result is kept in {kept}") from None
+
+
+def _figures(scenario: Scenario, result: PlanResult | None, directory: Path, force: bool) -> None:
     from fsto.plot import PlottingUnavailableError, save_figures
 
     try:
-        for name in save_figures(scenario, result, directory):
-            print(f"wrote {name}")
+        for name in save_figures(scenario, result, directory, overwrite=force):
+            _wrote(name)
     except PlottingUnavailableError as err:
-        if required:
-            raise
-        print(f"no figures: {err}")
+        print(f"no figures: {err}", file=sys.stderr)
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if args.output is not None:
+        from fsto.plot import figure_names
+
+        figures = figure_names(with_result=True) if _plotting_available() else []
+        Outputs(args).folder(args.output, ["scenario.json", "result.json", *figures], "fsto plan --result FILE")
     scenario = paper_example(args.seed, args.obstacles)
     print(f"paper example (seed {args.seed}): {len(scenario.obstacles)} obstacles, 40 m x 10 m, t_f = 40 s")
     result = Planner().plan(scenario)
     print(describe(scenario, result))
     if args.output is not None:
-        args.output.mkdir(parents=True, exist_ok=True)
-        scenario.save(args.output / "scenario.json")
-        result.save(args.output / "result.json")
-        print(f"wrote {args.output / 'scenario.json'} and {args.output / 'result.json'}")
-        _figures(scenario, result, args.output, required=False)
+        _save_result(result, args.output / "result.json", args.force)
+        scenario.save(args.output / "scenario.json", overwrite=args.force)
+        _wrote(args.output / "scenario.json")
+        _figures(scenario, result, args.output, args.force)
     return EXIT_CODES[result.status]
 
 
 def _plan(args: argparse.Namespace) -> int:
+    outputs = Outputs(args, args.scenario)
+    if args.output is not None:
+        from fsto.plot import figure_names
+
+        figures = figure_names(with_result=True) if _plotting_available() else []
+        outputs.folder(args.output, ["result.json", *figures], "--result FILE or --plot FILE")
+    for path in (args.result, args.plot):
+        if path is not None:
+            outputs.file(path)
     scenario = Scenario.load(args.scenario)
     ocp = OcpSettings.paper(args.solver or "ipopt") if args.paper else OcpSettings(**({"solver": args.solver} if args.solver else {}))
     ocp = replace(ocp, terminal_safety=args.terminal_safety)
@@ -115,13 +187,16 @@ def _plan(args: argparse.Namespace) -> int:
         print(result.to_json())
     else:
         print(describe(scenario, result))
-    if args.output is not None:
-        result.save(args.output)
+    for path in (args.result, None if args.output is None else args.output / "result.json"):
+        if path is not None:
+            _save_result(result, path, args.force)
     if args.plot is not None:
-        from fsto.plot import plan_views
+        from fsto.plot import plan_views, save_figure
 
-        figure = plan_views(scenario, result)
-        figure.savefig(args.plot, dpi=110)
+        save_figure(plan_views(scenario, result), args.plot, overwrite=args.force)
+        _wrote(args.plot)
+    if args.output is not None:
+        _figures(scenario, result, args.output, args.force)
     return EXIT_CODES[result.status]
 
 
@@ -140,6 +215,8 @@ def _load_motion(path: Path) -> PlanResult | Trajectory:
 def _simulate(args: argparse.Namespace) -> int:
     from fsto.replan import PredictionNoise, Replanner, ReplanSettings
 
+    if args.output is not None:
+        Outputs(args, args.scenario).folder(args.output, ["simulation.json"])
     scenario = Scenario.load(args.scenario)
     ocp = OcpSettings(terminal_safety=args.terminal_safety)
     noise = PredictionNoise(args.noise, args.seed)
@@ -163,18 +240,25 @@ def _simulate(args: argparse.Namespace) -> int:
     clearance = "no obstacles" if run.certified_clearance is None else f"certified clearance {run.certified_clearance:.3f} m"
     print(f"closed loop: {'safe' if run.safe else 'NOT SAFE'} ({clearance} from the true obstacle motion)")
     if args.output is not None:
-        args.output.mkdir(parents=True, exist_ok=True)
-        run.save(args.output / "simulation.json")
-        print(
-            f"wrote {args.output / 'simulation.json'}; animate it with: "
-            f"fsto show {args.scenario} {args.output / 'simulation.json'} --output run.gif"
-        )
+        run.save(args.output / "simulation.json", overwrite=args.force)
+        _wrote(args.output / "simulation.json")
+        print(f"animate it with: fsto show {args.scenario} {args.output / 'simulation.json'} --image run.gif", file=sys.stderr)
     return EXIT_OK if run.safe else EXIT_UNSAFE
 
 
 def _show(args: argparse.Namespace) -> int:
     from fsto import plot
 
+    if (args.output is None) == (args.image is None):
+        raise InvalidInputError("fsto show: give either --output DIR or --image FILE.png|FILE.gif")
+    outputs = Outputs(args, args.scenario, args.result)
+    if args.output is not None:
+        name = "animation.gif" if args.animate else ("plan.png" if args.result is not None else "obstacles.png")
+        image = outputs.folder(args.output, [name], "--image FILE.png|FILE.gif")[0]
+    else:
+        image = outputs.file(args.image)
+        if image.suffix.lower() not in (".png", ".gif"):
+            raise InvalidInputError(f"--image: the name must end with .png (a picture) or .gif (an animation), got {image.name!r}")
     scenario = Scenario.load(args.scenario)
     result: PlanResult | Trajectory | None = None
     if args.result is not None:
@@ -182,12 +266,12 @@ def _show(args: argparse.Namespace) -> int:
         if isinstance(result, Trajectory):
             # A closed-loop run may last longer or shorter than one horizon: show all of it.
             scenario = replace(scenario, horizon=float(result.t[-1]))
-    if args.output.suffix.lower() == ".gif":
-        plot.animate(scenario, result, args.output)
+    if image.suffix.lower() == ".gif":
+        plot.animate(scenario, result, image, overwrite=args.force)
     else:
         figure = plot.plan_views(scenario, result) if result is not None else plot.obstacle_paths(scenario)
-        figure.savefig(args.output, dpi=110)
-    print(f"wrote {args.output}")
+        plot.save_figure(figure, image, overwrite=args.force)
+    _wrote(image)
     return EXIT_OK
 
 
@@ -210,7 +294,17 @@ def _bench(args: argparse.Namespace) -> int:
     workers = args.workers or os.cpu_count() or 1
     pipeline = bench.Pipeline("paper" if args.paper else "fsto", args.discs, args.terminal_safety, args.motion_scale)
     plan = bench.BenchPlan(args.cases, args.obstacles, args.seed, pipeline)
-    results = args.results or Path(f"fsto-bench-{pipeline.label}-seed{args.seed}.jsonl")
+    default_results = Path(f"fsto-bench-{pipeline.label}-seed{args.seed}.jsonl")
+    outputs = Outputs(args, args.against)
+    table = args.table
+    if args.output is not None:
+        table = outputs.folder(args.output, ["table.md"], "--table FILE")[0]
+        default_results = args.output / default_results
+    results = args.results or default_results
+    if args.against is not None and results.exists() and os.path.samefile(results, args.against):
+        raise OutputError(results, "is the --against file of this command; use another --results file")
+    if table is not None:
+        Outputs(args, args.against, results).file(table)
     print(
         f"{len(plan.case_keys())} cases ({args.cases} per N_obs for N_obs in {list(args.obstacles)}), "
         f"{workers} workers ({args.executor}); records in {results}",
@@ -222,8 +316,9 @@ def _bench(args: argparse.Namespace) -> int:
     if args.against is not None:
         text += "\n" + bench.compare(records, bench.read_results(args.against))
     print(text)
-    if args.output is not None:
-        args.output.write_text(text)
+    if table is not None:
+        output.write_text(table, text, overwrite=args.force)
+        _wrote(table)
     print(f"done in {time.perf_counter() - began:.1f} s", file=sys.stderr)
     return EXIT_OK
 
@@ -243,13 +338,16 @@ def parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=int, default=0, help="seed of the obstacle draw (default 0)")
     demo.add_argument("--obstacles", type=int, default=3, help="number of obstacles (default 3)")
-    demo.add_argument("--output", type=Path, default=None, help="directory for scenario.json, result.json and the figures")
+    demo.add_argument("--output", type=Path, default=None, metavar="DIR", help="folder for scenario.json, result.json and the figures")
+    demo.add_argument("--force", action="store_true", help="replace existing output files")
     demo.set_defaults(run=_demo)
 
     plan = commands.add_parser("plan", help="plan a scenario file", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
-    plan.add_argument("--output", type=Path, help="write the fsto.result/2 JSON here")
-    plan.add_argument("--plot", type=Path, help="draw the plan (PNG) here")
+    plan.add_argument("--output", type=Path, metavar="DIR", help="folder for result.json (fsto.result/2) and the figures")
+    plan.add_argument("--result", type=Path, metavar="FILE", help="write the fsto.result/2 JSON to this file")
+    plan.add_argument("--plot", type=Path, metavar="FILE", help="draw the plan to this file (PNG)")
+    plan.add_argument("--force", action="store_true", help="replace existing output files")
     plan.add_argument("--solver", choices=SOLVERS, help="NLP solver (default riccati; ipopt with --paper)")
     plan.add_argument(
         "--init", choices=["search", "straight"], default="search", help="warm start: Stage 1 path (default) or the straight line"
@@ -271,7 +369,10 @@ def parser() -> argparse.ArgumentParser:
     )
     show.add_argument("scenario", type=Path)
     show.add_argument("result", type=Path, nargs="?")
-    show.add_argument("--output", type=Path, required=True, help="FILE.png for a picture, FILE.gif for an animation")
+    show.add_argument("--output", type=Path, metavar="DIR", help="folder for plan.png (obstacles.png without a result)")
+    show.add_argument("--animate", action="store_true", help="with --output: write animation.gif instead")
+    show.add_argument("--image", type=Path, metavar="FILE", help="FILE.png for a picture, FILE.gif for an animation")
+    show.add_argument("--force", action="store_true", help="replace an existing output file")
     show.set_defaults(run=_show)
 
     simulate = commands.add_parser(
@@ -297,7 +398,8 @@ def parser() -> argparse.ArgumentParser:
         "--terminal-safety", type=float, default=0.0, metavar="SECONDS", help="terminal safety window of each plan (default 0, off)"
     )
     simulate.add_argument("--budget-ms", type=float, help="time budget of each replan in ms")
-    simulate.add_argument("--output", type=Path, help="directory for simulation.json (executed motion, every cycle and plan)")
+    simulate.add_argument("--output", type=Path, metavar="DIR", help="folder for simulation.json (executed motion, every cycle and plan)")
+    simulate.add_argument("--force", action="store_true", help="replace an existing output file")
     simulate.set_defaults(run=_simulate)
 
     bench = commands.add_parser("bench", help="reproduce the paper's Table II (FSTO and the straight-line competitor)")
@@ -307,8 +409,15 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
     bench.add_argument("--executor", choices=["process", "dask"], default="process")
     bench.add_argument("--scheduler", help="dask scheduler address (tcp://host:port); default a local cluster")
-    bench.add_argument("--results", type=Path, help="JSON-lines file of per-case records, appended to and resumed from")
-    bench.add_argument("--output", type=Path, help="write the table (Markdown) here")
+    bench.add_argument(
+        "--results",
+        type=Path,
+        metavar="FILE",
+        help="JSON-lines file of per-case records, appended to and resumed from (locked while a bench runs)",
+    )
+    bench.add_argument("--output", type=Path, metavar="DIR", help="folder for table.md and, without --results, the records")
+    bench.add_argument("--table", type=Path, metavar="FILE", help="write the table (Markdown) to this file")
+    bench.add_argument("--force", action="store_true", help="replace an existing table file")
     bench.add_argument("--paper", action="store_true", help="run the paper's formulation (PlannerSettings.paper) instead of fsto's")
     bench.add_argument(
         "--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)"
@@ -342,6 +451,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code: int = args.run(args)
         return code
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print("fsto: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OutputError as err:
+        if args.debug:
+            raise
+        print(f"fsto: error: {err}", file=sys.stderr)
+        return EXIT_OUTPUT
     except (FstoError, ValueError, OSError) as err:
         if args.debug:
             raise

@@ -65,7 +65,7 @@ def test_the_summary_says_how_many_runs_a_plan_took_and_on_how_many_elements() -
 def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     scenario_file = demo_dir / "scenario.json"
     capsys.readouterr()
-    assert main(["plan", str(scenario_file), "--json", "--output", str(tmp_path / "r.json"), "--plot", str(tmp_path / "p.png")]) == 0
+    assert main(["plan", str(scenario_file), "--json", "--result", str(tmp_path / "r.json"), "--plot", str(tmp_path / "p.png")]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["format"] == "fsto.result/2" and printed["success"] is True
     assert PlanResult.load(tmp_path / "r.json").to_dict()["trajectory"] == printed["trajectory"]
@@ -113,14 +113,14 @@ def test_bad_input_is_one_line_without_traceback(tmp_path: Path, content: str | 
 
 def test_show_draws_png_and_gif(demo_dir: Path, tmp_path: Path) -> None:
     scenario, result = demo_dir / "scenario.json", demo_dir / "result.json"
-    assert main(["show", str(scenario), "--output", str(tmp_path / "s.png")]) == 0
+    assert main(["show", str(scenario), "--image", str(tmp_path / "s.png")]) == 0
     assert image_size(tmp_path / "s.png") == (1100, 396)
-    assert main(["show", str(scenario), str(result), "--output", str(tmp_path / "r.png")]) == 0
+    assert main(["show", str(scenario), str(result), "--image", str(tmp_path / "r.png")]) == 0
     assert image_size(tmp_path / "r.png") == (1430, 935)
     plot.animate(paper_example(), PlanResult.load(result), tmp_path / "a.gif", frames=4)
     with Image.open(tmp_path / "a.gif") as gif:
         assert gif.size == (800, 272) and gif.n_frames == 4
-    assert main(["show", str(scenario), str(tmp_path / "missing.json"), "--output", str(tmp_path / "x.png")]) == 2
+    assert main(["show", str(scenario), str(tmp_path / "missing.json"), "--image", str(tmp_path / "x.png")]) == 2
 
 
 def test_help_documents_the_exit_codes() -> None:

@@ -88,8 +88,8 @@ def test_simulate_command_writes_a_run_that_show_animates(tmp_path: Path, capsys
     assert document["format"] == "fsto.simulation/2" and len(document["cycles"]) == 5 and len(document["executed"]["t"]) == 41
     pytest.importorskip("PIL")
     gif, png = tmp_path / "run.gif", tmp_path / "run.png"
-    assert main(["show", str(scenario_file), str(tmp_path / "simulation.json"), "--output", str(gif)]) == 0
-    assert main(["show", str(scenario_file), str(tmp_path / "simulation.json"), "--output", str(png)]) == 0
+    assert main(["show", str(scenario_file), str(tmp_path / "simulation.json"), "--image", str(gif)]) == 0
+    assert main(["show", str(scenario_file), str(tmp_path / "simulation.json"), "--image", str(png)]) == 0
     from PIL import Image
 
     with Image.open(gif) as animation:

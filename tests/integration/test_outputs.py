@@ -1,0 +1,113 @@
+"""What the commands write: never over their inputs, never over existing files without --force,
+checked before planning, and a result that cannot be written is kept."""
+
+from __future__ import annotations
+
+import errno
+import json
+from pathlib import Path
+
+import pytest
+
+from fsto import PlanResult, output
+from fsto.cli import EXIT_INTERRUPTED, EXIT_OUTPUT, main
+from fsto.scenarios import paper_example
+
+
+@pytest.fixture
+def scenario(tmp_path: Path) -> Path:
+    path = tmp_path / "scenario.json"
+    paper_example().save(path)
+    return path
+
+
+def test_plan_never_writes_over_its_input(scenario: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    before = scenario.read_bytes()
+    for force in ([], ["--force"]):
+        assert main(["plan", str(scenario), "--result", str(scenario), *force]) == EXIT_OUTPUT
+        captured = capsys.readouterr()
+        assert "is an input of this command" in captured.err and "status:" not in captured.out  # refused before planning
+    assert scenario.read_bytes() == before
+
+
+def test_existing_outputs_stay_unless_forced(scenario: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    result = tmp_path / "result.json"
+    result.write_text("the user's own")
+    assert main(["plan", str(scenario), "--result", str(result)]) == EXIT_OUTPUT
+    assert "exists" in capsys.readouterr().err and result.read_text() == "the user's own"
+    assert main(["plan", str(scenario), "--result", str(result), "--force"]) == 0
+    assert PlanResult.load(result).success
+
+
+def test_demo_keeps_the_users_files_in_its_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "scenario.json").write_text("mine")
+    assert main(["demo", "--output", str(tmp_path)]) == EXIT_OUTPUT
+    assert (tmp_path / "scenario.json").read_text() == "mine" and not (tmp_path / "result.json").exists()
+    assert "scenario.json" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "command, needle",
+    [
+        (["plan", "{scenario}", "--output", "{tmp}/result.json"], "--output is a folder in every command; for one file use --result"),
+        (["show", "{scenario}", "--output", "{tmp}/picture.png"], "for one file use --image"),
+        (["plan", "{scenario}", "--result", "{tmp}"], "is a folder; give a file name"),
+        (["plan", "{scenario}", "--plot", "{tmp}/missing/plan.png"], "does not exist"),
+        (["simulate", "{scenario}", "--output", "{scenario}"], "--output is a folder in every command; give a folder name"),
+        (["simulate", "{scenario}", "--output", "{tmp}/notes"], "exists and is not a folder"),
+    ],
+)
+def test_bad_outputs_are_refused_before_planning(
+    scenario: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], command: list[str], needle: str
+) -> None:
+    (tmp_path / "notes").write_text("a file")
+    argv = [part.format(scenario=scenario, tmp=tmp_path) for part in command]
+    assert main(argv) == EXIT_OUTPUT
+    captured = capsys.readouterr()
+    assert needle in captured.err and "status:" not in captured.out and "cycles" not in captured.out
+
+
+def test_a_result_that_cannot_be_written_is_kept(
+    scenario: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    result = tmp_path / "result.json"
+    result.write_text("earlier")
+    # The disk fills while the result is flushed.
+    monkeypatch.setattr(output, "_sync", lambda _: (_ for _ in ()).throw(OSError(errno.ENOSPC, "No space left on device")))
+    assert main(["plan", str(scenario), "--result", str(result), "--force"]) == EXIT_OUTPUT
+    err = capsys.readouterr().err
+    assert "No space left on device; the result is kept in " in err and result.read_text() == "earlier"
+    kept = Path(err.rsplit("kept in ", 1)[1].strip())
+    try:
+        assert PlanResult.load(kept).success
+    finally:
+        kept.unlink()
+
+
+def test_output_folders_hold_each_commands_files(scenario: Path, tmp_path: Path) -> None:
+    assert main(["plan", str(scenario), "--output", str(tmp_path / "plan")]) == 0
+    assert PlanResult.load(tmp_path / "plan" / "result.json").success and (tmp_path / "plan" / "plan.png").exists()
+    assert main(["show", str(scenario), str(tmp_path / "plan" / "result.json"), "--output", str(tmp_path / "show")]) == 0
+    assert (tmp_path / "show" / "plan.png").exists()
+    # A second run into the same folder refuses, then replaces with --force.
+    assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate"]) == 0
+    assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate"]) == EXIT_OUTPUT
+    assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate", "--force"]) == 0
+    assert sorted(p.name for p in (tmp_path / "show").iterdir()) == ["animation.gif", "plan.png"]
+
+
+def test_ctrl_c_is_a_short_message(scenario: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("fsto.cli.Planner.plan", interrupted)
+    assert main(["plan", str(scenario)]) == EXIT_INTERRUPTED
+    assert capsys.readouterr().err.strip() == "fsto: interrupted"
+
+
+def test_bench_table_never_replaces_its_records(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    records = tmp_path / "records.jsonl"
+    records.write_text(json.dumps({"n_obs": 1, "seed": 0, "fsto": {}}) + "\n")
+    before = records.read_bytes()
+    assert main(["bench", "--cases", "1", "--obstacles", "1", "--results", str(records), "--table", str(records), "--force"]) == EXIT_OUTPUT
+    assert "is an input of this command" in capsys.readouterr().err and records.read_bytes() == before
