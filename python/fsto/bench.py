@@ -9,18 +9,22 @@ paper's measure) with wall seconds beside them.
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Literal, TextIO
+from typing import Any, BinaryIO, Literal, TextIO
 
 import numpy as np
 
@@ -191,6 +195,37 @@ def warm_up(obstacle_counts: Iterable[int], pipeline: Pipeline = FSTO) -> None:
             _planner(method, pipeline).plan(pipeline.case(n, 10**9))
 
 
+def _start_worker(bench: int, obstacle_counts: Iterable[int], pipeline: Pipeline) -> None:
+    """A bench worker: ends when the bench process ends, however it ends, then builds its solvers."""
+    _die_with(bench)
+    warm_up(obstacle_counts, pipeline)
+
+
+def _die_with(parent: int) -> None:
+    """Linux kills this process when ``parent`` dies (prctl PR_SET_PDEATHSIG); elsewhere a thread
+    watches for it. If ``parent`` is already gone, this process exits now."""
+    watched = False
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            watched = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            watched = False
+    if os.getppid() != parent:
+        os._exit(1)
+    if not watched:
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(1.0)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="fsto-bench-parent-watch", daemon=True).start()
+
+
+_PR_SET_PDEATHSIG = 1
+
+
 def deterministic_part(record: dict[str, Any]) -> dict[str, Any]:
     """A record without its timings: what must agree between executors and runs."""
 
@@ -219,21 +254,60 @@ class BenchPlan:
 
 
 def read_results(path: Path) -> list[dict[str, Any]]:
-    """Records already in ``path``; a last line cut short by an interruption is dropped from it."""
+    """The records in ``path`` (none if it does not exist); a last line cut short by an
+    interruption is left out. A malformed line before it is a :class:`BenchError` naming it."""
     if not path.exists():
         return []
-    lines = path.read_text().splitlines(keepends=True)
-    records, kept = [], []
-    for number, line in enumerate(lines):
+    try:
+        with open(path, "rb") as file:
+            return _parse_records(path, file.read())[0]
+    except OSError as err:
+        raise BenchError(f"{path}: cannot read the records ({err.strerror or err})") from None
+
+
+def _parse_records(path: Path, data: bytes) -> tuple[list[dict[str, Any]], int]:
+    """The records of a results file's bytes, and the length of its complete lines."""
+    records: list[dict[str, Any]] = []
+    complete = 0
+    lines = data.split(b"\n")
+    for number, line in enumerate(lines, start=1):
+        last = number == len(lines)
+        if last and not line:
+            break
         try:
-            records.append(json.loads(line))
-            kept.append(line if line.endswith("\n") else line + "\n")
-        except json.JSONDecodeError:
-            if number != len(lines) - 1:
-                raise BenchError(f"{path}: line {number + 1} is not JSON; only the last line may be cut short") from None
-    if len(kept) != len(lines) or (lines and not lines[-1].endswith("\n")):
-        path.write_text("".join(kept))
-    return records
+            record = json.loads(line)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            if last:
+                break  # cut short by an interruption: the case runs again
+            raise BenchError(f"{path}: line {number} is not JSON; only the last line may be cut short") from None
+        if not _is_record(record):
+            raise BenchError(f"{path}: line {number} is not a bench record (an object with integer n_obs and seed)")
+        if last:
+            break  # complete JSON without its newline: also cut short
+        records.append(record)
+        complete += len(line) + 1
+    return records, complete
+
+
+def _is_record(record: object) -> bool:
+    return (
+        isinstance(record, dict)
+        and all(isinstance(record.get(key), int) and not isinstance(record.get(key), bool) for key in ("n_obs", "seed"))
+        and isinstance(record.get("pipeline", "fsto"), str)
+        and isinstance(record.get("fsto"), dict)
+    )
+
+
+def _lock(sink: BinaryIO, path: Path) -> None:
+    """Holds an exclusive lock on the open results file for as long as it is open (POSIX)."""
+    try:
+        import fcntl
+    except ImportError:
+        return
+    try:
+        fcntl.flock(sink.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise BenchError(f"{path} is being written by another fsto bench; wait for it to end or use another --results file") from None
 
 
 def run(
@@ -246,8 +320,37 @@ def run(
     progress: Callable[[int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Runs the cases of ``plan`` not yet in ``results``, appending each record as it completes;
-    returns every record of ``plan`` (old and new) in the plan's order."""
-    existing = read_results(results)
+    returns every record of ``plan`` (old and new) in the plan's order.
+
+    The file is locked while the bench runs, and only ever appended to: a last line cut short by
+    an interruption is cut off (truncating the file to its complete lines), then the case runs
+    again. A worker that dies ends the run with a :class:`BenchError`; every record before it is
+    kept, and running again resumes."""
+    try:
+        sink = results.open("a+b")
+    except OSError as err:
+        raise BenchError(f"{results}: cannot open the records file ({err.strerror or err})") from None
+    with sink:
+        _lock(sink, results)
+        sink.seek(0)
+        existing, complete = _parse_records(results, sink.read())
+        sink.seek(0, os.SEEK_END)
+        if sink.tell() != complete:
+            sink.truncate(complete)
+            sink.seek(complete)
+        return _run(plan, results, sink, existing, workers, executor, scheduler, progress)
+
+
+def _run(
+    plan: BenchPlan,
+    results: Path,
+    sink: BinaryIO,
+    existing: list[dict[str, Any]],
+    workers: int,
+    executor: Executor,
+    scheduler: str | None,
+    progress: Callable[[int, int], None] | None,
+) -> list[dict[str, Any]]:
     others = {r.get("pipeline", "fsto") for r in existing} - {plan.pipeline.label}
     if others:
         raise BenchError(
@@ -256,15 +359,21 @@ def run(
     done = {(r["n_obs"], r["seed"]): r for r in existing}
     todo = [key for key in plan.case_keys() if key not in done]
     runner = _dask_records if executor == "dask" else _process_records
-    with results.open("a") as sink:
-        if progress:
-            progress(0, len(todo))
+    if progress:
+        progress(0, len(todo))
+    count = 0
+    try:
         for count, record in enumerate(runner(todo, workers, scheduler, plan.pipeline), start=1):
-            sink.write(json.dumps(record) + "\n")
+            sink.write((json.dumps(record) + "\n").encode())
             sink.flush()
             done[(record["n_obs"], record["seed"])] = record
             if progress:
                 progress(count, len(todo))
+    except BrokenProcessPool:
+        raise BenchError(
+            f"a worker process died (killed, or out of memory) after {count} new records; every record so far is kept in "
+            f"{results}: run the same command again to resume"
+        ) from None
     return [done[key] for key in plan.case_keys()]
 
 
@@ -274,7 +383,7 @@ def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str |
     # Spawned workers start clean instead of inheriting the parent's CasADi state.
     counts = sorted({n for n, _ in todo})
     with ProcessPoolExecutor(
-        max_workers=workers, mp_context=get_context("spawn"), initializer=warm_up, initargs=(counts, pipeline)
+        max_workers=workers, mp_context=get_context("spawn"), initializer=_start_worker, initargs=(os.getpid(), counts, pipeline)
     ) as pool:
         pending: set[Future[dict[str, Any]]] = set()
         queue = iter(todo)

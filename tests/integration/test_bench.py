@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import io
 import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import pytest
@@ -56,9 +62,83 @@ def test_resume_runs_only_what_is_missing(process_records: tuple[Path, list[dict
     assert [bench.deterministic_part(r) for r in again] == [bench.deterministic_part(r) for r in records]
     before = copy.read_text()
     assert bench.run(PLAN, copy, workers=1) == again and copy.read_text() == before
-    copy.write_text("not json\n" + before)
-    with pytest.raises(bench.BenchError, match="line 1"):
-        bench.run(PLAN, copy, workers=1)
+    for bad in ("not json", "{}", "[]", '{"n_obs": 1, "seed": "5", "fsto": {}}'):
+        copy.write_text(bad + "\n" + before)
+        with pytest.raises(bench.BenchError, match="line 1"):
+            bench.run(PLAN, copy, workers=1)
+        with pytest.raises(bench.BenchError, match="line 1"):
+            bench.read_results(copy)
+        assert copy.read_text() == bad + "\n" + before  # a file in doubt is left as it is
+
+
+def test_a_second_bench_on_one_file_is_refused(process_records: tuple[Path, list[dict[str, object]]], tmp_path: Path) -> None:
+    fcntl = pytest.importorskip("fcntl")
+    copy = tmp_path / "runs.jsonl"
+    copy.write_bytes(process_records[0].read_bytes())
+    with open(copy, "ab") as other:
+        fcntl.flock(other.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(bench.BenchError, match="being written by another fsto bench"):
+            bench.run(PLAN, copy, workers=1)
+    assert copy.read_bytes() == process_records[0].read_bytes()
+
+
+def test_a_dead_worker_ends_the_run_and_keeps_the_records(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    results = tmp_path / "runs.jsonl"
+    real = bench._process_records
+
+    def dies_after_two(*args: object) -> Iterator[dict[str, object]]:
+        records = real(*args)  # type: ignore[arg-type]
+        yield next(records)
+        yield next(records)
+        raise BrokenProcessPool("a process in the pool was terminated abruptly")
+
+    monkeypatch.setattr(bench, "_process_records", dies_after_two)
+    with pytest.raises(bench.BenchError, match=r"a worker process died .* after 2 new records; every record so far is kept"):
+        bench.run(PLAN, results, workers=1)
+    assert len(bench.read_results(results)) == 2
+    monkeypatch.setattr(bench, "_process_records", real)
+    assert len(bench.run(PLAN, results, workers=1)) == 6
+
+
+WORKERS_OF = """
+import os, sys, time
+from pathlib import Path
+bench = int(sys.argv[1])
+def children(pid):
+    try:
+        return [int(c) for t in os.listdir(f"/proc/{pid}/task") for c in Path(f"/proc/{pid}/task/{t}/children").read_text().split()]
+    except OSError:
+        return []
+print(" ".join(map(str, children(bench))))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_end_when_the_bench_is_killed(tmp_path: Path) -> None:
+    command = [sys.executable, "-m", "fsto", "bench", "--cases", "200", "--obstacles", "10", "--workers", "2"]
+    run = subprocess.Popen([*command, "--results", str(tmp_path / "r.jsonl")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    for _ in range(120):  # the pool starts within seconds
+        time.sleep(0.25)
+        listed = subprocess.run([sys.executable, "-c", WORKERS_OF, str(run.pid)], capture_output=True, text=True).stdout.split()
+        workers = [int(pid) for pid in listed]
+        if len(workers) >= 2:
+            break
+    assert len(workers) >= 2, "the bench started no workers"
+    run.send_signal(signal.SIGKILL)
+    run.wait()
+    deadline = time.monotonic() + 20
+    while any(Path(f"/proc/{pid}").exists() and "zombie" not in _state(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert [pid for pid in workers if Path(f"/proc/{pid}").exists() and "zombie" not in _state(pid)] == []
+
+
+def _state(pid: int) -> str:
+    try:
+        return next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("State:")).lower()
+    except (OSError, StopIteration):
+        return "zombie"
 
 
 def test_dask_local_cluster_gives_the_same_cases(process_records: tuple[Path, list[dict[str, object]]], tmp_path: Path) -> None:
@@ -142,7 +222,7 @@ def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert bench.Progress(io.StringIO()).enabled is False
     table = tmp_path / "table.md"
     code = main(
-        ["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(tmp_path / "r.jsonl"), "--output", str(table)]
+        ["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(tmp_path / "r.jsonl"), "--table", str(table)]
     )
     assert code == 0 and "| 2 | 1 |" in table.read_text() and "Table II reproduced" in capsys.readouterr().out
     variant = tmp_path / "variant.jsonl"
