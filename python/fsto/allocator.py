@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import ctypes
 
-from fsto.errors import InvalidInputError
+from fsto.errors import InvalidInputError, shown
 
 # glibc's mallopt parameters (malloc.h) and its ceiling for the mmap threshold on 64-bit systems.
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
@@ -27,7 +27,7 @@ def tune_allocator(threshold_bytes: int = 128 * 1024) -> bool:
     the slow growth of resident memory over many plans. Returns False, changing nothing, where
     the C library is not glibc."""
     if isinstance(threshold_bytes, bool) or not isinstance(threshold_bytes, int) or not 0 < threshold_bytes <= _MMAP_THRESHOLD_MAX:
-        raise InvalidInputError(f"threshold_bytes must be an integer in 1..{_MMAP_THRESHOLD_MAX}, got {threshold_bytes!r}")
+        raise InvalidInputError(f"threshold_bytes must be an integer in 1..{_MMAP_THRESHOLD_MAX}, got {shown(threshold_bytes)}")
     try:
         libc = ctypes.CDLL(None)
     except OSError:

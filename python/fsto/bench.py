@@ -29,7 +29,7 @@ from typing import Any, BinaryIO, Literal, TextIO
 import numpy as np
 
 from fsto.discretization import SCHEMES, element_map
-from fsto.errors import FstoError
+from fsto.errors import FstoError, shown
 from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, Trajectory
@@ -79,7 +79,7 @@ class Pipeline:
         Vehicle(discs=self.discs)
         self.settings("search")
         if not (math.isfinite(self.motion_scale) and self.motion_scale > 0):
-            raise ValueError(f"motion_scale must be a finite number > 0, got {self.motion_scale}")
+            raise ValueError(f"motion_scale must be a finite number > 0, got {shown(self.motion_scale)}")
 
     @property
     def label(self) -> str:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from fsto import output
-from fsto.errors import FstoError, InvalidInputError, OutputError
+from fsto.errors import FstoError, InvalidInputError, OutputError, shown
 from fsto.model import Scenario
 from fsto.ocp import SOLVERS, OcpSettings
 from fsto.planner import Planner, PlannerSettings
@@ -258,7 +258,7 @@ def _show(args: argparse.Namespace) -> int:
     else:
         image = outputs.file(args.image)
         if image.suffix.lower() not in (".png", ".gif"):
-            raise InvalidInputError(f"--image: the name must end with .png (a picture) or .gif (an animation), got {image.name!r}")
+            raise InvalidInputError(f"--image: the name must end with .png (a picture) or .gif (an animation), got {shown(image.name)}")
     scenario = Scenario.load(args.scenario)
     result: PlanResult | Trajectory | None = None
     if args.result is not None:
@@ -282,9 +282,9 @@ def _obstacle_counts(text: str) -> tuple[int, ...]:
             low, _, high = part.partition("-")
             counts.extend(range(int(low), int(high or low) + 1))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected counts like 1-10 or 1,5,10, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected counts like 1-10 or 1,5,10, got {shown(text)}") from None
     if not counts or min(counts) < 0:
-        raise argparse.ArgumentTypeError(f"expected non-negative counts, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected non-negative counts, got {shown(text)}")
     return tuple(counts)
 
 

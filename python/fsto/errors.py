@@ -50,9 +50,32 @@ def require(ok: bool, field: str, message: str) -> None:
         raise InvalidInputError(f"{field}: {message}")
 
 
+# fsto's working range: every length (m), time (s), speed and rate of a scenario or a setting lies
+# within +-LARGEST, and every one that must be positive is at least SMALLEST. Beyond them squares of
+# lengths and ratios of rates leave double precision, and grids and samples outgrow any memory.
+LARGEST, SMALLEST = 1e6, 1e-6
+
+
 def is_number(value: object) -> bool:
-    """A finite real number, not a bool."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite real number, not a bool (an integer too large for a float is not one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def shown(value: object, width: int = 60) -> str:
+    """``repr(value)`` for an error message, kept short: an integer of more than 20 digits by its
+    size (Python refuses to print one of more than 4,300), a long text cut."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    try:
+        text = repr(value)
+    except ValueError:
+        return f"a {type(value).__name__} holding a huge integer"
+    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 def is_count(value: object, least: int) -> bool:

@@ -15,7 +15,7 @@ from typing import ClassVar
 import numpy as np
 import numpy.typing as npt
 
-from fsto.errors import InvalidInputError
+from fsto.errors import LARGEST, SMALLEST, InvalidInputError, shown
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -30,31 +30,46 @@ class ScenarioError(InvalidInputError):
 
 def _finite(path: str, value: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ScenarioError(path, f"must be a number, got {value!r}")
-    value = float(value)
+        raise ScenarioError(path, f"must be a number, got {shown(value)}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ScenarioError(path, f"must be within +-{LARGEST:g} (fsto's working range, SI units), got {shown(value)}") from None
     if not math.isfinite(value):
         raise ScenarioError(path, f"must be finite, got {value}")
+    if abs(value) > LARGEST:
+        raise ScenarioError(path, f"must be within +-{LARGEST:g} (fsto's working range, SI units), got {value:g}")
     return value
 
 
 def _positive(path: str, value: float) -> float:
     if _finite(path, value) <= 0.0:
         raise ScenarioError(path, f"must be > 0, got {value}")
+    if float(value) < SMALLEST:
+        raise ScenarioError(path, f"must be at least {SMALLEST:g} (fsto's working range, SI units), got {float(value):g}")
     return float(value)
 
 
 def _array(path: str, values: object, shape_tail: tuple[int, ...] = ()) -> FloatArray:
     try:
         array = np.array(values, dtype=np.float64)
+    except OverflowError:
+        raise ScenarioError(path, f"must be within +-{LARGEST:g} everywhere (fsto's working range, SI units)") from None
     except (TypeError, ValueError) as err:
-        raise ScenarioError(path, f"must be an array of numbers ({err})") from None
+        raise ScenarioError(path, f"must be an array of numbers ({shown(str(err), 120)})") from None
     if array.ndim != 1 + len(shape_tail) or array.shape[1:] != shape_tail:
         raise ScenarioError(path, f"must have shape (n, {', '.join(map(str, shape_tail))})".replace(", )", ")"))
     if not np.isfinite(array).all():
         raise ScenarioError(path, "must be finite everywhere")
+    if array.size and float(np.abs(array).max()) > LARGEST:
+        raise ScenarioError(path, f"must be within +-{LARGEST:g} everywhere (fsto's working range, SI units)")
     array.setflags(write=False)
     return array
 
+
+# A curve of more control points is better given as several curves or as timed waypoints; beyond
+# some 1,000 the binomial weights leave double precision.
+MAX_BEZIER_POINTS = 64
 
 # More discs than this buys nothing: with the paper's body, 8 discs are already within 3 % of the
 # half width, and each disc adds a collision row per obstacle and node.
@@ -97,7 +112,7 @@ class Vehicle:
             raise ScenarioError("vehicle.phi_max", f"must be < pi/2, got {self.phi_max}")
         discs = self.discs
         if isinstance(discs, bool) or not isinstance(discs, (int, np.integer)) or not 1 <= discs <= MAX_DISCS:
-            raise ScenarioError("vehicle.discs", f"must be an integer from 1 to {MAX_DISCS}, got {discs!r}")
+            raise ScenarioError("vehicle.discs", f"must be an integer from 1 to {MAX_DISCS}, got {shown(discs)}")
         object.__setattr__(self, "discs", int(discs))
         least = self.min_covering_radius()
         if self.radius < least * (1.0 - 1e-12):
@@ -155,6 +170,10 @@ class Bezier:
         points = _array("bezier", self.points, (2,))
         if len(points) < 2:
             raise ScenarioError("bezier", f"needs at least 2 control points, got {len(points)}")
+        if len(points) > MAX_BEZIER_POINTS:
+            raise ScenarioError(
+                "bezier", f"has {len(points)} control points, more than {MAX_BEZIER_POINTS}: give a long path as timed waypoints"
+            )
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "duration", _positive("duration", self.duration))
 
@@ -387,6 +406,10 @@ class Obstacle:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "radius", _positive("radius", self.radius))
+        if not isinstance(self.trajectory, (Bezier, Waypoints, ConstantVelocity, Shifted)):
+            raise ScenarioError(
+                "trajectory", f"must be a Bezier, Waypoints, Samples, ConstantVelocity or Shifted, got {shown(self.trajectory)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -437,8 +460,17 @@ class Scenario:
     vehicle: Vehicle = field(default_factory=Vehicle)
 
     def __post_init__(self) -> None:
+        for name, kind in (("map", MapBounds), ("start", State), ("goal", State), ("vehicle", Vehicle)):
+            if not isinstance(getattr(self, name), kind):
+                raise ScenarioError(name, f"must be an fsto.{kind.__name__}, got {shown(getattr(self, name))}")
         object.__setattr__(self, "horizon", _positive("horizon", self.horizon))
-        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        try:
+            object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        except TypeError:
+            raise ScenarioError("obstacles", f"must be a sequence of fsto.Obstacle, got {shown(self.obstacles)}") from None
+        for index, obstacle in enumerate(self.obstacles):
+            if not isinstance(obstacle, Obstacle):
+                raise ScenarioError(f"obstacles[{index}]", f"must be an fsto.Obstacle, got {shown(obstacle)}")
         # The body's centre G is what stays in the map (Stage 1 searches it, Stage 2 keeps it in);
         # P may stick out behind it, as it does at the paper's start.
         offset = self.vehicle.centre_offset

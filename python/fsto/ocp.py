@@ -29,7 +29,7 @@ import numpy as np
 
 from fsto._core import SolverDuals, Stage2Options, Stage2Problem
 from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
-from fsto.errors import InvalidInputError, SolverError, is_count, is_number, require
+from fsto.errors import LARGEST, InvalidInputError, SolverError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration
 
@@ -45,6 +45,10 @@ CollisionRows = Literal["distance", "squared"]
 # Added under the square roots of the distance rows (m^2): keeps their derivatives finite where an
 # iterate puts a disc centre on an obstacle's; on both sides, so the row is exactly |c - o| >= d.
 ROOT_SMOOTHING = 1e-6
+
+# The most elements a horizon is cut into: the NLP's size grows with them, and beyond this no plan
+# fits a real-time budget or a reasonable memory.
+MAX_ELEMENTS = 10_000
 
 # fatrop's initial barrier parameter from a rough path: far from the dynamics, a larger start keeps
 # the iterates central.
@@ -65,7 +69,7 @@ class OcpSettings:
 
     Discretization:
 
-    - ``elements`` (>= 2, default 80): NE of Table I.
+    - ``elements`` (2 to ``MAX_ELEMENTS`` = 10,000, default 80): NE of Table I.
     - ``scheme`` ("rk4", default; or "euler"): how each element's motion is integrated with the
       controls held. "rk4" is classical Runge-Kutta in ``substeps`` equal steps (None, default:
       the fewest whose error over an element stays below ``integration_tolerance`` metres,
@@ -131,15 +135,15 @@ class OcpSettings:
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, expected: str) -> None:
-            require(ok, f"OcpSettings.{name}", f"must be {expected}, got {getattr(self, name)!r}")
+            require(ok, f"OcpSettings.{name}", f"must be {expected}, got {shown(getattr(self, name))}")
 
-        check("elements", is_count(self.elements, 2), "an integer >= 2")
+        check("elements", is_count(self.elements, 2) and self.elements <= MAX_ELEMENTS, f"an integer from 2 to {MAX_ELEMENTS}")
         check("scheme", self.scheme in SCHEMES, f"one of {SCHEMES}")
         check("substeps", self.substeps is None or is_count(self.substeps, 1), "None or an integer >= 1")
         check("integration_tolerance", is_number(self.integration_tolerance) and self.integration_tolerance > 0, "a finite number > 0")
         check("solver", self.solver in SOLVERS, f"one of {SOLVERS}")
         for name in ("safety_margin", "regularization", "terminal_safety"):
-            check(name, is_number(getattr(self, name)) and getattr(self, name) >= 0, "a finite number >= 0")
+            check(name, is_number(getattr(self, name)) and 0 <= getattr(self, name) <= LARGEST, f"a number from 0 to {LARGEST:g}")
         for name in ("continuous_safety", "keep_in_map", "elastic"):
             check(name, isinstance(getattr(self, name), bool), "True or False")
         check("max_iterations", is_count(self.max_iterations, 1), "an integer >= 1")

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from fsto._core import SolverDuals
-from fsto.errors import FstoError, InvalidInputError, is_count, is_number, require
+from fsto.errors import LARGEST, SMALLEST, FstoError, InvalidInputError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Obstacle, Scenario, Shifted, State
 from fsto.motion import replay
 from fsto.ocp import Guess
@@ -48,17 +48,22 @@ class PredictionNoise:
 
     def __post_init__(self) -> None:
         require(
-            is_number(self.speed_sigma) and self.speed_sigma >= 0,
+            is_number(self.speed_sigma) and 0 <= self.speed_sigma <= LARGEST,
             "PredictionNoise.speed_sigma",
-            f"must be a finite number >= 0, got {self.speed_sigma!r}",
+            f"must be a number of m/s from 0 to {LARGEST:g}, got {shown(self.speed_sigma)}",
         )
-        require(is_count(self.seed, 0), "PredictionNoise.seed", f"must be an integer >= 0, got {self.seed!r}")
+        require(is_count(self.seed, 0), "PredictionNoise.seed", f"must be an integer >= 0, got {shown(self.seed)}")
+
+
+# The most cycles one run keeps (each holds its plan): a longer closed loop runs in pieces.
+MAX_CYCLES = 10_000
 
 
 @dataclass(frozen=True)
 class ReplanSettings:
     """``period``: seconds executed between replans, a whole number of NLP elements.
-    ``duration``: seconds simulated, rounded up to whole periods (default: the scenario's horizon).
+    ``duration``: seconds simulated, rounded up to whole periods (default: the scenario's horizon),
+    at most ``MAX_CYCLES`` periods.
     ``budget_s``: each replan's time budget (:meth:`fsto.Planner.plan`), none by default."""
 
     period: float = 1.0
@@ -68,18 +73,18 @@ class ReplanSettings:
 
     def __post_init__(self) -> None:
         require(
-            is_number(self.period) and self.period > 0,
+            is_number(self.period) and SMALLEST <= self.period <= LARGEST,
             "ReplanSettings.period",
-            f"must be a finite number of seconds > 0, got {self.period!r}",
+            f"must be a number of seconds from {SMALLEST:g} to {LARGEST:g}, got {shown(self.period)}",
         )
         for name in ("duration", "budget_s"):
             value = getattr(self, name)
             require(
-                value is None or (is_number(value) and value > 0),
+                value is None or (is_number(value) and SMALLEST <= value <= LARGEST),
                 f"ReplanSettings.{name}",
-                f"must be None or a finite number of seconds > 0, got {value!r}",
+                f"must be None or a number of seconds from {SMALLEST:g} to {LARGEST:g}, got {shown(value)}",
             )
-        require(isinstance(self.noise, PredictionNoise), "ReplanSettings.noise", f"must be a PredictionNoise, got {self.noise!r}")
+        require(isinstance(self.noise, PredictionNoise), "ReplanSettings.noise", f"must be a PredictionNoise, got {shown(self.noise)}")
 
 
 @dataclass(frozen=True)
@@ -149,7 +154,7 @@ class Simulation:
         try:
             data = json.loads(Path(path).read_text())
             if data.get("format") not in (FORMAT, FORMAT_1):
-                raise ValueError(f"format must be {FORMAT!r} (or {FORMAT_1!r}), got {data.get('format')!r}")
+                raise ValueError(f"format must be {FORMAT!r} (or {FORMAT_1!r}), got {shown(data.get('format'))}")
             return PlanResult.trajectory_from_dict(data["executed"])
         except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise InvalidInputError(f"{os.fspath(path)}: not a readable {FORMAT} document ({err})") from None
@@ -183,6 +188,11 @@ class Replanner:
             )
         duration = settings.duration if settings.duration is not None else scenario.horizon
         cycles_count = math.ceil(duration / settings.period - 1e-9)
+        if cycles_count > MAX_CYCLES:
+            raise InvalidInputError(
+                f"ReplanSettings.duration: {duration:g} s of {settings.period:g} s periods is {cycles_count} cycles, more than the "
+                f"{MAX_CYCLES} a run keeps in memory; simulate in shorter runs or with a longer period"
+            )
         rng = np.random.default_rng(settings.noise.seed)
         self.planner.prepare([len(scenario.obstacles)], scenario.vehicle.discs, warm=True)
 

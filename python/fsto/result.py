@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fsto._core import SolverDuals
-from fsto.errors import InvalidInputError, PlanningFailedError
+from fsto.errors import InvalidInputError, PlanningFailedError, shown
 from fsto.model import FloatArray, arrays_equal
 from fsto.motion import replay
 from fsto.verify import Verification
@@ -313,7 +313,7 @@ class PlanResult:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PlanResult:
         if data.get("format") not in (FORMAT, FORMAT_1):
-            raise ValueError(f"format must be {FORMAT!r} (or {FORMAT_1!r}), got {data.get('format')!r}")
+            raise ValueError(f"format must be {FORMAT!r} (or {FORMAT_1!r}), got {shown(data.get('format'))}")
         stage1 = dict(data["stage1"])
         path = stage1.pop("path", None)
         stage2 = dict(data["stage2"])

@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 
 from fsto._core import DEFAULT_GOAL_WEIGHT, DEFAULT_MAX_MEMORY_BYTES, Grid, MoveSet, Occupancy, SearchResult, rasterize, search
-from fsto.errors import StartBlockedError, is_count, is_number, require
+from fsto.errors import StartBlockedError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario, State
 
 
@@ -64,7 +64,7 @@ class SearchSettings:
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, expected: str) -> None:
-            require(ok, f"SearchSettings.{name}", f"must be {expected}, got {getattr(self, name)!r}")
+            require(ok, f"SearchSettings.{name}", f"must be {expected}, got {shown(getattr(self, name))}")
 
         for name in ("dx", "dy", "dt"):
             check(name, is_number(getattr(self, name)) and getattr(self, name) > 0, "a finite number > 0")

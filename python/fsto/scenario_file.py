@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import fields
 from typing import Any, TypeVar
 
+from fsto.errors import shown
 from fsto.model import (
     Bezier,
     ConstantVelocity,
@@ -82,7 +83,7 @@ def _trajectory(data: dict[str, Any], path: str, horizon: float) -> Trajectory:
 def from_dict(document: Any) -> Scenario:
     data = _object(document, "", {"format", "horizon", "map", "start", "goal"}, {"vehicle", "obstacles"})
     if data["format"] != FORMAT:
-        raise ScenarioError("format", f"must be {FORMAT!r}, got {data['format']!r}")
+        raise ScenarioError("format", f"must be {FORMAT!r}, got {shown(data['format'])}")
     horizon = _build("horizon", lambda: _positive_horizon(data["horizon"]))
     map_data = _object(data["map"], "map", {"x_min", "x_max", "y_min", "y_max"}, set())
     bounds = _build("map", lambda: MapBounds(**map_data))
@@ -103,7 +104,7 @@ def from_dict(document: Any) -> Scenario:
 
 def _positive_horizon(value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ScenarioError("", f"must be a finite number > 0, got {value!r}")
+        raise ScenarioError("", f"must be a finite number > 0, got {shown(value)}")
     return float(value)
 
 

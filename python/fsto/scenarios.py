@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from fsto.errors import shown
 from fsto.model import Bezier, MapBounds, Obstacle, Scenario, State, Vehicle
 
 PAPER_MAP = MapBounds(0.0, 40.0, 0.0, 10.0)
@@ -29,7 +30,7 @@ def table2_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None, mot
     t_f, which is what terminal safety is about.
     """
     if n_obstacles < 0:
-        raise ValueError(f"n_obstacles must be >= 0, got {n_obstacles}")
+        raise ValueError(f"n_obstacles must be >= 0, got {shown(n_obstacles)}")
     vehicle = vehicle or Vehicle()
     rng = np.random.default_rng(seed)
     low, high = (PAPER_MAP.x_min, PAPER_MAP.y_min), (PAPER_MAP.x_max, PAPER_MAP.y_max)

@@ -28,12 +28,13 @@ obstacles follow their given trajectories, and the quadrature of :mod:`fsto.moti
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import cast
 
 import numpy as np
 
-from fsto.errors import is_count, is_number, require
+from fsto.errors import is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration, element_ends, replay, sample_times
 
@@ -62,13 +63,13 @@ class Tolerances:
     def __post_init__(self) -> None:
         for name in ("dynamics", "heading", "drift", "bounds", "boundary", "clearance"):
             value = getattr(self, name)
-            require(is_number(value) and value >= 0, f"Tolerances.{name}", f"must be a finite number >= 0, got {value!r}")
+            require(is_number(value) and value >= 0, f"Tolerances.{name}", f"must be a finite number >= 0, got {shown(value)}")
         require(
             is_number(self.sample_step) and self.sample_step > 0,
             "Tolerances.sample_step",
-            f"must be a finite number > 0, got {self.sample_step!r}",
+            f"must be a finite number > 0, got {shown(self.sample_step)}",
         )
-        require(is_count(self.max_samples, 1), "Tolerances.max_samples", f"must be an integer >= 1, got {self.max_samples!r}")
+        require(is_count(self.max_samples, 1), "Tolerances.max_samples", f"must be an integer >= 1, got {shown(self.max_samples)}")
 
 
 @dataclass(frozen=True)
@@ -255,15 +256,20 @@ def disc_bows(
     return bows
 
 
+# The most samples of the braking motion after t_f: a long window gets a wider step, which the
+# certificate's bows account for, instead of unbounded memory.
+BRAKING_SAMPLES = 20_000
+
+
 def braking_states(scenario: Scenario, final: FloatArray, duration: float, step: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The vehicle after t_f: from state ``final`` it brakes at ``a_max`` to a stop with the
     steering held, integrated exactly on the arc. Returns times after t_f (every ``step`` at most
-    over ``duration``, the stop included), the states (samples, 5) there, and the controls
-    (intervals, 2) between them."""
+    over ``duration``, widened to at most ``BRAKING_SAMPLES`` samples, the stop included), the
+    states (samples, 5) there, and the controls (intervals, 2) between them."""
     vehicle = scenario.vehicle
     x0, y0, theta0, v0, phi = (float(value) for value in final)
     stop = abs(v0) / vehicle.a_max
-    after = np.linspace(0.0, duration, max(2, int(np.ceil(duration / step)) + 1))
+    after = np.linspace(0.0, duration, min(BRAKING_SAMPLES, max(2, math.ceil(duration / step) + 1)))
     if 0.0 < stop < duration:
         after = np.union1d(after, [stop])
     moving = np.minimum(after, stop)

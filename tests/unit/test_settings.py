@@ -11,7 +11,9 @@ from fsto import InvalidInputError, OcpSettings, PlannerSettings, PredictionNois
 from fsto._core import Stage2Options
 
 BAD: list[tuple[Any, dict[str, Any], str]] = [
-    (OcpSettings, {"elements": 1}, "OcpSettings.elements: must be an integer >= 2"),
+    (OcpSettings, {"elements": 1}, "OcpSettings.elements: must be an integer from 2 to 10000, got 1"),
+    (OcpSettings, {"elements": 10**400}, "OcpSettings.elements: must be an integer from 2 to 10000, got an integer of about 401 digits"),
+    (OcpSettings, {"terminal_safety": 1e308}, "OcpSettings.terminal_safety: must be a number from 0 to 1e"),
     (OcpSettings, {"elements": True}, "OcpSettings.elements"),
     (OcpSettings, {"scheme": "rk45"}, "OcpSettings.scheme"),
     (OcpSettings, {"substeps": 0}, "OcpSettings.substeps"),

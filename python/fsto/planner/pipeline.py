@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from fsto._core import SearchStatus
-from fsto.errors import InvalidInputError
+from fsto.errors import InvalidInputError, is_number, shown
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances, terminal_requirements
@@ -121,8 +121,10 @@ class Planner:
         first attempt solves from there, skipping Stage 1, with a barrier that starts small
         (:data:`fsto.ocp.WARM_MU_INIT`). When it does not end verified, the plan goes on as without
         it, within what is left of the budget; a warm plan's ``stage2.init`` is "warm"."""
-        if budget_s is not None and not (isinstance(budget_s, (int, float)) and math.isfinite(budget_s) and budget_s > 0):
-            raise InvalidInputError(f"budget_s: must be a finite number of seconds > 0, got {budget_s!r}")
+        if not isinstance(scenario, Scenario):
+            raise InvalidInputError(f"scenario: must be an fsto.Scenario, got {shown(scenario)}")
+        if budget_s is not None and not (is_number(budget_s) and budget_s > 0):
+            raise InvalidInputError(f"budget_s: must be a finite number of seconds > 0, got {shown(budget_s)}")
         if warm_start is not None:
             nodes = self.settings.ocp.elements + 1
             expected = (nodes, 5), (nodes - 1, 2)

@@ -30,13 +30,12 @@ fallback solver. ``docs/benchmarks.md`` gives what each step buys on the Table I
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import Literal
 
-from fsto.errors import InvalidInputError
-from fsto.ocp import OcpSettings
+from fsto.errors import LARGEST, InvalidInputError, is_count, is_number, shown
+from fsto.ocp import MAX_ELEMENTS, OcpSettings
 from fsto.rough import SearchSettings
 
 Init = Literal["search", "straight"]
@@ -114,21 +113,21 @@ class PlannerSettings:
     retry_hold: bool = True
 
     def __post_init__(self) -> None:
-        _check("init", self.init in ("search", "straight"), f"must be 'search' or 'straight', got {self.init!r}")
+        _check("init", self.init in ("search", "straight"), f"must be 'search' or 'straight', got {shown(self.init)}")
         _check(
             "retry_waits",
-            all(isinstance(w, (int, float)) and math.isfinite(w) and w >= 0 for w in self.retry_waits),
-            f"must be finite seconds >= 0, got {self.retry_waits!r}",
+            all(is_number(w) and 0 <= w <= LARGEST for w in self.retry_waits),
+            f"must be seconds from 0 to {LARGEST:g}, got {shown(self.retry_waits)}",
         )
         _check(
             "retry_moves",
             all(moves in ("forward", "omni") for moves in self.retry_moves),
-            f"must name move sets 'forward' or 'omni', got {self.retry_moves!r}",
+            f"must name move sets 'forward' or 'omni', got {shown(self.retry_moves)}",
         )
         _check(
             "retry_elements",
-            all(isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in self.retry_elements),
-            f"must be element counts >= 2, got {self.retry_elements!r}",
+            all(is_count(n, 2) and n <= MAX_ELEMENTS for n in self.retry_elements),
+            f"must be element counts from 2 to {MAX_ELEMENTS}, got {shown(self.retry_elements)}",
         )
 
     @classmethod
