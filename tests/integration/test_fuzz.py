@@ -91,7 +91,7 @@ def test_arbitrary_files_load_or_fail_clearly(content: bytes, tmp_path_factory: 
         Scenario.load(path)
 
 
-anything = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-(10**6), 10**6)
+anything = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-(10**400), 10**400)
 coordinate = st.floats(-200.0, 200.0)
 
 
@@ -159,6 +159,51 @@ def plans_honestly(planner: Planner, scenario: Scenario) -> None:
 @given(scenarios())
 def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
     plans_honestly(PLANNER, scenario)
+
+
+# Huge, tiny and subnormal magnitudes, and integers no float holds, anywhere a document has a number.
+EXTREMES = [1e308, -1e308, 1e7, -1e7, 1e-300, 5e-324, -5e-324, 1e-7, 0.0, -1.0, 2**63, 10**400, -(10**5000)]
+
+
+def number_paths(node: object, path: tuple[object, ...] = ()) -> list[tuple[object, ...]]:
+    """The path (keys and indices) of every number in a document."""
+    if isinstance(node, dict):
+        return [found for key in sorted(node) for found in number_paths(node[key], (*path, key))]
+    if isinstance(node, list):
+        return [found for index, item in enumerate(node) for found in number_paths(item, (*path, index))]
+    return [path] if isinstance(node, (int, float)) and not isinstance(node, bool) else []
+
+
+def replaced(node: object, path: tuple[object, ...], value: object) -> object:
+    if not path:
+        return value
+    head, rest = path[0], path[1:]
+    if isinstance(node, dict):
+        return {**node, head: replaced(node[head], rest, value)}  # type: ignore[index]
+    assert isinstance(node, list) and isinstance(head, int)
+    return [replaced(item, rest, value) if index == head else item for index, item in enumerate(node)]
+
+
+@pytest.mark.slow
+@settings(max_examples=PLAN_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(path=st.sampled_from(number_paths(VALID)), value=st.sampled_from(EXTREMES))
+def test_extreme_magnitudes_anywhere_load_or_plan_honestly(path: tuple[object, ...], value: object) -> None:
+    try:
+        scenario = from_dict(replaced(VALID, path, value))
+    except ScenarioError as err:
+        # One short line that names the field, whatever the value.
+        assert str(err) and len(str(err)) < 300 and "\n" not in str(err)
+        return
+    plans_honestly(PLANNER, scenario)
+
+
+@given(count=st.integers(65, 3000))
+def test_long_control_point_lists_are_refused_by_name(count: int) -> None:
+    points = np.column_stack([np.linspace(0.0, 40.0, count), np.full(count, 5.0)])
+    with pytest.raises(ScenarioError, match=f"bezier: has {count} control points, more than 64"):
+        Bezier(points, 40.0)
+    longest = Bezier(points[:64], 40.0)
+    assert np.isfinite(longest.positions(np.linspace(0.0, 40.0, 81))).all() and math.isfinite(longest.speed_bound())
 
 
 @given(
