@@ -110,6 +110,13 @@ class OcpSettings:
     - ``fallback`` (solvers, default fatrop then IPOPT): tried in turn from the same warm start,
       with up to ``fallback_iterations`` (>= 1, default 1000) iterations, while none converged:
       IPOPT's adaptive barrier crosses the slow valleys the others stall in.
+
+    Size:
+
+    - ``max_collision_rows`` (>= 1, default 50,000): the most collision rows (elements x footprint
+      discs x obstacles) a plan may build; a larger problem is refused up front with an
+      :class:`fsto.InvalidInputError`, since a solver's build time and memory grow with its rows
+      (some 20 s and gigabytes for CasADi at 80,000).
     """
 
     elements: int = 80
@@ -128,6 +135,7 @@ class OcpSettings:
     elastic_penalty: float = 1e3
     fallback: tuple[Solver, ...] = ("fatrop", "ipopt")
     fallback_iterations: int = 1000
+    max_collision_rows: int = 50_000
     terminal_safety: float = 0.0
     terminal_samples: int = 21
     barrier_init: float = RICCATI_MU_INIT
@@ -148,6 +156,7 @@ class OcpSettings:
             check(name, isinstance(getattr(self, name), bool), "True or False")
         check("max_iterations", is_count(self.max_iterations, 1), "an integer >= 1")
         check("fallback_iterations", is_count(self.fallback_iterations, 1), "an integer >= 1")
+        check("max_collision_rows", is_count(self.max_collision_rows, 1), "an integer >= 1")
         check("tolerance", is_number(self.tolerance) and self.tolerance > 0, "a finite number > 0")
         check("collision_rows", self.collision_rows in ("distance", "squared"), "'distance' or 'squared'")
         check(

@@ -282,6 +282,29 @@ def test_budgets_cut_plans_short_honestly() -> None:
             planner.plan(scenario, budget_s=bad)
 
 
+def test_a_budgeted_plan_builds_no_solver_and_oversized_problems_are_refused_up_front() -> None:
+    # Two Riccati iterations do not converge: the plan needs the fatrop fallback.
+    settings = PlannerSettings(
+        ocp=OcpSettings(max_iterations=2, restart_barrier=None, fallback=("fatrop",)), retry_waits=(), retry_moves=()
+    )
+    settings = replace(settings, retry_elements=(), retry_hold=False)
+    unprepared = Planner(settings)
+    rushed = unprepared.plan(paper_example(), budget_s=5.0)
+    assert rushed.status is PlanStatus.DEADLINE and rushed.stage2.build_time_s == 0.0 and rushed.stage2.solver == "riccati"
+    prepared = Planner(settings)
+    prepared.prepare([len(paper_example().obstacles)])
+    rescued = prepared.plan(paper_example(), budget_s=5.0)
+    assert rescued.success and rescued.stage2.solver == "fatrop" and rescued.stage2.build_time_s == 0.0
+    # 313 obstacles on 160 elements (the retry's) pass 50,000 rows: refused before any build.
+    crowded = table2_case(313, 0)
+    with pytest.raises(fsto.InvalidInputError, match=r"OcpSettings\.max_collision_rows: 313 obstacles x 1 discs x 160 elements"):
+        Planner().plan(crowded)
+    with pytest.raises(fsto.InvalidInputError, match="max_collision_rows"):
+        Planner().prepare([313])
+    with pytest.raises(fsto.InvalidInputError, match=r"scenario: must be an fsto\.Scenario, got None"):
+        Planner().plan(None)  # type: ignore[arg-type]
+
+
 def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
     # From the 1 s wait Stage 2 converges with slack the verifier rejects (tests/data/regressions.json).
     scenario = REGRESSIONS["start_wait_retry"].scenario()

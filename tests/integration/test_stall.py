@@ -13,9 +13,9 @@ import time
 
 import pytest
 
-from fsto import OcpSettings, Planner, PlannerSettings, PlanStatus
+from fsto import OcpSettings, Planner, PlannerSettings, PlanStatus, SolverError
 from fsto.ocp import ProblemShape, TrajectoryProblem
-from fsto.planner.watchdog import STALLED_NICENESS
+from fsto.planner.watchdog import MAX_STALLED_THREADS, STALLED_NICENESS, _SolverThread
 from fsto.scenarios import paper_example
 from regressions import DATA
 
@@ -32,8 +32,11 @@ ocp = OcpSettings(solver="fatrop", collision_rows="squared", scheme="euler", kee
 settings = PlannerSettings(ocp=ocp, retry_waits=(), retry_moves=(), retry_elements=(), retry_hold=False)
 report = {}
 for name, budget in (("budget", 0.5), ("none", None)):
+    planner = Planner(settings)
+    if budget is not None:
+        planner.prepare([len(scenario.obstacles)])  # a budgeted plan builds no solver
     began = time.perf_counter()
-    result = Planner(settings).plan(scenario, budget_s=budget)
+    result = planner.plan(scenario, budget_s=budget)
     report[name] = [result.status.value, result.stage2.status, result.stage2.solver, result.stage2.attempts,
                     result.stage2.return_status, time.perf_counter() - began, result.stage2.build_time_s]
 print(json.dumps(report))
@@ -97,3 +100,14 @@ def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pyte
 
 def alive() -> set[int | None]:
     return {thread.native_id for thread in threading.enumerate()}
+
+
+def test_past_the_bound_on_stalled_threads_a_casadi_solve_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    planner = Planner(PlannerSettings(ocp=OcpSettings(solver="fatrop", fallback=()), retry_waits=(), retry_moves=()))
+    monkeypatch.setattr(_SolverThread, "stalled", MAX_STALLED_THREADS)
+    with pytest.raises(SolverError, match=f"{MAX_STALLED_THREADS} fatrop solves have not returned and still hold their threads"):
+        planner.plan(paper_example())
+    # The Riccati solver runs on the caller's thread and cannot stall: it is never refused.
+    assert Planner().plan(paper_example()).success
+    monkeypatch.setattr(_SolverThread, "stalled", MAX_STALLED_THREADS - 1)
+    assert planner.plan(paper_example()).success

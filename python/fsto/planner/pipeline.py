@@ -66,6 +66,9 @@ class Planner:
         solve, which would otherwise land in whichever plan first falls back to it, as a step in
         resident memory. Returns how many were built."""
         built = 0
+        obstacle_counts = list(obstacle_counts)
+        for count in obstacle_counts:
+            self._check_size(count, discs)
         for count in obstacle_counts:
             scenario = table2_case(count, seed=0, vehicle=Vehicle(discs=discs))
             for ocp in self.settings.solve_settings():
@@ -108,6 +111,18 @@ class Planner:
                         built += 1
         return built
 
+    def _check_size(self, obstacles: int, discs: int) -> None:
+        """Refuses, before anything is built, a problem with more collision rows than allowed."""
+        elements = max(ocp.elements for ocp in self.settings.solve_settings())
+        rows = elements * discs * obstacles
+        limit = self.settings.ocp.max_collision_rows
+        if rows > limit:
+            raise InvalidInputError(
+                f"OcpSettings.max_collision_rows: {obstacles} obstacles x {discs} discs x {elements} elements make {rows} collision rows, "
+                f"more than {limit}; plan with fewer obstacles (those that can come near), or raise the limit (build time and "
+                "memory grow with it)"
+            )
+
     def plan(self, scenario: Scenario, *, budget_s: float | None = None, warm_start: Guess | None = None) -> PlanResult:
         """Plans ``scenario`` by the settings' strategy (:meth:`PlannerSettings.strategy`).
 
@@ -115,7 +130,9 @@ class Planner:
         is spent, Stage 2 gets the remainder (the Riccati solver and IPOPT through a stop at the
         iteration that reaches it, fatrop through an iteration cap that fits it), and a plan cut
         short says ``deadline``; its trajectory is the last iterate, safe to use only when its
-        ``verification`` passed. Call :meth:`prepare` first so that no solver is built in a plan.
+        ``verification`` passed. A budgeted plan never builds a CasADi solver, whose build cannot
+        be cut short: where it would need one :meth:`prepare` did not build, it ends there as
+        ``deadline``. Call :meth:`prepare` first.
 
         ``warm_start``: values for every NLP variable, e.g. the previous plan shifted in time; the
         first attempt solves from there, skipping Stage 1, with a barrier that starts small
@@ -123,6 +140,7 @@ class Planner:
         it, within what is left of the budget; a warm plan's ``stage2.init`` is "warm"."""
         if not isinstance(scenario, Scenario):
             raise InvalidInputError(f"scenario: must be an fsto.Scenario, got {shown(scenario)}")
+        self._check_size(len(scenario.obstacles), scenario.vehicle.discs)
         if budget_s is not None and not (is_number(budget_s) and budget_s > 0):
             raise InvalidInputError(f"budget_s: must be a finite number of seconds > 0, got {shown(budget_s)}")
         if warm_start is not None:
@@ -271,6 +289,11 @@ class _Run:
                     ran_out = True
                     break
                 shape = replace(shape, max_iterations=cap)
+                if shape.solver != "riccati" and not pool.count(shape):
+                    # A CasADi build takes from a third of a second to many and cannot be cut short:
+                    # a budgeted plan solves with prepared solvers only (Planner.prepare).
+                    ran_out = True
+                    break
 
             def call(problem: TrajectoryProblem, ocp: OcpSettings = ocp) -> OcpSolution:
                 return problem.solve(scenario, ocp, guess, positions, distances, solver_deadline, terminal)

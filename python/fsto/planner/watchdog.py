@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from typing import Any, ClassVar
 
+from fsto.errors import SolverError
 from fsto.ocp import OcpSolution, ProblemShape, TrajectoryProblem
 from fsto.planner.pool import SolverPool
 
@@ -24,6 +25,9 @@ STALL_FLOOR_S = 1.0
 STALL_GRACE_S = 0.001
 # The niceness a stalled solver's thread gets: it then runs only on CPU time nothing else wants.
 STALLED_NICENESS = 19
+# The most threads left running solves that did not return: each holds its solver's memory and
+# spins on a core. Past this, a CasADi solve is refused with a SolverError instead of started.
+MAX_STALLED_THREADS = 8
 
 
 def stall_limit(pool: SolverPool, shape: ProblemShape, solver_deadline: float | None) -> float:
@@ -39,6 +43,11 @@ def watched_solve(
     """Runs ``call`` on a solver of ``shape`` from ``pool``, on a worker thread, and waits at most
     ``wait_s``. Returns the solution (None if the solver had not returned), the seconds spent
     building the solver and the worker's CPU time."""
+    if shape.solver != "riccati" and _SolverThread.stalled >= MAX_STALLED_THREADS:
+        raise SolverError(
+            f"{_SolverThread.stalled} {shape.solver} solves have not returned and still hold their threads (at most "
+            f"{MAX_STALLED_THREADS}); plan with the default Riccati solver and fatrop's default settings, or restart the process"
+        )
     problem, built_s = pool.checkout(shape)
     if shape.solver == "riccati":
         try:
@@ -62,14 +71,19 @@ def watched_solve(
             pool.give_back(shape, problem)
         with verdict:
             outcome["returned"] = True
+            if outcome.get("stalled"):
+                _SolverThread.count_stalled(-1)
             return not outcome.get("demoted", False)
 
     _SolverThread.run_soon(work, finished.set)
     if not finished.wait(wait_s):
         with verdict:
-            if not outcome.get("returned") and "thread" in outcome:
-                # A solver that does not return spins: keep it off the cores other work needs.
-                outcome["demoted"] = _demote(outcome["thread"])
+            if not outcome.get("returned"):
+                outcome["stalled"] = True
+                _SolverThread.count_stalled(1)
+                if "thread" in outcome:
+                    # A solver that does not return spins: keep it off the cores other work needs.
+                    outcome["demoted"] = _demote(outcome["thread"])
         return None, built_s, 0.0
     if "error" in outcome:
         raise outcome["error"]
@@ -83,6 +97,13 @@ class _SolverThread:
 
     _idle: ClassVar[list[_SolverThread]] = []
     _lock = threading.Lock()
+    # Solves whose plan stopped waiting for them and that have not returned yet.
+    stalled: ClassVar[int] = 0
+
+    @classmethod
+    def count_stalled(cls, change: int) -> None:
+        with cls._lock:
+            cls.stalled += change
 
     def __init__(self) -> None:
         self._jobs: queue.SimpleQueue[tuple[Callable[[], bool], Callable[[], None]]] = queue.SimpleQueue()
