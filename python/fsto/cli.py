@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fsto import output
+from fsto import __version__, output
 from fsto.errors import FstoError, InvalidInputError, OutputError, shown
 from fsto.model import Scenario
 from fsto.ocp import SOLVERS, OcpSettings
@@ -74,7 +74,8 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     if result.trajectory is not None:
         end = result.trajectory
         gap = math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y)
-        lines.append(f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}), {gap:.2f} m from the goal, cost {s2.cost:.3f}")
+        outside = "" if scenario.map.contains(scenario.goal.x, scenario.goal.y) else " (the goal lies outside the map)"
+        lines.append(f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}), {gap:.2f} m from the goal{outside}, cost {s2.cost:.3f}")
     check = result.verification
     if check is not None:
         if check.min_clearance is not None:
@@ -275,6 +276,33 @@ def _show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def _milliseconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
+    if not (math.isfinite(value) and 0 < value <= 1e9):
+        raise argparse.ArgumentTypeError(f"expected a finite number of milliseconds > 0 (at most 1e9), got {text!r}")
+    return value
+
+
+def _existing_file(text: str) -> Path:
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no such file: {text!r}")
+    return path
+
+
 def _obstacle_counts(text: str) -> tuple[int, ...]:
     counts: list[int] = []
     try:
@@ -331,10 +359,18 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     root.add_argument("--debug", action="store_true", help="show tracebacks")
+    # --debug after the subcommand too; SUPPRESS leaves the root's value where it is not given.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    root.add_argument("--version", action="version", version=f"fsto {__version__}")
     commands = root.add_subparsers(dest="command", required=True)
 
     demo = commands.add_parser(
-        "demo", help="plan the paper's Section V.A example", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+        "demo",
+        parents=[common],
+        help="plan the paper's Section V.A example",
+        epilog=EXIT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     demo.add_argument("--seed", type=int, default=0, help="seed of the obstacle draw (default 0)")
     demo.add_argument("--obstacles", type=int, default=3, help="number of obstacles (default 3)")
@@ -342,7 +378,9 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("--force", action="store_true", help="replace existing output files")
     demo.set_defaults(run=_demo)
 
-    plan = commands.add_parser("plan", help="plan a scenario file", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    plan = commands.add_parser(
+        "plan", parents=[common], help="plan a scenario file", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
     plan.add_argument("--output", type=Path, metavar="DIR", help="folder for result.json (fsto.result/2) and the figures")
     plan.add_argument("--result", type=Path, metavar="FILE", help="write the fsto.result/2 JSON to this file")
@@ -354,7 +392,7 @@ def parser() -> argparse.ArgumentParser:
     )
     plan.add_argument("--paper", action="store_true", help="the formulation exactly as published (node-only collision checks)")
     plan.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
-    plan.add_argument("--budget-ms", type=float, help="time budget of the plan in ms (solvers are built before it starts)")
+    plan.add_argument("--budget-ms", type=_milliseconds, help="time budget of the plan in ms (solvers are built before it starts)")
     plan.add_argument(
         "--terminal-safety",
         type=float,
@@ -365,7 +403,11 @@ def parser() -> argparse.ArgumentParser:
     plan.set_defaults(run=_plan)
 
     show = commands.add_parser(
-        "show", help="draw a scenario and, if given, a result", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+        "show",
+        parents=[common],
+        help="draw a scenario and, if given, a result",
+        epilog=EXIT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     show.add_argument("scenario", type=Path)
     show.add_argument("result", type=Path, nargs="?")
@@ -377,6 +419,7 @@ def parser() -> argparse.ArgumentParser:
 
     simulate = commands.add_parser(
         "simulate",
+        parents=[common],
         help="replan every period in closed loop while the obstacles move (receding horizon)",
         epilog=EXIT_HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -397,13 +440,13 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--terminal-safety", type=float, default=0.0, metavar="SECONDS", help="terminal safety window of each plan (default 0, off)"
     )
-    simulate.add_argument("--budget-ms", type=float, help="time budget of each replan in ms")
+    simulate.add_argument("--budget-ms", type=_milliseconds, help="time budget of each replan in ms")
     simulate.add_argument("--output", type=Path, metavar="DIR", help="folder for simulation.json (executed motion, every cycle and plan)")
     simulate.add_argument("--force", action="store_true", help="replace an existing output file")
     simulate.set_defaults(run=_simulate)
 
-    bench = commands.add_parser("bench", help="reproduce the paper's Table II (FSTO and the straight-line competitor)")
-    bench.add_argument("--cases", type=int, default=5000, help="cases per N_obs (default 5000, as in the paper)")
+    bench = commands.add_parser("bench", parents=[common], help="reproduce the paper's Table II (FSTO and the straight-line competitor)")
+    bench.add_argument("--cases", type=_positive_int, default=5000, help="cases per N_obs (default 5000, as in the paper)")
     bench.add_argument("--obstacles", type=_obstacle_counts, default=tuple(range(1, 11)), help="N_obs values, e.g. 1-10 or 1,5,10")
     bench.add_argument("--seed", type=int, default=0, help="first case seed; case i uses seed + i")
     bench.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
@@ -438,7 +481,7 @@ def parser() -> argparse.ArgumentParser:
     )
     bench.add_argument(
         "--against",
-        type=Path,
+        type=_existing_file,
         metavar="RESULTS",
         help="another run's records: add a table of success and cost differences on the same cases",
     )

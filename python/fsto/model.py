@@ -21,11 +21,13 @@ FloatArray = npt.NDArray[np.float64]
 
 
 class ScenarioError(InvalidInputError):
-    """A scenario value or document is invalid; ``path`` locates it (``obstacles[2].velocity``)."""
+    """A scenario value or document is invalid; ``path`` locates it (``obstacles[2].velocity``),
+    ``file`` names the document it was read from, if any."""
 
-    def __init__(self, path: str, message: str) -> None:
-        super().__init__(f"{path}: {message}" if path else message)
-        self.path = path
+    def __init__(self, path: str, message: str, file: str | None = None) -> None:
+        located = f"{path}: {message}" if path else message
+        super().__init__(f"{file}: {located}" if file else located)
+        self.path, self.message, self.file = path, message, file
 
 
 def _finite(path: str, value: float) -> float:
@@ -50,7 +52,18 @@ def _positive(path: str, value: float) -> float:
     return float(value)
 
 
+def _numbers_only(values: object) -> bool:
+    """Numbers all the way down: numpy would read "1" and True as 1.0."""
+    if isinstance(values, np.ndarray):
+        return values.dtype.kind in "iuf" or (values.dtype.kind == "O" and all(_numbers_only(v) for v in values.flat))
+    if isinstance(values, (list, tuple)):
+        return all(_numbers_only(value) for value in values)
+    return isinstance(values, (int, float, np.integer, np.floating)) and not isinstance(values, (bool, np.bool_))
+
+
 def _array(path: str, values: object, shape_tail: tuple[int, ...] = ()) -> FloatArray:
+    if not _numbers_only(values):
+        raise ScenarioError(path, "must hold numbers only (no strings, booleans or nulls)")
     try:
         array = np.array(values, dtype=np.float64)
     except OverflowError:
@@ -476,9 +489,11 @@ class Scenario:
         offset = self.vehicle.centre_offset
         gx, gy = self.start.x + offset * math.cos(self.start.theta), self.start.y + offset * math.sin(self.start.theta)
         if not self.map.contains(gx, gy):
+            radians = "" if abs(self.start.theta) <= 2 * math.pi else f" (theta {self.start.theta:g} is in radians)"
             raise ScenarioError(
                 "start",
-                f"the body's centre ({gx:.6g}, {gy:.6g}) of the start ({self.start.x}, {self.start.y}) lies outside the map {self.map}",
+                f"the body's centre ({gx:.6g}, {gy:.6g}) of the start ({self.start.x}, {self.start.y}, the rear axle) lies "
+                f"outside the map {self.map}{radians}",
             )
         limits = {"v": self.vehicle.v_max, "phi": self.vehicle.phi_max, "a": self.vehicle.a_max, "omega": self.vehicle.omega_max}
         for name, bound in limits.items():

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 from collections.abc import Callable
 from dataclasses import fields
 from typing import Any, TypeVar
 
-from fsto.errors import shown
+from fsto.errors import LARGEST, SMALLEST, is_number, shown
 from fsto.model import (
     Bezier,
     ConstantVelocity,
@@ -55,7 +54,7 @@ def _build(path: str, make: Callable[[], T]) -> T:
     except ScenarioError as err:
         inner = err.path
         full = inner if not path or inner.startswith(f"{path}.") else f"{path}.{inner}" if inner else path
-        raise ScenarioError(full, str(err).removeprefix(f"{inner}: ")) from None
+        raise ScenarioError(full, err.message) from None
     except TypeError as err:
         raise ScenarioError(path, f"has a value of the wrong type ({err})") from None
 
@@ -71,6 +70,10 @@ def _trajectory(data: dict[str, Any], path: str, horizon: float) -> Trajectory:
     if len(kinds) != 1:
         raise ScenarioError(path, f"needs exactly one of bezier, waypoints, samples, position; got {kinds}")
     kind = kinds[0]
+    companions = {"bezier": {"duration"}, "position": {"velocity"}}.get(kind, set())
+    stray = sorted(set(data) - {"radius", kind} - companions)
+    if stray:
+        raise ScenarioError(f"{path}.{stray[0]}", f"does not go with {kind}: {kind} takes {sorted(companions) or 'nothing more'}")
     if kind == "bezier":
         return _build(path, lambda: Bezier(data["bezier"], data.get("duration", horizon)))
     if kind == "position":
@@ -103,8 +106,10 @@ def from_dict(document: Any) -> Scenario:
 
 
 def _positive_horizon(value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    if not is_number(value) or value <= 0:
         raise ScenarioError("", f"must be a finite number > 0, got {shown(value)}")
+    if not SMALLEST <= value <= LARGEST:
+        raise ScenarioError("", f"must be from {SMALLEST:g} to {LARGEST:g} s (fsto's working range), got {shown(value)}")
     return float(value)
 
 
@@ -139,15 +144,31 @@ def to_dict(scenario: Scenario) -> dict[str, Any]:
     }
 
 
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object, refusing a key given twice (json would keep the last silently)."""
+    keys = [key for key, _ in pairs]
+    twice = sorted({key for key in keys if keys.count(key) > 1})
+    if twice:
+        raise ScenarioError(twice[0], "is given twice in one object")
+    return dict(pairs)
+
+
 def load(path: str | os.PathLike[str]) -> Scenario:
+    """Reads an fsto.scenario/1 file; every problem is a :class:`ScenarioError` naming the file and
+    the field."""
+    name = os.fspath(path)
     try:
         with open(path, encoding="utf-8") as file:
-            document = json.load(file)
+            document = json.load(file, object_pairs_hook=_unique_keys)
+        return from_dict(document)
     except OSError as err:
-        raise ScenarioError("", f"cannot read scenario file {os.fspath(path)!r}: {err.strerror}") from None
+        raise ScenarioError("", f"cannot read scenario file {name!r}: {err.strerror}") from None
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
-        raise ScenarioError("", f"{os.fspath(path)!r} is not valid JSON: {err}") from None
-    return from_dict(document)
+        raise ScenarioError("", f"{name!r} is not valid JSON: {shown(str(err), 120)}") from None
+    except ScenarioError as err:
+        raise ScenarioError(err.path, err.message, file=name) from None
+    except ValueError as err:  # an integer literal of more than 4,300 digits
+        raise ScenarioError("", f"{name!r}: {shown(str(err), 120)}") from None
 
 
 def save(scenario: Scenario, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:

@@ -14,6 +14,7 @@ import json
 import math
 from pathlib import Path
 
+import jsonschema
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -39,6 +40,7 @@ from fsto import (
     State,
     Vehicle,
     Waypoints,
+    scenario_file,
     verify,
 )
 from fsto.scenario_file import from_dict, to_dict
@@ -50,6 +52,7 @@ json_values = st.recursive(
     max_leaves=12,
 )
 VALID = to_dict(paper_example())
+SCHEMA = json.loads((Path(scenario_file.__file__).parent / "scenario.schema.json").read_text())
 
 
 def mutate(document: object, path: list[object], value: object) -> object:
@@ -79,6 +82,8 @@ def test_mutated_documents_load_or_fail_clearly(path: list[object], value: objec
         assert str(err), "an error names what is wrong"
         return
     assert isinstance(scenario, Scenario)
+    # The JSON Schema accepts whatever the loader accepts.
+    jsonschema.validate(document, SCHEMA)
     # Whatever loads also saves and loads back to the same scenario.
     assert from_dict(json.loads(json.dumps(to_dict(scenario)))) == scenario
 
