@@ -406,7 +406,7 @@ def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | No
         # An optional dependency, used through its documented API only.
         distributed: Any = importlib.import_module("distributed")
     except ImportError:
-        raise BenchError('the dask executor needs dask.distributed: pip install "fsto[dask]"') from None
+        raise BenchError('the dask executor needs dask.distributed: pip install "dask[distributed]"') from None
     if not todo:
         return
     cluster = None

@@ -1,4 +1,5 @@
-"""The paper's figures from any scenario and result, with matplotlib (``pip install "fsto[plot]"``).
+"""The paper's figures from any scenario and result, with matplotlib (``pip install matplotlib pillow``,
+or the ``plot`` extra of a source install: ``pip install ".[plot]"``).
 
 Every function draws on a new figure and returns it, so that callers save, show or close it:
 
@@ -38,7 +39,7 @@ def _pyplot() -> Any:
     try:
         import matplotlib.pyplot as plt
     except ImportError:
-        raise PlottingUnavailableError('plotting needs matplotlib: pip install "fsto[plot]"') from None
+        raise PlottingUnavailableError("plotting needs matplotlib: pip install matplotlib pillow") from None
     return plt
 
 
@@ -246,7 +247,7 @@ def animate(
         import PIL  # noqa: F401
         from matplotlib.animation import FuncAnimation, PillowWriter
     except ImportError:
-        raise PlottingUnavailableError('GIFs need Pillow: pip install "fsto[plot]"') from None
+        raise PlottingUnavailableError("GIFs need Pillow: pip install pillow") from None
     fig, ax = plt.subplots(figsize=(10, 3.4), layout="constrained")
     _frame_map(ax, scenario)
     times = _times(scenario, frames)
