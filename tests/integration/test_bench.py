@@ -254,3 +254,23 @@ def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str
     with pytest.raises(SystemExit) as usage:
         main(["bench", "--obstacles", "x-y"])
     assert usage.value.code == 2 and "expected counts like 1-10" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_kills_at_any_moment_lose_no_record(tmp_path: Path) -> None:
+    results = tmp_path / "runs.jsonl"
+    command = [sys.executable, "-m", "fsto", "bench", "--cases", "40", "--obstacles", "1", "--workers", "1", "--results", str(results)]
+    counts = []
+    for delay in (2.0, 3.0, 4.0, 5.0):
+        run = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        run.send_signal(signal.SIGKILL)
+        run.wait()
+        # Every complete line is a record; only the last may be cut short.
+        records = bench.read_results(results) if results.exists() else []
+        counts.append(len(records))
+    assert counts == sorted(counts), "a kill lost records"
+    assert subprocess.run(command, capture_output=True).returncode == 0
+    records = bench.read_results(results)
+    assert sorted((r["n_obs"], r["seed"]) for r in records) == [(1, seed) for seed in range(40)]
+    assert results.read_bytes().endswith(b"\n") and len(results.read_bytes().splitlines()) == 40

@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import errno
 import json
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -111,3 +115,51 @@ def test_bench_table_never_replaces_its_records(tmp_path: Path, capsys: pytest.C
     before = records.read_bytes()
     assert main(["bench", "--cases", "1", "--obstacles", "1", "--results", str(records), "--table", str(records), "--force"]) == EXIT_OUTPUT
     assert "is an input of this command" in capsys.readouterr().err and records.read_bytes() == before
+
+
+@pytest.fixture
+def small_filesystem(tmp_path: Path) -> Iterator[Callable[[str], Path]]:
+    """Mounts tmpfs folders of given options (Linux, as root; skips elsewhere) and unmounts them."""
+    mounted: list[Path] = []
+
+    def mount(options: str) -> Path:
+        folder = tmp_path / f"fs{len(mounted)}"
+        folder.mkdir()
+        run = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True, text=True)
+        if run.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {run.stderr.strip()}")
+        mounted.append(folder)
+        return folder
+
+    yield mount
+    for folder in mounted:
+        subprocess.run(["umount", str(folder)], check=False)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("mount") is None, reason="tmpfs")
+def test_a_full_filesystem_loses_nothing(
+    scenario: Path, small_filesystem: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    full = small_filesystem("size=16k")
+    earlier = full / "result.json"
+    earlier.write_text('{"an": "earlier result"}\n')
+    # The result (about 17 KB) does not fit in the 12 KB left.
+    assert main(["plan", str(scenario), "--result", str(earlier), "--force"]) == EXIT_OUTPUT
+    err = capsys.readouterr().err
+    assert "No space left on device; the result is kept in " in err, err
+    assert earlier.read_text() == '{"an": "earlier result"}\n' and sorted(p.name for p in full.iterdir()) == ["result.json"]
+    kept = Path(err.rsplit("kept in ", 1)[1].strip())
+    try:
+        assert PlanResult.load(kept).success
+    finally:
+        kept.unlink()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("mount") is None, reason="tmpfs")
+def test_a_read_only_folder_is_refused_before_planning(
+    scenario: Path, small_filesystem: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    read_only = small_filesystem("size=1m,ro")
+    assert main(["plan", str(scenario), "--result", str(read_only / "result.json")]) == EXIT_OUTPUT
+    captured = capsys.readouterr()
+    assert "status:" not in captured.out and "result.json" in captured.err, captured.err
