@@ -411,9 +411,20 @@ def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | No
         return
     cluster = None
     if scheduler is None:
-        cluster = distributed.LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
-        )
+        # A nanny sets its pre-spawn environment (MALLOC_TRIM_THRESHOLD_=65536 and one BLAS thread
+        # by default) in its own process, which here is the bench's, and in its worker, where glibc
+        # then returns memory on nearly every free. The local workers get the process executor's
+        # environment instead, and the bench's process keeps its own.
+        dask: Any = importlib.import_module("dask")
+        environment = dict(os.environ)
+        try:
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": {}}):
+                cluster = distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
+                )
+        finally:
+            os.environ.clear()
+            os.environ.update(environment)
     client = distributed.Client(scheduler or cluster)
     try:
         client.run(warm_up, sorted({n for n, _ in todo}), pipeline)

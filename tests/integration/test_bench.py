@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -144,8 +145,11 @@ def _state(pid: int) -> str:
 def test_dask_local_cluster_gives_the_same_cases(process_records: tuple[Path, list[dict[str, object]]], tmp_path: Path) -> None:
     pytest.importorskip("distributed")
     _, records = process_records
+    before = dict(os.environ)
     on_dask = bench.run(PLAN, tmp_path / "dask.jsonl", workers=2, executor="dask")
     assert [bench.deterministic_part(r) for r in on_dask] == [bench.deterministic_part(r) for r in records]
+    # The local cluster's nannies leave the bench's environment (glibc's trim threshold) as it was.
+    assert dict(os.environ) == before
 
 
 def test_the_paper_pipeline_runs_apart(tmp_path: Path) -> None:

@@ -38,8 +38,8 @@ libc.free(second)
 
 def mmapped_blocks(mode: str) -> tuple[int, int]:
     """Whether the first (freed) and the second block were mmapped, in a fresh process. glibc's
-    MALLOC_*_ variables fix the thresholds as tune_allocator does, and importing dask.distributed
-    (the bench's dask executor, tested in this run) sets one: the probe runs without them."""
+    MALLOC_*_ variables fix the thresholds as tune_allocator does (a dask nanny sets one in its
+    process): the probe runs without them, whatever the environment."""
     env = {name: value for name, value in os.environ.items() if not name.startswith("MALLOC_")}
     run = subprocess.run([sys.executable, "-c", PROBE, mode], capture_output=True, text=True, check=True, env=env)
     first, second = run.stdout.split()
