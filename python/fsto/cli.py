@@ -139,7 +139,7 @@ def _save_result(result: PlanResult, path: Path, force: bool) -> None:
         raise OutputError(path, f"{err.reason}; the result is kept in {kept}") from None
 
 
-def _figures(scenario: Scenario, result: PlanResult | None, directory: Path, force: bool) -> None:
+def _figures(scenario: Scenario, result: PlanResult | Trajectory | None, directory: Path, force: bool) -> None:
     from fsto.plot import PlottingUnavailableError, save_figures
 
     try:
@@ -153,7 +153,7 @@ def _demo(args: argparse.Namespace) -> int:
     if args.output is not None:
         from fsto.plot import figure_names
 
-        figures = figure_names(with_result=True) if _plotting_available() else []
+        figures = figure_names(motion=True, controls=True) if _plotting_available() else []
         Outputs(args).folder(args.output, ["scenario.json", "result.json", *figures], "fsto plan --result FILE")
     scenario = paper_example(args.seed, args.obstacles)
     print(f"paper example (seed {args.seed}): {len(scenario.obstacles)} obstacles, 40 m x 10 m, t_f = 40 s")
@@ -172,7 +172,7 @@ def _plan(args: argparse.Namespace) -> int:
     if args.output is not None:
         from fsto.plot import figure_names
 
-        figures = figure_names(with_result=True) if _plotting_available() else []
+        figures = figure_names(motion=True, controls=True) if _plotting_available() else []
         outputs.folder(args.output, ["result.json", *figures], "--result FILE or --plot FILE")
     for path in (args.result, args.plot):
         if path is not None:
@@ -192,9 +192,12 @@ def _plan(args: argparse.Namespace) -> int:
         if path is not None:
             _save_result(result, path, args.force)
     if args.plot is not None:
-        from fsto.plot import plan_views, save_figure
+        from fsto import plot
 
-        save_figure(plan_views(scenario, result), args.plot, overwrite=args.force)
+        if args.plot.suffix.lower() == ".gif":
+            plot.animate(scenario, result, args.plot, overwrite=args.force)
+        else:
+            plot.save_figure(plot.plan_views(scenario, result), args.plot, overwrite=args.force)
         _wrote(args.plot)
     if args.output is not None:
         _figures(scenario, result, args.output, args.force)
@@ -252,14 +255,6 @@ def _show(args: argparse.Namespace) -> int:
 
     if (args.output is None) == (args.image is None):
         raise InvalidInputError("fsto show: give either --output DIR or --image FILE.png|FILE.gif")
-    outputs = Outputs(args, args.scenario, args.result)
-    if args.output is not None:
-        name = "animation.gif" if args.animate else ("plan.png" if args.result is not None else "obstacles.png")
-        image = outputs.folder(args.output, [name], "--image FILE.png|FILE.gif")[0]
-    else:
-        image = outputs.file(args.image)
-        if image.suffix.lower() not in (".png", ".gif"):
-            raise InvalidInputError(f"--image: the name must end with .png (a picture) or .gif (an animation), got {shown(image.name)}")
     scenario = Scenario.load(args.scenario)
     result: PlanResult | Trajectory | None = None
     if args.result is not None:
@@ -267,6 +262,19 @@ def _show(args: argparse.Namespace) -> int:
         if isinstance(result, Trajectory):
             # A closed-loop run may last longer or shorter than one horizon: show all of it.
             scenario = replace(scenario, horizon=float(result.t[-1]))
+    outputs = Outputs(args, args.scenario, args.result)
+    if args.output is not None:
+        # Every figure that applies, and the animation with --animate.
+        names = plot.figure_names(motion=result is not None, controls=isinstance(result, PlanResult))
+        outputs.folder(args.output, [*names, *(["animation.gif"] if args.animate else [])], "--image FILE.png|FILE.gif")
+        _figures(scenario, result, args.output, args.force)
+        if args.animate:
+            plot.animate(scenario, result, args.output / "animation.gif", overwrite=args.force)
+            _wrote(args.output / "animation.gif")
+        return EXIT_OK
+    image = outputs.file(args.image)
+    if image.suffix.lower() not in (".png", ".gif"):
+        raise InvalidInputError(f"--image: the name must end with .png (a picture) or .gif (an animation), got {shown(image.name)}")
     if image.suffix.lower() == ".gif":
         plot.animate(scenario, result, image, overwrite=args.force)
     else:
@@ -384,7 +392,7 @@ def parser() -> argparse.ArgumentParser:
     plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
     plan.add_argument("--output", type=Path, metavar="DIR", help="folder for result.json (fsto.result/2) and the figures")
     plan.add_argument("--result", type=Path, metavar="FILE", help="write the fsto.result/2 JSON to this file")
-    plan.add_argument("--plot", type=Path, metavar="FILE", help="draw the plan to this file (PNG)")
+    plan.add_argument("--plot", type=Path, metavar="FILE", help="draw the plan to this file (FILE.png), or animate it (FILE.gif)")
     plan.add_argument("--force", action="store_true", help="replace existing output files")
     plan.add_argument("--solver", choices=SOLVERS, help="NLP solver (default riccati; ipopt with --paper)")
     plan.add_argument(
@@ -411,8 +419,10 @@ def parser() -> argparse.ArgumentParser:
     )
     show.add_argument("scenario", type=Path)
     show.add_argument("result", type=Path, nargs="?")
-    show.add_argument("--output", type=Path, metavar="DIR", help="folder for plan.png (obstacles.png without a result)")
-    show.add_argument("--animate", action="store_true", help="with --output: write animation.gif instead")
+    show.add_argument(
+        "--output", type=Path, metavar="DIR", help="folder for every figure that applies (obstacles, occupancy, plan, profiles)"
+    )
+    show.add_argument("--animate", action="store_true", help="with --output: animation.gif too")
     show.add_argument("--image", type=Path, metavar="FILE", help="FILE.png for a picture, FILE.gif for an animation")
     show.add_argument("--force", action="store_true", help="replace an existing output file")
     show.set_defaults(run=_show)

@@ -44,6 +44,32 @@ def _pyplot() -> Any:
 
 
 TIME_MAP = "viridis"
+# Text on the map: dark, with a white outline, readable over any colour.
+OUTLINED: dict[str, Any] = {"color": "0.1", "fontsize": 7}
+
+
+def _outlined() -> list[Any]:
+    from matplotlib import patheffects
+
+    return [patheffects.withStroke(linewidth=2.5, foreground="white")]
+
+
+def _figure_size(scenario: Scenario, width: float, extra_height: float) -> tuple[float, float]:
+    """A figure ``width`` inches wide whose map keeps its aspect (clipped to a sensible range)."""
+    bounds = scenario.map
+    aspect = (bounds.y_max - bounds.y_min) / (bounds.x_max - bounds.x_min)
+    return width, float(np.clip(width * aspect, 2.0, 9.0)) + extra_height
+
+
+def _is_static(obstacle: Any) -> bool:
+    return bool(obstacle.trajectory.speed_bound() == 0.0)
+
+
+def _legend_below(ax: Any, columns: int = 5) -> None:
+    """The legend under the axes, where it covers nothing of the map."""
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=columns, fontsize=8, frameon=False)
+
+
 DENSE = 400
 
 
@@ -72,19 +98,34 @@ def obstacle_paths(scenario: Scenario) -> Figure:
     """Fig. 2: where each obstacle's centre goes over [0, t_f], coloured by time, with its circle
     at t = 0."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(10, 3.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=_figure_size(scenario, 10, 1.2), layout="constrained")
     _frame_map(ax, scenario)
     times = _times(scenario)
-    colours = None
+    static_drawn = False
     for index, (obstacle, points) in enumerate(zip(scenario.obstacles, scenario.obstacle_positions(times))):
-        colours = ax.scatter(points[:, 0], points[:, 1], c=times, cmap=TIME_MAP, s=4, vmin=0.0, vmax=scenario.horizon)
-        ax.add_patch(plt.Circle(points[0], obstacle.radius, fill=False, color="0.2", lw=0.8))
-        ax.annotate(str(index), points[0], ha="center", va="center", fontsize=8)
-    if colours is not None:
-        fig.colorbar(colours, ax=ax, label="t (s)", shrink=0.8)
-    ax.set_title(f"{len(scenario.obstacles)} obstacle trajectories over [0, {scenario.horizon:g}] s")
-    ax.legend(loc="upper left", fontsize=8)
+        if _is_static(obstacle):
+            ax.add_patch(
+                plt.Circle(
+                    points[0], obstacle.radius, color="0.55", alpha=0.6, hatch="//", label=None if static_drawn else "static obstacle"
+                )
+            )
+            static_drawn = True
+        else:
+            ax.scatter(points[:, 0], points[:, 1], c=times, cmap=TIME_MAP, s=4, vmin=0.0, vmax=scenario.horizon)
+            ax.add_patch(plt.Circle(points[0], obstacle.radius, fill=False, color="0.2", lw=0.8))
+        ax.annotate(str(index), points[0], ha="center", va="center", path_effects=_outlined(), **OUTLINED)
+    _time_bar(fig, ax, scenario)
+    ax.set_title(f"{len(scenario.obstacles)} obstacles over [0, {scenario.horizon:g}] s: each centre's path, its circle at t = 0")
+    _legend_below(ax)
     return cast("Figure", fig)
+
+
+def _time_bar(fig: Any, ax: Any, scenario: Scenario) -> None:
+    """A colour bar of time, 0 to t_f, in the colours the figure uses for time."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    fig.colorbar(ScalarMappable(Normalize(0.0, scenario.horizon), TIME_MAP), ax=ax, label="t (s)", shrink=0.8)
 
 
 def _tube(ax: Any, centre: FloatArray, times: FloatArray, radius: float, colour: str, alpha: float) -> None:
@@ -195,12 +236,36 @@ def plan_views(scenario: Scenario, result: PlanResult | Trajectory, snapshots: i
             for disc in _discs(vehicle, x, y, theta):
                 plane.add_patch(plt.Circle(disc, vehicle.footprint()[1], fill=False, ls=":", color=colour, lw=1.0))
             for obstacle, where in zip(scenario.obstacles, positions[:, n]):
-                plane.add_patch(plt.Circle(where, obstacle.radius, color=colour, alpha=0.35))
-            plane.annotate(f"{trajectory.t[k]:.0f} s", centre, fontsize=7, color=colour, ha="center", va="bottom")
-    plane.legend(loc="upper left", fontsize=8)
+                if not _is_static(obstacle):
+                    plane.add_patch(plt.Circle(where, obstacle.radius, color=colour, alpha=0.35))
+            plane.annotate(f"{trajectory.t[k]:.0f} s", centre, ha="center", va="bottom", path_effects=_outlined(), **OUTLINED)
+    static = [o for o in scenario.obstacles if _is_static(o)]
+    for index, obstacle in enumerate(static):
+        where = obstacle.trajectory.positions(np.zeros(1))[0]
+        plane.add_patch(
+            plt.Circle(where, obstacle.radius, color="0.55", alpha=0.6, hatch="//", label="static obstacle" if index == 0 else None)
+        )
+    if trajectory is not None:
+        _time_bar(fig, plane, scenario)
+        outside = _leaves_map(scenario, trajectory)
+        if outside:
+            plane.plot([], [], " ", label="the body may reach past the map's edge: only G is kept inside")
+    _legend_below(plane, columns=3)
     cover = "covering circle" if scenario.vehicle.discs == 1 else f"{scenario.vehicle.discs} collision discs"
     plane.set_title(f"plane: body and {cover} with the obstacles at the same instants (colour = time)")
     return cast("Figure", fig)
+
+
+def _leaves_map(scenario: Scenario, trajectory: Trajectory) -> bool:
+    """Whether the drawn body reaches past the map's edge anywhere (the plan keeps G inside)."""
+    vehicle, bounds = scenario.vehicle, scenario.map
+    corners = np.concatenate([_footprint(vehicle, x, y, th) for x, y, th in zip(trajectory.x, trajectory.y, trajectory.theta)])
+    return bool(
+        (corners[:, 0] < bounds.x_min).any()
+        or (corners[:, 0] > bounds.x_max).any()
+        or (corners[:, 1] < bounds.y_min).any()
+        or (corners[:, 1] > bounds.y_max).any()
+    )
 
 
 def profiles(scenario: Scenario, result: PlanResult) -> Figure:
@@ -248,20 +313,26 @@ def animate(
         from matplotlib.animation import FuncAnimation, PillowWriter
     except ImportError:
         raise PlottingUnavailableError("GIFs need Pillow: pip install pillow") from None
-    fig, ax = plt.subplots(figsize=(10, 3.4), layout="constrained")
+    fig, ax = plt.subplots(figsize=_figure_size(scenario, 10, 1.0), layout="constrained")
     _frame_map(ax, scenario)
     times = _times(scenario, frames)
     positions = scenario.obstacle_positions(times)
-    circles = [ax.add_patch(plt.Circle(positions[i, 0], o.radius, color="tab:orange", alpha=0.7)) for i, o in enumerate(scenario.obstacles)]
+    circles = [
+        ax.add_patch(plt.Circle(positions[i, 0], o.radius, color="tab:orange", alpha=0.7, label="obstacle" if i == 0 else None))
+        for i, o in enumerate(scenario.obstacles)
+    ]
     trajectory = result if isinstance(result, Trajectory) or result is None else result.trajectory
     vehicle = scenario.vehicle
-    body = ax.add_patch(plt.Polygon(np.zeros((4, 2)), closed=True, color="tab:blue", alpha=0.8))
+    body = ax.add_patch(
+        plt.Polygon(np.zeros((4, 2)), closed=True, color="tab:blue", alpha=0.8, label="AGV body" if trajectory is not None else None)
+    )
     offsets, radius = vehicle.footprint()
     discs = [ax.add_patch(plt.Circle((0, 0), radius, fill=False, ls=":", color="tab:blue")) for _ in offsets]
     for patch in (body, *discs):
         patch.set_visible(trajectory is not None)
     if trajectory is not None:
-        ax.plot(trajectory.x, trajectory.y, "-", color="tab:red", lw=1.0, alpha=0.6)
+        ax.plot(trajectory.x, trajectory.y, "-", color="tab:red", lw=1.0, alpha=0.6, label="path of P")
+    _legend_below(ax)
     label = ax.set_title("")
 
     def draw(frame: int) -> list[Any]:
@@ -293,14 +364,17 @@ def save_figure(figure: Any, path: str | os.PathLike[str], *, overwrite: bool = 
         plt.close(figure)
 
 
-def figure_names(with_result: bool) -> list[str]:
-    """The files :func:`save_figures` writes: the obstacles and occupancy, and the plan's with a result."""
-    return ["obstacles.png", "occupancy.png", *(["plan.png", "profiles.png"] if with_result else [])]
+def figure_names(motion: bool, controls: bool) -> list[str]:
+    """The files :func:`save_figures` writes: the obstacles and the occupancy; the plan view given a
+    motion; the control profiles given a plan's result."""
+    return ["obstacles.png", "occupancy.png", *(["plan.png"] if motion else []), *(["profiles.png"] if controls else [])]
 
 
-def save_figures(scenario: Scenario, result: PlanResult | None, directory: str | os.PathLike[str], *, overwrite: bool = True) -> list[str]:
-    """Writes every figure that applies (:func:`figure_names`) as PNG into ``directory``; returns
-    the paths."""
+def save_figures(
+    scenario: Scenario, result: PlanResult | Trajectory | None, directory: str | os.PathLike[str], *, overwrite: bool = True
+) -> list[str]:
+    """Writes every figure that applies to ``result`` (a plan, an executed motion, or none;
+    :func:`figure_names`) as PNG into ``directory``; returns the paths."""
     _pyplot()
     output.makedirs(directory)
     draw: dict[str, Callable[[], Any]] = {
@@ -309,9 +383,10 @@ def save_figures(scenario: Scenario, result: PlanResult | None, directory: str |
     }
     if result is not None:
         draw["plan.png"] = lambda: plan_views(scenario, result)
+    if isinstance(result, PlanResult):
         draw["profiles.png"] = lambda: profiles(scenario, result)
     written = []
-    for name in figure_names(result is not None):
+    for name in figure_names(result is not None, isinstance(result, PlanResult)):
         target = os.path.join(directory, name)
         save_figure(draw[name](), target, overwrite=overwrite)
         written.append(target)

@@ -35,7 +35,7 @@ def test_demo_writes_scenario_result_and_figures(demo_dir: Path, capsys: pytest.
     result = PlanResult.load(demo_dir / "result.json")
     assert result.status is PlanStatus.SUCCESS and result.verification is not None and result.verification.passed
     # Figure sizes are figsize x 110 dpi.
-    expected = {"obstacles.png": (1100, 396), "occupancy.png": (1430, 550), "plan.png": (1430, 935), "profiles.png": (990, 880)}
+    expected = {"obstacles.png": (1100, 407), "occupancy.png": (1430, 550), "plan.png": (1430, 935), "profiles.png": (990, 880)}
     for name, size in expected.items():
         assert image_size(demo_dir / name) == size, name
     assert main(["demo", "--seed", "0"]) == 0
@@ -114,12 +114,12 @@ def test_bad_input_is_one_line_without_traceback(tmp_path: Path, content: str | 
 def test_show_draws_png_and_gif(demo_dir: Path, tmp_path: Path) -> None:
     scenario, result = demo_dir / "scenario.json", demo_dir / "result.json"
     assert main(["show", str(scenario), "--image", str(tmp_path / "s.png")]) == 0
-    assert image_size(tmp_path / "s.png") == (1100, 396)
+    assert image_size(tmp_path / "s.png") == (1100, 407)
     assert main(["show", str(scenario), str(result), "--image", str(tmp_path / "r.png")]) == 0
     assert image_size(tmp_path / "r.png") == (1430, 935)
     plot.animate(paper_example(), PlanResult.load(result), tmp_path / "a.gif", frames=4)
     with Image.open(tmp_path / "a.gif") as gif:
-        assert gif.size == (800, 272) and gif.n_frames == 4
+        assert gif.size == (800, 280) and gif.n_frames == 4
     assert main(["show", str(scenario), str(tmp_path / "missing.json"), "--image", str(tmp_path / "x.png")]) == 2
 
 

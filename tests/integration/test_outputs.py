@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from PIL import Image
 
 from fsto import PlanResult, output
 from fsto.cli import EXIT_INTERRUPTED, EXIT_OUTPUT, main
@@ -91,13 +92,17 @@ def test_a_result_that_cannot_be_written_is_kept(
 def test_output_folders_hold_each_commands_files(scenario: Path, tmp_path: Path) -> None:
     assert main(["plan", str(scenario), "--output", str(tmp_path / "plan")]) == 0
     assert PlanResult.load(tmp_path / "plan" / "result.json").success and (tmp_path / "plan" / "plan.png").exists()
+    # Every figure of a plan's result; an animation with --animate.
     assert main(["show", str(scenario), str(tmp_path / "plan" / "result.json"), "--output", str(tmp_path / "show")]) == 0
-    assert (tmp_path / "show" / "plan.png").exists()
+    assert sorted(p.name for p in (tmp_path / "show").iterdir()) == ["obstacles.png", "occupancy.png", "plan.png", "profiles.png"]
     # A second run into the same folder refuses, then replaces with --force.
-    assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate"]) == 0
     assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate"]) == EXIT_OUTPUT
     assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate", "--force"]) == 0
-    assert sorted(p.name for p in (tmp_path / "show").iterdir()) == ["animation.gif", "plan.png"]
+    assert (tmp_path / "show" / "animation.gif").exists()
+    # plan --plot FILE.gif animates the plan.
+    assert main(["plan", str(scenario), "--plot", str(tmp_path / "plan.gif")]) == 0
+    with Image.open(tmp_path / "plan.gif") as gif:
+        assert gif.n_frames == 61
 
 
 def test_ctrl_c_is_a_short_message(scenario: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
