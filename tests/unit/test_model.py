@@ -50,7 +50,7 @@ def test_example_document_loads_and_round_trips(tmp_path: Path) -> None:
     [
         (lambda d: d.update(format="fsto.scenario/2"), "format", "must be 'fsto.scenario/1'"),
         (lambda d: d.update(extra=1), "extra", "unknown key"),
-        (lambda d: d["obstacles"][2].update(velocity="fast"), "obstacles[2].velocity", "array of numbers"),
+        (lambda d: d["obstacles"][2].update(velocity="fast"), "obstacles[2].velocity", "must hold numbers only"),
         (lambda d: d["obstacles"][2].update(speed=[1, 1]), "obstacles[2].speed", "unknown key"),
         (lambda d: d["obstacles"][0].update(radius=-1), "obstacles[0].radius", "must be > 0"),
         (lambda d: d["obstacles"][0].update(radius=0), "obstacles[0].radius", "must be > 0"),
