@@ -324,8 +324,9 @@ def run(
 
     The file is locked while the bench runs, and only ever appended to: a last line cut short by
     an interruption is cut off (truncating the file to its complete lines), then the case runs
-    again. A worker that dies ends the run with a :class:`BenchError`; every record before it is
-    kept, and running again resumes."""
+    again. When a worker dies (killed, out of memory), a new pool runs the cases left, up to
+    ``POOL_STARTS`` pools; then the run ends with a :class:`BenchError`, every record kept, and
+    running again resumes."""
     try:
         sink = results.open("a+b")
     except OSError as err:
@@ -362,19 +363,29 @@ def _run(
     if progress:
         progress(0, len(todo))
     count = 0
-    try:
-        for count, record in enumerate(runner(todo, workers, scheduler, plan.pipeline), start=1):
-            sink.write((json.dumps(record) + "\n").encode())
-            sink.flush()
-            done[(record["n_obs"], record["seed"])] = record
-            if progress:
-                progress(count, len(todo))
-    except BrokenProcessPool:
-        raise BenchError(
-            f"a worker process died (killed, or out of memory) after {count} new records; every record so far is kept in "
-            f"{results}: run the same command again to resume"
-        ) from None
+    # A worker that dies takes its cases with it: a new pool runs what is left, a few times over.
+    for pools in range(1, POOL_STARTS + 1):
+        left = [key for key in todo if key not in done]
+        try:
+            for record in runner(left, workers, scheduler, plan.pipeline):
+                sink.write((json.dumps(record) + "\n").encode())
+                sink.flush()
+                done[(record["n_obs"], record["seed"])] = record
+                count += 1
+                if progress:
+                    progress(count, len(todo))
+            break
+        except BrokenProcessPool:
+            if pools == POOL_STARTS:
+                raise BenchError(
+                    f"worker processes died (killed, or out of memory) in {POOL_STARTS} pools in a row, after {count} new records; "
+                    f"every record so far is kept in {results}: run the same command again to resume"
+                ) from None
     return [done[key] for key in plan.case_keys()]
+
+
+# How many worker pools a bench starts before it gives up on workers that keep dying.
+POOL_STARTS = 3
 
 
 def _process_records(todo: list[tuple[int, int]], workers: int, scheduler: str | None, pipeline: Pipeline) -> Iterator[dict[str, Any]]:

@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Iterator
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -83,22 +84,32 @@ def test_a_second_bench_on_one_file_is_refused(process_records: tuple[Path, list
     assert copy.read_bytes() == process_records[0].read_bytes()
 
 
-def test_a_dead_worker_ends_the_run_and_keeps_the_records(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    results = tmp_path / "runs.jsonl"
+def test_a_dead_workers_cases_run_again_in_a_new_pool(
+    process_records: tuple[Path, list[dict[str, object]]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     real = bench._process_records
+    pools: list[int] = []
 
     def dies_after_two(*args: object) -> Iterator[dict[str, object]]:
+        pools.append(len(args[0]))  # type: ignore[arg-type]
         records = real(*args)  # type: ignore[arg-type]
         yield next(records)
         yield next(records)
         raise BrokenProcessPool("a process in the pool was terminated abruptly")
 
+    # Every pool dies after two records: three pools, then the run stops with what it has.
     monkeypatch.setattr(bench, "_process_records", dies_after_two)
-    with pytest.raises(bench.BenchError, match=r"a worker process died .* after 2 new records; every record so far is kept"):
-        bench.run(PLAN, results, workers=1)
-    assert len(bench.read_results(results)) == 2
-    monkeypatch.setattr(bench, "_process_records", real)
-    assert len(bench.run(PLAN, results, workers=1)) == 6
+    results = tmp_path / "runs.jsonl"
+    with pytest.raises(bench.BenchError, match=r"died .* in 3 pools in a row, after 6 new records; every record so far is kept"):
+        bench.run(replace(PLAN, cases=5), results, workers=1)
+    assert pools == [10, 8, 6] and len(bench.read_results(results)) == 6
+    # One pool dies: the next runs the cases left, and the records are those of an unbroken run.
+    calls = iter([dies_after_two, real])
+    monkeypatch.setattr(bench, "_process_records", lambda *args: next(calls)(*args))
+    again = tmp_path / "again.jsonl"
+    records = bench.run(PLAN, again, workers=1)
+    assert [bench.deterministic_part(r) for r in records] == [bench.deterministic_part(r) for r in process_records[1]]
+    assert len(again.read_text().splitlines()) == 6
 
 
 WORKERS_OF = """
