@@ -98,9 +98,15 @@ class Outputs:
     def __init__(self, args: argparse.Namespace, *inputs: Path | None) -> None:
         self.force: bool = args.force
         self.inputs = tuple(path for path in inputs if path is not None)
+        self.claimed: set[Path] = set()
 
     def file(self, path: Path) -> Path:
-        return output.check_target(path, overwrite=self.force, inputs=self.inputs)
+        target = output.check_target(path, overwrite=self.force, inputs=self.inputs)
+        where = target.resolve()
+        if where in self.claimed:
+            raise OutputError(target, "is named twice in this command; give each output its own name")
+        self.claimed.add(where)
+        return target
 
     def folder(self, directory: Path, names: list[str], option: str | None = None) -> list[Path]:
         """Creates ``directory`` and checks the files ``names`` in it; ``option`` is the command's

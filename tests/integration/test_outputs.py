@@ -58,6 +58,8 @@ def test_demo_keeps_the_users_files_in_its_folder(tmp_path: Path, capsys: pytest
         (["show", "{scenario}", "--output", "{tmp}/picture.png"], "for one file use --image"),
         (["plan", "{scenario}", "--result", "{tmp}"], "is a folder; give a file name"),
         (["plan", "{scenario}", "--plot", "{tmp}/missing/plan.png"], "does not exist"),
+        (["plan", "{scenario}", "--result", "{tmp}/same", "--plot", "{tmp}/same"], "is named twice in this command"),
+        (["plan", "{scenario}", "--output", "{tmp}/out", "--plot", "{tmp}/out/plan.png"], "is named twice in this command"),
         (["simulate", "{scenario}", "--output", "{scenario}"], "--output is a folder in every command; give a folder name"),
         (["simulate", "{scenario}", "--output", "{tmp}/notes"], "exists and is not a folder"),
     ],
