@@ -378,30 +378,26 @@ def parser() -> argparse.ArgumentParser:
     # --debug after the subcommand too; SUPPRESS leaves the root's value where it is not given.
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    common.add_argument("--force", action="store_true", help="replace existing output files (never an input)")
     root.add_argument("--version", action="version", version=f"fsto {__version__}")
     commands = root.add_subparsers(dest="command", required=True)
 
-    demo = commands.add_parser(
-        "demo",
-        parents=[common],
-        help="plan the paper's Section V.A example",
-        epilog=EXIT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        return commands.add_parser(
+            name, parents=[common], help=help, epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+        )
+
+    demo = command("demo", "plan the paper's Section V.A example")
     demo.add_argument("--seed", type=int, default=0, help="seed of the obstacle draw (default 0)")
     demo.add_argument("--obstacles", type=int, default=3, help="number of obstacles (default 3)")
     demo.add_argument("--output", type=Path, default=None, metavar="DIR", help="folder for scenario.json, result.json and the figures")
-    demo.add_argument("--force", action="store_true", help="replace existing output files")
     demo.set_defaults(run=_demo)
 
-    plan = commands.add_parser(
-        "plan", parents=[common], help="plan a scenario file", epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    plan = command("plan", "plan a scenario file")
     plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
     plan.add_argument("--output", type=Path, metavar="DIR", help="folder for result.json (fsto.result/2) and the figures")
     plan.add_argument("--result", type=Path, metavar="FILE", help="write the fsto.result/2 JSON to this file")
     plan.add_argument("--plot", type=Path, metavar="FILE", help="draw the plan to this file (FILE.png), or animate it (FILE.gif)")
-    plan.add_argument("--force", action="store_true", help="replace existing output files")
     plan.add_argument("--solver", choices=SOLVERS, help="NLP solver (default riccati; ipopt with --paper)")
     plan.add_argument(
         "--init", choices=["search", "straight"], default="search", help="warm start: Stage 1 path (default) or the straight line"
@@ -418,13 +414,7 @@ def parser() -> argparse.ArgumentParser:
     )
     plan.set_defaults(run=_plan)
 
-    show = commands.add_parser(
-        "show",
-        parents=[common],
-        help="draw a scenario and, if given, a result",
-        epilog=EXIT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    show = command("show", "draw a scenario and, if given, a result")
     show.add_argument("scenario", type=Path)
     show.add_argument("result", type=Path, nargs="?")
     show.add_argument(
@@ -432,16 +422,9 @@ def parser() -> argparse.ArgumentParser:
     )
     show.add_argument("--animate", action="store_true", help="with --output: animation.gif too")
     show.add_argument("--image", type=Path, metavar="FILE", help="FILE.png for a picture, FILE.gif for an animation")
-    show.add_argument("--force", action="store_true", help="replace an existing output file")
     show.set_defaults(run=_show)
 
-    simulate = commands.add_parser(
-        "simulate",
-        parents=[common],
-        help="replan every period in closed loop while the obstacles move (receding horizon)",
-        epilog=EXIT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    simulate = command("simulate", "replan every period in closed loop while the obstacles move (receding horizon)")
     simulate.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
     simulate.add_argument(
         "--period", type=float, default=1.0, help="seconds executed between replans (default 1.0; a whole number of NLP elements)"
@@ -460,10 +443,9 @@ def parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument("--budget-ms", type=_milliseconds, help="time budget of each replan in ms")
     simulate.add_argument("--output", type=Path, metavar="DIR", help="folder for simulation.json (executed motion, every cycle and plan)")
-    simulate.add_argument("--force", action="store_true", help="replace an existing output file")
     simulate.set_defaults(run=_simulate)
 
-    bench = commands.add_parser("bench", parents=[common], help="reproduce the paper's Table II (FSTO and the straight-line competitor)")
+    bench = command("bench", "reproduce the paper's Table II (FSTO and the straight-line competitor)")
     bench.add_argument("--cases", type=_positive_int, default=5000, help="cases per N_obs (default 5000, as in the paper)")
     bench.add_argument("--obstacles", type=_obstacle_counts, default=tuple(range(1, 11)), help="N_obs values, e.g. 1-10 or 1,5,10")
     bench.add_argument("--seed", type=int, default=0, help="first case seed; case i uses seed + i")
@@ -478,7 +460,6 @@ def parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--output", type=Path, metavar="DIR", help="folder for table.md and, without --results, the records")
     bench.add_argument("--table", type=Path, metavar="FILE", help="write the table (Markdown) to this file")
-    bench.add_argument("--force", action="store_true", help="replace an existing table file")
     bench.add_argument("--paper", action="store_true", help="run the paper's formulation (PlannerSettings.paper) instead of fsto's")
     bench.add_argument(
         "--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)"
