@@ -132,10 +132,3 @@ def test_a_goal_outside_the_map_is_said_in_the_summary(capsys: pytest.CaptureFix
     scenario.save(tmp_path / "far.json")
     main(["plan", str(tmp_path / "far.json")])
     assert "m from the goal (the goal lies outside the map)" in capsys.readouterr().out
-
-
-@pytest.fixture
-def scenario_file(tmp_path: Path) -> Path:
-    path = tmp_path / "scenario.json"
-    paper_example().save(path)
-    return path

@@ -16,31 +16,23 @@ from PIL import Image
 
 from fsto import PlanResult, output
 from fsto.cli import EXIT_INTERRUPTED, EXIT_OUTPUT, main
-from fsto.scenarios import paper_example
 
 
-@pytest.fixture
-def scenario(tmp_path: Path) -> Path:
-    path = tmp_path / "scenario.json"
-    paper_example().save(path)
-    return path
-
-
-def test_plan_never_writes_over_its_input(scenario: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    before = scenario.read_bytes()
+def test_plan_never_writes_over_its_input(scenario_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    before = scenario_file.read_bytes()
     for force in ([], ["--force"]):
-        assert main(["plan", str(scenario), "--result", str(scenario), *force]) == EXIT_OUTPUT
+        assert main(["plan", str(scenario_file), "--result", str(scenario_file), *force]) == EXIT_OUTPUT
         captured = capsys.readouterr()
         assert "is an input of this command" in captured.err and "status:" not in captured.out  # refused before planning
-    assert scenario.read_bytes() == before
+    assert scenario_file.read_bytes() == before
 
 
-def test_existing_outputs_stay_unless_forced(scenario: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_existing_outputs_stay_unless_forced(scenario_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     result = tmp_path / "result.json"
     result.write_text("the user's own")
-    assert main(["plan", str(scenario), "--result", str(result)]) == EXIT_OUTPUT
+    assert main(["plan", str(scenario_file), "--result", str(result)]) == EXIT_OUTPUT
     assert "exists" in capsys.readouterr().err and result.read_text() == "the user's own"
-    assert main(["plan", str(scenario), "--result", str(result), "--force"]) == 0
+    assert main(["plan", str(scenario_file), "--result", str(result), "--force"]) == 0
     assert PlanResult.load(result).success
 
 
@@ -65,23 +57,23 @@ def test_demo_keeps_the_users_files_in_its_folder(tmp_path: Path, capsys: pytest
     ],
 )
 def test_bad_outputs_are_refused_before_planning(
-    scenario: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], command: list[str], needle: str
+    scenario_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], command: list[str], needle: str
 ) -> None:
     (tmp_path / "notes").write_text("a file")
-    argv = [part.format(scenario=scenario, tmp=tmp_path) for part in command]
+    argv = [part.format(scenario=scenario_file, tmp=tmp_path) for part in command]
     assert main(argv) == EXIT_OUTPUT
     captured = capsys.readouterr()
     assert needle in captured.err and "status:" not in captured.out and "cycles" not in captured.out
 
 
 def test_a_result_that_cannot_be_written_is_kept(
-    scenario: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    scenario_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     result = tmp_path / "result.json"
     result.write_text("earlier")
     # The disk fills while the result is flushed.
     monkeypatch.setattr(output, "_sync", lambda _: (_ for _ in ()).throw(OSError(errno.ENOSPC, "No space left on device")))
-    assert main(["plan", str(scenario), "--result", str(result), "--force"]) == EXIT_OUTPUT
+    assert main(["plan", str(scenario_file), "--result", str(result), "--force"]) == EXIT_OUTPUT
     err = capsys.readouterr().err
     assert "No space left on device; the result is kept in " in err and result.read_text() == "earlier"
     kept = Path(err.rsplit("kept in ", 1)[1].strip())
@@ -91,28 +83,28 @@ def test_a_result_that_cannot_be_written_is_kept(
         kept.unlink()
 
 
-def test_output_folders_hold_each_commands_files(scenario: Path, tmp_path: Path) -> None:
-    assert main(["plan", str(scenario), "--output", str(tmp_path / "plan")]) == 0
+def test_output_folders_hold_each_commands_files(scenario_file: Path, tmp_path: Path) -> None:
+    assert main(["plan", str(scenario_file), "--output", str(tmp_path / "plan")]) == 0
     assert PlanResult.load(tmp_path / "plan" / "result.json").success and (tmp_path / "plan" / "plan.png").exists()
     # Every figure of a plan's result; an animation with --animate.
-    assert main(["show", str(scenario), str(tmp_path / "plan" / "result.json"), "--output", str(tmp_path / "show")]) == 0
+    assert main(["show", str(scenario_file), str(tmp_path / "plan" / "result.json"), "--output", str(tmp_path / "show")]) == 0
     assert sorted(p.name for p in (tmp_path / "show").iterdir()) == ["obstacles.png", "occupancy.png", "plan.png", "profiles.png"]
     # A second run into the same folder refuses, then replaces with --force.
-    assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate"]) == EXIT_OUTPUT
-    assert main(["show", str(scenario), "--output", str(tmp_path / "show"), "--animate", "--force"]) == 0
+    assert main(["show", str(scenario_file), "--output", str(tmp_path / "show"), "--animate"]) == EXIT_OUTPUT
+    assert main(["show", str(scenario_file), "--output", str(tmp_path / "show"), "--animate", "--force"]) == 0
     assert (tmp_path / "show" / "animation.gif").exists()
     # plan --plot FILE.gif animates the plan.
-    assert main(["plan", str(scenario), "--plot", str(tmp_path / "plan.gif")]) == 0
+    assert main(["plan", str(scenario_file), "--plot", str(tmp_path / "plan.gif")]) == 0
     with Image.open(tmp_path / "plan.gif") as gif:
         assert gif.n_frames == 61
 
 
-def test_ctrl_c_is_a_short_message(scenario: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+def test_ctrl_c_is_a_short_message(scenario_file: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     def interrupted(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
     monkeypatch.setattr("fsto.cli.Planner.plan", interrupted)
-    assert main(["plan", str(scenario)]) == EXIT_INTERRUPTED
+    assert main(["plan", str(scenario_file)]) == EXIT_INTERRUPTED
     assert capsys.readouterr().err.strip() == "fsto: interrupted"
 
 
@@ -145,13 +137,13 @@ def small_filesystem(tmp_path: Path) -> Iterator[Callable[[str], Path]]:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("mount") is None, reason="tmpfs")
 def test_a_full_filesystem_loses_nothing(
-    scenario: Path, small_filesystem: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
+    scenario_file: Path, small_filesystem: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
     full = small_filesystem("size=16k")
     earlier = full / "result.json"
     earlier.write_text('{"an": "earlier result"}\n')
     # The result (about 17 KB) does not fit in the 12 KB left.
-    assert main(["plan", str(scenario), "--result", str(earlier), "--force"]) == EXIT_OUTPUT
+    assert main(["plan", str(scenario_file), "--result", str(earlier), "--force"]) == EXIT_OUTPUT
     err = capsys.readouterr().err
     assert "No space left on device; the result is kept in " in err, err
     assert earlier.read_text() == '{"an": "earlier result"}\n' and sorted(p.name for p in full.iterdir()) == ["result.json"]
@@ -164,9 +156,9 @@ def test_a_full_filesystem_loses_nothing(
 
 @pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("mount") is None, reason="tmpfs")
 def test_a_read_only_folder_is_refused_before_planning(
-    scenario: Path, small_filesystem: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
+    scenario_file: Path, small_filesystem: Callable[[str], Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
     read_only = small_filesystem("size=1m,ro")
-    assert main(["plan", str(scenario), "--result", str(read_only / "result.json")]) == EXIT_OUTPUT
+    assert main(["plan", str(scenario_file), "--result", str(read_only / "result.json")]) == EXIT_OUTPUT
     captured = capsys.readouterr()
     assert "status:" not in captured.out and "result.json" in captured.err, captured.err
