@@ -4,6 +4,8 @@ Every file fsto writes goes to a temporary file in the same folder, is flushed t
 takes the target's name in one step: a kill, a full disk or a failing writer leaves the earlier file
 whole, never a half-written one. With ``overwrite=False`` an existing file is never replaced, even
 by a writer racing this one: the new file is linked to the name, which fails if the name exists.
+A new file gets the permissions an ordinary write would give it (0o666 less the umask), and a
+replaced file keeps its own.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -89,13 +92,37 @@ def _temporary(target: Path) -> Iterator[Path]:
         handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=target.suffix)
     except OSError as err:
         raise OutputError(target, _reason(err)) from None
-    os.close(handle)
     temporary = Path(name)
+    try:
+        os.fchmod(handle, _mode_of(target))
+    finally:
+        os.close(handle)
     try:
         yield temporary
     finally:
         with contextlib.suppress(FileNotFoundError):
             temporary.unlink()
+
+
+def _mode_of(target: Path) -> int:
+    """The permissions the file written to ``target`` takes: the replaced file's, or a new file's."""
+    try:
+        return stat.S_IMODE(target.stat().st_mode)
+    except OSError:
+        return 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    # Linux tells the umask without changing it; elsewhere it is set and restored.
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _link_new(temporary: Path, target: Path) -> None:

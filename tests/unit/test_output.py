@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -99,3 +100,19 @@ def test_a_kill_mid_write_leaves_a_whole_file(tmp_path: Path) -> None:
         assert len(text) == 1_000_001 and len(set(text[:-1])) == 1, delay
     # Only the temporary file of the write that was cut short may remain, never a broken target.
     assert all(name.startswith(".result.") and name.endswith(".json") for name in leftovers(tmp_path))
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_a_new_file_gets_the_umask_permissions_and_a_replaced_file_keeps_its_own(tmp_path: Path, umask: int) -> None:
+    previous = os.umask(umask)
+    try:
+        new = tmp_path / "new.json"
+        output.write_text(new, "{}\n", overwrite=False)
+        assert stat.S_IMODE(new.stat().st_mode) == 0o666 & ~umask
+        kept = tmp_path / "kept.json"
+        kept.write_text("old\n")
+        kept.chmod(0o640)
+        output.write_text(kept, "new\n")
+        assert stat.S_IMODE(kept.stat().st_mode) == 0o640 and kept.read_text() == "new\n"
+    finally:
+        os.umask(previous)
