@@ -24,7 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, BinaryIO, Literal, TextIO
+from typing import Any, BinaryIO, Literal
 
 import numpy as np
 
@@ -616,29 +616,6 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
             + " |"
         )
     return "\n".join(lines) + "\n"
-
-
-class Progress:
-    """A one-line progress bar on a terminal (cases done, rate, ETA); silent otherwise."""
-
-    def __init__(self, stream: TextIO = sys.stderr, force: bool = False) -> None:
-        self.stream = stream
-        self.enabled = force or stream.isatty()
-        self.started = time.monotonic()
-
-    def __call__(self, done: int, total: int) -> None:
-        if not self.enabled:
-            return
-        elapsed = time.monotonic() - self.started
-        rate = done / elapsed if elapsed > 0 and done else 0.0
-        eta = (total - done) / rate if rate else math.inf
-        width = 30
-        filled = width * done // max(total, 1)
-        eta_text = "--:--" if math.isinf(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
-        self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} cases  {rate:.1f}/s  ETA {eta_text} ")
-        if done == total:
-            self.stream.write("\n")
-        self.stream.flush()
 
 
 def machine_description(workers: int) -> str:

@@ -22,6 +22,7 @@ from fsto.errors import FstoError, InvalidInputError, OutputError, shown
 from fsto.model import Scenario
 from fsto.ocp import SOLVERS, OcpSettings
 from fsto.planner import Planner, PlannerSettings
+from fsto.progress import Progress
 from fsto.result import PlanResult, PlanStatus, Trajectory
 from fsto.scenarios import paper_example
 
@@ -235,7 +236,8 @@ def _simulate(args: argparse.Namespace) -> int:
     noise = PredictionNoise(args.noise, args.seed)
     budget = None if args.budget_ms is None else args.budget_ms / 1e3
     replanner = Replanner(PlannerSettings(ocp=ocp), ReplanSettings(args.period, args.duration, noise, budget))
-    run = replanner.run(scenario)
+    record = None if args.output is None else args.output / "simulation.json"
+    run = replanner.run(scenario, record=record, overwrite=args.force, progress=Progress("cycles"))
     warm = run.warm_solve_times() * 1e3
     statuses = sorted({c.status for c in run.cycles})
     print(
@@ -252,9 +254,8 @@ def _simulate(args: argparse.Namespace) -> int:
     )
     clearance = "no obstacles" if run.certified_clearance is None else f"certified clearance {run.certified_clearance:.3f} m"
     print(f"closed loop: {'safe' if run.safe else 'NOT SAFE'} ({clearance} from the true obstacle motion)")
-    if args.output is not None:
-        run.save(args.output / "simulation.json", overwrite=args.force)
-        _wrote(args.output / "simulation.json")
+    if record is not None:
+        _wrote(record)
         print(f"animate it with: fsto show {args.scenario} {args.output / 'simulation.json'} --image run.gif", file=sys.stderr)
     return EXIT_OK if run.safe else EXIT_UNSAFE
 
@@ -355,7 +356,7 @@ def _bench(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     began = time.perf_counter()
-    records = bench.run(plan, results, workers=workers, executor=args.executor, scheduler=args.scheduler, progress=bench.Progress())
+    records = bench.run(plan, results, workers=workers, executor=args.executor, scheduler=args.scheduler, progress=Progress())
     text = bench.render(bench.summarize(records), bench.machine_description(workers) + f", {pipeline.label} pipeline")
     if args.against is not None:
         text += "\n" + bench.compare(records, bench.read_results(args.against))

@@ -9,6 +9,9 @@ to the full pipeline when that does not end verified.
 A cycle without a verified plan keeps executing the last verified plan while it lasts, and then
 brakes at ``a_max`` with the steering held. The closed loop counts as safe only when the executed
 motion keeps a certified clearance >= 0 from the obstacles' *true* motion in continuous time.
+
+A run given a ``record`` file writes each cycle, with its plan, to that file as the cycle ends and
+keeps only the cycle's summary in memory, so that a long run's memory is its executed motion.
 """
 
 from __future__ import annotations
@@ -16,12 +19,14 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
+from fsto import output
 from fsto._core import SolverDuals
 from fsto.errors import LARGEST, SMALLEST, FstoError, InvalidInputError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Obstacle, Scenario, Shifted, State
@@ -55,15 +60,18 @@ class PredictionNoise:
         require(is_count(self.seed, 0), "PredictionNoise.seed", f"must be an integer >= 0, got {shown(self.seed)}")
 
 
-# The most cycles one run keeps (each holds its plan): a longer closed loop runs in pieces.
+# The most cycles a run keeps in memory with their plans (about 1 MB each at Table II's size).
 MAX_CYCLES = 10_000
+# The most cycles a run that streams its plans to a record file makes (summaries of about 0.2 kB
+# and the executed motion stay in memory).
+MAX_STREAMED_CYCLES = 1_000_000
 
 
 @dataclass(frozen=True)
 class ReplanSettings:
     """``period``: seconds executed between replans, a whole number of NLP elements.
     ``duration``: seconds simulated, rounded up to whole periods (default: the scenario's horizon),
-    at most ``MAX_CYCLES`` periods.
+    at most ``MAX_CYCLES`` periods, or ``MAX_STREAMED_CYCLES`` when the run streams to a record.
     ``budget_s``: each replan's time budget (:meth:`fsto.Planner.plan`), none by default."""
 
     period: float = 1.0
@@ -87,11 +95,11 @@ class ReplanSettings:
         require(isinstance(self.noise, PredictionNoise), "ReplanSettings.noise", f"must be a PredictionNoise, got {shown(self.noise)}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Cycle:
     """One replan: when, how the plan went, what the vehicle executed after it ("plan", "previous"
     for the rest of the last verified plan, "brake"), and the plan itself (in the cycle's clock,
-    which starts at ``time``)."""
+    which starts at ``time``; None when the run streamed it to its record file)."""
 
     time: float
     status: str
@@ -121,32 +129,22 @@ class Simulation:
         return np.array([c.plan_time_s for c in self.cycles if c.warm], dtype=np.float64)
 
     def to_dict(self) -> dict[str, Any]:
-        trajectory = self.executed
-        return {
-            "format": FORMAT,
-            "safe": self.safe,
-            "certified_clearance": self.certified_clearance,
-            "executed": PlanResult.trajectory_dict(trajectory),
-            "cycles": [
-                {
-                    "time": c.time,
-                    "status": c.status,
-                    "warm": c.warm,
-                    "executed": c.executed,
-                    "plan_time_s": c.plan_time_s,
-                    "iterations": c.iterations,
-                    "error": c.error,
-                    "plan": None if c.plan is None else c.plan.to_dict(),
-                }
-                for c in self.cycles
-            ],
-        }
+        return {"format": FORMAT, "cycles": [_cycle_dict(c) for c in self.cycles], **self._outcome_dict()}
+
+    def _outcome_dict(self) -> dict[str, Any]:
+        return {"executed": PlanResult.trajectory_dict(self.executed), "safe": self.safe, "certified_clearance": self.certified_clearance}
 
     def save(self, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
         """Writes the fsto.simulation/2 file atomically; ``overwrite=False`` keeps an existing file."""
-        from fsto import output
 
-        output.write_text(path, json.dumps(self.to_dict(), allow_nan=False) + "\n", overwrite=overwrite)
+        def write(temporary: Path) -> None:
+            with open(temporary, "w", encoding="utf-8") as file:
+                record = _Record(file)
+                for cycle in self.cycles:
+                    record.cycle(cycle)
+                record.finish(self)
+
+        output.write_with(path, write, overwrite=overwrite)
 
     @staticmethod
     def load_executed(path: str | os.PathLike[str]) -> Trajectory:
@@ -158,6 +156,37 @@ class Simulation:
             return PlanResult.trajectory_from_dict(data["executed"])
         except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise InvalidInputError(f"{os.fspath(path)}: not a readable {FORMAT} document ({err})") from None
+
+
+def _cycle_dict(cycle: Cycle) -> dict[str, Any]:
+    return {
+        "time": cycle.time,
+        "status": cycle.status,
+        "warm": cycle.warm,
+        "executed": cycle.executed,
+        "plan_time_s": cycle.plan_time_s,
+        "iterations": cycle.iterations,
+        "error": cycle.error,
+        "plan": None if cycle.plan is None else cycle.plan.to_dict(),
+    }
+
+
+class _Record:
+    """Writes an fsto.simulation/2 document one cycle at a time: the cycles first, then the
+    executed motion and its safety, which are known only at the end."""
+
+    def __init__(self, file: TextIO) -> None:
+        self.file = file
+        self.file.write(f'{{"format": {json.dumps(FORMAT)}, "cycles": [')
+        self.cycles = 0
+
+    def cycle(self, cycle: Cycle) -> None:
+        self.file.write(("," if self.cycles else "") + "\n" + json.dumps(_cycle_dict(cycle), allow_nan=False))
+        self.cycles += 1
+
+    def finish(self, simulation: Simulation) -> None:
+        outcome = json.dumps(simulation._outcome_dict(), allow_nan=False)
+        self.file.write("\n], " + outcome[1:] + "\n")
 
 
 class Replanner:
@@ -176,7 +205,18 @@ class Replanner:
         self.planner = Planner(replace(settings or PlannerSettings(), retry_elements=()))
         self.replan = replan or ReplanSettings()
 
-    def run(self, scenario: Scenario) -> Simulation:
+    def run(
+        self,
+        scenario: Scenario,
+        *,
+        record: str | os.PathLike[str] | None = None,
+        overwrite: bool = True,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> Simulation:
+        """Runs ``scenario`` in closed loop. With ``record``, every cycle and its plan go to that
+        fsto.simulation/2 file as the run goes (written atomically when it ends; ``overwrite=False``
+        keeps an existing file) and the returned cycles hold no plans. ``progress(done, total)``
+        is called after every cycle."""
         settings = self.replan
         elements = self.planner.settings.ocp.elements
         h = scenario.horizon / elements
@@ -186,20 +226,50 @@ class Replanner:
                 f"period {settings.period:g} s must be a whole number of NLP elements of {h:g} s "
                 f"(horizon {scenario.horizon:g} s / NE = {elements})"
             )
+        if steps > elements:
+            raise InvalidInputError(
+                f"ReplanSettings.period: {settings.period:g} s is longer than the horizon of {scenario.horizon:g} s a plan covers"
+            )
         duration = settings.duration if settings.duration is not None else scenario.horizon
         cycles_count = math.ceil(duration / settings.period - 1e-9)
-        if cycles_count > MAX_CYCLES:
+        limit = MAX_CYCLES if record is None else MAX_STREAMED_CYCLES
+        if cycles_count > limit:
+            kept = "streams;"
+            if record is None:
+                kept = "keeps in memory; give it a record file (fsto simulate --output DIR) to stream its plans, or"
             raise InvalidInputError(
                 f"ReplanSettings.duration: {duration:g} s of {settings.period:g} s periods is {cycles_count} cycles, more than the "
-                f"{MAX_CYCLES} a run keeps in memory; simulate in shorter runs or with a longer period"
+                f"{limit} a run {kept} simulate in shorter runs or with a longer period"
             )
+        if record is None:
+            return self._run(scenario, steps, cycles_count, None, progress)
+        output.check_target(record, overwrite=overwrite)
+        runs: list[Simulation] = []
+
+        def write(temporary: Path) -> None:
+            with open(temporary, "w", encoding="utf-8") as file:
+                runs.append(self._run(scenario, steps, cycles_count, _Record(file), progress))
+
+        output.write_with(record, write, overwrite=overwrite)
+        return runs[0]
+
+    def _run(
+        self, scenario: Scenario, steps: int, cycles_count: int, record: _Record | None, progress: Callable[[int, int], None] | None
+    ) -> Simulation:
+        settings = self.replan
+        elements = self.planner.settings.ocp.elements
+        h = scenario.horizon / elements
         rng = np.random.default_rng(settings.noise.seed)
         self.planner.prepare([len(scenario.obstacles)], scenario.vehicle.discs, warm=True)
 
         state = np.array([scenario.start.x, scenario.start.y, scenario.start.theta, scenario.start.v, scenario.start.phi])
         control = np.array([scenario.start.a, scenario.start.omega])
-        executed_states: list[FloatArray] = [state]
-        executed_controls: list[FloatArray] = []
+        # The executed motion, allocated once: its size is known from the start.
+        executed_states = np.empty((cycles_count * steps + 1, 5))
+        executed_controls = np.empty((cycles_count * steps, 2))
+        executed_states[0] = state
+        clearance = math.inf
+        nodes = np.arange(steps + 1, dtype=np.float64) * h
         # The cycle the last verified plan was made in, its trajectory and its solver's duals.
         last_plan: tuple[int, Trajectory, SolverDuals | None] | None = None
         cycles: list[Cycle] = []
@@ -228,33 +298,40 @@ class Replanner:
             else:
                 piece_controls = _brake(scenario, state, h, steps)
                 control = np.zeros(2)
-            # The vehicle makes the motion of the controls it executes, from where it is.
-            nodes = np.arange(steps + 1, dtype=np.float64) * h
+            # The vehicle makes the motion of the controls it executes, from where it is, and each
+            # period's motion is certified on its own: the least of those bounds bounds the run.
+            if scenario.obstacles:
+                clearance = min(clearance, certified_clearance(scenario, now + nodes, state, piece_controls))
             piece_states = replay(nodes, state, piece_controls, scenario.vehicle.wheelbase, nodes)[1:]
-            executed_states.extend(piece_states)
-            executed_controls.extend(piece_controls)
+            executed_states[cycle * steps + 1 : (cycle + 1) * steps + 1] = piece_states
+            executed_controls[cycle * steps : (cycle + 1) * steps] = piece_controls
             state = piece_states[-1]
-            cycles.append(
-                Cycle(
-                    now,
-                    "error" if result is None else result.status.value,
-                    result is not None and result.success and result.stage2.init == "warm",
-                    executed,
-                    0.0 if result is None else result.time_s,
-                    0 if result is None else result.stage2.iterations,
-                    result,
-                    error,
-                )
+            summary = Cycle(
+                now,
+                "error" if result is None else result.status.value,
+                result is not None and result.success and result.stage2.init == "warm",
+                executed,
+                0.0 if result is None else result.time_s,
+                0 if result is None else result.stage2.iterations,
+                result,
+                error,
             )
-        states, controls = np.array(executed_states), np.array(executed_controls)
-        t: FloatArray = np.arange(len(states), dtype=np.float64) * h
-        end = np.vstack([controls, [0.0, 0.0]])
-        x, y, theta, v, phi = states.T
+            if record is not None:
+                record.cycle(summary)
+                summary = replace(summary, plan=None)
+            cycles.append(summary)
+            if progress is not None:
+                progress(cycle + 1, cycles_count)
+        t: FloatArray = np.arange(len(executed_states), dtype=np.float64) * h
+        end = np.vstack([executed_controls, [0.0, 0.0]])
+        x, y, theta, v, phi = executed_states.T
         trajectory = Trajectory(
             t, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=scenario.vehicle.wheelbase, scheme="exact", substeps=0
         )
-        clearance = certified_clearance(scenario, t, states[0], controls) if scenario.obstacles else None
-        return Simulation(tuple(cycles), trajectory, clearance)
+        simulation = Simulation(tuple(cycles), trajectory, clearance if scenario.obstacles else None)
+        if record is not None:
+            record.finish(simulation)
+        return simulation
 
 
 def _cycle_scenario(scenario: Scenario, now: float, state: FloatArray, control: FloatArray, drift: FloatArray) -> Scenario:

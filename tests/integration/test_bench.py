@@ -18,6 +18,7 @@ import pytest
 
 from fsto import bench
 from fsto.cli import main
+from fsto.progress import Progress
 
 PLAN = bench.BenchPlan(cases=3, obstacles=(1, 6), seed=5)
 
@@ -230,11 +231,11 @@ def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:
 
 def test_progress_line_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     stream = io.StringIO()
-    progress = bench.Progress(stream, force=True)
+    progress = Progress(stream=stream, force=True)
     progress(0, 3)
     progress(3, 3)
     assert "3/3 cases" in stream.getvalue() and stream.getvalue().endswith("\n")
-    assert bench.Progress(io.StringIO()).enabled is False
+    assert Progress(stream=io.StringIO()).enabled is False
     table = tmp_path / "table.md"
     code = main(
         ["bench", "--cases", "1", "--obstacles", "2", "--workers", "1", "--results", str(tmp_path / "r.jsonl"), "--table", str(table)]

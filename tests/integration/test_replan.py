@@ -14,6 +14,7 @@ from fsto import (
     InvalidInputError,
     MapBounds,
     Obstacle,
+    OutputError,
     PredictionNoise,
     Replanner,
     ReplanSettings,
@@ -95,3 +96,38 @@ def test_simulate_command_writes_a_run_that_show_animates(tmp_path: Path, capsys
     with Image.open(gif) as animation:
         assert animation.n_frames == 61
     assert png.stat().st_size > 10_000
+
+
+def test_a_run_with_a_record_streams_the_same_document_and_keeps_no_plans(tmp_path: Path) -> None:
+    scenario = table2_case(4, seed=1)
+    settings = ReplanSettings(period=4.0, duration=16.0)
+    kept = Replanner(replan=settings).run(scenario)
+    record = tmp_path / "simulation.json"
+    ticks: list[tuple[int, int]] = []
+    streamed = Replanner(replan=settings).run(scenario, record=record, progress=lambda done, total: ticks.append((done, total)))
+    assert ticks == [(1, 4), (2, 4), (3, 4), (4, 4)]
+    assert all(c.plan is None for c in streamed.cycles) and all(c.plan is not None for c in kept.cycles)
+    assert streamed.executed == kept.executed and streamed.certified_clearance == kept.certified_clearance
+    saved = tmp_path / "saved.json"
+    kept.save(saved)
+    assert json.loads(saved.read_text()) == kept.to_dict()
+    written = json.loads(record.read_text())
+    # The two runs differ only in their timings.
+    assert {k: v for k, v in written.items() if k != "cycles"} == {k: v for k, v in kept.to_dict().items() if k != "cycles"}
+    assert [(c["plan"]["status"], c["iterations"], c["plan"]["trajectory"]) for c in written["cycles"]] == [
+        (c.status, c.iterations, c.plan.to_dict()["trajectory"]) for c in kept.cycles if c.plan is not None
+    ]
+    # The record is checked before the run and never replaces a file unless asked to.
+    with pytest.raises(OutputError, match="exists"):
+        Replanner(replan=settings).run(scenario, record=record, overwrite=False)
+
+
+def test_run_length_is_bounded_before_the_first_plan(tmp_path: Path) -> None:
+    scenario = table2_case(1, seed=0)
+    with pytest.raises(InvalidInputError, match=r"20001 cycles, more than the 10000 a run keeps in memory; give it a record file"):
+        Replanner(replan=ReplanSettings(period=0.5, duration=10_000.5)).run(scenario)
+    with pytest.raises(InvalidInputError, match=r"2000000 cycles, more than the 1000000 a run streams"):
+        Replanner(replan=ReplanSettings(period=0.5, duration=1e6)).run(scenario, record=tmp_path / "run.json")
+    with pytest.raises(InvalidInputError, match=r"ReplanSettings.period: 80 s is longer than the horizon of 40 s"):
+        Replanner(replan=ReplanSettings(period=80.0)).run(scenario)
+    assert not (tmp_path / "run.json").exists()
