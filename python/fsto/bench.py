@@ -425,11 +425,13 @@ def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | No
         # A nanny sets its pre-spawn environment (MALLOC_TRIM_THRESHOLD_=65536 and one BLAS thread
         # by default) in its own process, which here is the bench's, and in its worker, where glibc
         # then returns memory on nearly every free. The local workers get the process executor's
-        # environment instead, and the bench's process keeps its own.
+        # environment instead, and the bench's process keeps its own. Their event loops also keep
+        # quiet: the sampling profiler and the 20 ms tick take the GIL from the planning thread,
+        # and on a machine with a worker per core every such wake-up delays a plan.
         dask: Any = importlib.import_module("dask")
         environment = dict(os.environ)
         try:
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": {}}):
+            with dask.config.set(LOCAL_WORKER_CONFIG):
                 cluster = distributed.LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
                 )
@@ -439,13 +441,34 @@ def _dask_records(todo: list[tuple[int, int]], workers: int, scheduler: str | No
     client = distributed.Client(scheduler or cluster)
     try:
         client.run(warm_up, sorted({n for n, _ in todo}), pipeline)
-        futures = client.map(run_case, [n for n, _ in todo], [s for _, s in todo], [pipeline] * len(todo), pure=False)
+        # Tasks of a few cases each: a task costs the scheduler about a millisecond, a case tens.
+        size = max(1, min(TASK_CASES, len(todo) // (4 * max(1, workers))))
+        chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+        futures = client.map(run_cases, chunks, [pipeline] * len(chunks), pure=False)
         for future in distributed.as_completed(futures):
-            yield future.result()
+            yield from future.result()
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+# The most cases one Dask task runs.
+TASK_CASES = 8
+# The local cluster's workers: the process executor's environment, and no periodic work that
+# competes with the plans for the GIL (the dashboard's profiles, event-loop ticks, monitors).
+LOCAL_WORKER_CONFIG: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ": {},
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+def run_cases(keys: list[tuple[int, int]], pipeline: Pipeline = FSTO) -> list[dict[str, Any]]:
+    """The records of several cases (one Dask task)."""
+    return [run_case(n, seed, pipeline) for n, seed in keys]
 
 
 # --- the table -------------------------------------------------------------------------------
