@@ -31,7 +31,7 @@ from fsto.model import (
 from fsto.ocp import OcpSettings
 from fsto.planner import Planner, PlannerSettings, plan
 from fsto.replan import Cycle, PredictionNoise, Replanner, ReplanSettings, Simulation
-from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage1Status, Stage2Report, Stage2Status, Trajectory
+from fsto.result import GoalReport, Path, PlanResult, PlanStatus, Stage1Report, Stage1Status, Stage2Report, Stage2Status, Trajectory
 from fsto.rough import SearchSettings
 from fsto.verify import Tolerances, Verification, verify
 
@@ -42,6 +42,7 @@ __all__ = [
     "ConstantVelocity",
     "Cycle",
     "FstoError",
+    "GoalReport",
     "Grid",
     "GridTooLargeError",
     "InvalidInputError",

@@ -36,7 +36,7 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_
     7,
     8,
 )
-EXIT_OUTPUT, EXIT_INTERRUPTED = 9, 130
+EXIT_OUTPUT, EXIT_GOAL_NOT_REACHED, EXIT_INTERRUPTED = 9, 10, 130
 T = TypeVar("T")
 EXIT_CODES = {
     PlanStatus.SUCCESS: EXIT_OK,
@@ -45,6 +45,7 @@ EXIT_CODES = {
     PlanStatus.VERIFICATION_FAILED: EXIT_VERIFICATION_FAILED,
     PlanStatus.DEADLINE: EXIT_DEADLINE,
     PlanStatus.INFEASIBLE: EXIT_INFEASIBLE,
+    PlanStatus.GOAL_NOT_REACHED: EXIT_GOAL_NOT_REACHED,
 }
 EXIT_HELP = """exit codes:
   0  success (verified)
@@ -56,6 +57,7 @@ EXIT_HELP = """exit codes:
   7  simulate: the executed motion came closer to an obstacle than allowed (not safe)
   8  Stage 2 is infeasible: no motion from the start can meet some constraint (proved, no solve)
   9  an output could not be written (the message says where the result was kept)
+ 10  a verified trajectory that ends farther from the goal than --goal-tolerance
 130  interrupted (Ctrl-C)
 
 outputs: --output DIR is a folder in every command; file options (--result, --plot, --image,
@@ -78,7 +80,18 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     if result.trajectory is not None:
         end = result.trajectory
         gap = math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y)
-        outside = "" if scenario.map.contains(scenario.goal.x, scenario.goal.y) else " (the goal lies outside the map)"
+        goal_pose = scenario.goal
+        offset = scenario.vehicle.centre_offset
+        centre = (goal_pose.x + offset * math.cos(goal_pose.theta), goal_pose.y + offset * math.sin(goal_pose.theta))
+        if not scenario.map.contains(goal_pose.x, goal_pose.y):
+            outside = " (the goal lies outside the map)"
+        elif not scenario.map.contains(*centre):
+            outside = " (at the goal the body's centre would lie outside the map, where it may not go)"
+        else:
+            outside = ""
+        goal = result.goal
+        if goal is not None and goal.tolerance is not None:
+            outside += f", {'within' if goal.reached else 'farther than'} the {goal.tolerance:g} m goal tolerance"
         lines.append(f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}), {gap:.2f} m from the goal{outside}, cost {s2.cost:.3f}")
     check = result.verification
     if check is not None:
@@ -167,7 +180,7 @@ def _demo(args: argparse.Namespace) -> int:
         Outputs(args).folder(args.output, ["scenario.json", "result.json", *figures], "fsto plan --result FILE")
     scenario = paper_example(args.seed, args.obstacles)
     print(f"paper example (seed {args.seed}): {len(scenario.obstacles)} obstacles, 40 m x 10 m, t_f = 40 s")
-    result = Planner().plan(scenario)
+    result = Planner(PlannerSettings(goal_tolerance=args.goal_tolerance)).plan(scenario)
     print(describe(scenario, result))
     if args.output is not None:
         _save_result(result, args.output / "result.json", args.force)
@@ -190,7 +203,7 @@ def _plan(args: argparse.Namespace) -> int:
     scenario = Scenario.load(args.scenario)
     ocp = OcpSettings.paper(args.solver or "ipopt") if args.paper else OcpSettings(**({"solver": args.solver} if args.solver else {}))
     ocp = replace(ocp, terminal_safety=args.terminal_safety)
-    planner = Planner(PlannerSettings(ocp=ocp, init=args.init))
+    planner = Planner(PlannerSettings(ocp=ocp, init=args.init, goal_tolerance=args.goal_tolerance))
     if args.budget_ms is not None:
         planner.prepare([len(scenario.obstacles)], scenario.vehicle.discs)
     result = planner.plan(scenario, budget_s=None if args.budget_ms is None else args.budget_ms / 1e3)
@@ -311,6 +324,7 @@ def _argument(parse: Callable[[str], T], ok: Callable[[T], bool], expected: str)
 
 _positive_int = _argument(int, lambda count: count >= 1, "a whole number >= 1")
 _milliseconds = _argument(float, lambda ms: math.isfinite(ms) and 0 < ms <= 1e9, "a finite number of milliseconds > 0 (at most 1e9)")
+_metres = _argument(float, lambda m: math.isfinite(m) and 0 <= m <= 1e6, "a finite number of metres from 0 to 1e6")
 
 
 def _existing_file(text: str) -> Path:
@@ -392,9 +406,16 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0, help="seed of the obstacle draw (default 0)")
     demo.add_argument("--obstacles", type=int, default=3, help="number of obstacles (default 3)")
     demo.add_argument("--output", type=Path, default=None, metavar="DIR", help="folder for scenario.json, result.json and the figures")
+    plan = command("plan", "plan a scenario file")
+    for planning in (demo, plan):
+        planning.add_argument(
+            "--goal-tolerance",
+            type=_metres,
+            metavar="METRES",
+            help="a verified plan that ends farther from the goal is goal_not_reached (exit 10); default: success without arrival",
+        )
     demo.set_defaults(run=_demo)
 
-    plan = command("plan", "plan a scenario file")
     plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
     plan.add_argument("--output", type=Path, metavar="DIR", help="folder for result.json (fsto.result/2) and the figures")
     plan.add_argument("--result", type=Path, metavar="FILE", help="write the fsto.result/2 JSON to this file")

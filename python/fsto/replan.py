@@ -283,7 +283,7 @@ class Replanner:
                 result = self.planner.plan(world, budget_s=settings.budget_s, warm_start=guess)
             except FstoError as err:
                 error = str(err)
-            if result is not None and result.success and result.trajectory is not None:
+            if result is not None and result.verified and result.trajectory is not None:
                 last_plan, executed = (cycle, result.trajectory, result.duals), "plan"
             elif last_plan is not None and steps * (cycle - last_plan[0] + 1) <= elements:
                 executed = "previous"
@@ -309,7 +309,7 @@ class Replanner:
             summary = Cycle(
                 now,
                 "error" if result is None else result.status.value,
-                result is not None and result.success and result.stage2.init == "warm",
+                result is not None and result.verified and result.stage2.init == "warm",
                 executed,
                 0.0 if result is None else result.time_s,
                 0 if result is None else result.stage2.iterations,

@@ -8,6 +8,7 @@ callers who prefer one. Results round-trip through the ``fsto.result/2`` JSON do
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field, fields
 from enum import Enum
@@ -19,7 +20,7 @@ import numpy.typing as npt
 
 from fsto._core import SolverDuals
 from fsto.errors import InvalidInputError, PlanningFailedError, shown
-from fsto.model import FloatArray, arrays_equal
+from fsto.model import FloatArray, State, arrays_equal
 from fsto.motion import replay
 from fsto.verify import Verification
 
@@ -43,6 +44,9 @@ class PlanStatus(str, Enum):
     DEADLINE = "deadline"
     #: Proved before solving (:mod:`fsto.reach`): no plan can pass the verifier.
     INFEASIBLE = "infeasible"
+    #: A verified trajectory, drivable and clear at every instant, that ends farther from the goal
+    #: than ``PlannerSettings.goal_tolerance`` (only with that setting).
+    GOAL_NOT_REACHED = "goal_not_reached"
 
 
 class Stage1Status(str, Enum):
@@ -233,8 +237,48 @@ class Stage2Report:
 
 
 @dataclass(frozen=True)
+class GoalReport:
+    """Where the trajectory ends at t_f, against the goal. ``distance`` (m): the rear axle P's from
+    the goal's (x, y), which the terminal cost pulls it towards; ``centre_distance`` (m): the body's
+    centre G's from the goal pose's; ``heading_error`` (rad, within [-pi, pi]) and ``speed`` (m/s)
+    at t_f. ``tolerance``: ``PlannerSettings.goal_tolerance`` (None: not asked for), and
+    ``reached``: ``distance`` within it (None without a tolerance)."""
+
+    distance: float
+    centre_distance: float
+    heading_error: float
+    speed: float
+    tolerance: float | None = None
+
+    @property
+    def reached(self) -> bool | None:
+        return None if self.tolerance is None else self.distance <= self.tolerance
+
+    @classmethod
+    def of(cls, trajectory: Trajectory, goal: State, centre_offset: float, tolerance: float | None) -> GoalReport:
+        x, y, theta = float(trajectory.x[-1]), float(trajectory.y[-1]), float(trajectory.theta[-1])
+        gx, gy = x + centre_offset * math.cos(theta), y + centre_offset * math.sin(theta)
+        goal_gx, goal_gy = goal.x + centre_offset * math.cos(goal.theta), goal.y + centre_offset * math.sin(goal.theta)
+        return cls(
+            distance=math.hypot(x - goal.x, y - goal.y),
+            centre_distance=math.hypot(gx - goal_gx, gy - goal_gy),
+            heading_error=math.remainder(theta - goal.theta, math.tau),
+            speed=float(trajectory.v[-1]),
+            tolerance=tolerance,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**{f.name: getattr(self, f.name) for f in fields(self)}, "reached": self.reached}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GoalReport:
+        return cls(**{f.name: data[f.name] for f in fields(cls)})
+
+
+@dataclass(frozen=True)
 class PlanResult:
-    """``duals``: the Riccati solver's slacks and multipliers at the trajectory, which a replan
+    """``goal``: where the trajectory ends against the goal (None without a trajectory).
+    ``duals``: the Riccati solver's slacks and multipliers at the trajectory, which a replan
     shifted in time starts from (:class:`fsto.ocp.Guess`); not part of the JSON form."""
 
     status: PlanStatus
@@ -244,11 +288,23 @@ class PlanResult:
     verification: Verification | None = None
     time_s: float = 0.0
     cpu_s: float = 0.0
+    goal: GoalReport | None = None
     duals: SolverDuals | None = field(default=None, compare=False, repr=False)
 
     @property
     def success(self) -> bool:
         return self.status is PlanStatus.SUCCESS
+
+    @property
+    def verified(self) -> bool:
+        """The trajectory is a verified motion, whether or not it reaches the goal."""
+        return self.status in (PlanStatus.SUCCESS, PlanStatus.GOAL_NOT_REACHED)
+
+    @property
+    def reached_goal(self) -> bool | None:
+        """Whether the trajectory ends within ``PlannerSettings.goal_tolerance`` of the goal
+        (None without a tolerance or a trajectory)."""
+        return None if self.goal is None else self.goal.reached
 
     def raise_for_status(self) -> PlanResult:
         """Returns ``self`` on success, raises :class:`fsto.PlanningFailedError` otherwise."""
@@ -282,6 +338,7 @@ class PlanResult:
             "stage2": stage2,
             "trajectory": None,
             "verification": None if self.verification is None else self.verification.to_dict(),
+            "goal": None if self.goal is None else self.goal.to_dict(),
         }
         if self.trajectory is not None:
             data["trajectory"] = self.trajectory_dict(self.trajectory)
@@ -319,6 +376,7 @@ class PlanResult:
         stage2 = dict(data["stage2"])
         trajectory = data.get("trajectory")
         verification = data.get("verification")
+        goal = data.get("goal")
         return cls(
             status=PlanStatus(data["status"]),
             stage1=Stage1Report(**stage1, path=None if path is None else Path(**path)),
@@ -327,6 +385,7 @@ class PlanResult:
             verification=None if verification is None else Verification.from_dict(verification),
             time_s=data["time_s"],
             cpu_s=data["cpu_s"],
+            goal=None if goal is None else GoalReport.from_dict(goal),
         )
 
     @classmethod

@@ -125,5 +125,23 @@ def test_show_draws_png_and_gif(demo_dir: Path, tmp_path: Path) -> None:
 
 def test_help_documents_the_exit_codes() -> None:
     run = subprocess.run([sys.executable, "-m", "fsto", "plan", "--help"], capture_output=True, text=True, check=True)
-    for line in ("3  Stage 1 found no path", "4  Stage 2", "5  the verifier"):
+    for line in ("3  Stage 1 found no path", "4  Stage 2", "5  the verifier", "10  a verified trajectory that ends farther"):
         assert line in run.stdout
+
+
+def test_a_plan_that_ends_short_of_the_goal_tolerance_has_its_own_status_and_code(
+    demo_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scenario_file = str(demo_dir / "scenario.json")
+    capsys.readouterr()
+    # The demo's goal is at the map's edge, where the body's centre may not go: it ends about 3 m short.
+    assert main(["plan", scenario_file, "--goal-tolerance", "1"]) == EXIT_CODES[PlanStatus.GOAL_NOT_REACHED] == 10
+    out = capsys.readouterr().out
+    assert "status: goal_not_reached" in out and "verifier: passed" in out
+    assert "m from the goal (at the goal the body's centre would lie outside the map, where it may not go), farther than the 1 m" in out
+    assert main(["plan", scenario_file, "--goal-tolerance", "5"]) == 0
+    assert "within the 5 m goal tolerance" in capsys.readouterr().out
+    for bad in ("-1", "nan", "inf"):
+        with pytest.raises(SystemExit):
+            main(["plan", scenario_file, "--goal-tolerance", bad])
+        assert "expected a finite number of metres from 0 to 1e6" in capsys.readouterr().err

@@ -160,6 +160,32 @@ def test_result_round_trips_through_json() -> None:
         PlanResult.from_dict({"format": "something else"})
 
 
+def test_the_result_says_where_the_plan_ends_against_the_goal_and_the_tolerance_judges_it() -> None:
+    scenario = table2_case(4, seed=3)
+    relaxed = FSTO.plan(scenario)
+    assert relaxed.success and relaxed.goal is not None and relaxed.reached_goal is None
+    end, goal, offset = relaxed.trajectory.states[-1], scenario.goal, scenario.vehicle.centre_offset  # type: ignore[union-attr]
+    assert relaxed.goal.distance == pytest.approx(math.hypot(end[0] - goal.x, end[1] - goal.y), abs=1e-12)
+    centre = end[:2] + offset * np.array([math.cos(end[2]), math.sin(end[2])])
+    assert relaxed.goal.centre_distance == pytest.approx(math.hypot(centre[0] - goal.x - offset, centre[1] - goal.y), abs=1e-12)
+    assert relaxed.goal.speed == pytest.approx(end[3]) and abs(relaxed.goal.heading_error) <= math.pi
+    short, generous = relaxed.goal.distance / 2, relaxed.goal.distance * 2
+    strict = Planner(PlannerSettings(goal_tolerance=short)).plan(scenario)
+    # The same verified motion, judged against the tolerance: drivable, yet not arrived.
+    assert strict.status is PlanStatus.GOAL_NOT_REACHED and not strict.success and strict.verified and strict.reached_goal is False
+    assert strict.verification is not None and strict.verification.passed and strict.trajectory == relaxed.trajectory
+    assert json.loads(strict.to_json())["goal"]["reached"] is False and PlanResult.from_json(strict.to_json()) == strict
+    with pytest.raises(fsto.PlanningFailedError, match="goal_not_reached"):
+        strict.raise_for_status()
+    assert Planner(PlannerSettings(goal_tolerance=generous)).plan(scenario).reached_goal is True
+    # A plan that fails keeps its own status whatever the tolerance.
+    blocked = replace(scenario, obstacles=(Obstacle(3.0, ConstantVelocity((1.0, 5.0))),))
+    assert Planner(PlannerSettings(goal_tolerance=0.0)).plan(blocked).status is not PlanStatus.GOAL_NOT_REACHED
+    for bad in (-1.0, math.nan, "1"):
+        with pytest.raises(fsto.InvalidInputError, match=r"PlannerSettings\.goal_tolerance: must be None or metres"):
+            PlannerSettings(goal_tolerance=bad)  # type: ignore[arg-type]
+
+
 def test_solvers_are_built_once_per_shape_and_both_solvers_work() -> None:
     planner = Planner(PlannerSettings(ocp=OcpSettings(solver="ipopt")))
     first, second = table2_case(3, 1), table2_case(3, 2)

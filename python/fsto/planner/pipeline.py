@@ -22,7 +22,7 @@ from fsto.planner.pool import SolverPool
 from fsto.planner.strategy import Attempt, PlannerSettings, Rough, When
 from fsto.planner.watchdog import stall_limit, watched_solve
 from fsto.reach import first_conflict
-from fsto.result import Path, PlanResult, PlanStatus, Stage1Report, Stage1Status, Stage2Report, Stage2Status, Trajectory
+from fsto.result import GoalReport, Path, PlanResult, PlanStatus, Stage1Report, Stage1Status, Stage2Report, Stage2Status, Trajectory
 from fsto.rough import Blocked, SearchSettings, plan_rough, start_hold_layers, start_wait_layers
 from fsto.scenarios import table2_case
 from fsto.verify import verify
@@ -153,7 +153,13 @@ class Planner:
                 )
         clock = _Clock()
         run = _Run(self, scenario, clock, None if budget_s is None else clock.wall + budget_s, warm_start)
-        return run.execute(self.settings.strategy(warm=warm_start is not None))
+        result = run.execute(self.settings.strategy(warm=warm_start is not None))
+        if result.trajectory is None:
+            return result
+        tolerance = self.settings.goal_tolerance
+        goal = GoalReport.of(result.trajectory, scenario.goal, scenario.vehicle.centre_offset, tolerance)
+        status = PlanStatus.GOAL_NOT_REACHED if result.success and goal.reached is False else result.status
+        return replace(result, status=status, goal=goal)
 
 
 @dataclass

@@ -102,6 +102,9 @@ class PlannerSettings:
     ("forward", "omni"). ``retry_elements``: element counts NE to retry Stage 2 on, with the first
     solver alone, from the first rough path (plans without a budget only). ``retry_hold``: last,
     hold at the start through an obstacle that reaches it, on NE and on each of ``retry_elements``.
+    ``goal_tolerance`` (m): with a value, a verified plan whose rear axle ends farther than this
+    from the goal is ``goal_not_reached`` instead of ``success``; None (the default) keeps the
+    paper's relaxed goal, where success means a verified trajectory over t_f, not arrival.
     """
 
     search: SearchSettings = field(default_factory=SearchSettings)
@@ -111,8 +114,14 @@ class PlannerSettings:
     retry_moves: tuple[Literal["forward", "omni"], ...] = ("omni",)
     retry_elements: tuple[int, ...] = (160,)
     retry_hold: bool = True
+    goal_tolerance: float | None = None
 
     def __post_init__(self) -> None:
+        _check(
+            "goal_tolerance",
+            self.goal_tolerance is None or (is_number(self.goal_tolerance) and 0 <= self.goal_tolerance <= LARGEST),
+            f"must be None or metres from 0 to {LARGEST:g}, got {shown(self.goal_tolerance)}",
+        )
         _check("init", self.init in ("search", "straight"), f"must be 'search' or 'straight', got {shown(self.init)}")
         _check(
             "retry_waits",
