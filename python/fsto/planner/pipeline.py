@@ -29,6 +29,8 @@ from fsto.verify import verify
 
 # Plan outcomes that another attempt may turn into a verified trajectory.
 _STAGE2_FAILURES = (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED)
+# Searches that left the start and found no way on, which other moves may find.
+_NO_PATH = (Stage1Status.NO_PATH, Stage1Status.EXPANSION_LIMIT)
 # Room kept for the verifier and the result after the solver returns, out of a budget.
 VERIFY_RESERVE_S = 0.002
 
@@ -193,7 +195,12 @@ class _Run:
                 continue
             assert result is not None
             failed = result.status in _STAGE2_FAILURES
-            applies = (failed and not blocked) if attempt.when is When.STAGE2_FAILED else (failed or blocked)
+            if attempt.when is When.STAGE2_FAILED:
+                applies = failed and not blocked
+            elif attempt.when is When.STAGE2_FAILED_OR_NO_PATH:
+                applies = (failed and not blocked) or result.stage1.status in _NO_PATH
+            else:
+                applies = failed or blocked
             if not applies or (attempt.unbudgeted and self.deadline is not None):
                 continue
             searches = attempt.searches

@@ -14,8 +14,9 @@ list, in order, with the reason for each:
    vehicle can pass, and the rough path is only a warm start.
 3. ``wait N s`` for each of ``retry_waits`` longer than the wait already tried: a vehicle at rest
    lags a path that leaves early, and the warm start then threads a gap it cannot reach in time.
-4. ``moves omni`` for each of ``retry_moves``: the paper's forward moves never turn back or step
-   aside in place, and a warm start that cannot may lead Stage 2 into an obstacle it cannot leave.
+4. ``moves omni`` for each of ``retry_moves``, also when Stage 1 found no path: forward moves
+   never turn back or step aside in place, so they may find no way past obstacles that come at the
+   vehicle, and a warm start that cannot may lead Stage 2 into an obstacle it cannot leave.
 5. ``N elements`` for each of ``retry_elements`` (plans without a budget only: their solvers have
    no iteration caps for deadlines): shorter elements need less room between the nodes.
 6. ``hold`` and ``hold on N elements`` (``retry_hold``; also from a start Stage 1 calls blocked):
@@ -36,7 +37,7 @@ from typing import Literal
 
 from fsto.errors import LARGEST, InvalidInputError, is_count, is_number, shown
 from fsto.ocp import MAX_ELEMENTS, OcpSettings
-from fsto.rough import SearchSettings
+from fsto.rough import MOVE_SETS, Moves, SearchSettings
 
 Init = Literal["search", "straight"]
 
@@ -50,6 +51,8 @@ class When(str, Enum):
     FIRST = "first"
     #: While the plan so far failed in Stage 2 (nlp_failed or verification_failed).
     STAGE2_FAILED = "stage2_failed"
+    #: While the plan so far failed in Stage 2, or Stage 1 found no path (from a start it left).
+    STAGE2_FAILED_OR_NO_PATH = "stage2_failed_or_no_path"
     #: While the plan so far failed in Stage 2, or Stage 1 called the start blocked.
     STAGE2_FAILED_OR_BLOCKED = "stage2_failed_or_blocked"
 
@@ -99,7 +102,7 @@ class PlannerSettings:
     from Stage 1's rough path) or "straight" (the paper's competitor: from the straight line from
     start to goal, Stage 1 skipped, no retries). ``retry_waits`` (s): start waits to retry with, each
     tried only when longer than the wait already tried. ``retry_moves``: move sets to retry with
-    ("forward", "omni"). ``retry_elements``: element counts NE to retry Stage 2 on, with the first
+    ("forward", "omni", "toward_goal"). ``retry_elements``: element counts NE to retry Stage 2 on, with the first
     solver alone, from the first rough path (plans without a budget only). ``retry_hold``: last,
     hold at the start through an obstacle that reaches it, on NE and on each of ``retry_elements``.
     ``goal_tolerance`` (m): with a value, a verified plan whose rear axle ends farther than this
@@ -111,7 +114,7 @@ class PlannerSettings:
     ocp: OcpSettings = field(default_factory=OcpSettings)
     init: Init = "search"
     retry_waits: tuple[float, ...] = (2.0, 4.0, 6.0, 8.0)
-    retry_moves: tuple[Literal["forward", "omni"], ...] = ("omni",)
+    retry_moves: tuple[Moves, ...] = ("omni",)
     retry_elements: tuple[int, ...] = (160,)
     retry_hold: bool = True
     goal_tolerance: float | None = None
@@ -130,8 +133,8 @@ class PlannerSettings:
         )
         _check(
             "retry_moves",
-            all(moves in ("forward", "omni") for moves in self.retry_moves),
-            f"must name move sets 'forward' or 'omni', got {shown(self.retry_moves)}",
+            all(moves in MOVE_SETS for moves in self.retry_moves),
+            f"must name move sets ({', '.join(repr(name) for name in MOVE_SETS)}), got {shown(self.retry_moves)}",
         )
         _check(
             "retry_elements",
@@ -142,10 +145,10 @@ class PlannerSettings:
     @classmethod
     def paper(cls, init: Init = "search") -> PlannerSettings:
         """The pipeline as published: Stage 1 tests the covering circle at the grid nodes' instants
-        only (``mode="point"``) and moves from t = 0, Stage 2 is :meth:`OcpSettings.paper`, and
-        nothing is retried."""
+        only (``mode="point"``) with the four forward moves along +x and moves from t = 0, Stage 2
+        is :meth:`OcpSettings.paper`, and nothing is retried."""
         return cls(
-            search=SearchSettings(mode="point", start_wait=0),
+            search=SearchSettings(mode="point", moves="forward", start_wait=0),
             ocp=OcpSettings.paper(),
             init=init,
             retry_waits=(),
@@ -174,7 +177,7 @@ class PlannerSettings:
         failed = When.STAGE2_FAILED
         attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
         attempts += [
-            Attempt(f"moves {moves}", failed, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
+            Attempt(f"moves {moves}", When.STAGE2_FAILED_OR_NO_PATH, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
             for moves in self.retry_moves
             if moves != search.moves
         ]
