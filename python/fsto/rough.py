@@ -23,6 +23,11 @@ from fsto._core import DEFAULT_GOAL_WEIGHT, DEFAULT_MAX_MEMORY_BYTES, Grid, Move
 from fsto.errors import StartBlockedError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario, State
 
+# Stage 1's move sets: the paper's forward moves along +x, the eight neighbours and waiting, and
+# the forward moves turned towards the goal.
+MOVE_SETS = ("forward", "omni", "toward_goal")
+Moves = Literal["forward", "omni", "toward_goal"]
+
 
 @dataclass(frozen=True)
 class SearchSettings:
@@ -41,6 +46,10 @@ class SearchSettings:
     aside, which no grid path expresses at a start on the map's edge: the planner's hold retry
     (:attr:`fsto.PlannerSettings.retry_hold`, with :func:`start_hold_layers`) turns it off.
 
+    ``moves``: "toward_goal" (the paper's four moves turned to the grid direction nearest the
+    start-to-goal direction; along +x the paper's own), "forward" (the paper's, along +x whatever
+    the goal) or "omni" (the eight neighbours and waiting).
+
     ``point_fallback``: when the swept search finds no path, the planner searches again with the
     paper's point test. The swept occupancy is conservative, so it blocks gaps the vehicle can
     still pass; a rough path is only Stage 2's warm start, and the verifier, not Stage 1, decides
@@ -50,7 +59,7 @@ class SearchSettings:
     dx: float = 1.0
     dy: float = 1.0
     dt: float = 1.0
-    moves: Literal["forward", "omni"] = "forward"
+    moves: Moves = "toward_goal"
     mode: Literal["swept", "point"] = "swept"
     goal_weight: float = DEFAULT_GOAL_WEIGHT
     samples_per_step: int = 2
@@ -68,7 +77,7 @@ class SearchSettings:
 
         for name in ("dx", "dy", "dt"):
             check(name, is_number(getattr(self, name)) and getattr(self, name) > 0, "a finite number > 0")
-        check("moves", self.moves in ("forward", "omni"), "'forward' or 'omni'")
+        check("moves", self.moves in MOVE_SETS, " or ".join(repr(name) for name in MOVE_SETS))
         check("mode", self.mode in ("swept", "point"), "'swept' or 'point'")
         check("goal_weight", is_number(self.goal_weight) and self.goal_weight >= 0, "a finite number >= 0")
         check("samples_per_step", is_count(self.samples_per_step, 1), "an integer >= 1")
@@ -80,8 +89,32 @@ class SearchSettings:
         for name in ("check_wait", "point_fallback"):
             check(name, isinstance(getattr(self, name), bool), "True or False")
 
-    def move_set(self) -> MoveSet:
-        return MoveSet.forward() if self.moves == "forward" else MoveSet.omni()
+    def move_set(self, toward: tuple[float, float] = (1.0, 0.0)) -> MoveSet:
+        """The moves; ``toward`` (a vector from the start to the goal) turns "toward_goal"."""
+        if self.moves == "forward":
+            return MoveSet.forward()
+        if self.moves == "omni":
+            return MoveSet.omni()
+        return toward_goal_moves(*toward)
+
+
+# The eight grid directions, counter-clockwise from +x.
+_DIRECTIONS = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+
+
+def toward_goal_moves(dx: float, dy: float) -> MoveSet:
+    """The paper's forward moves turned to the grid direction nearest (dx, dy): straight on, the
+    two directions 45 degrees either side, and waiting, in the paper's order. Along +x they are the
+    paper's own moves; a zero vector counts as +x."""
+    octant = round(math.atan2(dy, dx) / (math.pi / 4)) % 8 if (dx or dy) else 0
+    ahead, right, left = _DIRECTIONS[octant], _DIRECTIONS[(octant - 1) % 8], _DIRECTIONS[(octant + 1) % 8]
+    return MoveSet([right, left, ahead, (0, 0)])
+
+
+def scenario_moves(scenario: Scenario, settings: SearchSettings) -> MoveSet:
+    """The moves of a search of ``scenario``: ``settings.move_set`` turned towards its goal."""
+    start, goal = searched_point(scenario, settings, scenario.start), searched_point(scenario, settings, scenario.goal)
+    return settings.move_set((goal[0] - start[0], goal[1] - start[1]))
 
 
 @dataclass(frozen=True)
@@ -236,7 +269,7 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
         still = np.broadcast_to(here, (1, len(waiting), 2))
         if clearance_bounds(scenario, waiting, still, inflation, positions[:, : len(waiting)])[0] < 0.0:
             return Blocked(f"an obstacle reaches the vehicle waiting at the start before t = {until:g} s")
-    offsets = np.array([[di * grid.dx, dj * grid.dy] for di, dj in settings.move_set().steps])
+    offsets = np.array([[di * grid.dx, dj * grid.dy] for di, dj in scenario_moves(scenario, settings).steps])
     centres = here + half[None, :, None] * offsets[:, None, :]
     bounds = clearance_bounds(scenario, leaving, centres, inflation, positions[:, len(waiting) :])
     allowed = [bool(ok) for ok in bounds >= 0.0]
@@ -260,7 +293,7 @@ def occupancy_of(
         radii,
         ego_radius=scenario.vehicle.radius,
         ego_offset=scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0,
-        moves=settings.move_set(),
+        moves=scenario_moves(scenario, settings),
         mode=settings.mode,
         reachable_from=reachable_from,
     )
@@ -302,7 +335,7 @@ def plan_rough(scenario: Scenario, settings: SearchSettings = SearchSettings(), 
         try:
             result = search(
                 occupancy,
-                settings.move_set(),
+                scenario_moves(scenario, settings),
                 start,
                 goal,
                 goal_weight=settings.goal_weight,

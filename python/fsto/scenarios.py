@@ -49,3 +49,45 @@ def table2_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None, mot
 def paper_example(seed: int = 0, n_obstacles: int = 3) -> Scenario:
     """The Section V.A example: 40 m x 10 m, t_f = 40 s, three obstacles on random cubic Béziers."""
     return table2_case(n_obstacles, seed)
+
+
+SQUARE_SIZE = 40.0
+# How long no obstacle of the any-direction family comes near the start.
+EARLY_S = 5.0
+
+
+def any_direction_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None, size: float = SQUARE_SIZE) -> Scenario:
+    """A case of the any-direction family: a ``size`` x ``size`` map, t_f = 40 s, a start anywhere
+    at least 5 m from the edges with any heading, and a goal likewise at least 15 m from the start,
+    among Table II's obstacles spread over the square.
+
+    Draws, in order: the start's x, y (uniform in [5, size - 5]) and heading (uniform in
+    [-pi, pi)), the goal's x, y until it lies 15 m or more from the start, then each obstacle as in
+    :func:`table2_case` (four Bézier control points uniform over the map, then a radius uniform in
+    [0.5, 1.0] m), drawn again while its circle comes within 1 m of the vehicle at rest at the
+    start in the first ``EARLY_S`` seconds: from a start in the open, unlike Table II's at the map's
+    edge, many obstacles cross the start, and one that arrives before the vehicle can get away makes
+    a case no planner can solve. The goal's heading is the direction from the start to it."""
+    if n_obstacles < 0:
+        raise ValueError(f"n_obstacles must be >= 0, got {shown(n_obstacles)}")
+    vehicle = vehicle or Vehicle()
+    rng = np.random.default_rng(seed)
+    margin = 5.0
+    x, y = rng.uniform(margin, size - margin, size=2)
+    theta = float(rng.uniform(-math.pi, math.pi))
+    while True:
+        gx, gy = rng.uniform(margin, size - margin, size=2)
+        if math.hypot(gx - x, gy - y) >= 15.0:
+            break
+    start = State(float(x), float(y), theta)
+    goal = State(float(gx), float(gy), math.atan2(gy - y, gx - x))
+    centre = np.array([x, y]) + vehicle.centre_offset * np.array([math.cos(theta), math.sin(theta)])
+    obstacles: list[Obstacle] = []
+    early = np.linspace(0.0, EARLY_S, 51)
+    while len(obstacles) < n_obstacles:
+        points = rng.uniform((0.0, 0.0), (size, size), size=(4, 2))
+        radius = float(rng.uniform(0.5, 1.0))
+        path = Bezier(points, PAPER_HORIZON)
+        if np.linalg.norm(path.positions(early) - centre, axis=1).min() > vehicle.radius + radius + 1.0:
+            obstacles.append(Obstacle(radius, path))
+    return Scenario(MapBounds(0.0, size, 0.0, size), PAPER_HORIZON, start, goal, tuple(obstacles), vehicle)

@@ -4,15 +4,18 @@ the rough path."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from brute_force import centre_clearance
-from fsto import ConstantVelocity, Obstacle, SearchSettings, SearchStatus, StartBlockedError, State, Waypoints
+from fsto import ConstantVelocity, MoveSet, Obstacle, SearchSettings, SearchStatus, StartBlockedError, State, Waypoints
 from fsto.model import Scenario
-from fsto.rough import grid_of, rough_plan, searched_point, start_hold_layers, start_wait_layers
+from fsto.rough import grid_of, rough_plan, searched_point, start_hold_layers, start_wait_layers, toward_goal_moves
 from fsto.scenarios import paper_example, table2_case
 from regressions import REGRESSIONS
 
@@ -110,3 +113,35 @@ def test_rough_paths_are_clear_in_continuous_time(n_obstacles: int) -> None:
             found += 1
             assert path_clearance(scenario, plan.result.t, plan.result.x, plan.result.y) >= -1e-9, seed
     assert found >= 22
+
+
+@given(angle=st.floats(-math.pi, math.pi), length=st.floats(1e-3, 1e3))
+def test_toward_goal_moves_are_the_paper_moves_turned_to_the_nearest_grid_direction(angle: float, length: float) -> None:
+    dx, dy = length * math.cos(angle), length * math.sin(angle)
+    steps = toward_goal_moves(dx, dy).steps
+    assert len(steps) == 4 and steps[-1] == (0, 0)
+    ahead = steps[2]
+    # Straight on is the grid direction at the least angle from (dx, dy): within 22.5 degrees.
+    turn = math.remainder(math.atan2(ahead[1], ahead[0]) - angle, math.tau)
+    assert abs(turn) <= math.pi / 8 + 1e-9
+    # The other two lie 45 degrees either side of it, and the order is the paper's.
+    for side, sign in ((steps[0], -1), (steps[1], 1)):
+        assert math.remainder(math.atan2(side[1], side[0]) - math.atan2(ahead[1], ahead[0]), math.tau) == pytest.approx(sign * math.pi / 4)
+    assert max(abs(c) for step in steps for c in step) == 1
+
+
+def test_toward_goal_moves_along_x_are_the_paper_moves_and_search_plans_any_direction() -> None:
+    assert toward_goal_moves(40.0, 0.0).steps == MoveSet.forward().steps == toward_goal_moves(0.0, 0.0).steps
+    # On the Table II family the two searches are one and the same.
+    scenario = table2_case(6, seed=3)
+    forward = rough_plan(scenario, SearchSettings(moves="forward")).result
+    turned = rough_plan(scenario, SearchSettings(moves="toward_goal")).result
+    assert np.array_equal(forward.nodes, turned.nodes) and forward.cost == turned.cost
+    # A goal behind the vehicle, to the lower left: the forward moves can only wait, the turned ones get there.
+    behind = replace(scenario, start=State(30.0, 8.0), goal=State(5.0, 2.0), obstacles=())
+    settings = SearchSettings(moves="toward_goal")
+    path = rough_plan(behind, settings).result
+    goal = searched_point(behind, settings, behind.goal)
+    assert path.found and math.hypot(path.x[-1] - goal[0], path.y[-1] - goal[1]) <= 1.5
+    stuck = rough_plan(behind, SearchSettings(moves="forward")).result
+    assert stuck.x.min() >= searched_point(behind, settings, behind.start)[0] - 1e-9
