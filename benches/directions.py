@@ -73,7 +73,10 @@ def main() -> None:
         )
         rows = list(pool.map(run, *zip(*jobs), chunksize=4))
     print(f"any-direction family, {args.cases} cases per N_obs, seeds {args.seed}..{args.seed + args.cases - 1}\n")
-    print("| moves | N_obs | Stage 1 found | verified | distance closed | plan median ms | plan p99 ms | iterations median |")
+    print(
+        "| moves | N_obs | first search found | Stage 1 found | verified | distance closed "
+        "| plan median ms | plan p99 ms | iterations median |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for n in args.obstacles:
         for m in args.moves:

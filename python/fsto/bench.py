@@ -33,7 +33,7 @@ from fsto.errors import FstoError, shown
 from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, Trajectory
-from fsto.scenarios import table2_case
+from fsto.scenarios import FAMILIES
 from fsto.verify import Tolerances, braking_clearance
 
 METHODS = ("fsto", "straight")
@@ -65,14 +65,18 @@ class BenchError(FstoError):
 @dataclass(frozen=True)
 class Pipeline:
     """What a run plans with: fsto's settings or the paper's formulation
-    (``PlannerSettings.paper``), on the Table II cases with a footprint of ``discs`` discs
-    (:class:`fsto.Vehicle`), ``terminal_safety`` seconds of terminal safety, and obstacles that
-    take ``motion_scale`` horizons to travel their curves."""
+    (``PlannerSettings.paper``), on the cases of a ``family`` (:data:`fsto.scenarios.FAMILIES`:
+    Table II's, or goals in any direction) with a footprint of ``discs`` discs
+    (:class:`fsto.Vehicle`), ``terminal_safety`` seconds of terminal safety, obstacles that take
+    ``motion_scale`` horizons to travel their curves, and ``goal_tolerance``
+    (``PlannerSettings.goal_tolerance``: with it the records say which plans reached the goal)."""
 
     formulation: Literal["fsto", "paper"] = "fsto"
     discs: int = 1
     terminal_safety: float = 0.0
     motion_scale: float = 1.0
+    family: str = "table2"
+    goal_tolerance: float | None = None
 
     def __post_init__(self) -> None:
         # Checked here, before any worker starts, by the objects that own the rules.
@@ -80,6 +84,8 @@ class Pipeline:
         self.settings("search")
         if not (math.isfinite(self.motion_scale) and self.motion_scale > 0):
             raise ValueError(f"motion_scale must be a finite number > 0, got {shown(self.motion_scale)}")
+        if self.family not in FAMILIES:
+            raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {shown(self.family)}")
 
     @property
     def label(self) -> str:
@@ -91,14 +97,18 @@ class Pipeline:
             parts.append(f"terminal{self.terminal_safety:g}")
         if self.motion_scale != 1.0:
             parts.append(f"motion{self.motion_scale:g}")
+        if self.family != "table2":
+            parts.append(self.family.replace("_", ""))
+        if self.goal_tolerance is not None:
+            parts.append(f"goal{self.goal_tolerance:g}")
         return "-".join(parts)
 
     def settings(self, init: Literal["search", "straight"]) -> PlannerSettings:
         base = PlannerSettings.paper(init) if self.formulation == "paper" else PlannerSettings(init=init)
-        return replace(base, ocp=replace(base.ocp, terminal_safety=self.terminal_safety))
+        return replace(base, ocp=replace(base.ocp, terminal_safety=self.terminal_safety), goal_tolerance=self.goal_tolerance)
 
     def case(self, n_obstacles: int, seed: int) -> Scenario:
-        return table2_case(n_obstacles, seed, Vehicle(discs=self.discs), self.motion_scale)
+        return FAMILIES[self.family](n_obstacles, seed, Vehicle(discs=self.discs), self.motion_scale)
 
 
 FSTO = Pipeline()
@@ -146,7 +156,8 @@ def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float
     )
     return {
         "status": result.status.value,
-        "verified": result.success,
+        "verified": result.verified,
+        "reached_goal": result.reached_goal,
         "node_feasible": bool(node_feasible),
         "cpu_s": cpu_s,
         "wall_s": wall_s,
@@ -512,6 +523,9 @@ def summarize(records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
         # Older records lack the figure; a plan without obstacles cannot run into one.
         doomed = [f for f in verified if (f.get("braking_clearance") or 0.0) < 0.0]
         row["braking_unsafe"] = len(doomed) / max(len(verified), 1)
+        judged = [f["reached_goal"] for f in verified if f.get("reached_goal") is not None]
+        row["reached_goal"] = sum(judged) / len(judged) if judged else math.nan
+        row["final_distance"] = _stats(f["final_distance"] for f in verified)
         table[n] = row
     return table
 
@@ -575,10 +589,14 @@ def _ms(value: float) -> str:
     return "-" if math.isnan(value) else f"{1e3 * value:.1f}"
 
 
-def render(table: dict[int, dict[str, Any]], machine: str) -> str:
-    """Markdown: Table II with the paper's figure beside each of ours, then the extra figures."""
+def render(table: dict[int, dict[str, Any]], machine: str, family: str = "table2") -> str:
+    """Markdown: Table II with the paper's figure beside each of ours (on the Table II family;
+    ours alone on another), then the extra figures."""
+    paper_table = PAPER_TABLE2 if family == "table2" else {}
+    title = "Table II reproduced" if family == "table2" else f"Table II's figures on the {family} family"
+    cell = "Each cell: fsto / paper. " if family == "table2" else ""
     lines = [
-        f"Table II reproduced ({machine}). Each cell: fsto / paper. Times are CPU ms of the planning thread;",
+        f"{title} ({machine}). {cell}Times are CPU ms of the planning thread;",
         "Stage 2 success counts the cases where Stage 1 succeeded and is fsto's continuous-time verified success.",
         "",
         "| N_obs | cases | S1 success | S1 avg | S1 max | S1 p99 | S2 success | S2 avg | S2 max | S2 p99 "
@@ -586,7 +604,7 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, row in table.items():
-        paper = PAPER_TABLE2.get(n)
+        paper = paper_table.get(n)
         cells = [str(n), str(row["cases"])]
         for key, success, index in (
             ("stage1", "stage1_success", 0),
@@ -606,12 +624,14 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
         "plan() call with every retry), success counted two ways (node-only = the paper's",
         "test at the NLP nodes; verified = fsto's continuous-time verifier), and the ratio of FSTO's average time",
         "(Stage 1 + Stage 2) to the competitor's, the median cost (5) of FSTO's verified plans, and the share of those",
-        f"that end where braking at a_max runs into an obstacle within {BRAKING_CHECK_S:g} s after t_f (ends unsafe).",
+        f"that end where braking at a_max runs into an obstacle within {BRAKING_CHECK_S:g} s after t_f (ends unsafe);",
+        "of those, the median distance of P from the goal at t_f (m) and the share within the goal tolerance (reached).",
         "",
         "| N_obs | S1 median | S2 median | comp. median | S2 wall median | S2 wall p99 | plan wall median | plan wall p99 "
         "| comp. wall median "
-        "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time | S2 cost median | S2 ends unsafe |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| S2 node-only | S2 verified | comp. node-only | comp. verified | FSTO / comp. time | S2 cost median | S2 ends unsafe "
+        "| final distance median | reached goal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, row in table.items():
         lines.append(
@@ -634,6 +654,8 @@ def render(table: dict[int, dict[str, Any]], machine: str) -> str:
                     f"{row['ratio']:.2f}",
                     "-" if math.isnan(row["cost"]["median"]) else f"{row['cost']['median']:.2f}",
                     _pct(row["braking_unsafe"]),
+                    "-" if math.isnan(row["final_distance"]["median"]) else f"{row['final_distance']['median']:.2f}",
+                    "-" if math.isnan(row["reached_goal"]) else _pct(row["reached_goal"]),
                 ]
             )
             + " |"

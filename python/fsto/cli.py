@@ -24,7 +24,7 @@ from fsto.ocp import SOLVERS, OcpSettings
 from fsto.planner import Planner, PlannerSettings
 from fsto.progress import Progress
 from fsto.result import PlanResult, PlanStatus, Trajectory
-from fsto.scenarios import paper_example
+from fsto.scenarios import FAMILIES, paper_example
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE, EXIT_UNSAFE, EXIT_INFEASIBLE = (
     0,
@@ -351,7 +351,9 @@ def _bench(args: argparse.Namespace) -> int:
     from fsto import bench
 
     workers = args.workers or os.cpu_count() or 1
-    pipeline = bench.Pipeline("paper" if args.paper else "fsto", args.discs, args.terminal_safety, args.motion_scale)
+    pipeline = bench.Pipeline(
+        "paper" if args.paper else "fsto", args.discs, args.terminal_safety, args.motion_scale, args.family, args.goal_tolerance
+    )
     plan = bench.BenchPlan(args.cases, args.obstacles, args.seed, pipeline)
     default_results = Path(f"fsto-bench-{pipeline.label}-seed{args.seed}.jsonl")
     outputs = Outputs(args, args.against)
@@ -371,7 +373,7 @@ def _bench(args: argparse.Namespace) -> int:
     )
     began = time.perf_counter()
     records = bench.run(plan, results, workers=workers, executor=args.executor, scheduler=args.scheduler, progress=Progress())
-    text = bench.render(bench.summarize(records), bench.machine_description(workers) + f", {pipeline.label} pipeline")
+    text = bench.render(bench.summarize(records), bench.machine_description(workers) + f", {pipeline.label} pipeline", pipeline.family)
     if args.against is not None:
         text += "\n" + bench.compare(records, bench.read_results(args.against))
     print(text)
@@ -482,6 +484,12 @@ def parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--output", type=Path, metavar="DIR", help="folder for table.md and, without --results, the records")
     bench.add_argument("--table", type=Path, metavar="FILE", help="write the table (Markdown) to this file")
+    bench.add_argument(
+        "--family", choices=sorted(FAMILIES), default="table2", help="the seeded cases: Table II's (default) or goals in any direction"
+    )
+    bench.add_argument(
+        "--goal-tolerance", type=_metres, metavar="METRES", help="count the verified plans that end within this distance of the goal"
+    )
     bench.add_argument("--paper", action="store_true", help="run the paper's formulation (PlannerSettings.paper) instead of fsto's")
     bench.add_argument(
         "--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)"

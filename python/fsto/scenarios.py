@@ -4,6 +4,7 @@ only numpy's ``default_rng`` (PCG64) draws, in a fixed order."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -56,7 +57,9 @@ SQUARE_SIZE = 40.0
 EARLY_S = 5.0
 
 
-def any_direction_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None, size: float = SQUARE_SIZE) -> Scenario:
+def any_direction_case(
+    n_obstacles: int, seed: int, vehicle: Vehicle | None = None, motion_scale: float = 1.0, size: float = SQUARE_SIZE
+) -> Scenario:
     """A case of the any-direction family: a ``size`` x ``size`` map, t_f = 40 s, a start anywhere
     at least 5 m from the edges with any heading, and a goal likewise at least 15 m from the start,
     among Table II's obstacles spread over the square.
@@ -67,7 +70,8 @@ def any_direction_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = No
     [0.5, 1.0] m), drawn again while its circle comes within 1 m of the vehicle at rest at the
     start in the first ``EARLY_S`` seconds: from a start in the open, unlike Table II's at the map's
     edge, many obstacles cross the start, and one that arrives before the vehicle can get away makes
-    a case no planner can solve. The goal's heading is the direction from the start to it."""
+    a case no planner can solve. The goal's heading is the direction from the start to it.
+    ``motion_scale`` as in :func:`table2_case`."""
     if n_obstacles < 0:
         raise ValueError(f"n_obstacles must be >= 0, got {shown(n_obstacles)}")
     vehicle = vehicle or Vehicle()
@@ -87,7 +91,15 @@ def any_direction_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = No
     while len(obstacles) < n_obstacles:
         points = rng.uniform((0.0, 0.0), (size, size), size=(4, 2))
         radius = float(rng.uniform(0.5, 1.0))
-        path = Bezier(points, PAPER_HORIZON)
+        path = Bezier(points, PAPER_HORIZON * motion_scale)
         if np.linalg.norm(path.positions(early) - centre, axis=1).min() > vehicle.radius + radius + 1.0:
             obstacles.append(Obstacle(radius, path))
     return Scenario(MapBounds(0.0, size, 0.0, size), PAPER_HORIZON, start, goal, tuple(obstacles), vehicle)
+
+
+# The seeded case families the bench plans, by name: each maps (N_obs, seed, vehicle,
+# motion_scale) to a scenario.
+FAMILIES: dict[str, Callable[[int, int, Vehicle | None, float], Scenario]] = {
+    "table2": table2_case,
+    "any_direction": any_direction_case,
+}

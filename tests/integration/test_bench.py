@@ -19,6 +19,7 @@ import pytest
 from fsto import bench
 from fsto.cli import main
 from fsto.progress import Progress
+from fsto.scenarios import any_direction_case
 
 PLAN = bench.BenchPlan(cases=3, obstacles=(1, 6), seed=5)
 
@@ -213,6 +214,28 @@ def test_table_counts_success_both_ways_beside_the_paper() -> None:
     assert "66.7 % / 100.0 %" in text and "| 100.0 % | 66.7 % | 50.0 % | 50.0 % | 0.37 | 1.00 | 50.0 % |" in text
     # S2 wall median and p99 (the last Stage 2), then the whole plan's, then the competitor's.
     assert "| 3 | 1.0 | 10.0 | 30.0 | 10.0 | 10.0 | 13.0 | 13.0 | 30.0 |" in text
+    # The verified plans end 1 m from the goal; none was judged against a tolerance.
+    assert "| 50.0 % | 1.00 | - |" in text
+    records[0]["fsto"]["reached_goal"], records[2]["fsto"]["reached_goal"] = True, False  # type: ignore[index]
+    assert bench.summarize(records)[3]["reached_goal"] == 0.5
+    # Another family's table has no paper figures beside fsto's.
+    other = bench.render({3: row}, "test machine", family="any_direction")
+    assert other.startswith("Table II's figures on the any_direction family") and "/ 99.3 %" not in other and "| 3 | 4 | 75.0 % |" in other
+
+
+def test_a_family_with_a_goal_tolerance_runs_apart_and_records_arrival(tmp_path: Path) -> None:
+    pipeline = bench.Pipeline(family="any_direction", goal_tolerance=2.0)
+    assert pipeline.label == "fsto-anydirection-goal2"
+    results = tmp_path / "any.jsonl"
+    records = bench.run(bench.BenchPlan(cases=2, obstacles=(2,), seed=0, pipeline=pipeline), results, workers=1)
+    scenario = any_direction_case(2, 0)
+    assert [r["pipeline"] for r in records] == [pipeline.label] * 2
+    first = records[0]["fsto"]
+    assert first["verified"] and first["reached_goal"] == (first["final_distance"] <= 2.0)
+    assert first["status"] == ("success" if first["reached_goal"] else "goal_not_reached")
+    assert pipeline.case(2, 0) == scenario
+    with pytest.raises(ValueError, match="family must be one of table2, any_direction"):
+        bench.Pipeline(family="warehouse")
 
 
 def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:
