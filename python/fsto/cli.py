@@ -485,7 +485,10 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--output", type=Path, metavar="DIR", help="folder for table.md and, without --results, the records")
     bench.add_argument("--table", type=Path, metavar="FILE", help="write the table (Markdown) to this file")
     bench.add_argument(
-        "--family", choices=sorted(FAMILIES), default="table2", help="the seeded cases: Table II's (default) or goals in any direction"
+        "--family",
+        choices=sorted(FAMILIES),
+        default="table2",
+        help="the seeded cases: Table II's (default), goals in any direction, or a 100 m x 40 m map over 120 s",
     )
     bench.add_argument(
         "--goal-tolerance", type=_metres, metavar="METRES", help="count the verified plans that end within this distance of the goal"

@@ -97,9 +97,41 @@ def any_direction_case(
     return Scenario(MapBounds(0.0, size, 0.0, size), PAPER_HORIZON, start, goal, tuple(obstacles), vehicle)
 
 
+BIG_WIDTH, BIG_HEIGHT, BIG_HORIZON = 100.0, 40.0, 120.0
+
+
+def big_scene_case(
+    n_obstacles: int,
+    seed: int,
+    vehicle: Vehicle | None = None,
+    motion_scale: float = 1.0,
+    width: float = BIG_WIDTH,
+    height: float = BIG_HEIGHT,
+    horizon: float = BIG_HORIZON,
+) -> Scenario:
+    """Table II grown: a ``width`` x ``height`` map (100 m x 40 m by default), a ``horizon`` of
+    120 s, the start at the middle of the left edge facing +x and the goal at the middle of the
+    right edge, and obstacles drawn as in :func:`table2_case` over the whole map (each traverses
+    its Bézier in ``motion_scale`` horizons)."""
+    if n_obstacles < 0:
+        raise ValueError(f"n_obstacles must be >= 0, got {shown(n_obstacles)}")
+    vehicle = vehicle or Vehicle()
+    rng = np.random.default_rng(seed)
+    start, goal = State(0.0, height / 2), State(width, height / 2)
+    centre = np.array([start.x + vehicle.centre_offset, start.y])
+    obstacles: list[Obstacle] = []
+    while len(obstacles) < n_obstacles:
+        points = rng.uniform((0.0, 0.0), (width, height), size=(4, 2))
+        radius = float(rng.uniform(0.5, 1.0))
+        if np.linalg.norm(points[0] - centre) > vehicle.radius + radius:
+            obstacles.append(Obstacle(radius, Bezier(points, horizon * motion_scale)))
+    return Scenario(MapBounds(0.0, width, 0.0, height), horizon, start, goal, tuple(obstacles), vehicle)
+
+
 # The seeded case families the bench plans, by name: each maps (N_obs, seed, vehicle,
 # motion_scale) to a scenario.
 FAMILIES: dict[str, Callable[[int, int, Vehicle | None, float], Scenario]] = {
     "table2": table2_case,
     "any_direction": any_direction_case,
+    "big_scene": big_scene_case,
 }

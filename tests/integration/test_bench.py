@@ -234,8 +234,8 @@ def test_a_family_with_a_goal_tolerance_runs_apart_and_records_arrival(tmp_path:
     assert first["verified"] and first["reached_goal"] == (first["final_distance"] <= 2.0)
     assert first["status"] == ("success" if first["reached_goal"] else "goal_not_reached")
     assert pipeline.case(2, 0) == scenario
-    with pytest.raises(ValueError, match="family must be one of table2, any_direction"):
-        bench.Pipeline(family="warehouse")
+    with pytest.raises(ValueError, match="family must be one of table2, any_direction, big_scene"):
+        bench.Pipeline(family="warehouse")  # not yet a family
 
 
 def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:
