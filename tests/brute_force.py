@@ -81,3 +81,52 @@ def trajectory_clearance(scenario: Scenario, trajectory: Trajectory, step: float
     """:func:`motion_clearance` (or with ``body``, :func:`body_clearance`) of a trajectory's motion."""
     measure = body_clearance if body else motion_clearance
     return measure(scenario, trajectory.t, trajectory.states[0], trajectory.controls, step)
+
+
+def every_sample_clearance(
+    scenario: Scenario, times: FloatArray, states: FloatArray, bows: FloatArray, positions: FloatArray, breakpoints_sampled: bool = False
+) -> tuple[float, float, int, float]:
+    """fsto.verify.footprint_clearance without its screening: every sample of every obstacle
+    evaluated at once, the same figures from the same formulas."""
+    offsets, radius = scenario.vehicle.footprint()
+    obstacles = scenario.obstacles
+    radii = np.array([obstacle.radius for obstacle in obstacles])[:, None] + radius
+    steps = np.diff(times)
+    if breakpoints_sampled:
+        obstacle_bows = np.array([o.trajectory.acceleration_bound() for o in obstacles])[:, None] * (steps**2 / 8.0)[None, :]
+    else:
+        obstacle_bows = np.stack([o.trajectory.chord_errors(times[:-1], times[1:]) for o in obstacles])
+    # How far each offset can move over an interval: the disc's and the obstacle's travel.
+    obstacle_travel = np.array([o.trajectory.speed_bound() for o in obstacles])[:, None] * steps[None, :]
+    worst: tuple[float, float, int, float] | None = None
+    certified = np.inf
+    for offset, bow in zip(offsets, bows):
+        gx, gy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
+        rx, ry = gx[None, :] - positions[:, :, 0], gy[None, :] - positions[:, :, 1]
+        distance = np.sqrt(rx * rx + ry * ry)
+        nearest = np.argmin(distance, axis=1)
+        gaps = distance[np.arange(len(radii)), nearest] - radii[:, 0]
+        obstacle = int(np.argmin(gaps))
+        if worst is None or gaps[obstacle] < worst[0]:
+            worst = (float(gaps[obstacle]), float(times[nearest[obstacle]]), obstacle, 0.0)
+        # A chord's distance from the origin lies between its nearer end's distance and that less
+        # half its length: only the chords whose lower end could be the least need it exactly.
+        margin = bow[None, :] + obstacle_bows + radii
+        nearer = np.minimum(distance[:, :-1], distance[:, 1:]) - margin
+        travel = np.hypot(np.diff(gx), np.diff(gy))[None, :] + obstacle_travel
+        candidates = np.nonzero(nearer - travel / 2.0 <= nearer.min())
+        chords = segment_distance(rx[:, :-1][candidates], ry[:, :-1][candidates], rx[:, 1:][candidates], ry[:, 1:][candidates])
+        certified = min(certified, float((chords - margin[candidates]).min()))
+    assert worst is not None
+    return worst[0], worst[1], worst[2], float(certified)
+
+
+def segment_distance(x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> FloatArray:
+    """The distance from the origin of each chord from ``(x0, y0)`` to ``(x1, y1)``."""
+    dx, dy = x1 - x0, y1 - y0
+    length = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.clip(-(x0 * dx + y0 * dy) / length, 0.0, 1.0)
+    share = np.where(length > 0.0, share, 0.0)
+    distance: FloatArray = np.hypot(x0 + share * dx, y0 + share * dy)
+    return distance

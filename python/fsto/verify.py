@@ -33,6 +33,7 @@ from dataclasses import asdict, dataclass
 from typing import cast
 
 import numpy as np
+import numpy.typing as npt
 
 from fsto.errors import is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario
@@ -309,6 +310,12 @@ def certified_clearance(
     return footprint_clearance(scenario, times, motion, bows, scenario.obstacle_positions(times), breakpoints_sampled=True)[3]
 
 
+# Intervals per block of the clearance's screening, and the size (obstacles x samples) up to which
+# screening costs more than it saves: every sample is then evaluated at once.
+SCREEN_BLOCK = 64
+SCREEN_FROM = 50_000
+
+
 def footprint_clearance(
     scenario: Scenario, times: FloatArray, states: FloatArray, bows: FloatArray, positions: FloatArray, breakpoints_sampled: bool = False
 ) -> tuple[float, float, int, float]:
@@ -317,38 +324,123 @@ def footprint_clearance(
     intervals) of its chord between samples: the least sampled clearance, its time and obstacle,
     and the certified lower bound on the least clearance at every instant (see the module). With
     ``breakpoints_sampled``, every obstacle's breakpoints are among ``times``, so that each moves
-    smoothly between samples."""
+    smoothly between samples.
+
+    Most obstacles are far from the vehicle most of the time, so the samples are screened in
+    blocks of ``SCREEN_BLOCK`` intervals first: within a block, the disc and the obstacle stay
+    within a circle about their positions at the block's middle (the disc's from its samples, the
+    obstacle's from its speed bound), which bounds from below every figure of the block. Blocks are
+    then evaluated sample by sample in the order of their bounds, until no bound left is below the
+    least sampled clearance found: the figures are those of evaluating every sample. Small
+    problems (``SCREEN_FROM``) skip the screening."""
     offsets, radius = scenario.vehicle.footprint()
     obstacles = scenario.obstacles
-    radii = np.array([obstacle.radius for obstacle in obstacles])[:, None] + radius
+    radii = np.array([obstacle.radius for obstacle in obstacles]) + radius
     steps = np.diff(times)
+    intervals = len(steps)
     if breakpoints_sampled:
         obstacle_bows = np.array([o.trajectory.acceleration_bound() for o in obstacles])[:, None] * (steps**2 / 8.0)[None, :]
     else:
         obstacle_bows = np.stack([o.trajectory.chord_errors(times[:-1], times[1:]) for o in obstacles])
+    speeds = np.array([o.trajectory.speed_bound() for o in obstacles])
     # How far each offset can move over an interval: the disc's and the obstacle's travel.
-    obstacle_travel = np.array([o.trajectory.speed_bound() for o in obstacles])[:, None] * steps[None, :]
-    worst: tuple[float, float, int, float] | None = None
-    certified = np.inf
+    obstacle_travel = speeds[:, None] * steps[None, :]
+    least = _Least()
+    screened = len(radii) * len(times) > SCREEN_FROM
+    if screened:
+        # Block b holds the intervals [b B, (b + 1) B) and their samples; indices past the end
+        # repeat the last sample, a zero-length interval that lowers no figure.
+        first = np.arange(0, intervals, SCREEN_BLOCK)
+        block_samples = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK + 1)[None, :], intervals)
+        block_intervals = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK)[None, :], intervals - 1)
+        middle = block_samples[:, SCREEN_BLOCK // 2]
+        reach = np.abs(times[block_samples] - times[middle][:, None]).max(axis=1)
+        obstacle_reach = speeds[:, None] * reach[None, :] + np.maximum.reduceat(obstacle_bows, first, axis=1)
     for offset, bow in zip(offsets, bows):
         gx, gy = _disc_centre(states, offset)
-        rx, ry = gx[None, :] - positions[:, :, 0], gy[None, :] - positions[:, :, 1]
+        if not screened:
+            # One block of every sample, for every obstacle.
+            least.add(
+                np.arange(len(radii)), np.arange(len(times))[None, :], gx[None, :], gy[None, :], positions,
+                bow[None, :], obstacle_bows, obstacle_travel, radii[:, None],
+            )  # fmt: skip
+            least.end_disc(times)
+            continue
+        disc_reach = np.hypot(gx[block_samples] - gx[middle][:, None], gy[block_samples] - gy[middle][:, None]).max(axis=1)
+        disc_reach += np.maximum.reduceat(bow, first)
+        apart = np.hypot(gx[middle][None, :] - positions[:, middle, 0], gy[middle][None, :] - positions[:, middle, 1])
+        screen = (apart - disc_reach[None, :] - obstacle_reach - radii[:, None]).ravel()
+        order = np.argsort(screen, kind="stable")
+        bounds = screen[order]
+        done = 0
+        # The blocks whose bound is below the least sampled clearance so far, a batch at a time.
+        while done < len(order) and bounds[done] < least.threshold():
+            batch = max(len(radii), 2 * len(first))
+            end = min(done + batch, int(np.searchsorted(bounds, least.threshold(), side="left")))
+            obstacle, block = np.unravel_index(order[done:end], (len(radii), len(first)))
+            samples, spans, rows = block_samples[block], block_intervals[block], obstacle[:, None]
+            least.add(
+                obstacle, samples, gx[samples], gy[samples], positions[rows, samples],
+                bow[spans], obstacle_bows[rows, spans], obstacle_travel[rows, spans], radii[rows],
+            )  # fmt: skip
+            done = end
+        least.end_disc(times)
+    return least.sampled, least.time, least.obstacle, least.certified
+
+
+class _Least:
+    """The least sampled clearance, its time and obstacle, and the least certified bound, over the
+    blocks evaluated so far. As over every sample at once: within a disc, ties go to the lowest
+    obstacle and then the earliest sample (between blocks of a batch, to the first in the batch's
+    order: equal clearances at two instants or obstacles are the one case where a screened
+    evaluation may name another than the unscreened); a later disc replaces an earlier one's only
+    when less."""
+
+    def __init__(self) -> None:
+        self.sampled, self.time, self.obstacle, self.certified = math.inf, 0.0, 0, math.inf
+        # The current disc's least: (clearance, obstacle, sample).
+        self.disc: tuple[float, int, int] = (math.inf, 0, 0)
+
+    def threshold(self) -> float:
+        """A block whose bound is at least this holds no least figure."""
+        return min(self.sampled, self.disc[0])
+
+    def add(
+        self,
+        obstacle: npt.NDArray[np.intp],
+        samples: npt.NDArray[np.intp],
+        gx: FloatArray,
+        gy: FloatArray,
+        positions: FloatArray,
+        bow: FloatArray,
+        obstacle_bows: FloatArray,
+        obstacle_travel: FloatArray,
+        radii: FloatArray,
+    ) -> None:
+        """Evaluates blocks sample by sample, a row per block of ``obstacle``: the sample indices,
+        the disc's centre and the obstacle's ``positions`` at them (rows of one may serve all), the
+        bows and the obstacle's travel over their intervals, and the radii."""
+        rx, ry = gx - positions[..., 0], gy - positions[..., 1]
         distance = np.sqrt(rx * rx + ry * ry)
-        nearest = np.argmin(distance, axis=1)
-        gaps = distance[np.arange(len(radii)), nearest] - radii[:, 0]
-        obstacle = int(np.argmin(gaps))
-        if worst is None or gaps[obstacle] < worst[0]:
-            worst = (float(gaps[obstacle]), float(times[nearest[obstacle]]), obstacle, 0.0)
+        gaps = distance - radii
+        row, column = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
+        least = float(gaps[row, column])
+        if least <= self.disc[0]:
+            self.disc = min(self.disc, (least, int(obstacle[row]), int(np.broadcast_to(samples, gaps.shape)[row, column])))
         # A chord's distance from the origin lies between its nearer end's distance and that less
         # half its length: only the chords whose lower end could be the least need it exactly.
-        margin = bow[None, :] + obstacle_bows + radii
+        margin = bow + obstacle_bows + radii
         nearer = np.minimum(distance[:, :-1], distance[:, 1:]) - margin
-        travel = np.hypot(np.diff(gx), np.diff(gy))[None, :] + obstacle_travel
-        candidates = np.nonzero(nearer - travel / 2.0 <= nearer.min())
-        chords = _segment_distance(rx[:, :-1][candidates], ry[:, :-1][candidates], rx[:, 1:][candidates], ry[:, 1:][candidates])
-        certified = min(certified, float((chords - margin[candidates]).min()))
-    assert worst is not None
-    return worst[0], worst[1], worst[2], float(certified)
+        travel = np.hypot(np.diff(gx, axis=1), np.diff(gy, axis=1)) + obstacle_travel
+        candidates = np.nonzero(nearer - travel / 2.0 <= min(float(nearer.min()), self.certified))
+        if len(candidates[0]):
+            chords = _segment_distance(rx[:, :-1][candidates], ry[:, :-1][candidates], rx[:, 1:][candidates], ry[:, 1:][candidates])
+            self.certified = min(self.certified, float((chords - margin[candidates]).min()))
+
+    def end_disc(self, times: FloatArray) -> None:
+        if self.disc[0] < self.sampled:
+            self.sampled, self.obstacle, self.time = self.disc[0], self.disc[1], float(times[self.disc[2]])
+        self.disc = (math.inf, 0, 0)
 
 
 def _beyond(outside: FloatArray, bows: FloatArray) -> float:

@@ -6,15 +6,16 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from brute_force import exact_motion, motion_clearance
+from brute_force import every_sample_clearance, exact_motion, motion_clearance
 from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, Waypoints, verify
 from fsto.discretization import rollout
 from fsto.model import FloatArray
 from fsto.motion import disc_acceleration, replay, sample_times
-from fsto.verify import Tolerances
+from fsto.scenarios import table2_case
+from fsto.verify import Tolerances, disc_bows, footprint_clearance
 
 
 def straight_drive() -> tuple[Scenario, FloatArray, FloatArray, FloatArray]:
@@ -240,3 +241,37 @@ def test_sample_times_cover_every_element_finely_and_keep_the_nodes(steps: list[
     assert np.all(np.diff(times) > 0) and np.diff(times).max() <= sample_step * (1 + 1e-9)
     assert np.isin(t, times).all() and times[0] == t[0] and times[-1] == t[-1]
     assert t[-1] / 3 in times and t[-1] * 2 not in times and -1.0 not in times
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n_obstacles=st.integers(1, 40),
+    seed=st.integers(0, 2**32 - 1),
+    discs=st.integers(1, 3),
+    motion_scale=st.sampled_from([0.3, 1.0, 3.0]),
+    breakpoints_sampled=st.booleans(),
+)
+def test_the_screened_clearance_is_that_of_every_sample(
+    n_obstacles: int, seed: int, discs: int, motion_scale: float, breakpoints_sampled: bool
+) -> None:
+    # Table II's obstacles about a random drive of the vehicle: most blocks far, some touching.
+    scenario = table2_case(n_obstacles, seed % 10_000, Vehicle(discs=discs), motion_scale)
+    rng = np.random.default_rng(seed)
+    vehicle, elements = scenario.vehicle, 80
+    h = scenario.horizon / elements
+    controls, v, phi = [], 0.0, 0.0
+    for a, omega in rng.uniform(-1.0, 1.0, size=(elements, 2)):
+        a = float(np.clip(a * vehicle.a_max, (-vehicle.v_max - v) / h, (vehicle.v_max - v) / h))
+        omega = float(np.clip(omega * vehicle.omega_max, (-vehicle.phi_max - phi) / h, (vehicle.phi_max - phi) / h))
+        controls.append((a, omega))
+        v, phi = v + h * a, phi + h * omega
+    t = np.linspace(0.0, scenario.horizon, elements + 1)
+    breakpoints = np.concatenate([o.trajectory.breakpoints() for o in scenario.obstacles])
+    times = sample_times(t, Tolerances().sample_step, breakpoints if breakpoints_sampled else None)
+    control_array = np.array(controls)
+    motion = replay(t, np.array([0.0, 5.0, 0.0, 0.0, 0.0]), control_array, vehicle.wheelbase, times)
+    element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, elements - 1)
+    bows = disc_bows(scenario, motion, control_array[element], np.diff(times))
+    positions = scenario.obstacle_positions(times)
+    screened = footprint_clearance(scenario, times, motion, bows, positions, breakpoints_sampled)
+    assert screened == every_sample_clearance(scenario, times, motion, bows, positions, breakpoints_sampled)
