@@ -26,10 +26,11 @@ from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 
 from fsto._core import SolverDuals, Stage2Options, Stage2Problem
 from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
-from fsto.errors import LARGEST, InvalidInputError, SolverError, is_count, is_number, require, shown
+from fsto.errors import LARGEST, SMALLEST, InvalidInputError, SolverError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration
 
@@ -110,6 +111,13 @@ class OcpSettings:
     - ``fallback`` (solvers, default fatrop then IPOPT): tried in turn from the same warm start,
       with up to ``fallback_iterations`` (>= 1, default 1000) iterations, while none converged:
       IPOPT's adaptive barrier crosses the slow valleys the others stall in.
+    - ``screen_from`` (obstacles, >= 1, or None for never; default 20) and ``screen_margin`` (m,
+      > 0, default 5): with that many obstacles the Riccati solver keeps the rows of only those
+      that come within ``screen_margin`` of what their rows require of the warm start at some
+      node. An obstacle whose rows the solution then breaks or comes within half the margin of
+      rejoins, and the solve resumes from the solution, up to ``SCREEN_ROUNDS`` times, then runs
+      with every obstacle. A solution is one of the whole problem; the verifier checks every
+      obstacle anyway.
 
     Size:
 
@@ -140,6 +148,8 @@ class OcpSettings:
     terminal_samples: int = 21
     barrier_init: float = RICCATI_MU_INIT
     restart_barrier: float | None = RICCATI_RESTART_MU
+    screen_from: int | None = 20
+    screen_margin: float = 5.0
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, expected: str) -> None:
@@ -177,6 +187,8 @@ class OcpSettings:
             "None or a finite number > 0",
         )
         check("elastic_penalty", is_number(self.elastic_penalty) and self.elastic_penalty > 0, "a finite number > 0")
+        check("screen_from", self.screen_from is None or is_count(self.screen_from, 1), "None or an integer >= 1")
+        check("screen_margin", is_number(self.screen_margin) and SMALLEST <= self.screen_margin <= LARGEST, "metres > 0")
 
     def attempts(self) -> tuple[OcpSettings, ...]:
         """The solves a plan tries in turn: these settings, for the Riccati solver a restart from
@@ -585,6 +597,55 @@ class TrajectoryProblem:
         terminal_positions: FloatArray,
         terminal_distances: FloatArray,
     ) -> OcpSolution:
+        n_obs = len(scenario.obstacles)
+        # A warm start's duals are those of every obstacle's rows: such a solve keeps them all.
+        screened = settings.screen_from is not None and n_obs >= settings.screen_from and guess.duals is None
+        kept = np.ones(n_obs, dtype=bool)
+        if screened:
+            kept = _near(scenario, guess.states, positions, distances, terminal_positions, terminal_distances, settings.screen_margin)
+        states, controls, duals = guess.states, guess.controls, guess.duals
+        iterations, elapsed = 0, 0.0
+        for round_ in range(SCREEN_ROUNDS + 1 if screened else 1):
+            if round_ == SCREEN_ROUNDS:
+                kept[:] = True
+            solution = self._riccati_once(
+                scenario, settings, states, controls, duals, positions[kept], distances[:, kept], deadline,
+                terminal_positions[kept], terminal_distances[:, kept],
+            )  # fmt: skip
+            iterations += solution.iterations
+            elapsed += solution.time_s
+            if kept.all():
+                break
+            # Obstacles left out whose rows the solution breaks or nearly reaches join the next solve.
+            margin = settings.screen_margin / 2
+            near = _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, margin)
+            if not (near & ~kept).any() or (deadline is not None and time.perf_counter() >= deadline):
+                break
+            kept |= near
+            # A converged solution is near the next one; from one that is not, the guess is better.
+            if solution.converged:
+                states, controls = solution.states, solution.controls
+        return replace(
+            solution,
+            iterations=iterations,
+            time_s=elapsed,
+            # Duals of a subset of the rows cannot start a later solve of them all.
+            duals=solution.duals if kept.all() else None,
+        )
+
+    def _riccati_once(
+        self,
+        scenario: Scenario,
+        settings: OcpSettings,
+        states: FloatArray,
+        controls: FloatArray,
+        duals: tuple[SolverDuals, int] | None,
+        positions: FloatArray,
+        distances: FloatArray,
+        deadline: float | None,
+        terminal_positions: FloatArray,
+        terminal_distances: FloatArray,
+    ) -> OcpSolution:
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
         area = self._map_area(scenario, settings) if settings.keep_in_map else None
         problem = Stage2Problem(
@@ -613,9 +674,8 @@ class TrajectoryProblem:
             self.shape.max_iterations, self.shape.tolerance, WARM_MU_INIT if self.shape.warm else settings.barrier_init
         )
         started = time.perf_counter()
-        solution = problem.solve(
-            guess.states, guess.controls, options, time_limit_s=None if deadline is None else max(deadline - started, 0.0), warm=guess.duals
-        )
+        limit = None if deadline is None else max(deadline - started, 0.0)
+        solution = problem.solve(states, controls, options, time_limit_s=limit, warm=duals)
         elapsed = time.perf_counter() - started
         return OcpSolution(
             solution.status.solved,
@@ -660,6 +720,33 @@ class TrajectoryProblem:
                 "use more elements (OcpSettings.elements) or keep_in_map=False"
             )
         return bounds.x_min + inset, bounds.x_max - inset, bounds.y_min + inset, bounds.y_max - inset
+
+
+# How often a screened Riccati solve resumes with the obstacles its solution came near before it
+# runs with every obstacle.
+SCREEN_ROUNDS = 3
+
+
+def _near(
+    scenario: Scenario,
+    states: FloatArray,
+    positions: FloatArray,
+    distances: FloatArray,
+    terminal_positions: FloatArray,
+    terminal_distances: FloatArray,
+    margin: float,
+) -> npt.NDArray[np.bool_]:
+    """Which obstacles come within ``margin`` of what their rows require of the footprint discs of
+    ``states`` at some node, or of the last node at a terminal-safety sample."""
+    near = np.zeros(len(scenario.obstacles), dtype=bool)
+    for j, offset in enumerate(scenario.vehicle.footprint()[0]):
+        cx, cy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
+        gap = np.hypot(cx[None, :] - positions[..., 0], cy[None, :] - positions[..., 1]) - distances[j]
+        near |= (gap < margin).any(axis=1)
+        if terminal_positions.shape[1]:
+            end = np.hypot(cx[-1] - terminal_positions[..., 0], cy[-1] - terminal_positions[..., 1]) - terminal_distances[j]
+            near |= (end < margin).any(axis=1)
+    return near
 
 
 @functools.lru_cache(maxsize=64)

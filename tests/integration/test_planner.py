@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import threading
@@ -31,9 +32,9 @@ from fsto import (
 )
 from fsto.guess import guess_from_path
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, collision_row, node_times
+from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, _near, collision_row, node_times, required_distances
 from fsto.rough import rough_plan, start_hold_layers
-from fsto.scenarios import paper_example, table2_case
+from fsto.scenarios import big_scene_case, paper_example, table2_case
 from regressions import REGRESSIONS, planned
 
 FSTO = Planner()
@@ -456,3 +457,54 @@ def test_prepare_solves_once_with_each_solver_a_plan_without_budget_uses(monkeyp
     # happen here and not in a plan.
     assert planner.prepare([2]) == 9 and sorted(solved) == ["fatrop", "ipopt", "riccati", "riccati"]
     assert planner.prepare([2]) == 0 and len(solved) == 4
+
+
+@pytest.mark.parametrize("margin, elastic", [(5.0, False), (0.5, True)])
+def test_a_screened_solve_solves_the_whole_problem(margin: float, elastic: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    # 30 obstacles on the big scene: the Riccati solver keeps the rows of those near the warm
+    # start; with a small margin it keeps few at first and must take in, round by round, every
+    # obstacle its solution comes near. With hard rows (no elastic slack, which may relax a row
+    # within the margins the verifier does not need) every obstacle's rows hold.
+    kept: list[int] = []
+    once = TrajectoryProblem._riccati_once
+
+    def counted(self: TrajectoryProblem, scenario: Scenario, settings: OcpSettings, *rest: object) -> object:
+        kept.append(len(rest[3]))  # type: ignore[arg-type]
+        return once(self, scenario, settings, *rest)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(TrajectoryProblem, "_riccati_once", counted)
+    ocp = replace(OcpSettings(), screen_margin=margin, elastic=elastic)
+    screened, whole = Planner(PlannerSettings(ocp=ocp)), Planner(PlannerSettings(ocp=replace(ocp, screen_from=None)))
+    for seed in range(3):
+        scenario = big_scene_case(30, seed)
+        result = screened.plan(scenario)
+        assert result.success and result.trajectory is not None, result.summary()
+        assert whole.plan(scenario).success
+        if elastic:
+            continue
+        times = node_times(scenario, result.stage2.elements)
+        distances = required_distances(scenario, times, ocp)
+        positions = scenario.obstacle_positions(times)
+        for j, offset in enumerate(scenario.vehicle.footprint()[0]):
+            states = result.trajectory.states
+            cx, cy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
+            gaps = np.hypot(cx - positions[..., 0], cy - positions[..., 1]) - distances[j]
+            assert gaps[:, 2:].min() >= -1e-6
+    # Solves kept fewer than the 30 obstacles, and one took obstacles in after its first round.
+    assert min(kept) < 30 and any(later > first for first, later in itertools.pairwise(kept) if first < 30)
+
+
+def test_obstacles_near_the_warm_start_are_those_within_the_margin() -> None:
+    scenario = replace(table2_case(0, 0), obstacles=tuple(Obstacle(0.5, ConstantVelocity((x, 5.0))) for x in (10.0, 20.0, 30.0)))
+    times = node_times(scenario, 4)
+    states = np.zeros((5, 5))
+    states[:, 0], states[:, 1] = np.linspace(0.0, 40.0, 5), 9.0  # 4 m above the obstacles' centres
+    positions = scenario.obstacle_positions(times)
+    distances = np.full((1, 3, 5), 2.5)
+    empty = (np.zeros((3, 0, 2)), np.zeros((1, 3, 0)))
+    offset = scenario.vehicle.footprint()[0][0]
+    # The disc's centre passes (10 + offset, 9) and (20 + offset, 9), 4 m and more from the obstacles.
+    near = _near(scenario, states, positions, distances, *empty, margin=4.0 - 2.5 + 0.01)
+    gap_20 = math.hypot(offset, 4.0) - 2.5
+    assert near.tolist() == [False, gap_20 < 1.51, False]
+    assert _near(scenario, states, positions, distances, *empty, margin=100.0).all()
