@@ -70,6 +70,7 @@ def point(sweep: str, value: int, seeds: int) -> dict[str, Any]:
 
 def plot(points: list[dict[str, Any]], path: str) -> None:
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -88,6 +89,8 @@ def plot(points: list[dict[str, Any]], path: str) -> None:
         axis.set_ylabel("wall ms")
         axis.set_xscale("log")
         axis.set_yscale("log")
+        axis.set_xticks(x, [str(v) for v in x])
+        axis.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         axis.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
     figure.suptitle("Plan time on the big scene (100 m x 40 m, 120 s, N_obs 10, NE 80), one size varied at a time")
