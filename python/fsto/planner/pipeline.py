@@ -53,8 +53,15 @@ class Planner:
     """
 
     def __init__(self, settings: PlannerSettings | None = None) -> None:
-        self.settings = settings or PlannerSettings()
+        self._settings = settings or PlannerSettings()
         self._pool = SolverPool()
+        # The frozen settings' attempts, without and with a warm start: a plan only reads them.
+        self._strategies = {warm: self._settings.strategy(warm=warm) for warm in (False, True)}
+
+    @property
+    def settings(self) -> PlannerSettings:
+        """The settings every plan of this planner uses (fixed: make another planner for others)."""
+        return self._settings
 
     def solver_count(self, shape: ProblemShape) -> int:
         """How many solvers of ``shape`` are idle (all of them, between plans)."""
@@ -155,7 +162,7 @@ class Planner:
                 )
         clock = _Clock()
         run = _Run(self, scenario, clock, None if budget_s is None else clock.wall + budget_s, warm_start)
-        result = run.execute(self.settings.strategy(warm=warm_start is not None))
+        result = run.execute(self._strategies[warm_start is not None])
         if result.trajectory is None:
             return result
         tolerance = self.settings.goal_tolerance
