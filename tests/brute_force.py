@@ -1,7 +1,8 @@
 """Brute-force references for the motion and its clearance: the kinematic bicycle integrated by
 textbook RK4 in tiny steps, and clearances taken at every one of them. Slow and plain on purpose,
 and sharing no code with fsto's motion, discretization or verifier, they are the oracles those are
-tested against."""
+tested against; ``every_sample_clearance`` alone is the verifier's clearance without its
+screening, the oracle of that screening."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from fsto import Scenario, Trajectory
 from fsto.model import FloatArray
+from fsto.verify import _segment_distance
 
 
 def exact_motion(t: FloatArray, start: FloatArray, controls: FloatArray, wheelbase: float, step: float) -> tuple[FloatArray, FloatArray]:
@@ -87,7 +89,8 @@ def every_sample_clearance(
     scenario: Scenario, times: FloatArray, states: FloatArray, bows: FloatArray, positions: FloatArray, breakpoints_sampled: bool = False
 ) -> tuple[float, float, int, float]:
     """fsto.verify.footprint_clearance without its screening: every sample of every obstacle
-    evaluated at once, the same figures from the same formulas."""
+    evaluated at once, the same figures from the same formulas (and the verifier's own chord
+    distance): the oracle of the screening, not of the certificate, which the others here are."""
     offsets, radius = scenario.vehicle.footprint()
     obstacles = scenario.obstacles
     radii = np.array([obstacle.radius for obstacle in obstacles])[:, None] + radius
@@ -115,18 +118,7 @@ def every_sample_clearance(
         nearer = np.minimum(distance[:, :-1], distance[:, 1:]) - margin
         travel = np.hypot(np.diff(gx), np.diff(gy))[None, :] + obstacle_travel
         candidates = np.nonzero(nearer - travel / 2.0 <= nearer.min())
-        chords = segment_distance(rx[:, :-1][candidates], ry[:, :-1][candidates], rx[:, 1:][candidates], ry[:, 1:][candidates])
+        chords = _segment_distance(rx[:, :-1][candidates], ry[:, :-1][candidates], rx[:, 1:][candidates], ry[:, 1:][candidates])
         certified = min(certified, float((chords - margin[candidates]).min()))
     assert worst is not None
     return worst[0], worst[1], worst[2], float(certified)
-
-
-def segment_distance(x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> FloatArray:
-    """The distance from the origin of each chord from ``(x0, y0)`` to ``(x1, y1)``."""
-    dx, dy = x1 - x0, y1 - y0
-    length = dx * dx + dy * dy
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = np.clip(-(x0 * dx + y0 * dy) / length, 0.0, 1.0)
-    share = np.where(length > 0.0, share, 0.0)
-    distance: FloatArray = np.hypot(x0 + share * dx, y0 + share * dy)
-    return distance
