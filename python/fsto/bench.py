@@ -177,9 +177,7 @@ def _summary(scenario: Scenario, result: PlanResult, cpu_s: float, wall_s: float
         # How far the motion of the controls passes from the nodes (the verifier's drift).
         "drift": None if check is None else check.drift,
         "dynamics_residual": None if check is None else check.dynamics_residual,
-        "final_distance": None
-        if trajectory is None
-        else math.hypot(trajectory.x[-1] - scenario.goal.x, trajectory.y[-1] - scenario.goal.y),
+        "final_distance": None if result.goal is None else result.goal.distance,
         # Negative when the plan ends where braking at a_max runs into an obstacle.
         "braking_clearance": None
         if trajectory is None or not scenario.obstacles

@@ -79,17 +79,14 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
         )
     if result.trajectory is not None:
         end = result.trajectory
-        gap = math.hypot(end.x[-1] - scenario.goal.x, end.y[-1] - scenario.goal.y)
-        goal_pose = scenario.goal
-        offset = scenario.vehicle.centre_offset
-        centre = (goal_pose.x + offset * math.cos(goal_pose.theta), goal_pose.y + offset * math.sin(goal_pose.theta))
+        goal_pose, goal = scenario.goal, result.goal
+        gap = goal.distance if goal is not None else math.hypot(end.x[-1] - goal_pose.x, end.y[-1] - goal_pose.y)
         if not scenario.map.contains(goal_pose.x, goal_pose.y):
             outside = " (the goal lies outside the map)"
-        elif not scenario.map.contains(*centre):
+        elif not scenario.map.contains(*goal_pose.centre(scenario.vehicle.centre_offset)):
             outside = " (at the goal the body's centre would lie outside the map, where it may not go)"
         else:
             outside = ""
-        goal = result.goal
         if goal is not None and goal.tolerance is not None:
             outside += f", {'within' if goal.reached else 'farther than'} the {goal.tolerance:g} m goal tolerance"
         lines.append(f"final position ({end.x[-1]:.2f}, {end.y[-1]:.2f}), {gap:.2f} m from the goal{outside}, cost {s2.cost:.3f}")

@@ -441,6 +441,10 @@ class State:
         for item in fields(self):
             object.__setattr__(self, item.name, _finite(item.name, getattr(self, item.name)))
 
+    def centre(self, offset: float) -> tuple[float, float]:
+        """Where the body's centre G is, ``offset`` (``Vehicle.centre_offset``) ahead of P."""
+        return self.x + offset * math.cos(self.theta), self.y + offset * math.sin(self.theta)
+
 
 @dataclass(frozen=True)
 class MapBounds:
@@ -486,8 +490,7 @@ class Scenario:
                 raise ScenarioError(f"obstacles[{index}]", f"must be an fsto.Obstacle, got {shown(obstacle)}")
         # The body's centre G is what stays in the map (Stage 1 searches it, Stage 2 keeps it in);
         # P may stick out behind it, as it does at the paper's start.
-        offset = self.vehicle.centre_offset
-        gx, gy = self.start.x + offset * math.cos(self.start.theta), self.start.y + offset * math.sin(self.start.theta)
+        gx, gy = self.start.centre(self.vehicle.centre_offset)
         if not self.map.contains(gx, gy):
             radians = "" if abs(self.start.theta) <= 2 * math.pi else f" (theta {self.start.theta:g} is in radians)"
             raise ScenarioError(

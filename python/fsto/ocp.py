@@ -704,8 +704,7 @@ class TrajectoryProblem:
         if not (settings.keep_in_map and self.shape.elastic):
             return False
         x_min, x_max, y_min, y_max = self._map_area(scenario, settings)
-        start, offset = scenario.start, scenario.vehicle.centre_offset
-        gx, gy = start.x + offset * math.cos(start.theta), start.y + offset * math.sin(start.theta)
+        gx, gy = scenario.start.centre(scenario.vehicle.centre_offset)
         return not (x_min <= gx <= x_max and y_min <= gy <= y_max)
 
     def _map_area(self, scenario: Scenario, settings: OcpSettings) -> tuple[float, float, float, float]:

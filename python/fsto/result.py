@@ -257,8 +257,8 @@ class GoalReport:
     @classmethod
     def of(cls, trajectory: Trajectory, goal: State, centre_offset: float, tolerance: float | None) -> GoalReport:
         x, y, theta = float(trajectory.x[-1]), float(trajectory.y[-1]), float(trajectory.theta[-1])
-        gx, gy = x + centre_offset * math.cos(theta), y + centre_offset * math.sin(theta)
-        goal_gx, goal_gy = goal.x + centre_offset * math.cos(goal.theta), goal.y + centre_offset * math.sin(goal.theta)
+        gx, gy = State(x, y, theta).centre(centre_offset)
+        goal_gx, goal_gy = goal.centre(centre_offset)
         return cls(
             distance=math.hypot(x - goal.x, y - goal.y),
             centre_distance=math.hypot(gx - goal_gx, gy - goal_gy),

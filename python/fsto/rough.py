@@ -132,8 +132,7 @@ def searched_point(scenario: Scenario, settings: SearchSettings, state: State) -
     """Where ``state`` puts the point that grid nodes stand for."""
     if settings.node_point == "rear_axle":
         return state.x, state.y
-    offset = scenario.vehicle.centre_offset
-    return state.x + offset * math.cos(state.theta), state.y + offset * math.sin(state.theta)
+    return state.centre(scenario.vehicle.centre_offset)
 
 
 def _aligned_axis(low: float, high: float, step: float, anchor: float) -> tuple[float, float]:
