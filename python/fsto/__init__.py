@@ -15,6 +15,7 @@ from fsto._core import (
 )
 from fsto.allocator import tune_allocator
 from fsto.errors import FstoError, GridTooLargeError, InvalidInputError, OutputError, PlanningFailedError, SolverError, StartBlockedError
+from fsto.geometry import OccupancyMap, Polygon, StaticGeometry
 from fsto.model import (
     Bezier,
     ConstantVelocity,
@@ -50,6 +51,7 @@ __all__ = [
     "MoveSet",
     "Obstacle",
     "Occupancy",
+    "OccupancyMap",
     "OcpSettings",
     "OutputError",
     "Path",
@@ -58,6 +60,7 @@ __all__ = [
     "Planner",
     "PlannerSettings",
     "PlanningFailedError",
+    "Polygon",
     "PredictionNoise",
     "ReplanSettings",
     "Replanner",
@@ -76,6 +79,7 @@ __all__ = [
     "Stage2Status",
     "StartBlockedError",
     "State",
+    "StaticGeometry",
     "Tolerances",
     "Trajectory",
     "Vehicle",

@@ -10,12 +10,15 @@ import math
 import os
 from dataclasses import dataclass, field, fields
 from functools import cached_property
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 import numpy.typing as npt
 
 from fsto.errors import LARGEST, SMALLEST, InvalidInputError, shown
+
+if TYPE_CHECKING:
+    from fsto.geometry import StaticGeometry
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -465,9 +468,16 @@ class MapBounds:
         return self.x_min <= x <= self.x_max and self.y_min <= y <= self.y_max
 
 
+def _no_static_geometry() -> StaticGeometry:
+    from fsto.geometry import StaticGeometry
+
+    return StaticGeometry()
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """One planning problem: map, horizon t_f, vehicle, start (eq. 3), goal (eqs. 4-5), obstacles."""
+    """One planning problem: map, horizon t_f, vehicle, start (eq. 3), goal (eqs. 4-5), obstacles,
+    and the static geometry (:class:`fsto.StaticGeometry`: walls, shelves, occupancy-grid maps)."""
 
     map: MapBounds
     horizon: float
@@ -475,9 +485,12 @@ class Scenario:
     goal: State
     obstacles: tuple[Obstacle, ...] = ()
     vehicle: Vehicle = field(default_factory=Vehicle)
+    static: StaticGeometry = field(default_factory=_no_static_geometry)
 
     def __post_init__(self) -> None:
-        for name, kind in (("map", MapBounds), ("start", State), ("goal", State), ("vehicle", Vehicle)):
+        from fsto.geometry import StaticGeometry
+
+        for name, kind in (("map", MapBounds), ("start", State), ("goal", State), ("vehicle", Vehicle), ("static", StaticGeometry)):
             if not isinstance(getattr(self, name), kind):
                 raise ScenarioError(name, f"must be an fsto.{kind.__name__}, got {shown(getattr(self, name))}")
         object.__setattr__(self, "horizon", _positive("horizon", self.horizon))
@@ -512,7 +525,7 @@ class Scenario:
         return load(path)
 
     def save(self, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
-        """Writes the fsto.scenario/1 file atomically; ``overwrite=False`` keeps an existing file."""
+        """Writes the fsto.scenario/2 file atomically; ``overwrite=False`` keeps an existing file."""
         from fsto.scenario_file import save
 
         save(self, path, overwrite=overwrite)

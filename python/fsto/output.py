@@ -45,7 +45,11 @@ def check_target(path: str | os.PathLike[str], *, overwrite: bool, inputs: Itera
 
 def write_text(path: str | os.PathLike[str], text: str, *, overwrite: bool = True) -> None:
     """Writes ``text`` (UTF-8) to ``path`` atomically; :class:`OutputError` says why it could not."""
-    data = text.encode("utf-8")
+    write_bytes(path, text.encode("utf-8"), overwrite=overwrite)
+
+
+def write_bytes(path: str | os.PathLike[str], data: bytes, *, overwrite: bool = True) -> None:
+    """Writes ``data`` to ``path`` atomically; :class:`OutputError` says why it could not."""
 
     def write(temporary: Path) -> None:
         with open(temporary, "wb") as file:
