@@ -65,19 +65,19 @@ fn stage1(c: &mut Criterion) {
             let obstacles = (1..)
                 .map(|seed| bezier_obstacles(count, width, height, horizon, seed))
                 .find(|obstacles| {
-                    let occupancy = rasterize(&grid, obstacles, ego, reach, Mode::Swept, None).unwrap();
+                    let occupancy = rasterize(&grid, obstacles, ego, reach, Mode::Swept, None, None).unwrap();
                     search(&occupancy, &moves, start, goal, &SearchParams::default()).is_ok()
                 })
                 .unwrap();
             group.bench_with_input(BenchmarkId::new("rasterize", count), &obstacles, |b, obstacles| {
-                b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept, None).unwrap())
+                b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept, None, None).unwrap())
             });
             // As the planner rasterizes: only the nodes a search from the start can reach.
             let cone = Cone::new([grid.x.nearest(start.0).unwrap(), grid.y.nearest(start.1).unwrap()], moves.steps());
             group.bench_with_input(BenchmarkId::new("rasterize_reachable", count), &obstacles, |b, obstacles| {
-                b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept, Some(cone)).unwrap())
+                b.iter(|| rasterize(&grid, black_box(obstacles), ego, reach, Mode::Swept, Some(cone), None).unwrap())
             });
-            let occupancy = rasterize(&grid, &obstacles, ego, reach, Mode::Swept, None).unwrap();
+            let occupancy = rasterize(&grid, &obstacles, ego, reach, Mode::Swept, None, None).unwrap();
             group.bench_with_input(BenchmarkId::new("search", count), &occupancy, |b, occupancy| {
                 b.iter(|| search(black_box(occupancy), &moves, start, goal, &SearchParams::default()).unwrap())
             });
@@ -103,7 +103,7 @@ fn stage2(c: &mut Criterion) {
             .find_map(|seed| {
                 let paths = bezier_paths(count, 40.0, 10.0, horizon, seed);
                 let obstacles = Obstacles::new(paths.0.clone(), paths.1.clone(), paths.2.clone(), paths.3.clone()).unwrap();
-                let occupancy = rasterize(&grid, &obstacles, ego, moves.reach(&grid), Mode::Swept, None).unwrap();
+                let occupancy = rasterize(&grid, &obstacles, ego, moves.reach(&grid), Mode::Swept, None, None).unwrap();
                 let outcome = search(&occupancy, &moves, (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).ok()?;
                 (!outcome.path.is_empty()).then_some((outcome.path, paths))
             })
@@ -149,6 +149,8 @@ fn stage2(c: &mut Criterion) {
             distances,
             terminal_positions: Vec::new(),
             terminal_distances: Vec::new(),
+            polygons: Vec::new(),
+            polygon_distances: Vec::new(),
             regularization: 0.0,
             slack_penalty: Some(1e3),
         };

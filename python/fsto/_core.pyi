@@ -20,8 +20,10 @@ __all__ = [
     "Stage2Options",
     "Stage2Problem",
     "Stage2Solution",
+    "StaticLayer",
     "__version__",
     "rasterize",
+    "rasterize_static",
     "search",
 ]
 
@@ -146,7 +148,27 @@ def rasterize(
     moves: MoveSet,
     mode: str = "swept",
     reachable_from: tuple[float, float] | None = None,
+    static_layer: StaticLayer | None = None,
 ) -> Occupancy: ...
+
+@final
+class StaticLayer:
+    """Static geometry rasterized for the x-y nodes of a grid."""
+
+    @property
+    def growth(self) -> float: ...
+    def count_occupied(self) -> int: ...
+
+def rasterize_static(
+    grid: Grid,
+    vertices: npt.ArrayLike,
+    counts: list[int],
+    *,
+    ego_radius: float,
+    ego_offset: float = 0.0,
+    moves: MoveSet,
+    mode: str = "swept",
+) -> StaticLayer: ...
 def search(
     occupancy: Occupancy,
     moves: MoveSet,
@@ -257,6 +279,9 @@ class Stage2Problem:
         terminal_distances: npt.ArrayLike,
         regularization: float,
         slack_penalty: float | None,
+        polygon_vertices: npt.ArrayLike | None = None,
+        polygon_counts: list[int] = ...,
+        polygon_distances: npt.ArrayLike | None = None,
     ) -> Stage2Problem: ...
     @property
     def elements(self) -> int: ...

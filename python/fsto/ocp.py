@@ -31,6 +31,7 @@ import numpy.typing as npt
 from fsto._core import SolverDuals, Stage2Options, Stage2Problem
 from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
 from fsto.errors import LARGEST, SMALLEST, InvalidInputError, SolverError, is_count, is_number, require, shown
+from fsto.geometry import polygon_distance
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration
 
@@ -236,7 +237,8 @@ def _attempts(settings: OcpSettings) -> tuple[OcpSettings, ...]:
 class ProblemShape:
     """What decides the symbolic structure; one solver is built per distinct shape.
     ``terminal_samples`` is 0 without terminal safety; ``warm`` solvers start from a small barrier
-    parameter (:data:`WARM_MU_INIT`)."""
+    parameter (:data:`WARM_MU_INIT`); ``polygon_slots`` and ``polygon_vertices``: the static pieces
+    the CasADi formulations hold rows for (:func:`polygon_slots`)."""
 
     elements: int
     obstacles: int
@@ -250,10 +252,14 @@ class ProblemShape:
     warm: bool = False
     scheme: Scheme = "rk4"
     substeps: int = 1
+    polygon_slots: int = 0
+    polygon_vertices: int = 0
 
     @classmethod
     def of(cls, scenario: Scenario, settings: OcpSettings) -> ProblemShape:
         terminal = settings.terminal_samples if settings.terminal_safety > 0 else 0
+        # The Riccati solver takes the pieces as data; the CasADi formulations hold slots for them.
+        slots, vertices = polygon_slots(scenario) if settings.solver != "riccati" else (0, 0)
         return cls(
             settings.elements,
             len(scenario.obstacles),
@@ -266,6 +272,8 @@ class ProblemShape:
             terminal,
             scheme=settings.scheme,
             substeps=settings.substeps_for(scenario),
+            polygon_slots=slots,
+            polygon_vertices=vertices,
         )
 
 
@@ -349,6 +357,112 @@ def terminal_requirements(scenario: Scenario, settings: OcpSettings) -> tuple[Fl
     braking = goal.v**2 / (2.0 * vehicle.a_max) * np.sqrt(1.0 + (offsets * math.tan(abs(goal.phi)) / vehicle.wheelbase) ** 2)
     # The disc is anywhere in its ball, not on a chord: it adds no travel between samples.
     return positions, _keep_apart(scenario, times, positions, np.zeros_like(offsets), braking, settings.safety_margin)
+
+
+def polygon_distances(scenario: Scenario, times: FloatArray, settings: OcpSettings) -> FloatArray:
+    """Distance (discs, nodes) each footprint disc's centre keeps from every static polygon at the
+    nodes. The bound of :func:`required_distances` holds for the distance to any set, not only to
+    a point: for the point q of the polygon nearest to the chord's point p(s), ``|p(s) - q|^2 >=
+    min(|p_k - q|^2, |p_k+1 - q|^2) - |p_k+1 - p_k|^2 / 4``, and each end is at least its distance
+    from the polygon. So a node keeps ``sqrt((R + e)^2 + delta^2 / 4)``, ``delta`` the disc's travel
+    over an element and ``e`` its bow and the margin; with terminal safety the last node keeps the
+    braking distance too (the polygons stand still)."""
+    offsets, radius = scenario.vehicle.footprint()
+    if not settings.continuous_safety:
+        return np.full((len(offsets), len(times)), radius + settings.safety_margin)
+    h = float(times[1] - times[0])
+    ego_step, ego_bow = _disc_motion_bounds(scenario, h, offsets)
+    keep = np.sqrt((radius + ego_bow + settings.safety_margin) ** 2 + ego_step**2 / 4.0)
+    distances = np.repeat(keep[:, None], len(times), axis=1)
+    if settings.terminal_safety > 0:
+        vehicle, goal = scenario.vehicle, scenario.goal
+        braking = goal.v**2 / (2.0 * vehicle.a_max) * np.sqrt(1.0 + (offsets * math.tan(abs(goal.phi)) / vehicle.wheelbase) ** 2)
+        distances[:, -1] = np.maximum(distances[:, -1], radius + braking + settings.safety_margin)
+    return distances
+
+
+def near_polygons(scenario: Scenario, states: FloatArray, distances: FloatArray, margin: float) -> npt.NDArray[np.bool_]:
+    """Which static pieces (:meth:`fsto.StaticGeometry.pieces`) come within ``margin`` of what their
+    rows require (``distances``, discs x nodes) of the footprint discs of ``states`` at some node."""
+    near: npt.NDArray[np.bool_] = piece_gaps(scenario, states, distances, margin) < margin
+    return near
+
+
+def piece_gaps(scenario: Scenario, states: FloatArray, distances: FloatArray, limit: float) -> FloatArray:
+    """Per static piece, the least over nodes and discs of its distance from the disc centres of
+    ``states`` less what the rows require (``distances``, discs x nodes); infinite for the pieces
+    whose bounding circle keeps them ``limit`` farther than that at every node, left unmeasured."""
+    gaps = np.full(len(scenario.static), math.inf)
+    if not len(gaps):
+        return gaps
+    circles = scenario.static.circles()
+    vertices, normals = scenario.static.padded()
+    for j, offset in enumerate(scenario.vehicle.footprint()[0]):
+        cx, cy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
+        bound = np.hypot(cx[:, None] - circles[None, :, 0], cy[:, None] - circles[None, :, 1]) - circles[None, :, 2]
+        candidates = np.flatnonzero((bound - distances[j][:, None] < limit).any(axis=0))
+        if len(candidates):
+            gap = polygon_distance(cx[:, None], cy[:, None], vertices[candidates], normals[candidates]) - distances[j][:, None]
+            gaps[candidates] = np.minimum(gaps[candidates], gap.min(axis=0))
+    return gaps
+
+
+# The CasADi formulations hold rows for this many static pieces, the nearest to the warm start
+# (fewer when the scene has fewer), each padded to a vertex count among POLYGON_VERTEX_COUNTS: a
+# solver is built per count, not per scene.
+CASADI_POLYGON_SLOTS = 16
+POLYGON_VERTEX_COUNTS = (4, 8, 16, 32, 64)
+# Where an empty slot's triangle stands: far beyond any map, within fsto's working range.
+_FAR = 1e5
+
+
+def polygon_slots(scenario: Scenario) -> tuple[int, int]:
+    """The CasADi formulations' polygon slots and vertex count per slot for ``scenario``."""
+    pieces = len(scenario.static)
+    if not pieces:
+        return 0, 0
+    most = scenario.static.padded()[0].shape[1]
+    return min(pieces, CASADI_POLYGON_SLOTS), next(count for count in POLYGON_VERTEX_COUNTS if count >= most)
+
+
+def polygon_row(centre_x: Any, centre_y: Any, vertices: Any, normals: Any, required: Any) -> Any:
+    """The CasADi row that is >= 0 exactly when a centre keeps ``required`` from a convex polygon of
+    ``vertices`` and edge ``normals`` (m x 2 each; repeated last vertices add edges of no length):
+    outside, ``sqrt(d^2 + e) - sqrt(required^2 + e)`` with d the distance to the nearest edge; inside,
+    the (negative) largest edge-line distance plus ``sqrt(e)``, which meets it on the boundary. The
+    Riccati solver's rows (Rust, ``polygon_clearance``) take the same values."""
+    count = vertices.shape[0]
+    lines, squares = [], []
+    for e in range(count):
+        ax, ay = vertices[e, 0], vertices[e, 1]
+        ex, ey = vertices[(e + 1) % count, 0] - ax, vertices[(e + 1) % count, 1] - ay
+        rx, ry = centre_x - ax, centre_y - ay
+        share = ca.fmin(ca.fmax((rx * ex + ry * ey) / ca.fmax(ex * ex + ey * ey, 1e-300), 0.0), 1.0)
+        squares.append((rx - share * ex) ** 2 + (ry - share * ey) ** 2)
+        lines.append(normals[e, 0] * rx + normals[e, 1] * ry)
+    line, square = ca.mmax(ca.vertcat(*lines)), ca.mmin(ca.vertcat(*squares))
+    floor = ca.sqrt(required**2 + ROOT_SMOOTHING)
+    return ca.if_else(line > 0, ca.sqrt(square + ROOT_SMOOTHING) - floor, line + math.sqrt(ROOT_SMOOTHING) - floor)
+
+
+def _slot_parameters(scenario: Scenario, shape: ProblemShape, states: FloatArray, walls: FloatArray) -> FloatArray:
+    """The vertices and normals (slots, m, 2 each, flattened) of the pieces nearest to ``states``,
+    empty slots holding a far triangle."""
+    slots, count = shape.polygon_slots, shape.polygon_vertices
+    vertices = np.empty((slots, count, 2))
+    normals = np.empty((slots, count, 2))
+    far = np.array([[_FAR, _FAR], [_FAR + 1.0, _FAR], [_FAR, _FAR + 1.0]])
+    far_normals = np.array([[0.0, -1.0], [math.sqrt(0.5), math.sqrt(0.5)], [-1.0, 0.0]])
+    gaps = piece_gaps(scenario, states, walls, math.inf)
+    order = np.argsort(gaps, kind="stable")[:slots]
+    all_vertices, all_normals = scenario.static.padded()
+    for slot in range(slots):
+        # A piece's padding repeats its last vertex and the closing edge's normal: so does a slot's.
+        corners, lines = (all_vertices[order[slot]], all_normals[order[slot]]) if slot < len(order) else (far, far_normals)
+        m = len(corners)
+        vertices[slot, :m], vertices[slot, m:] = corners, corners[-1]
+        normals[slot, :m], normals[slot, m:] = lines, lines[-1]
+    return np.concatenate([vertices.ravel(), normals.ravel()])
 
 
 def _keep_apart(
@@ -458,10 +572,28 @@ class TrajectoryProblem:
                 gap = (centres[j, 0] - ox) ** 2 + (centres[j, 1] - oy) ** 2
                 add(collision_row(gap, required[j * n_obs : (j + 1) * n_obs], shape.collision_rows) + slack, "collision")
 
+        n_slots, n_corners = shape.polygon_slots, shape.polygon_vertices
+        # Per slot the vertices, then per slot the normals, each (m, 2) row-major; a row per disc.
+        walls = ca.SX.sym("walls", 2 * 2 * n_slots * n_corners)
+        wall_distances = ca.SX.sym("wall_distances", n_discs if n_slots else 0, ne + 1)
+        if n_slots:
+            corner, normal, required_sym = ca.SX.sym("corner", n_corners, 2), ca.SX.sym("normal", n_corners, 2), ca.SX.sym("required")
+            point = ca.SX.sym("point", 2)
+            wall_row = ca.Function(
+                "wall_row", [point, corner, normal, required_sym], [polygon_row(point[0], point[1], corner, normal, required_sym)]
+            )
+            size = 2 * n_corners
+            slot_corners = [ca.reshape(walls[i * size : (i + 1) * size], 2, n_corners).T for i in range(n_slots)]
+            slot_normals = [ca.reshape(walls[(n_slots + i) * size : (n_slots + i + 1) * size], 2, n_corners).T for i in range(n_slots)]
+
         def path_rows(k: int, slack: ca.SX | float) -> None:
             centres = discs(states[k], offsets)
             if n_obs:
                 clearance_rows(centres, obstacles[:, k], distances[:, k], slack)
+            for j in range(n_discs if n_slots else 0):
+                centre_j = centres[j, :].T
+                for i in range(n_slots):
+                    add(wall_row(centre_j, slot_corners[i], slot_normals[i], wall_distances[j, k]) + slack, "collision")
             centre, relax = discs(states[k], geometry[4]), geometry[5] * slack
             add(ca.vertcat(centre[0, 0] + relax, centre[0, 0] - relax, centre[0, 1] + relax, centre[0, 1] - relax), "map")
 
@@ -486,8 +618,9 @@ class TrajectoryProblem:
         if shape.elastic:
             cost += geometry[3] * ca.sum1(ca.vertcat(*slacks))
         parameters = ca.vertcat(
-            start, target, geometry, offsets, ca.vec(obstacles), ca.vec(distances), ca.vec(terminal_obstacles), ca.vec(terminal_distances)
-        )
+            start, target, geometry, offsets, ca.vec(obstacles), ca.vec(distances), ca.vec(terminal_obstacles), ca.vec(terminal_distances),
+            walls, ca.vec(wall_distances),
+        )  # fmt: skip
         nlp = {"x": ca.vertcat(*variables), "p": parameters, "f": cost, "g": ca.vertcat(*rows)}
         self.n_variables = int(nlp["x"].numel())
         self.n_rows = int(nlp["g"].numel())
@@ -520,6 +653,8 @@ class TrajectoryProblem:
             self.shape.terminal_samples == 0
         ):
             raise ValueError(f"this solver was built for {self.shape}, which the scenario or its terminal rows do not fit")
+        if self.shape.solver != "riccati" and polygon_slots(scenario) != (self.shape.polygon_slots, self.shape.polygon_vertices):
+            raise ValueError(f"this solver was built for {self.shape}, which the scenario's static geometry does not fit")
         h = scenario.horizon / ne
         terminal_positions, terminal_distances = (
             terminal if terminal is not None else (np.zeros((n_obs, 0, 2)), np.zeros((vehicle.discs, n_obs, 0)))
@@ -547,6 +682,7 @@ class TrajectoryProblem:
                 required.ravel(order="F"),
                 _interleave(terminal_positions).ravel(order="F"),
                 terminal_distances.reshape(vehicle.discs * n_obs, self.shape.terminal_samples).ravel(order="F"),
+                *self._wall_parameters(scenario, settings, guess),
             ]
         )
         state_bound = np.array([INF, INF, INF, vehicle.v_max, vehicle.phi_max])
@@ -586,6 +722,13 @@ class TrajectoryProblem:
             time_s=elapsed,
         )
 
+    def _wall_parameters(self, scenario: Scenario, settings: OcpSettings, guess: Guess) -> list[FloatArray]:
+        """The slots' pieces, nearest to the guess, and the distances the discs keep from them."""
+        if not self.shape.polygon_slots:
+            return []
+        walls = polygon_distances(scenario, node_times(scenario, self.shape.elements), settings)
+        return [_slot_parameters(scenario, self.shape, guess.states, walls), walls.ravel(order="F")]
+
     def _solve_riccati(
         self,
         scenario: Scenario,
@@ -603,25 +746,34 @@ class TrajectoryProblem:
         kept = np.ones(n_obs, dtype=bool)
         if screened:
             kept = _near(scenario, guess.states, positions, distances, terminal_positions, terminal_distances, settings.screen_margin)
+        # Static pieces are always screened: most of a warehouse is far from any one plan.
+        walls = polygon_distances(scenario, node_times(scenario, self.shape.elements), settings)
+        kept_pieces = near_polygons(scenario, guess.states, walls, settings.screen_margin)
         states, controls, duals = guess.states, guess.controls, guess.duals
         iterations, elapsed = 0, 0.0
-        for round_ in range(SCREEN_ROUNDS + 1 if screened else 1):
+        for round_ in range(SCREEN_ROUNDS + 1 if screened or scenario.static else 1):
             if round_ == SCREEN_ROUNDS:
                 kept[:] = True
             solution = self._riccati_once(
                 scenario, settings, states, controls, duals, positions[kept], distances[:, kept], deadline,
-                terminal_positions[kept], terminal_distances[:, kept],
+                terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls,
             )  # fmt: skip
             iterations += solution.iterations
             elapsed += solution.time_s
-            if kept.all():
-                break
-            # Obstacles left out whose rows the solution breaks or nearly reaches join the next solve.
+            # Obstacles and pieces left out whose rows the solution breaks or nearly reaches join
+            # the next solve.
             margin = settings.screen_margin / 2
-            near = _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, margin)
-            if not (near & ~kept).any() or (deadline is not None and time.perf_counter() >= deadline):
+            near = (
+                kept
+                if kept.all()
+                else _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, margin)
+            )
+            near_pieces = near_polygons(scenario, solution.states, walls, margin)
+            joining = (near & ~kept).any() or (near_pieces & ~kept_pieces).any()
+            if not joining or (deadline is not None and time.perf_counter() >= deadline):
                 break
             kept |= near
+            kept_pieces |= near_pieces
             # A converged solution is near the next one; from one that is not, the guess is better.
             if solution.converged:
                 states, controls = solution.states, solution.controls
@@ -629,7 +781,8 @@ class TrajectoryProblem:
             solution,
             iterations=iterations,
             time_s=elapsed,
-            # Duals of a subset of the rows cannot start a later solve of them all.
+            # Duals of a subset of the obstacles' rows cannot start a later solve of them all; a
+            # later solve with other pieces has other rows, which the solver's shape check sees.
             duals=solution.duals if kept.all() else None,
         )
 
@@ -645,9 +798,12 @@ class TrajectoryProblem:
         deadline: float | None,
         terminal_positions: FloatArray,
         terminal_distances: FloatArray,
+        kept_pieces: npt.NDArray[np.bool_],
+        walls: FloatArray,
     ) -> OcpSolution:
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
         area = self._map_area(scenario, settings) if settings.keep_in_map else None
+        piece_vertices, piece_counts = scenario.static.flat_vertices(kept_pieces)
         problem = Stage2Problem(
             step=scenario.horizon / self.shape.elements,
             wheelbase=vehicle.wheelbase,
@@ -669,6 +825,9 @@ class TrajectoryProblem:
             terminal_distances=terminal_distances.transpose(2, 0, 1),
             regularization=settings.regularization,
             slack_penalty=settings.elastic_penalty if self.shape.elastic else None,
+            polygon_vertices=piece_vertices if piece_counts else None,
+            polygon_counts=piece_counts,
+            polygon_distances=walls.T if piece_counts else None,
         )
         options = _riccati_options(
             self.shape.max_iterations, self.shape.tolerance, WARM_MU_INIT if self.shape.warm else settings.barrier_init

@@ -19,7 +19,18 @@ from typing import Literal
 
 import numpy as np
 
-from fsto._core import DEFAULT_GOAL_WEIGHT, DEFAULT_MAX_MEMORY_BYTES, Grid, MoveSet, Occupancy, SearchResult, rasterize, search
+from fsto._core import (
+    DEFAULT_GOAL_WEIGHT,
+    DEFAULT_MAX_MEMORY_BYTES,
+    Grid,
+    MoveSet,
+    Occupancy,
+    SearchResult,
+    StaticLayer,
+    rasterize,
+    rasterize_static,
+    search,
+)
 from fsto.errors import StartBlockedError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario, State
 
@@ -271,17 +282,50 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     offsets = np.array([[di * grid.dx, dj * grid.dy] for di, dj in scenario_moves(scenario, settings).steps])
     centres = here + half[None, :, None] * offsets[:, None, :]
     bounds = clearance_bounds(scenario, leaving, centres, inflation, positions[:, len(waiting) :])
+    if scenario.static:
+        # Static geometry is in the grid, but the start node is vouched for here: a move may not
+        # take the covering circle closer into a wall than it stands at the start.
+        walls = scenario.static.distance(centres[..., 0], centres[..., 1]).min(axis=2) - scenario.vehicle.radius - inflation
+        bounds = np.minimum(bounds, np.where(walls.min(axis=1) >= np.minimum(walls[:, 0], 0.0), np.inf, -1.0))
     allowed = [bool(ok) for ok in bounds >= 0.0]
     if not any(allowed):
         return Blocked(f"every move out of the start is hit by an obstacle just after t = {until:g} s")
     return allowed
 
 
+# Static layers kept per scene (per grid, ego, moves and mode): a service planning in one scene
+# from a few starts reuses them; beyond, the oldest goes.
+STATIC_LAYERS_KEPT = 16
+
+
+def static_layer(scenario: Scenario, grid: Grid, settings: SearchSettings) -> StaticLayer | None:
+    """The scenario's static geometry rasterized for ``grid``'s x-y nodes, once per scene: kept in
+    the scenario's :class:`fsto.StaticGeometry`, which a replanner's scenarios share."""
+    geometry = scenario.static
+    if not geometry:
+        return None
+    moves = scenario_moves(scenario, settings)
+    offset = scenario.vehicle.centre_offset if settings.node_point == "rear_axle" else 0.0
+    key = (grid.x_min, grid.nx, grid.dx, grid.y_min, grid.ny, grid.dy, scenario.vehicle.radius, offset, tuple(moves.steps), settings.mode)
+    cache = geometry._rasters
+    layer = cache.get(key)
+    if layer is None:
+        vertices, counts = geometry.flat_vertices()
+        layer = rasterize_static(
+            grid, vertices, counts, ego_radius=scenario.vehicle.radius, ego_offset=offset, moves=moves, mode=settings.mode
+        )
+        while len(cache) >= STATIC_LAYERS_KEPT:
+            cache.pop(next(iter(cache)), None)
+        cache[key] = layer
+    return layer
+
+
 def occupancy_of(
     scenario: Scenario, settings: SearchSettings = SearchSettings(), reachable_from: tuple[float, float] | None = None
 ) -> Occupancy:
-    """The scenario's occupancy; with ``reachable_from``, only of the nodes a search from there can
-    reach (all others read as occupied), which is all a search from there needs."""
+    """The scenario's occupancy, its static geometry in every layer; with ``reachable_from``, only
+    of the nodes a search from there can reach (all others read as occupied), which is all a
+    search from there needs."""
     grid = grid_of(scenario, settings)
     times, positions, radii = obstacle_samples(scenario, grid, settings.samples_per_step)
     return rasterize(
@@ -295,6 +339,7 @@ def occupancy_of(
         moves=scenario_moves(scenario, settings),
         mode=settings.mode,
         reachable_from=reachable_from,
+        static_layer=static_layer(scenario, grid, settings),
     )
 
 

@@ -107,7 +107,7 @@ proptest! {
         let reach = reach.unwrap_or_else(|| moves.reach(&grid));
         // Sometimes only the cone of an apex node, which may lie outside the grid.
         let cone = cone_apex.map(|(i, j)| Cone::new([i, j], moves.steps()));
-        let Ok(occupancy) = rasterize(&grid, &obstacles, ego, reach, mode, cone) else { return Ok(()) };
+        let Ok(occupancy) = rasterize(&grid, &obstacles, ego, reach, mode, cone, None) else { return Ok(()) };
         let params = SearchParams { goal_weight: weight, max_expansions, start_layer, start_moves: start_moves.clone(), time_limit: None };
         let start = (start.0.map_or(f64::NAN, |f| f * size.0), start.1.map_or(f64::NAN, |f| f * size.1));
         if let Ok(outcome) = search(&occupancy, &moves, start, goal, &params) {

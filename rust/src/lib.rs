@@ -1,10 +1,11 @@
 //! fsto's core: Stage 1 ([`stage1`], the occupancy of an x-y-t grid and the 3D A* over it) and
 //! Stage 2 ([`stage2`], the optimal control problem and its interior-point solver) of first
-//! search, then optimize.
+//! search, then optimize; [`geometry`], the convex polygons of static geometry both stages use.
 //!
 //! The modules here know nothing of Python; `bindings` (behind the `python` feature) wraps them.
 
 pub mod error;
+pub mod geometry;
 pub mod stage1;
 pub mod stage2;
 
@@ -13,7 +14,8 @@ mod bindings;
 
 pub use error::{Error, Result};
 pub use stage1::{
-    rasterize, search, Axis, Cone, Ego, Grid, Mode, MoveSet, Obstacles, Occupancy, Outcome, SearchParams, Status, DEFAULT_MAX_MEMORY_BYTES,
+    rasterize, search, Axis, Cone, Ego, Grid, Mode, MoveSet, Obstacles, Occupancy, Outcome, SearchParams, StaticLayer, Status,
+    DEFAULT_MAX_MEMORY_BYTES,
 };
 
 #[cfg(test)]

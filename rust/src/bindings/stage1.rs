@@ -6,9 +6,11 @@ use pyo3::prelude::*;
 
 use super::{core_error, detached, owned, time_limit};
 use crate::error::Error;
+use crate::geometry::ConvexPolygon;
 use crate::stage1::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
 use crate::stage1::raster::{self, Ego, Mode, Obstacles};
 use crate::stage1::search::{MoveSet, SearchParams, Status};
+use crate::stage1::static_layer::StaticLayer;
 
 fn coords(py: Python<'_>, axis: Axis) -> Bound<'_, PyArray1<f64>> {
     PyArray1::from_iter(py, (0..axis.count).map(|i| axis.coord(i)))
@@ -214,10 +216,80 @@ impl PyOccupancy {
     }
 }
 
-/// Rasterizes obstacle circles, sampled at shared times and linear between samples, into a grid;
-/// with `reachable_from`, only the nodes that paths from that start can reach with `moves`.
+fn parse_mode(py: Python<'_>, mode: &str) -> PyResult<Mode> {
+    match mode {
+        "swept" => Ok(Mode::Swept),
+        "point" => Ok(Mode::Point),
+        other => Err(core_error(py, Error::invalid("mode", format!("must be 'swept' or 'point', got {other:?}")))),
+    }
+}
+
+/// Static geometry rasterized for the x-y nodes of a grid (one bit per node), which
+/// `rasterize(..., static_layer=)` takes into every time layer.
+#[pyclass(name = "StaticLayer", module = "fsto._core", frozen)]
+pub struct PyStaticLayer {
+    inner: StaticLayer,
+}
+
+#[pymethods]
+impl PyStaticLayer {
+    /// How far from a polygon nodes are occupied (m): the ego radius and offset, and in swept mode
+    /// half the longest move.
+    #[getter]
+    fn growth(&self) -> f64 {
+        self.inner.growth()
+    }
+    fn count_occupied(&self) -> u64 {
+        self.inner.count_occupied()
+    }
+    fn __repr__(&self) -> String {
+        format!("StaticLayer({} nodes occupied, growth={})", self.inner.count_occupied(), self.inner.growth())
+    }
+}
+
+/// Rasterizes convex polygons, given as their `vertices` (n, 2) one polygon after another with
+/// `counts` vertices each, for the x-y nodes of `grid`: a node is occupied within the ego's radius
+/// and offset of a polygon, and in swept mode half the longest of `moves` more.
 #[pyfunction]
-#[pyo3(signature = (grid, times, obstacle_x, obstacle_y, radii, *, ego_radius, ego_offset = 0.0, moves, mode = "swept", reachable_from = None))]
+#[pyo3(signature = (grid, vertices, counts, *, ego_radius, ego_offset = 0.0, moves, mode = "swept"))]
+#[allow(clippy::too_many_arguments)]
+fn rasterize_static(
+    py: Python<'_>,
+    grid: &PyGrid,
+    vertices: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    counts: Vec<usize>,
+    ego_radius: f64,
+    ego_offset: f64,
+    moves: &PyMoveSet,
+    mode: &str,
+) -> PyResult<PyStaticLayer> {
+    let mode = parse_mode(py, mode)?;
+    let (flat, shape) = owned(py, "vertices", &vertices, 2)?;
+    if shape[1] != 2 || counts.iter().sum::<usize>() != shape[0] {
+        return Err(core_error(
+            py,
+            Error::invalid("vertices", format!("must have shape (sum(counts), 2) = ({}, 2), got {shape:?}", counts.iter().sum::<usize>())),
+        ));
+    }
+    let grid = grid.inner;
+    let reach = moves.inner.reach(&grid);
+    detached(py, move || {
+        let mut polygons = Vec::with_capacity(counts.len());
+        let mut first = 0;
+        for &count in &counts {
+            polygons.push(ConvexPolygon::new(flat[2 * first..2 * (first + count)].chunks_exact(2).map(|v| [v[0], v[1]]).collect())?);
+            first += count;
+        }
+        StaticLayer::new(&grid, &polygons, Ego::new(ego_radius, ego_offset)?, reach, mode)
+    })
+    .map(|inner| PyStaticLayer { inner })
+}
+
+/// Rasterizes obstacle circles, sampled at shared times and linear between samples, into a grid,
+/// with the `static_layer` of the walls and maps, if any, in every time layer; with
+/// `reachable_from`, only the nodes that paths from that start can reach with `moves`.
+#[pyfunction]
+#[pyo3(signature = (grid, times, obstacle_x, obstacle_y, radii, *, ego_radius, ego_offset = 0.0, moves, mode = "swept", reachable_from = None, static_layer = None))]
 #[allow(clippy::too_many_arguments)]
 fn rasterize(
     py: Python<'_>,
@@ -231,12 +303,10 @@ fn rasterize(
     moves: &PyMoveSet,
     mode: &str,
     reachable_from: Option<(f64, f64)>,
+    static_layer: Option<&Bound<'_, PyStaticLayer>>,
 ) -> PyResult<PyOccupancy> {
-    let mode = match mode {
-        "swept" => Mode::Swept,
-        "point" => Mode::Point,
-        other => return Err(core_error(py, Error::invalid("mode", format!("must be 'swept' or 'point', got {other:?}")))),
-    };
+    let mode = parse_mode(py, mode)?;
+    let fixed = static_layer.map(|layer| &layer.get().inner);
     let (times, _) = owned(py, "times", &times, 1)?;
     let (x, x_shape) = owned(py, "obstacle_x", &obstacle_x, 2)?;
     let (y, y_shape) = owned(py, "obstacle_y", &obstacle_y, 2)?;
@@ -269,7 +339,7 @@ fn rasterize(
     detached(py, move || {
         let obstacles = Obstacles::new(times, x, y, radii)?;
         let ego = Ego::new(ego_radius, ego_offset)?;
-        raster::rasterize(&grid, &obstacles, ego, reach, mode, cone)
+        raster::rasterize(&grid, &obstacles, ego, reach, mode, cone, fixed)
     })
     .map(|inner| PyOccupancy { inner })
 }
@@ -378,9 +448,11 @@ pub(super) fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyGrid>()?;
     module.add_class::<PyMoveSet>()?;
     module.add_class::<PyOccupancy>()?;
+    module.add_class::<PyStaticLayer>()?;
     module.add_class::<PySearchStatus>()?;
     module.add_class::<PySearchResult>()?;
     module.add_function(wrap_pyfunction!(rasterize, module)?)?;
+    module.add_function(wrap_pyfunction!(rasterize_static, module)?)?;
     module.add_function(wrap_pyfunction!(search, module)?)?;
     Ok(())
 }

@@ -11,6 +11,7 @@ use pyo3::types::PyDict;
 
 use super::{core_error, detached, owned, raise, time_limit};
 use crate::error::Error;
+use crate::geometry::ConvexPolygon;
 use crate::stage2::{self, Duals, MapRows, Options, Problem, Scheme, Status, WarmStart, NX};
 
 /// The Riccati solver's slacks and multipliers at a solution, for a later solve to start from.
@@ -133,7 +134,9 @@ pub struct PyStage2Options {
 /// keeps to at the nodes (and whether the elastic slack relaxes it), the obstacles at the nodes
 /// (nodes, obstacles, 2) with the distances each disc keeps (nodes, discs, obstacles), the same at
 /// the terminal-safety samples, the regularization weight and the elastic slack's price (None:
-/// hard rows). Solve it with :meth:`solve`, as often as needed.
+/// hard rows), and the static convex polygons (their vertices one polygon after another with
+/// `polygon_counts` each) with the distance each disc keeps from them (nodes, discs). Solve it
+/// with :meth:`solve`, as often as needed.
 #[pyclass(name = "Stage2Problem", module = "fsto._core", frozen)]
 pub struct PyStage2Problem {
     inner: Problem,
@@ -143,7 +146,7 @@ pub struct PyStage2Problem {
 impl PyStage2Problem {
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (*, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty))]
+    #[pyo3(signature = (*, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, polygon_vertices = None, polygon_counts = Vec::new(), polygon_distances = None))]
     fn new(
         py: Python<'_>,
         step: f64,
@@ -166,7 +169,28 @@ impl PyStage2Problem {
         terminal_distances: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
         regularization: f64,
         slack_penalty: Option<f64>,
+        polygon_vertices: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
+        polygon_counts: Vec<usize>,
+        polygon_distances: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
     ) -> PyResult<Self> {
+        let vertices = match &polygon_vertices {
+            Some(array) => owned(py, "polygon_vertices", array, 2)?.0,
+            None => Vec::new(),
+        };
+        if vertices.len() != 2 * polygon_counts.iter().sum::<usize>() {
+            return Err(core_error(py, Error::invalid("polygon_vertices", "must have shape (sum(polygon_counts), 2)")));
+        }
+        let mut polygons = Vec::with_capacity(polygon_counts.len());
+        let mut first = 0;
+        for &count in &polygon_counts {
+            let points = vertices[2 * first..2 * (first + count)].chunks_exact(2).map(|v| [v[0], v[1]]).collect();
+            polygons.push(ConvexPolygon::new(points).map_err(|err| core_error(py, err))?);
+            first += count;
+        }
+        let polygon_distances = match &polygon_distances {
+            Some(array) => owned(py, "polygon_distances", array, 2)?.0,
+            None => Vec::new(),
+        };
         let (positions, position_shape) = owned(py, "positions", &positions, 3)?;
         let (distances, _) = owned(py, "distances", &distances, 3)?;
         let (terminal_positions, _) = owned(py, "terminal_positions", &terminal_positions, 3)?;
@@ -195,6 +219,8 @@ impl PyStage2Problem {
             distances,
             terminal_positions,
             terminal_distances,
+            polygons,
+            polygon_distances,
             regularization,
             slack_penalty,
         };

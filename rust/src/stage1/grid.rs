@@ -2,6 +2,7 @@
 
 use crate::error::{finite, positive, Error, Result};
 use crate::stage1::heuristic::{sweep_cells, SWEEP_BORDER, SWEEP_UP_TO};
+use crate::stage1::static_layer::StaticLayer;
 
 /// Bytes of search state per node: one byte for the parent move and closed flag, eight for g,
 /// and on large grids up to one more for the hash map the search starts with (`visits`).
@@ -202,6 +203,20 @@ impl Occupancy {
             }
         }
         self.cone = Some(cone);
+    }
+
+    /// ORs the static geometry's layer into every time layer.
+    pub fn add_static(&mut self, layer: &StaticLayer) -> Result<()> {
+        if !layer.fits(&self.grid) {
+            return Err(Error::invalid("static_layer", "was rasterized for another grid's x-y nodes; rasterize it for this grid"));
+        }
+        let words = layer.words();
+        for chunk in self.bits.chunks_exact_mut(words.len()) {
+            for (word, &bits) in chunk.iter_mut().zip(words) {
+                *word |= bits;
+            }
+        }
+        Ok(())
     }
 
     /// The cone the occupancy was restricted to, if any.

@@ -17,6 +17,7 @@ use nalgebra::Vector2;
 
 use crate::error::{finite, Error, Result};
 use crate::stage1::grid::{Cone, Grid, Occupancy};
+use crate::stage1::static_layer::StaticLayer;
 
 type Point = Vector2<f64>;
 
@@ -172,12 +173,30 @@ pub enum Mode {
 }
 
 /// Rasterizes the obstacles into an occupancy of `grid`, safe in swept mode for moves of at most
-/// `reach` metres per time step. With a `cone`, only the nodes inside it are rasterized and all
-/// others marked occupied: a search from its apex cannot leave it, so it finds the same paths in
-/// a fraction of the work.
-pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode: Mode, cone: Option<Cone>) -> Result<Occupancy> {
+/// `reach` metres per time step, and takes in the static geometry's layer, if any, which must have
+/// been rasterized for the same grid, ego, reach and mode. With a `cone`, only the nodes inside it
+/// are rasterized and all others marked occupied: a search from its apex cannot leave it, so it
+/// finds the same paths in a fraction of the work.
+pub fn rasterize(
+    grid: &Grid,
+    obstacles: &Obstacles,
+    ego: Ego,
+    reach: f64,
+    mode: Mode,
+    cone: Option<Cone>,
+    fixed: Option<&StaticLayer>,
+) -> Result<Occupancy> {
     if finite("reach", reach)? < 0.0 {
         return Err(Error::invalid("reach", format!("must be >= 0, got {reach}")));
+    }
+    if let Some(layer) = fixed {
+        let growth = StaticLayer::growth_for(ego, reach, mode);
+        if (layer.growth() - growth).abs() > 1e-12 * growth.max(1.0) {
+            return Err(Error::invalid(
+                "static_layer",
+                format!("was rasterized {} m around the polygons, this ego and these moves need {growth} m", layer.growth()),
+            ));
+        }
     }
     if let Some(Cone { apex: [i, j], .. }) = cone {
         if i >= grid.x.count || j >= grid.y.count {
@@ -188,6 +207,9 @@ pub fn rasterize(grid: &Grid, obstacles: &Obstacles, ego: Ego, reach: f64, mode:
         }
     }
     let mut occupancy = Occupancy::empty(*grid, if mode == Mode::Swept { Some(reach) } else { None });
+    if let Some(layer) = fixed {
+        occupancy.add_static(layer)?;
+    }
     fill_layers(&mut occupancy, obstacles, ego, reach, mode, cone);
     if let Some(cone) = cone {
         occupancy.restrict_to(cone);
@@ -594,7 +616,8 @@ mod tests {
     #[test]
     fn point_mode_marks_the_disc_at_each_layer() {
         let grid = grid();
-        let occupancy = rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.5, 0.0).unwrap(), 0.0, Mode::Point, None).unwrap();
+        let occupancy =
+            rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.5, 0.0).unwrap(), 0.0, Mode::Point, None, None).unwrap();
         for k in [0, 17, 40] {
             for j in 0..grid.y.count {
                 for i in 0..grid.x.count {
@@ -611,7 +634,7 @@ mod tests {
         // the index range does.
         let grid = Grid::new(0.0, 2.0, 1e-77, 1.0, 1.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
         let obstacles = static_obstacle(0.0, 0.0, 0.0);
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 1.0, Mode::Point, None).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 1.0, Mode::Point, None, None).unwrap();
         assert!(occupancy.is_occupied(0, 0, 0) && occupancy.is_occupied(0, 0, 1));
         assert!(!occupancy.is_occupied(1, 0, 0));
     }
@@ -619,7 +642,8 @@ mod tests {
     #[test]
     fn swept_mode_grows_the_disc_by_half_the_reach() {
         let grid = grid();
-        let occupancy = rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.0, 0.5).unwrap(), 2.0, Mode::Swept, None).unwrap();
+        let occupancy =
+            rasterize(&grid, &static_obstacle(20.0, 5.0, 0.5), Ego::new(1.0, 0.5).unwrap(), 2.0, Mode::Swept, None, None).unwrap();
         assert!(occupancy.is_occupied(23, 5, 10), "3 m from the centre lies within 2 + 1");
         assert!(!occupancy.is_occupied(24, 5, 10));
         assert!(!occupancy.is_occupied(23, 7, 10), "sqrt(13) > 3");
@@ -630,7 +654,7 @@ mod tests {
         // One obstacle moving along x at 4 m/s: during the window of layer 9 (t in [8.5, 9.5])
         // it travels from x = 34 to x = 38.
         let obstacles = Obstacles::new(vec![0.0, 40.0], vec![0.0, 160.0], vec![5.0, 5.0], vec![0.0]).unwrap();
-        let occupancy = rasterize(&grid(), &obstacles, Ego::new(0.4, 0.0).unwrap(), 0.0, Mode::Swept, None).unwrap();
+        let occupancy = rasterize(&grid(), &obstacles, Ego::new(0.4, 0.0).unwrap(), 0.0, Mode::Swept, None, None).unwrap();
         let row: Vec<usize> = (0..41).filter(|&i| occupancy.is_occupied(i, 5, 9)).collect();
         assert_eq!(row, (34..=38).collect::<Vec<_>>(), "layer 9 sweeps x in [34, 38]");
     }

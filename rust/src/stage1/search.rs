@@ -450,7 +450,7 @@ mod tests {
         }
         let obstacles = Obstacles::new(times, x, y, vec![12.0, 15.0, 10.0]).unwrap();
         let moves = MoveSet::forward();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(2.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept, None).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(2.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept, None, None).unwrap();
         let params = SearchParams::default();
         let mapped = search(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
         let start = validate(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
@@ -532,10 +532,10 @@ mod tests {
             let obstacles = Obstacles::new(times, x, y, obstacles.iter().map(|o| o.4).collect()).unwrap();
             let moves = MoveSet::new(steps.into_iter().collect()).unwrap();
             let (ego, reach, mode) = (Ego::new(0.5, 0.2).unwrap(), moves.reach(&grid), if point_mode { Mode::Point } else { Mode::Swept });
-            let full = rasterize(&grid, &obstacles, ego, reach, mode, None).unwrap();
+            let full = rasterize(&grid, &obstacles, ego, reach, mode, None, None).unwrap();
             let start = (apex.0 * grid.x.max(), apex.1 * grid.y.max());
             let cone = Cone::new([grid.x.nearest(start.0).unwrap(), grid.y.nearest(start.1).unwrap()], moves.steps());
-            let within = rasterize(&grid, &obstacles, ego, reach, mode, Some(cone)).unwrap();
+            let within = rasterize(&grid, &obstacles, ego, reach, mode, Some(cone), None).unwrap();
             for k in 0..nt {
                 let ([i_lo, i_hi], [j_lo, j_hi]) = cone.bounds(&grid, k);
                 for j in 0..ny {
@@ -560,7 +560,7 @@ mod tests {
         let grid = paper_grid();
         let cone = Cone::new([0, 5], MoveSet::forward().steps());
         let obstacles = Obstacles::new(vec![0.0], vec![20.0], vec![5.0], vec![1.0]).unwrap();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, Some(cone)).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, Some(cone), None).unwrap();
         let params = SearchParams::default();
         assert!(search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &params).is_ok());
         // At layer 3 the cone spans x in [0, 3] and y in [2, 8]: a start there stays inside.
@@ -591,7 +591,7 @@ mod tests {
         // A static disc of radius 50 centred at (60, 5) walls off x >= 10 at y = 5.
         let grid = paper_grid();
         let obstacles = Obstacles::new(vec![0.0], vec![60.0], vec![5.0], vec![50.0]).unwrap();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 0.0, Mode::Point, None).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(0.0, 0.0).unwrap(), 0.0, Mode::Point, None, None).unwrap();
         let outcome = search(&occupancy, &MoveSet::forward(), (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
         assert_eq!(outcome.status, Status::Found, "waiting before the wall reaches the last layer");
         // Best end: (10, 4) or (10, 6), one diagonal and nine straight moves, 30.02 m short.
@@ -612,7 +612,7 @@ mod tests {
         let grid = paper_grid();
         let obstacles = Obstacles::new(vec![0.0], vec![20.0], vec![5.0], vec![1.0]).unwrap();
         let moves = MoveSet::omni();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept, None).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept, None, None).unwrap();
         let outcome = search(&occupancy, &moves, (0.0, 5.0), (40.0, 5.0), &SearchParams::default()).unwrap();
         assert_eq!(outcome.status, Status::Found);
         for node in &outcome.path {
@@ -659,7 +659,7 @@ mod tests {
         assert!(MoveSet::new(vec![]).is_err());
         assert!(MoveSet::new(vec![(1, 0), (1, 0)]).is_err());
         let obstacles = Obstacles::new(vec![0.0], vec![0.0], vec![5.0], vec![1.0]).unwrap();
-        let blocked = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept, None).unwrap();
+        let blocked = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept, None, None).unwrap();
         assert!(matches!(search(&blocked, &straight, (0.0, 5.0), (40.0, 5.0), &params), Err(Error::StartBlocked { .. })));
         let too_late = SearchParams { start_layer: 41, ..params.clone() };
         let wrong_flags = SearchParams { start_moves: Some(vec![true]), ..params.clone() };
@@ -680,7 +680,7 @@ mod tests {
         let grid = paper_grid();
         let obstacles = Obstacles::new(vec![0.0, 2.0, 2.0 + 1e-9], vec![0.0, 0.0, 100.0], vec![5.0, 5.0, 5.0], vec![1.0]).unwrap();
         let straight = MoveSet::new(vec![(1, 0), (0, 0)]).unwrap();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept, None).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 1.0, Mode::Swept, None, None).unwrap();
         let from =
             |layer| search(&occupancy, &straight, (0.0, 5.0), (40.0, 5.0), &SearchParams { start_layer: layer, ..SearchParams::default() });
         assert!(matches!(from(2), Err(Error::StartBlocked { t, .. }) if t == 2.0));

@@ -6,6 +6,7 @@ use super::layout::{Rows, FIRST_FREE_POSE};
 use super::riccati::Dynamics;
 use super::{Iterate, Vec3, Vec5, Vec8, NU, NX};
 use crate::error::{Error, Result};
+use crate::geometry::{ConvexPolygon, Nearest};
 use nalgebra::SMatrix;
 
 /// Added under the square roots of the distance rows, as in `fsto.ocp.ROOT_SMOOTHING`.
@@ -41,6 +42,10 @@ pub struct Problem {
     /// Terminal-safety samples that X_N keeps clear: (samples, obstacles, 2) and (samples, discs, obstacles).
     pub terminal_positions: Vec<f64>,
     pub terminal_distances: Vec<f64>,
+    /// Static convex polygons every disc keeps clear of.
+    pub polygons: Vec<ConvexPolygon>,
+    /// Distance each disc centre keeps from every polygon, (elements + 1, discs); empty without polygons.
+    pub polygon_distances: Vec<f64>,
     pub regularization: f64,
     /// Price per metre of the elastic slack; `None` makes the collision and map rows hard.
     pub slack_penalty: Option<f64>,
@@ -84,13 +89,21 @@ impl Problem {
         {
             return Err(Error::invalid("terminal_positions", "terminal positions and distances must describe the same samples"));
         }
+        if self.polygon_distances.len() != if self.polygons.is_empty() { 0 } else { nodes * discs } {
+            return Err(Error::invalid("polygon_distances", format!("must have shape ({nodes}, {discs}) with polygons, none without")));
+        }
         self.scheme.validate()?;
         let scalars = [self.step, self.wheelbase, self.v_max, self.phi_max, self.a_max, self.omega_max];
         if scalars.iter().any(|value| !(value.is_finite() && *value > 0.0)) {
             return Err(Error::invalid("step", "step, wheelbase and the bounds must be finite and > 0"));
         }
         let all = self.start.iter().chain(&self.target).chain(&self.disc_offsets).chain(&self.positions).chain(&self.distances);
-        if !all.chain(&self.terminal_positions).chain(&self.terminal_distances).all(|value| value.is_finite()) {
+        if !all
+            .chain(&self.terminal_positions)
+            .chain(&self.terminal_distances)
+            .chain(&self.polygon_distances)
+            .all(|value| value.is_finite())
+        {
             return Err(Error::invalid("start", "every number of the problem must be finite"));
         }
         Ok(())
@@ -130,9 +143,9 @@ impl Problem {
         (k >= FIRST_FREE_POSE || relaxed).then_some((map.area, relaxed))
     }
 
-    /// How many of stage k's clearances are node rows and how many terminal-sample rows, and
-    /// whether the stage's slack relaxes them. Before [`FIRST_FREE_POSE`] the node rows are kept
-    /// only when a slack can change them.
+    /// How many of stage k's clearances from the obstacles are node rows and how many
+    /// terminal-sample rows, and whether the stage's slack relaxes them. Before
+    /// [`FIRST_FREE_POSE`] the node rows are kept only when a slack can change them.
     pub(super) fn clearance_tally(&self, k: usize) -> (usize, usize, bool) {
         let last = k == self.elements;
         let slacked = self.slacked(k);
@@ -141,10 +154,20 @@ impl Problem {
         (nodes, if last { self.samples() * per_sample } else { 0 }, slacked)
     }
 
-    /// How many clearances stage k keeps: `self.clearances(k).count()`.
+    /// How many rows stage k keeps against the polygons: one per disc and polygon where it keeps
+    /// node rows against the obstacles.
+    pub(super) fn polygon_count(&self, k: usize) -> usize {
+        if k >= FIRST_FREE_POSE || self.slacked(k) {
+            self.discs() * self.polygons.len()
+        } else {
+            0
+        }
+    }
+
+    /// How many clearances stage k keeps: `self.clearances(k).count()` and the polygon rows.
     pub(super) fn clearance_count(&self, k: usize) -> usize {
         let (nodes, samples, _) = self.clearance_tally(k);
-        nodes + samples
+        nodes + samples + self.polygon_count(k)
     }
 
     /// The clearances stage k keeps ([`Problem::clearance_tally`]): disc offset, obstacle centre,
@@ -182,6 +205,20 @@ impl Problem {
                 gradient[NX + 2] = 1.0;
             }
             rows.push_general(value + if slacked { s } else { 0.0 }, gradient, inverse_root);
+        }
+        if self.polygon_count(k) > 0 {
+            let slacked = self.slacked(k);
+            for (j, &offset) in self.disc_offsets.iter().enumerate() {
+                let required = self.polygon_distances[k * self.discs() + j];
+                for polygon in &self.polygons {
+                    let (value, gradient, inverse_root) = polygon_clearance(pose, offset, polygon, required);
+                    let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
+                    if slacked {
+                        gradient[NX + 2] = 1.0;
+                    }
+                    rows.push_general(value + if slacked { s } else { 0.0 }, gradient, inverse_root);
+                }
+            }
         }
         if let Some(([x_min, x_max, y_min, y_max], relaxed)) = self.map_rows(k) {
             let (cos, sin) = (pose.cos, pose.sin);
@@ -222,25 +259,28 @@ impl Problem {
         inverse_root: &[f64],
     ) -> SMatrix<f64, 3, 3> {
         let (sin, cos) = (pose.sin, pose.cos);
-        let count = self.clearance_count(k);
+        let (nodes, samples, _) = self.clearance_tally(k);
+        let (obstacle_rows, count) = (nodes + samples, self.clearance_count(k));
         // A clearance's Hessian is (J'J - g g') / root, less offset (dx cos + dy sin) / root in
         // theta, where (dx, dy) = root (g_x, g_y) and the gap's Jacobian J over x, y, theta is
         // [1 0 -o sin; 0 1 o cos]: J'J depends on the row only through its offset o, so the
         // rows' weights are summed against 1, o and o^2 and J'J is formed once.
         let (mut plain, mut first, mut second) = (0.0, 0.0, 0.0);
         let mut outer = [0.0; 6];
-        // The rows come disc by disc, `obstacles` at a time.
-        for (group, rows) in (0..count).step_by(self.obstacles.max(1)).enumerate() {
-            let offset = self.disc_offsets[group % self.discs()];
-            for r in rows..rows + self.obstacles {
-                let g = &gradient[r];
-                let c = lambda[r] * inverse_root[r];
-                plain += c;
-                first += c * offset;
-                second += c * offset * offset - lambda[r] * offset * (g[0] * cos + g[1] * sin);
-                for (sum, (i, j)) in outer.iter_mut().zip([(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]) {
-                    *sum += c * g[i] * g[j];
-                }
+        // The obstacle rows come disc by disc, `obstacles` at a time, then the polygon rows disc by
+        // disc, `polygons` at a time. A polygon row is a clearance from its nearest vertex, or one
+        // whose `inverse_root` is 0: a distance along an edge's normal, curved only through the
+        // disc's turn ([`polygon_clearance`]).
+        let obstacle_offsets = (0..obstacle_rows).map(|r| self.disc_offsets[(r / self.obstacles.max(1)) % self.discs()]);
+        let polygon_offsets = (0..count - obstacle_rows).map(|r| self.disc_offsets[r / self.polygons.len().max(1)]);
+        for (r, offset) in obstacle_offsets.chain(polygon_offsets).enumerate() {
+            let g = &gradient[r];
+            let c = lambda[r] * inverse_root[r];
+            plain += c;
+            first += c * offset;
+            second += c * offset * offset - lambda[r] * offset * (g[0] * cos + g[1] * sin);
+            for (sum, (i, j)) in outer.iter_mut().zip([(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]) {
+                *sum += c * g[i] * g[j];
             }
         }
         let mut curvature = SMatrix::<f64, 3, 3>::new(
@@ -319,6 +359,31 @@ pub(super) fn clearance(pose: Pose, offset: f64, centre: [f64; 2], required: f64
     (value, [dx * inverse, dy * inverse, offset * (dy * cos - dx * sin) * inverse], inverse, [dx, dy])
 }
 
+/// The clearance of the disc centre D `offset` ahead of P from a convex polygon, less `required`:
+/// smoothed as the obstacle rows near a vertex (`sqrt(|D - v|^2 + e) - sqrt(required^2 + e)`),
+/// the same with the distance along the normal near an edge, and inside the polygon the (negative)
+/// distance to the nearest edge's line plus `sqrt(e)`, which meets the outside form on the boundary.
+/// Returns the value, its gradient over `x, y, theta` and the curvature factor of
+/// [`Problem::row_curvature`]: `1 / root` at a vertex, 0 elsewhere, where the distance is linear
+/// in D (the smoothing's own curvature along the normal, `e / root^3`, is left out).
+pub(super) fn polygon_clearance(pose: Pose, offset: f64, polygon: &ConvexPolygon, required: f64) -> (f64, [f64; 3], f64) {
+    let Pose { x, y, cos, sin } = pose;
+    let centre = [x + offset * cos, y + offset * sin];
+    let floor = (required * required + ROOT_SMOOTHING).sqrt();
+    let along = |[dx, dy]: [f64; 2], scale: f64| [dx * scale, dy * scale, offset * (dy * cos - dx * sin) * scale];
+    match polygon.nearest(centre) {
+        Nearest::Vertex(v) => {
+            let (value, gradient, inverse_root, _) = clearance(pose, offset, v, required);
+            (value, gradient, inverse_root)
+        }
+        Nearest::Edge { normal, distance } => {
+            let root = (distance * distance + ROOT_SMOOTHING).sqrt();
+            (root - floor, along(normal, distance / root), 0.0)
+        }
+        Nearest::Inside { normal, distance } => (distance + ROOT_SMOOTHING.sqrt() - floor, along(normal, 1.0), 0.0),
+    }
+}
+
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
@@ -351,6 +416,8 @@ pub(super) mod tests {
             distances: vec![reach; nodes * parked.len()],
             terminal_positions: Vec::new(),
             terminal_distances: Vec::new(),
+            polygons: Vec::new(),
+            polygon_distances: Vec::new(),
             regularization: 0.0,
             slack_penalty: Some(1e3),
         }
@@ -396,6 +463,111 @@ pub(super) mod tests {
             problem.rows(k, &state, pose, Some(&Vec3::new(0.1, 0.0, 0.2)), &mut evaluated);
             let curvature = problem.row_curvature(k, &pose, &lambda, &evaluated.gradient[..rows + 4], &evaluated.inverse_root[..rows + 4]);
             prop_assert!((curvature - expected).amax() <= 1e-9 * (1.0 + expected.amax()), "{curvature} against {expected}");
+        }
+    }
+
+    proptest! {
+        /// The polygon rows' gradient is their derivative, and the curvature the stage sums for
+        /// them is the derivative of that gradient (up to the smoothing's own, left out).
+        #[test]
+        fn polygon_rows_have_their_derivatives(
+            x in -6.0..6.0f64, y in -6.0..6.0f64, theta in -3.2..3.2f64, offset in -1.0..2.0f64, required in 0.5..2.0f64,
+        ) {
+            let polygon = ConvexPolygon::new(vec![[0.0, 0.0], [3.0, -1.0], [4.0, 2.0], [1.0, 3.0]]).unwrap();
+            let state = Vec5::new(x, y, theta, 0.5, 0.1);
+            let row = |s: &Vec5| polygon_clearance(Pose::of(s), offset, &polygon, required);
+            let (value, gradient, inverse_root) = row(&state);
+            let centre = [x + offset * theta.cos(), y + offset * theta.sin()];
+            let distance = polygon.distance(centre);
+            let floor = (required * required + ROOT_SMOOTHING).sqrt();
+            let expected = if distance > 0.0 { (distance * distance + ROOT_SMOOTHING).sqrt() - floor } else { distance + ROOT_SMOOTHING.sqrt() - floor };
+            prop_assert!((value - expected).abs() <= 1e-12, "{value} against {expected}");
+            let step = 1e-6;
+            // Away from the features' borders, where the derivatives jump.
+            let nearest = polygon.nearest(centre);
+            for i in 0..3 {
+                let (mut ahead, mut behind) = (state, state);
+                ahead[i] += step;
+                behind[i] -= step;
+                if polygon.nearest([ahead[0] + offset * ahead[2].cos(), ahead[1] + offset * ahead[2].sin()]) != nearest
+                    && !matches!(nearest, Nearest::Edge { .. } | Nearest::Inside { .. }) {
+                    continue;
+                }
+                let numeric = (row(&ahead).0 - row(&behind).0) / (2.0 * step);
+                prop_assert!((numeric - gradient[i]).abs() <= 1e-4 * (1.0 + numeric.abs()), "d/d{i}: {numeric} against {}", gradient[i]);
+            }
+            // One row's curvature through the stage's sum against the derivative of its gradient in theta.
+            let problem = Problem { polygons: vec![polygon.clone()], polygon_distances: vec![required; 41], disc_offsets: vec![offset], ..problem((20.0, 0.0), &[], 2.5) };
+            let mut g = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
+            g[NX + 2] = 1.0;
+            let curvature = problem.row_curvature(5, &Pose::of(&state), &[1.0, 0.0, 0.0, 0.0, 0.0], &[g], &[inverse_root]);
+            let (mut ahead, mut behind) = (state, state);
+            ahead[2] += step;
+            behind[2] -= step;
+            let (a, b) = (row(&ahead).1, row(&behind).1);
+            let same = |s: &Vec5| std::mem::discriminant(&polygon.nearest([s[0] + offset * s[2].cos(), s[1] + offset * s[2].sin()])) == std::mem::discriminant(&nearest);
+            if same(&ahead) && same(&behind) && distance.abs() > 1e-2 {
+                let numeric = (a[2] - b[2]) / (2.0 * step);
+                let smoothing = ROOT_SMOOTHING / distance.abs().powi(3) * offset * offset;
+                prop_assert!((numeric + curvature[(2, 2)]).abs() <= 1e-4 * (1.0 + numeric.abs()) + smoothing, "theta theta: {numeric} against {}", -curvature[(2, 2)]);
+            }
+        }
+    }
+
+    proptest! {
+        /// With polygons, the stage curvature is the sum of every row's Hessian, the polygon rows'
+        /// by central differences of their gradients (away from where their nearest feature
+        /// changes, and far enough out that the smoothing's own curvature is negligible).
+        #[test]
+        fn row_curvature_sums_the_polygon_row_hessians(
+            x in -6.0..8.0f64, y in -6.0..8.0f64, theta in -3.2..3.2f64,
+            weights in proptest::collection::vec(0.0..10.0f64, 16),
+        ) {
+            let polygons = vec![
+                ConvexPolygon::new(vec![[0.0, 0.0], [3.0, -1.0], [4.0, 2.0], [1.0, 3.0]]).unwrap(),
+                ConvexPolygon::new(vec![[5.0, 5.0], [7.0, 5.0], [7.0, 6.0], [5.0, 6.0]]).unwrap(),
+            ];
+            let base = problem((20.0, 0.0), &[(2.0, -4.0)], 2.5);
+            let problem = Problem {
+                disc_offsets: vec![-0.7, 2.1],
+                distances: [base.distances.clone(), base.distances.clone()].concat(),
+                polygon_distances: vec![0.9; 2 * 41],
+                polygons,
+                ..base
+            };
+            let (k, state) = (5, Vec5::new(x, y, theta, 0.5, 0.1));
+            let pose = Pose::of(&state);
+            let count = problem.clearance_count(k);
+            prop_assert_eq!(count, 2 + 4);
+            let lambda: Vec<f64> = weights.iter().cycle().take(count + 4).copied().collect();
+            let mut evaluated = Rows::with_capacity(count + 13, count + 4);
+            problem.rows(k, &state, pose, Some(&Vec3::new(0.1, 0.0, 0.2)), &mut evaluated);
+            let curvature = problem.row_curvature(k, &pose, &lambda, &evaluated.gradient[..count + 4], &evaluated.inverse_root[..count + 4]);
+            let step = 1e-6;
+            let gradient_of = |s: &Vec5| {
+                let mut rows = Rows::with_capacity(count + 13, count + 4);
+                problem.rows(k, s, Pose::of(s), Some(&Vec3::new(0.1, 0.0, 0.2)), &mut rows);
+                rows.gradient
+            };
+            let mut expected = SMatrix::<f64, 3, 3>::zeros();
+            for i in 0..3 {
+                let (mut ahead, mut behind) = (state, state);
+                ahead[i] += step;
+                behind[i] -= step;
+                let (a, b) = (gradient_of(&ahead), gradient_of(&behind));
+                for (r, weight) in lambda.iter().enumerate().take(count + 4) {
+                    for j in 0..3 {
+                        expected[(j, i)] -= weight * (a[r][j] - b[r][j]) / (2.0 * step);
+                    }
+                }
+            }
+            let features: Vec<_> = (0..2).flat_map(|j| problem.polygons.iter().map(move |p| (j, p))).map(|(j, p)| {
+                let offset = problem.disc_offsets[j];
+                p.distance([x + offset * theta.cos(), y + offset * theta.sin()])
+            }).collect();
+            // Skip the states where a disc centre sits near a feature's border or the boundary.
+            prop_assume!(features.iter().all(|d| d.abs() > 0.05));
+            prop_assert!((curvature - expected).amax() <= 1e-3 * (1.0 + expected.amax()), "{curvature} against {expected}");
         }
     }
 
