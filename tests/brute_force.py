@@ -12,7 +12,7 @@ import numpy as np
 
 from fsto import Scenario, Trajectory
 from fsto.model import FloatArray
-from fsto.verify import _segment_distance
+from fsto.verify import _chord_bound, _segment_distance
 
 
 def exact_motion(t: FloatArray, start: FloatArray, controls: FloatArray, wheelbase: float, step: float) -> tuple[FloatArray, FloatArray]:
@@ -122,3 +122,47 @@ def every_sample_clearance(
         certified = min(certified, float((chords - margin[candidates]).min()))
     assert worst is not None
     return worst[0], worst[1], worst[2], float(certified)
+
+
+def every_sample_static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -> float:
+    """fsto.verify.static_clearance without its screening: every sample against every piece, by
+    the same bound (the oracle of the screening)."""
+    offsets, radius = scenario.vehicle.footprint()
+    least = math.inf
+    for offset, bow in zip(offsets, bows):
+        gx, gy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
+        distance = scenario.static.distance(gx, gy)  # (samples, pieces)
+        chord = np.hypot(np.diff(gx), np.diff(gy))[:, None]
+        least = min(least, float((_chord_bound(distance[:-1], distance[1:], chord) - bow[:, None] - radius).min()))
+    return least
+
+
+def boundary_distance(vertices: FloatArray, x: FloatArray, y: FloatArray, samples: int = 400) -> FloatArray:
+    """Signed distance of the points from a convex polygon by brute force: its boundary sampled
+    ``samples`` times per edge, the sign from the edges' cross products. It overstates the
+    distance by at most half the spacing of the samples."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    area = np.sum(vertices[:, 0] * np.roll(vertices[:, 1], -1) - np.roll(vertices[:, 0], -1) * vertices[:, 1])
+    if area < 0:
+        vertices = vertices[::-1]
+    edges = np.roll(vertices, -1, axis=0) - vertices
+    boundary = (vertices[None] + np.linspace(0.0, 1.0, samples)[:, None, None] * edges[None]).reshape(-1, 2)
+    distance = np.min(np.hypot(x[:, None] - boundary[None, :, 0], y[:, None] - boundary[None, :, 1]), axis=1)
+    cross = edges[None, :, 0] * (y[:, None] - vertices[None, :, 1]) - edges[None, :, 1] * (x[:, None] - vertices[None, :, 0])
+    result: FloatArray = np.where((cross >= 0).all(axis=1), -distance, distance)
+    return result
+
+
+def motion_static_clearance(scenario: Scenario, t: FloatArray, start: FloatArray, controls: FloatArray, step: float) -> float:
+    """Least clearance of the footprint along the exact motion, sampled every ``step`` at most, from
+    every static piece measured by :func:`boundary_distance`: at or above the true least."""
+    _, states = exact_motion(t, start, controls, scenario.vehicle.wheelbase, step)
+    offsets, radius = scenario.vehicle.footprint()
+    least = math.inf
+    for offset in offsets:
+        gx, gy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
+        for piece, (cx, cy, reach) in zip(scenario.static.pieces(), scenario.static.circles()):
+            near = np.hypot(gx - cx, gy - cy) - reach - radius < least
+            if near.any():
+                least = min(least, float((boundary_distance(piece.vertices, gx[near], gy[near]) - radius).min()))
+    return least

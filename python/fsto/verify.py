@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fsto.errors import is_count, is_number, require, shown
+from fsto.geometry import polygon_distance
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration, element_ends, replay, sample_times
 
@@ -86,8 +87,11 @@ class Verification:
     returned states at the nodes alone: the paper's feasibility test, reported for comparison and
     not used to pass.
 
-    Figures that do not exist are ``None``: clearances without obstacles, everything when the
-    trajectory holds a NaN or an infinity.
+    ``static_clearance`` is the certified least clearance from the static geometry (the pieces of
+    :meth:`fsto.StaticGeometry.pieces`), ``static_clearance_piece`` the piece it is nearest to.
+
+    Figures that do not exist are ``None``: clearances without obstacles or static geometry,
+    everything when the trajectory holds a NaN or an infinity.
     """
 
     passed: bool
@@ -104,6 +108,8 @@ class Verification:
     samples: int = 0
     heading_residual: float | None = None
     drift: float | None = None
+    static_clearance: float | None = None
+    static_clearance_piece: int | None = None
 
     def to_dict(self) -> dict[str, object]:
         data = asdict(self)
@@ -223,8 +229,15 @@ def verify(
             float((np.hypot(gx_ - at[..., 0], gy_ - at[..., 1]) - radius - obstacle_radii).min())
             for gx_, gy_ in (_disc_centre(states, offset) for offset in offsets)
         )
-        if terminal_safety > 0 and braking_clearance(scenario, motion[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
-            failures.append("terminal safety")
+    walls: tuple[float | None, int | None] = (None, None)
+    if scenario.static:
+        least, piece = static_clearance(scenario, motion, bows)
+        walls = (least, piece)
+        if least < -tolerances.clearance:
+            failures.append("static collision")
+    braking = (scenario.obstacles or scenario.static) and terminal_safety > 0
+    if braking and braking_clearance(scenario, motion[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
+        failures.append("terminal safety")
     return Verification(
         not failures,
         tuple(failures),
@@ -237,6 +250,8 @@ def verify(
         samples=len(times),
         heading_residual=heading,
         drift=drift,
+        static_clearance=walls[0],
+        static_clearance_piece=walls[1],
     )
 
 
@@ -288,26 +303,37 @@ def braking_states(scenario: Scenario, final: FloatArray, duration: float, step:
 
 
 def braking_clearance(scenario: Scenario, final: FloatArray, duration: float, step: float) -> float:
-    """Certified least clearance from the obstacles of the vehicle braking from state ``final`` at
-    t_f (:func:`braking_states`) over the next ``duration`` seconds."""
+    """Certified least clearance from the obstacles and the static geometry of the vehicle braking
+    from state ``final`` at t_f (:func:`braking_states`) over the next ``duration`` seconds."""
     after, braking, controls = braking_states(scenario, final, duration, step)
     times = scenario.horizon + after
     bows = disc_bows(scenario, braking, controls, np.diff(after))
-    return footprint_clearance(scenario, times, braking, bows, scenario.obstacle_positions(times))[3]
+    return _clearance(scenario, times, braking, bows, False)
+
+
+def _clearance(scenario: Scenario, times: FloatArray, states: FloatArray, bows: FloatArray, breakpoints_sampled: bool) -> float:
+    """The certified least clearance from the obstacles and the static geometry alike."""
+    least = math.inf
+    if scenario.obstacles:
+        least = footprint_clearance(scenario, times, states, bows, scenario.obstacle_positions(times), breakpoints_sampled)[3]
+    if scenario.static:
+        least = min(least, static_clearance(scenario, states, bows)[0])
+    return least
 
 
 def certified_clearance(
     scenario: Scenario, t: FloatArray, start: FloatArray, controls: FloatArray, tolerances: Tolerances = Tolerances()
 ) -> float:
-    """The certified least clearance of the motion from ``start`` (x, y, theta, v, phi) under
-    ``controls`` held over the elements of ``t``: what :func:`verify` requires of a plan."""
+    """The certified least clearance from the obstacles and the static geometry of the motion from
+    ``start`` (x, y, theta, v, phi) under ``controls`` held over the elements of ``t``: what
+    :func:`verify` requires of a plan."""
     breakpoints = np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])
     step = max(tolerances.sample_step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
     times = sample_times(t, step, breakpoints)
     motion = replay(t, start, controls, scenario.vehicle.wheelbase, times)
     element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
     bows = disc_bows(scenario, motion, controls[element], np.diff(times))
-    return footprint_clearance(scenario, times, motion, bows, scenario.obstacle_positions(times), breakpoints_sampled=True)[3]
+    return _clearance(scenario, times, motion, bows, True)
 
 
 # Intervals per block of the clearance's screening, and the size (obstacles x samples) up to which
@@ -441,6 +467,72 @@ class _Least:
         if self.disc[0] < self.sampled:
             self.sampled, self.obstacle, self.time = self.disc[0], self.disc[1], float(times[self.disc[2]])
         self.disc = (math.inf, 0, 0)
+
+
+def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -> tuple[float, int]:
+    """Certified least clearance of the footprint along the sampled ``states`` from the static
+    pieces, each disc within its ``bows`` (discs, intervals) of its chord between samples, and the
+    piece it is nearest to.
+
+    Between two samples the disc centre's chord keeps the signed distance :func:`_chord_bound`
+    gives from the ends' signed distances and the chord's length; the true centre is within the
+    bow of the chord. Blocks of ``SCREEN_BLOCK`` intervals are screened first: a block's samples lie within a
+    circle about its middle sample, so the piece's bounding circle, and then the piece itself, seen
+    from the middle bound every figure of the block from below. Pairs of block and piece are
+    evaluated sample by sample in the order of their bounds until no bound left is below the least
+    figure found: the result is that of evaluating every sample."""
+    offsets, radius = scenario.vehicle.footprint()
+    geometry = scenario.static
+    pieces = len(geometry)
+    circles = geometry.circles()
+    vertices, normals = geometry.padded()
+    intervals = len(states) - 1
+    first = np.arange(0, intervals, SCREEN_BLOCK)
+    block_samples = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK + 1)[None, :], intervals)
+    block_intervals = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK)[None, :], intervals - 1)
+    middle = block_samples[:, SCREEN_BLOCK // 2]
+    least, nearest = math.inf, 0
+    for offset, bow in zip(offsets, bows):
+        gx, gy = _disc_centre(states, offset)
+        reach = np.hypot(gx[block_samples] - gx[middle][:, None], gy[block_samples] - gy[middle][:, None]).max(axis=1)
+        reach += np.maximum.reduceat(bow, first) + radius
+        apart = np.hypot(gx[middle][:, None] - circles[None, :, 0], gy[middle][:, None] - circles[None, :, 1])
+        screen = (apart - circles[None, :, 2] - reach[:, None]).ravel()  # (blocks x pieces)
+        order = np.argsort(screen, kind="stable")
+        bounds = screen[order]
+        done = 0
+        while done < len(order) and bounds[done] < least:
+            end = min(done + max(pieces, 4 * len(first)), int(np.searchsorted(bounds, least, side="left")))
+            block, piece = np.divmod(order[done:end], pieces)
+            done = end
+            # The piece itself from the block's middle.
+            seen = polygon_distance(gx[middle[block]], gy[middle[block]], vertices[piece], normals[piece]) - reach[block]
+            keep = seen < least
+            block, piece = block[keep], piece[keep]
+            if not len(block):
+                continue
+            samples = block_samples[block]
+            distance = polygon_distance(gx[samples], gy[samples], vertices[piece][:, None], normals[piece][:, None])
+            chord = np.hypot(np.diff(gx[samples], axis=1), np.diff(gy[samples], axis=1))
+            certified = _chord_bound(distance[:, :-1], distance[:, 1:], chord) - bow[block_intervals[block]] - radius
+            position = int(np.argmin(certified))
+            if certified.flat[position] < least:
+                least, nearest = float(certified.flat[position]), int(piece[position // SCREEN_BLOCK])
+    return least, nearest
+
+
+def _chord_bound(start: FloatArray, end: FloatArray, chord: FloatArray) -> FloatArray:
+    """A lower bound on a set's signed distance along a chord of length ``chord`` whose ends are at
+    ``start`` and ``end``: the signed distance changes by at most the distance moved, so it stays
+    above ``(start + end - chord) / 2``; and where both ends are more than half the chord away, no
+    point of the chord is inside, and for the set's point q nearest to a chord point p(s),
+    ``|p(s) - q|^2 >= min(start, end)^2 - chord^2 / 4``."""
+    nearer = np.minimum(start, end)
+    lipschitz = (start + end - chord) / 2.0
+    with np.errstate(invalid="ignore"):
+        outside = np.sqrt(nearer * nearer - chord * chord / 4.0)
+    bound: FloatArray = np.where(nearer > chord / 2.0, np.maximum(outside, lipschitz), lipschitz)
+    return bound
 
 
 def _beyond(outside: FloatArray, bows: FloatArray) -> float:

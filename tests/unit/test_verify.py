@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from brute_force import every_sample_clearance, exact_motion, motion_clearance
-from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Scenario, State, Vehicle, Waypoints, verify
+from brute_force import every_sample_clearance, every_sample_static_clearance, exact_motion, motion_clearance, motion_static_clearance
+from fsto import Bezier, ConstantVelocity, MapBounds, Obstacle, Polygon, Scenario, State, StaticGeometry, Vehicle, Waypoints, verify
 from fsto.discretization import rollout
 from fsto.model import FloatArray
 from fsto.motion import disc_acceleration, replay, sample_times
 from fsto.scenarios import table2_case
-from fsto.verify import Tolerances, disc_bows, footprint_clearance
+from fsto.verify import Tolerances, disc_bows, footprint_clearance, static_clearance
 
 
 def straight_drive() -> tuple[Scenario, FloatArray, FloatArray, FloatArray]:
@@ -167,7 +168,9 @@ def motion_case(draw: st.DrawFn) -> tuple[Scenario, FloatArray, FloatArray, Floa
         v, phi = v + h * a, phi + h * omega
     start = State(start.x, start.y, start.theta, v0, phi0, controls[0][0], controls[0][1])
     obstacles = tuple(draw(st.lists(obstacle(horizon), min_size=1, max_size=3)))
-    scenario = Scenario(MapBounds(-30.0, 30.0, -30.0, 30.0), horizon, start, State(0.0, 0.0, v=v, phi=phi), obstacles, vehicle)
+    # The last sums may round past the bounds by an ulp, which the goal state would refuse.
+    goal = State(0.0, 0.0, v=float(np.clip(v, -vehicle.v_max, vehicle.v_max)), phi=float(np.clip(phi, -vehicle.phi_max, vehicle.phi_max)))
+    scenario = Scenario(MapBounds(-30.0, 30.0, -30.0, 30.0), horizon, start, goal, obstacles, vehicle)
     t = np.linspace(0.0, horizon, elements + 1)
     control_array = np.array(controls)
     states = rollout(np.array([start.x, start.y, start.theta, v0, phi0]), control_array, h, vehicle.wheelbase, "rk4", 64)
@@ -275,3 +278,45 @@ def test_the_screened_clearance_is_that_of_every_sample(
     positions = scenario.obstacle_positions(times)
     screened = footprint_clearance(scenario, times, motion, bows, positions, breakpoints_sampled)
     assert screened == every_sample_clearance(scenario, times, motion, bows, positions, breakpoints_sampled)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), discs=st.integers(1, 3), boxes=st.integers(1, 30))
+def test_the_screened_static_clearance_is_that_of_every_sample_and_a_lower_bound(seed: int, discs: int, boxes: int) -> None:
+    # Random boxes and triangles about a random drive: most far, some touched or crossed.
+    rng = np.random.default_rng(seed)
+    corners = rng.uniform((0.0, -2.0), (40.0, 12.0), size=(boxes, 2))
+    sizes = rng.uniform(0.2, 4.0, size=(boxes, 2))
+    pieces = [Polygon.box(x, y, x + w, y + h) for (x, y), (w, h) in zip(corners, sizes)]
+    pieces.append(Polygon([[10.0, 2.0], [12.0, 2.5], [11.0, 4.0]]))
+    scenario = replace(table2_case(0, 0, Vehicle(discs=discs)), static=StaticGeometry(tuple(pieces)))
+    vehicle, elements = scenario.vehicle, 40
+    h = scenario.horizon / elements
+    controls, v, phi = [], 0.0, 0.0
+    for a, omega in rng.uniform(-1.0, 1.0, size=(elements, 2)):
+        a = float(np.clip(a * vehicle.a_max, (-vehicle.v_max - v) / h, (vehicle.v_max - v) / h))
+        omega = float(np.clip(omega * vehicle.omega_max, (-vehicle.phi_max - phi) / h, (vehicle.phi_max - phi) / h))
+        controls.append((a, omega))
+        v, phi = v + h * a, phi + h * omega
+    t = np.linspace(0.0, scenario.horizon, elements + 1)
+    control_array = np.array(controls)
+    start = np.array([0.0, 5.0, 0.0, 0.0, 0.0])
+    times = sample_times(t, Tolerances().sample_step, None)
+    motion = replay(t, start, control_array, vehicle.wheelbase, times)
+    element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, elements - 1)
+    bows = disc_bows(scenario, motion, control_array[element], np.diff(times))
+    certified, _ = static_clearance(scenario, motion, bows)
+    assert certified == every_sample_static_clearance(scenario, motion, bows)
+    # A lower bound: never above the clearance of the exact motion sampled finely.
+    assert certified <= motion_static_clearance(scenario, t, start, control_array, 0.005) + 1e-9
+
+
+def test_a_drive_through_a_wall_is_a_static_collision() -> None:
+    scenario = replace(table2_case(0, 0), static=StaticGeometry((Polygon.box(19.0, 0.0, 21.0, 10.0),)))
+    t = np.linspace(0.0, 40.0, 81)
+    controls = np.zeros((80, 2))
+    controls[:2, 0] = 1.0  # to 1 m/s, then straight on through the wall
+    motion = replay(t, np.array([0.0, 5.0, 0.0, 0.0, 0.0]), controls, scenario.vehicle.wheelbase, t)
+    report = verify(replace(scenario, goal=State(40.0, 5.0, v=1.0)), t, motion, controls)
+    assert "static collision" in report.failures and report.static_clearance is not None and report.static_clearance < -2.0
+    assert report.static_clearance_piece == 0
