@@ -1,13 +1,19 @@
-"""The scenario file format ``fsto.scenario/1`` (JSON; schema in ``scenario.schema.json``).
+"""The scenario file format ``fsto.scenario/2`` (JSON; schema in ``scenario.schema.json``), which
+also reads ``fsto.scenario/1`` files: /2 adds the optional ``static`` geometry.
 
 Vehicle fields are optional overrides of Table I; goal and start fields other than x and y
 default to 0. An obstacle has a ``radius`` and exactly one trajectory key: ``bezier`` (control
 points, with an optional ``duration`` that defaults to the horizon), ``waypoints`` or ``samples``
-(``{"t", "x", "y"}``), or ``position`` with an optional ``velocity``.
+(``{"t", "x", "y"}``), or ``position`` with an optional ``velocity``. ``static`` holds
+``polygons`` (each a list of [x, y] vertices of a convex polygon) and ``maps``: each either
+``{"yaml": path}``, a ROS ``map_server`` YAML file (relative to the scenario file), or inline
+``{"resolution", "origin", "rows"}`` with one string per image row from the top, ``#`` for an
+occupied cell and ``.`` for a free one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -15,7 +21,10 @@ from collections.abc import Callable
 from dataclasses import fields
 from typing import Any, TypeVar
 
+import numpy as np
+
 from fsto.errors import LARGEST, SMALLEST, is_number, shown
+from fsto.geometry import OccupancyMap, Polygon, StaticGeometry
 from fsto.model import (
     Bezier,
     ConstantVelocity,
@@ -31,7 +40,8 @@ from fsto.model import (
     Waypoints,
 )
 
-FORMAT = "fsto.scenario/1"
+FORMAT = "fsto.scenario/2"
+FORMATS = (FORMAT, "fsto.scenario/1")
 T = TypeVar("T")
 
 
@@ -83,10 +93,51 @@ def _trajectory(data: dict[str, Any], path: str, horizon: float) -> Trajectory:
     return _build(path, lambda: cls(timed["t"], timed["x"], timed["y"]))
 
 
-def from_dict(document: Any) -> Scenario:
-    data = _object(document, "", {"format", "horizon", "map", "start", "goal"}, {"vehicle", "obstacles"})
-    if data["format"] != FORMAT:
-        raise ScenarioError("format", f"must be {FORMAT!r}, got {shown(data['format'])}")
+def _static(value: Any, base: str) -> StaticGeometry:
+    data = _object(value, "static", set(), {"polygons", "maps"})
+    polygons, maps = data.get("polygons", []), data.get("maps", [])
+    for name, items in (("polygons", polygons), ("maps", maps)):
+        if not isinstance(items, list):
+            raise ScenarioError(f"static.{name}", f"must be a list, got {type(items).__name__}")
+    pieces = tuple(_build(f"static.polygons[{i}]", functools.partial(Polygon, vertices)) for i, vertices in enumerate(polygons))
+    grids = tuple(_map(raw, f"static.maps[{i}]", base) for i, raw in enumerate(maps))
+    return _build("static", lambda: StaticGeometry(pieces, grids))
+
+
+def _map(raw: Any, path: str, base: str) -> OccupancyMap:
+    if isinstance(raw, dict) and "yaml" in raw:
+        entry = _object(raw, path, {"yaml"}, set())
+        if not isinstance(entry["yaml"], str) or not entry["yaml"]:
+            raise ScenarioError(f"{path}.yaml", f"must be a file name, got {shown(entry['yaml'])}")
+        try:
+            return OccupancyMap.load(os.path.join(base, entry["yaml"]))
+        except ScenarioError as err:
+            inside = f"{err.path}: " if err.path else ""
+            raise ScenarioError(f"{path}.yaml", f"{err.file}: {inside}{err.message}" if err.file else err.message) from None
+    entry = _object(raw, path, {"resolution", "rows"}, {"origin"})
+    rows = entry["rows"]
+    if not isinstance(rows, list) or not rows or not all(isinstance(row, str) for row in rows):
+        raise ScenarioError(f"{path}.rows", "must be a non-empty list of strings of '#' (occupied) and '.' (free)")
+    widths = {len(row) for row in rows}
+    if len(widths) != 1 or 0 in widths:
+        raise ScenarioError(f"{path}.rows", f"must all have one length, got lengths {sorted(widths)[:4]}")
+    for index, row in enumerate(rows):
+        if set(row) - {"#", "."}:
+            raise ScenarioError(f"{path}.rows[{index}]", f"may hold '#' and '.' only, got {shown(sorted(set(row) - {'#', '.'})[0])}")
+    cells = np.array([[c == "#" for c in row] for row in rows], dtype=bool)
+    origin = entry.get("origin", [0.0, 0.0, 0.0])
+    if not isinstance(origin, list) or len(origin) != 3:
+        raise ScenarioError(f"{path}.origin", f"must be [x, y, yaw], got {shown(origin)}")
+    return _build(path, lambda: OccupancyMap(cells, entry["resolution"], tuple(origin)))
+
+
+def from_dict(document: Any, base: str = ".") -> Scenario:
+    """The scenario a document describes; map files are looked up relative to ``base``."""
+    data = _object(document, "", {"format", "horizon", "map", "start", "goal"}, {"vehicle", "obstacles", "static"})
+    if data["format"] not in FORMATS:
+        raise ScenarioError("format", f"must be one of {FORMATS}, got {shown(data['format'])}")
+    if "static" in data and data["format"] != FORMAT:
+        raise ScenarioError("static", f"needs format {FORMAT!r}: {data['format']} files have no static geometry")
     horizon = _build("horizon", lambda: _positive_horizon(data["horizon"]))
     map_data = _object(data["map"], "map", {"x_min", "x_max", "y_min", "y_max"}, set())
     bounds = _build("map", lambda: MapBounds(**map_data))
@@ -102,7 +153,8 @@ def from_dict(document: Any) -> Scenario:
         trajectory = _trajectory(entry, path, horizon)
         obstacles.append(_build(path, functools.partial(Obstacle, entry["radius"], trajectory)))
     start, goal = _state(data["start"], "start"), _state(data["goal"], "goal")
-    return _build("", lambda: Scenario(bounds, horizon, start, goal, tuple(obstacles), vehicle))
+    static = _static(data["static"], base) if "static" in data else StaticGeometry()
+    return _build("", lambda: Scenario(bounds, horizon, start, goal, tuple(obstacles), vehicle, static))
 
 
 def _positive_horizon(value: Any) -> float:
@@ -129,11 +181,14 @@ def _trajectory_dict(trajectory: Trajectory, horizon: float) -> dict[str, Any]:
     return out
 
 
-def to_dict(scenario: Scenario) -> dict[str, Any]:
+def to_dict(scenario: Scenario, base: str | None = None) -> dict[str, Any]:
+    """The document of ``scenario``; a map read from a file is referred to relative to ``base``
+    (the folder the document goes to; absolute without one), any other map written inline."""
+
     def values(obj: object) -> dict[str, float]:
         return {f.name: getattr(obj, f.name) for f in fields(obj)}  # type: ignore[arg-type]
 
-    return {
+    document = {
         "format": FORMAT,
         "horizon": scenario.horizon,
         "map": values(scenario.map),
@@ -142,6 +197,24 @@ def to_dict(scenario: Scenario) -> dict[str, Any]:
         "goal": values(scenario.goal),
         "obstacles": [{"radius": o.radius, **_trajectory_dict(o.trajectory, scenario.horizon)} for o in scenario.obstacles],
     }
+    static = scenario.static
+    if static.polygons or static.maps:
+        document["static"] = {
+            "polygons": [piece.vertices.tolist() for piece in static.polygons],
+            "maps": [_map_dict(grid, base) for grid in static.maps],
+        }
+    return document
+
+
+def _map_dict(grid: OccupancyMap, base: str | None) -> dict[str, Any]:
+    if grid.source is not None:
+        reference = grid.source
+        if base is not None:
+            with contextlib.suppress(ValueError):  # another drive: keep the absolute path
+                reference = os.path.relpath(grid.source, base)
+        return {"yaml": reference}
+    rows = ["".join("#" if cell else "." for cell in row) for row in grid.occupied]
+    return {"resolution": grid.resolution, "origin": list(grid.origin), "rows": rows}
 
 
 def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -154,13 +227,13 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 
 def load(path: str | os.PathLike[str]) -> Scenario:
-    """Reads an fsto.scenario/1 file; every problem is a :class:`ScenarioError` naming the file and
+    """Reads an fsto.scenario/2 or /1 file; every problem is a :class:`ScenarioError` naming the file and
     the field."""
     name = os.fspath(path)
     try:
         with open(path, encoding="utf-8") as file:
             document = json.load(file, object_pairs_hook=_unique_keys)
-        return from_dict(document)
+        return from_dict(document, os.path.dirname(os.path.abspath(name)))
     except OSError as err:
         raise ScenarioError("", f"cannot read scenario file {name!r}: {err.strerror}") from None
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
@@ -176,4 +249,5 @@ def save(scenario: Scenario, path: str | os.PathLike[str], *, overwrite: bool = 
     existing file is an :class:`fsto.OutputError`."""
     from fsto import output
 
-    output.write_text(path, json.dumps(to_dict(scenario), indent=1) + "\n", overwrite=overwrite)
+    base = os.path.dirname(os.path.abspath(os.fspath(path)))
+    output.write_text(path, json.dumps(to_dict(scenario, base), indent=1) + "\n", overwrite=overwrite)

@@ -67,12 +67,13 @@ def shape(value: object) -> object:
 
 def test_the_format_examples_are_what_fsto_reads_and_writes() -> None:
     examples = format_examples()
-    assert set(examples) == {"fsto.scenario/1", "fsto.result/2", "fsto.simulation/2", "bench"}
+    assert set(examples) == {"fsto.scenario/2", "fsto.result/2", "fsto.simulation/2", "bench"}
     # The scenario: valid by the schema, loaded, and written back field for field.
-    scenario = examples["fsto.scenario/1"]
+    scenario = examples["fsto.scenario/2"]
     jsonschema.validate(scenario, json.loads((Path(scenario_file.__file__).parent / "scenario.schema.json").read_text()))
     loaded = scenario_file.from_dict(scenario)
     assert len(loaded.obstacles) == 6 and scenario_file.from_dict(scenario_file.to_dict(loaded)) == loaded
+    assert len(loaded.static.polygons) == 2 and len(loaded.static.pieces()) == 3
     # The result: the fields of a plan's document, and it loads.
     written = json.loads(json.dumps(fsto.plan(paper_example()).to_dict()))
     assert shape(examples["fsto.result/2"]) == shape(written)

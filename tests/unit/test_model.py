@@ -48,7 +48,30 @@ def test_example_document_loads_and_round_trips(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("edit", "path", "message"),
     [
-        (lambda d: d.update(format="fsto.scenario/2"), "format", "must be 'fsto.scenario/1'"),
+        (lambda d: d.update(format="fsto.scenario/3"), "format", "must be one of"),
+        (lambda d: d.update(static={"polygons": []}), "static", "needs format 'fsto.scenario/2'"),
+        (
+            lambda d: d.update(format="fsto.scenario/2", static={"polygons": [[[0, 0], [2, 0], [1, 0.5], [2, 2], [0, 2]]]}),
+            "static.polygons[0].vertices",
+            "not convex: the outline turns the other way at vertex 2",
+        ),
+        (
+            lambda d: d.update(format="fsto.scenario/2", static={"polygons": [[[0, 0], [1, 0], [0, 1]], [[0, 0], [1, 0]]]}),
+            "static.polygons[1].vertices",
+            "from 3",
+        ),
+        (lambda d: d.update(format="fsto.scenario/2", static={"walls": []}), "static.walls", "unknown key"),
+        (lambda d: d.update(format="fsto.scenario/2", static={"maps": [{"yaml": "missing.yaml"}]}), "static.maps[0].yaml", "cannot read"),
+        (
+            lambda d: d.update(format="fsto.scenario/2", static={"maps": [{"resolution": 0.5, "rows": ["..#", ".x."]}]}),
+            "static.maps[0].rows[1]",
+            "'#' and '.' only",
+        ),
+        (
+            lambda d: d.update(format="fsto.scenario/2", static={"maps": [{"resolution": 0, "rows": ["..#"]}]}),
+            "static.maps[0].resolution",
+            "must be > 0",
+        ),
         (lambda d: d.update(extra=1), "extra", "unknown key"),
         (lambda d: d["obstacles"][2].update(velocity="fast"), "obstacles[2].velocity", "must hold numbers only"),
         (lambda d: d["obstacles"][2].update(speed=[1, 1]), "obstacles[2].speed", "unknown key"),
@@ -75,7 +98,16 @@ def test_invalid_documents_name_the_field(edit, path: str, message: str) -> None
     assert info.value.path == path
     assert isinstance(info.value, ValueError)
     # The schema checks structure and signs; ordering, the map and the bounds are checked in code.
-    semantic = {"horizon", "start", "start.v", "map.x_max", "goal.y", "obstacles[1].waypoints.t"}
+    semantic = {
+        "horizon",
+        "start",
+        "start.v",
+        "map.x_max",
+        "goal.y",
+        "obstacles[1].waypoints.t",
+        "static.polygons[0].vertices",
+        "static.maps[0].yaml",
+    }
     if path not in semantic:
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validate(document, SCHEMA)
