@@ -66,13 +66,14 @@ class BenchError(FstoError):
 class Pipeline:
     """What a run plans with: fsto's settings or the paper's formulation
     (``PlannerSettings.paper``), on the cases of a ``family`` (:data:`fsto.scenarios.FAMILIES`:
-    Table II's, or goals in any direction) with a footprint of ``discs`` discs
-    (:class:`fsto.Vehicle`), ``terminal_safety`` seconds of terminal safety, obstacles that take
+    Table II's, goals in any direction, the big scene, the warehouse) with a footprint of ``discs``
+    discs (:class:`fsto.Vehicle`; None: the family's own vehicle, Table I's covering circle but in
+    the warehouse), ``terminal_safety`` seconds of terminal safety, obstacles that take
     ``motion_scale`` horizons to travel their curves, and ``goal_tolerance``
     (``PlannerSettings.goal_tolerance``: with it the records say which plans reached the goal)."""
 
     formulation: Literal["fsto", "paper"] = "fsto"
-    discs: int = 1
+    discs: int | None = None
     terminal_safety: float = 0.0
     motion_scale: float = 1.0
     family: str = "table2"
@@ -80,7 +81,8 @@ class Pipeline:
 
     def __post_init__(self) -> None:
         # Checked here, before any worker starts, by the objects that own the rules.
-        Vehicle(discs=self.discs)
+        if self.discs is not None:
+            Vehicle(discs=self.discs)
         self.settings("search")
         if not (math.isfinite(self.motion_scale) and self.motion_scale > 0):
             raise ValueError(f"motion_scale must be a finite number > 0, got {shown(self.motion_scale)}")
@@ -91,7 +93,7 @@ class Pipeline:
     def label(self) -> str:
         """The name records carry, e.g. ``fsto``, ``paper``, ``fsto-discs2-terminal5``."""
         parts: list[str] = [self.formulation]
-        if self.discs != 1:
+        if self.discs not in (None, 1):
             parts.append(f"discs{self.discs}")
         if self.terminal_safety:
             parts.append(f"terminal{self.terminal_safety:g}")
@@ -108,7 +110,7 @@ class Pipeline:
         return replace(base, ocp=replace(base.ocp, terminal_safety=self.terminal_safety), goal_tolerance=self.goal_tolerance)
 
     def case(self, n_obstacles: int, seed: int) -> Scenario:
-        return FAMILIES[self.family](n_obstacles, seed, Vehicle(discs=self.discs), self.motion_scale)
+        return FAMILIES[self.family](n_obstacles, seed, None if self.discs is None else Vehicle(discs=self.discs), self.motion_scale)
 
 
 FSTO = Pipeline()

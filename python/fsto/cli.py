@@ -24,7 +24,7 @@ from fsto.ocp import SOLVERS, OcpSettings
 from fsto.planner import Planner, PlannerSettings
 from fsto.progress import Progress
 from fsto.result import PlanResult, PlanStatus, Trajectory
-from fsto.scenarios import FAMILIES, paper_example
+from fsto.scenarios import FAMILIES, paper_example, warehouse_case
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_FAILED, EXIT_DEADLINE, EXIT_UNSAFE, EXIT_INFEASIBLE = (
     0,
@@ -175,8 +175,16 @@ def _demo(args: argparse.Namespace) -> int:
 
         figures = figure_names(motion=True, controls=True) if _plotting_available() else []
         Outputs(args).folder(args.output, ["scenario.json", "result.json", *figures], "fsto plan --result FILE")
-    scenario = paper_example(args.seed, args.obstacles)
-    print(f"paper example (seed {args.seed}): {len(scenario.obstacles)} obstacles, 40 m x 10 m, t_f = 40 s")
+    if args.scene == "warehouse":
+        scenario = warehouse_case(10 if args.obstacles is None else args.obstacles, args.seed)
+        pieces = len(scenario.static)
+        print(
+            f"warehouse (seed {args.seed}): {len(scenario.obstacles)} movers, {len(scenario.static.polygons)} shelf polygons and a map "
+            f"image ({pieces} convex pieces in all), 60 m x 40 m, t_f = 60 s"
+        )
+    else:
+        scenario = paper_example(args.seed, 3 if args.obstacles is None else args.obstacles)
+        print(f"paper example (seed {args.seed}): {len(scenario.obstacles)} obstacles, 40 m x 10 m, t_f = 40 s")
     result = Planner(PlannerSettings(goal_tolerance=args.goal_tolerance)).plan(scenario)
     print(describe(scenario, result))
     if args.output is not None:
@@ -401,9 +409,15 @@ def parser() -> argparse.ArgumentParser:
             name, parents=[common], help=help, epilog=EXIT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
         )
 
-    demo = command("demo", "plan the paper's Section V.A example")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the obstacle draw (default 0)")
-    demo.add_argument("--obstacles", type=int, default=3, help="number of obstacles (default 3)")
+    demo = command("demo", "plan the paper's Section V.A example, or a warehouse")
+    demo.add_argument(
+        "--scene",
+        choices=("paper", "warehouse"),
+        default="paper",
+        help="paper: Section V.A's 40 m x 10 m example; warehouse: shelves, walls and movers (default paper)",
+    )
+    demo.add_argument("--seed", type=int, default=0, help="seed of the draw (default 0)")
+    demo.add_argument("--obstacles", type=int, default=None, help="number of moving obstacles (default 3; 10 in the warehouse)")
     demo.add_argument("--output", type=Path, default=None, metavar="DIR", help="folder for scenario.json, result.json and the figures")
     plan = command("plan", "plan a scenario file")
     for planning in (demo, plan):
@@ -415,7 +429,7 @@ def parser() -> argparse.ArgumentParser:
         )
     demo.set_defaults(run=_demo)
 
-    plan.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
+    plan.add_argument("scenario", type=Path, help="an fsto.scenario/2 (or /1) JSON file")
     plan.add_argument("--output", type=Path, metavar="DIR", help="folder for result.json (fsto.result/2) and the figures")
     plan.add_argument("--result", type=Path, metavar="FILE", help="write the fsto.result/2 JSON to this file")
     plan.add_argument("--plot", type=Path, metavar="FILE", help="draw the plan to this file (FILE.png), or animate it (FILE.gif)")
@@ -446,7 +460,7 @@ def parser() -> argparse.ArgumentParser:
     show.set_defaults(run=_show)
 
     simulate = command("simulate", "replan every period in closed loop while the obstacles move (receding horizon)")
-    simulate.add_argument("scenario", type=Path, help="an fsto.scenario/1 JSON file")
+    simulate.add_argument("scenario", type=Path, help="an fsto.scenario/2 (or /1) JSON file")
     simulate.add_argument(
         "--period", type=float, default=1.0, help="seconds executed between replans (default 1.0; a whole number of NLP elements)"
     )
@@ -492,7 +506,10 @@ def parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--paper", action="store_true", help="run the paper's formulation (PlannerSettings.paper) instead of fsto's")
     bench.add_argument(
-        "--discs", type=int, default=1, help="footprint discs of the vehicle (Vehicle.discs; default 1, the covering circle)"
+        "--discs",
+        type=int,
+        default=None,
+        help="footprint discs of the vehicle (Vehicle.discs; default: the family's, 1, the covering circle, but 3 in the warehouse)",
     )
     bench.add_argument(
         "--terminal-safety",

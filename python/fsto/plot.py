@@ -77,6 +77,26 @@ def _times(scenario: Scenario, count: int = DENSE) -> FloatArray:
     return np.linspace(0.0, scenario.horizon, count)
 
 
+def _static_geometry(ax: Any, scenario: Scenario) -> None:
+    """The maps' images (occupied cells dark; a turned map as its boxes) and the polygons."""
+    plt = _pyplot()
+    for index, grid in enumerate(scenario.static.maps):
+        label = "map image (occupied cells)" if index == 0 else None
+        if grid.origin[2] == 0.0:
+            x0, x1, y0, y1 = grid.extent()
+            ax.imshow(
+                np.where(grid.occupied, 0.35, np.nan), extent=(x0, x1, y0, y1), cmap="gray", vmin=0.0, vmax=1.0,
+                interpolation="nearest", zorder=1, origin="upper",
+            )  # fmt: skip
+            ax.add_patch(plt.Rectangle((0, 0), 0, 0, color="0.35", label=label))
+        else:
+            for number, corners in enumerate(grid.corners()):
+                ax.add_patch(plt.Polygon(corners, color="0.35", zorder=1, label=label if number == 0 else None))
+    for number, piece in enumerate(scenario.static.polygons):
+        label = "polygons (shelves, walls)" if number == 0 else None
+        ax.add_patch(plt.Polygon(piece.vertices, facecolor="tan", edgecolor="saddlebrown", lw=0.8, zorder=1, label=label))
+
+
 def _frame_map(ax: Any, scenario: Scenario) -> None:
     bounds = scenario.map
     ax.add_patch(
@@ -84,6 +104,7 @@ def _frame_map(ax: Any, scenario: Scenario) -> None:
             (bounds.x_min, bounds.y_min), bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min, fill=False, lw=1.0, color="0.3"
         )
     )
+    _static_geometry(ax, scenario)
     ax.plot(scenario.start.x, scenario.start.y, "o", color="tab:green", label="start")
     ax.plot(scenario.goal.x, scenario.goal.y, "*", color="tab:red", ms=12, label="goal")
     margin = 0.05 * max(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min)

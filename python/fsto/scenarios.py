@@ -9,7 +9,8 @@ from collections.abc import Callable
 import numpy as np
 
 from fsto.errors import shown
-from fsto.model import Bezier, MapBounds, Obstacle, Scenario, State, Vehicle
+from fsto.geometry import OccupancyMap, Polygon, StaticGeometry
+from fsto.model import Bezier, MapBounds, Obstacle, Scenario, State, Vehicle, Waypoints
 
 PAPER_MAP = MapBounds(0.0, 40.0, 0.0, 10.0)
 PAPER_HORIZON = 40.0
@@ -128,10 +129,121 @@ def big_scene_case(
     return Scenario(MapBounds(0.0, width, 0.0, height), horizon, start, goal, tuple(obstacles), vehicle)
 
 
+WAREHOUSE_WIDTH, WAREHOUSE_HEIGHT, WAREHOUSE_HORIZON = 60.0, 40.0, 60.0
+WAREHOUSE_RESOLUTION = 0.5
+# Shelf rows: blocks between these x, rows of this depth every SHELF_PITCH metres from SHELF_FIRST
+# up; the aisles between them are SHELF_PITCH - SHELF_DEPTH wide.
+SHELF_BLOCKS = ((8.0, 26.0), (34.0, 52.0))
+SHELF_FIRST, SHELF_PITCH, SHELF_DEPTH, SHELF_ROWS = 7.5, 8.0, 1.0, 4
+# The AGV of the warehouse family: Table I's body, covered by its smallest circle and by three
+# discs, so that it fits the aisles.
+WAREHOUSE_VEHICLE = Vehicle(radius=1.6, discs=3)
+
+
+def warehouse_lanes() -> tuple[list[float], list[float]]:
+    """The centre lines of the warehouse's aisles (y of each horizontal lane) and cross aisles (x
+    of each vertical lane): where movers walk and where starts and goals lie."""
+    ys = [SHELF_FIRST - (SHELF_PITCH - SHELF_DEPTH) / 2 + SHELF_PITCH * i for i in range(SHELF_ROWS + 1)]
+    xs = [4.0, 30.0, 56.0]
+    return ys, xs
+
+
+def warehouse_static(seed: int) -> StaticGeometry:
+    """The warehouse's static geometry: its shelf rows as polygons, and a map image at
+    ``WAREHOUSE_RESOLUTION`` of its outer walls (one cell thick) and of pillars, a 1 m square at
+    the outer end of each shelf row, three of them left out at random."""
+    rng = np.random.default_rng(seed)
+    shelves = tuple(
+        Polygon.box(x0, SHELF_FIRST + SHELF_PITCH * row, x1, SHELF_FIRST + SHELF_PITCH * row + SHELF_DEPTH)
+        for x0, x1 in SHELF_BLOCKS
+        for row in range(SHELF_ROWS)
+    )
+    res = WAREHOUSE_RESOLUTION
+    columns, rows = round(WAREHOUSE_WIDTH / res), round(WAREHOUSE_HEIGHT / res)
+    cells = np.zeros((rows, columns), dtype=bool)
+    cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = True
+    pillars = [(x, SHELF_FIRST + SHELF_PITCH * row) for row in range(SHELF_ROWS) for x in (7.0, 52.0)]
+    for index in sorted(rng.choice(len(pillars), size=len(pillars) - 3, replace=False)):
+        x, y = pillars[index]
+        column, row = round(x / res), rows - round(y / res) - 2
+        cells[row : row + 2, column : column + 2] = True
+    return StaticGeometry(shelves, (OccupancyMap(cells, res),))
+
+
+def _lane_route(rng: np.random.Generator, speed: float, horizon: float) -> Waypoints:
+    """A mover's route: from a random junction of the lanes, lane to lane at ``speed``, turning at
+    random junctions, until the horizon."""
+    ys, xs = warehouse_lanes()
+    x, y = float(rng.choice(xs)), float(rng.choice(ys))
+    t, points = 0.0, [(0.0, x, y)]
+    along_x = bool(rng.integers(2))
+    while t < horizon:
+        if along_x:
+            target = float(rng.choice([value for value in xs if value != x]))
+            length, x = abs(target - x), target
+        else:
+            target = float(rng.choice([value for value in ys if value != y]))
+            length, y = abs(target - y), target
+        t += length / speed
+        points.append((t, x, y))
+        along_x = not along_x
+    times, px, py = zip(*points, strict=True)
+    return Waypoints(np.array(times), np.array(px), np.array(py))
+
+
+def warehouse_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None, motion_scale: float = 1.0) -> Scenario:
+    """A case of the warehouse family: a 60 m x 40 m hall (:func:`warehouse_static`: shelf rows as
+    polygons, walls and pillars as a map image), t_f = 60 s, the start and the goal on aisle or
+    cross-aisle centre lines 15 m to 40 m apart, each heading along its lane, and ``n_obstacles``
+    movers on the lanes (:func:`_lane_route`): pedestrians (radius 0.3 m to 0.4 m, 0.5 m/s to
+    1.2 m/s) and, every third, vehicles (0.8 m to 1.0 m, 0.5 m/s to 1 m/s).
+
+    Draws, in order: the static geometry's pillars (``seed``), then the start and the goal (lane,
+    then position along it) until they are 15 m to 40 m apart, then each mover (kind's radius,
+    speed, route), drawn again while it comes within 1 m of the vehicle at rest at the start in
+    the first ``EARLY_S`` seconds, as in :func:`any_direction_case`. ``motion_scale`` divides the
+    movers' speeds."""
+    if n_obstacles < 0:
+        raise ValueError(f"n_obstacles must be >= 0, got {shown(n_obstacles)}")
+    vehicle = vehicle or WAREHOUSE_VEHICLE
+    static = warehouse_static(seed)
+    rng = np.random.default_rng(seed + 1_000_003)
+    ys, xs = warehouse_lanes()
+
+    def lane_pose() -> State:
+        if rng.uniform() < 0.7:  # an aisle, along x
+            y, x = float(rng.choice(ys)), float(rng.uniform(8.0, 52.0))
+            theta = 0.0 if rng.integers(2) else math.pi
+        else:  # a cross aisle, along y
+            x, y = float(rng.choice(xs)), float(rng.uniform(5.0, 35.0))
+            theta = math.pi / 2 if rng.integers(2) else -math.pi / 2
+        # P sits behind G: the pose puts G on the lane.
+        return State(x - vehicle.centre_offset * math.cos(theta), y - vehicle.centre_offset * math.sin(theta), theta)
+
+    while True:
+        start, goal = lane_pose(), lane_pose()
+        if 15.0 <= math.hypot(goal.x - start.x, goal.y - start.y) <= 40.0:
+            break
+    centre = np.array(start.centre(vehicle.centre_offset))
+    early = np.linspace(0.0, EARLY_S, 51)
+    obstacles: list[Obstacle] = []
+    while len(obstacles) < n_obstacles:
+        if len(obstacles) % 3 == 2:
+            radius, speed = float(rng.uniform(0.8, 1.0)), float(rng.uniform(0.5, 1.0))
+        else:
+            radius, speed = float(rng.uniform(0.3, 0.4)), float(rng.uniform(0.5, 1.2))
+        route = _lane_route(rng, speed / motion_scale, WAREHOUSE_HORIZON)
+        if np.linalg.norm(route.positions(early) - centre, axis=1).min() > vehicle.radius + radius + 1.0:
+            obstacles.append(Obstacle(radius, route))
+    bounds = MapBounds(0.0, WAREHOUSE_WIDTH, 0.0, WAREHOUSE_HEIGHT)
+    return Scenario(bounds, WAREHOUSE_HORIZON, start, goal, tuple(obstacles), vehicle, static)
+
+
 # The seeded case families the bench plans, by name: each maps (N_obs, seed, vehicle,
 # motion_scale) to a scenario.
 FAMILIES: dict[str, Callable[[int, int, Vehicle | None, float], Scenario]] = {
     "table2": table2_case,
     "any_direction": any_direction_case,
     "big_scene": big_scene_case,
+    "warehouse": warehouse_case,
 }

@@ -19,7 +19,7 @@ import pytest
 from fsto import bench
 from fsto.cli import main
 from fsto.progress import Progress
-from fsto.scenarios import any_direction_case
+from fsto.scenarios import any_direction_case, warehouse_case
 
 PLAN = bench.BenchPlan(cases=3, obstacles=(1, 6), seed=5)
 
@@ -234,8 +234,8 @@ def test_a_family_with_a_goal_tolerance_runs_apart_and_records_arrival(tmp_path:
     assert first["verified"] and first["reached_goal"] == (first["final_distance"] <= 2.0)
     assert first["status"] == ("success" if first["reached_goal"] else "goal_not_reached")
     assert pipeline.case(2, 0) == scenario
-    with pytest.raises(ValueError, match="family must be one of table2, any_direction, big_scene"):
-        bench.Pipeline(family="warehouse")  # not yet a family
+    with pytest.raises(ValueError, match="family must be one of table2, any_direction, big_scene, warehouse"):
+        bench.Pipeline(family="harbour")
 
 
 def test_comparison_pairs_cases_and_counts_cost_on_those_both_solved() -> None:
@@ -313,3 +313,11 @@ def test_kills_at_any_moment_lose_no_record(tmp_path: Path) -> None:
     records = bench.read_results(results)
     assert sorted((r["n_obs"], r["seed"]) for r in records) == [(1, seed) for seed in range(40)]
     assert results.read_bytes().endswith(b"\n") and len(results.read_bytes().splitlines()) == 40
+
+
+def test_the_warehouse_family_plans_its_own_vehicle_among_shelves(tmp_path: Path) -> None:
+    pipeline = bench.Pipeline(family="warehouse")
+    assert pipeline.label == "fsto-warehouse" and pipeline.case(3, 2) == warehouse_case(3, 2)
+    assert pipeline.case(3, 2).vehicle.discs == 3 and bench.Pipeline(family="warehouse", discs=2).case(3, 2).vehicle.discs == 2
+    records = bench.run(bench.BenchPlan(cases=2, obstacles=(3,), seed=0, pipeline=pipeline), tmp_path / "w.jsonl", workers=1)
+    assert [r["pipeline"] for r in records] == ["fsto-warehouse"] * 2 and all(r["fsto"]["verified"] for r in records)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
-from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanResult, PlanStatus, plot
+from fsto import ConstantVelocity, Obstacle, OcpSettings, Planner, PlannerSettings, PlanResult, PlanStatus, Scenario, plot
 from fsto.cli import EXIT_CODES, describe, main
 from fsto.scenario_file import to_dict
 from fsto.scenarios import paper_example
@@ -145,3 +145,14 @@ def test_a_plan_that_ends_short_of_the_goal_tolerance_has_its_own_status_and_cod
         with pytest.raises(SystemExit):
             main(["plan", scenario_file, "--goal-tolerance", bad])
         assert "expected a finite number of metres from 0 to 1e6" in capsys.readouterr().err
+
+
+def test_the_warehouse_demo_plans_among_shelves_and_writes_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["demo", "--scene", "warehouse", "--seed", "1", "--output", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "warehouse (seed 1): 10 movers, 8 shelf polygons and a map image (17 convex pieces in all)" in out
+    assert "status: success" in out
+    scenario = Scenario.load(tmp_path / "out" / "scenario.json")
+    assert len(scenario.static.polygons) == 8 and scenario.static.maps[0].occupied.shape == (80, 120)
+    assert PlanResult.load(tmp_path / "out" / "result.json").success
+    assert image_size(tmp_path / "out" / "plan.png")[0] == 1430

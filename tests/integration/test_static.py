@@ -1,0 +1,116 @@
+"""Plans among static geometry: walls, shelves and maps, in both stages and the verifier."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import fsto
+from brute_force import motion_static_clearance, trajectory_clearance
+from fsto import OccupancyMap, OcpSettings, Planner, PlannerSettings, PlanStatus, Polygon, StaticGeometry, verify
+from fsto.ocp import ROOT_SMOOTHING, polygon_row
+from fsto.rough import occupancy_of, rough_plan
+from fsto.scenarios import table2_case, warehouse_case, warehouse_static
+
+WALL = StaticGeometry((Polygon.box(19.0, 0.0, 21.0, 5.0), Polygon([[30.0, 10.0], [32.0, 7.0], [34.0, 10.0]])))
+
+
+def test_stage1_keeps_the_grown_pieces_out_of_every_layer_and_rasterizes_them_once() -> None:
+    scenario = replace(table2_case(0, 0), static=WALL)
+    occupancy = occupancy_of(scenario).to_numpy()
+    grid = occupancy_of(scenario).grid
+    xs, ys = np.meshgrid(grid.xs(), grid.ys())
+    # Swept: the covering circle and half the longest move (a diagonal of the 1 m grid).
+    growth = scenario.vehicle.radius + math.sqrt(2) / 2
+    near = WALL.distance(xs, ys).min(axis=-1) <= growth
+    assert (occupancy[:, near]).all() and not occupancy[:, ~near].any()
+    assert len(WALL._rasters) == 1  # one layer for this grid and ego, whatever the plans
+    rough_plan(scenario)
+    rough_plan(replace(scenario, start=fsto.State(0.0, 4.5)))
+    assert len(WALL._rasters) == 2  # a start between the nodes shifts the grid
+
+
+def test_the_casadi_row_takes_the_riccati_rows_values() -> None:
+    # The row's three regions: near a vertex, along an edge, inside.
+    polygon = Polygon([[0.0, 0.0], [3.0, -1.0], [4.0, 2.0], [1.0, 3.0]])
+    point = ca.SX.sym("point", 2)
+    required = 0.8
+    row = ca.Function("row", [point], [polygon_row(point[0], point[1], ca.DM(polygon.vertices), ca.DM(polygon.normals), required)])
+    floor = math.sqrt(required**2 + ROOT_SMOOTHING)
+    for x, y in [(-1.0, -1.0), (2.0, 4.0), (5.0, 0.5), (2.0, 1.0), (0.5, 0.2)]:
+        distance = float(polygon.distance([[x, y]])[0])
+        expected = math.sqrt(distance**2 + ROOT_SMOOTHING) - floor if distance > 0 else distance + math.sqrt(ROOT_SMOOTHING) - floor
+        assert float(row([x, y])) == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize("solver", ["riccati", "fatrop"])
+def test_a_plan_round_the_wall_verifies_and_the_solvers_agree(solver: str) -> None:
+    scenario = replace(table2_case(3, 0), static=WALL)
+    result = Planner(PlannerSettings(ocp=OcpSettings(solver=solver, fallback=()))).plan(scenario)  # type: ignore[arg-type]
+    assert result.status is PlanStatus.SUCCESS and result.stage2 is not None and result.trajectory is not None
+    assert result.verification is not None and result.verification.static_clearance is not None
+    assert result.verification.static_clearance >= 0.0
+    trajectory = result.trajectory
+    assert motion_static_clearance(scenario, trajectory.t, trajectory.states[0], trajectory.controls, 2e-3) >= 0.0
+    # Both solvers find the same way round the wall (fatrop's cost as measured for this case).
+    assert result.stage2.cost == pytest.approx(310.41, abs=0.01)
+
+
+def test_a_plan_that_ignores_a_wall_fails_verification() -> None:
+    scenario = table2_case(3, 0)
+    trajectory = fsto.plan(scenario).trajectory
+    assert trajectory is not None
+    walled = replace(scenario, static=StaticGeometry((Polygon.box(15.0, 0.0, 16.0, 10.0),)))
+    report = verify(walled, trajectory.t, trajectory.states, trajectory.controls)
+    assert report.failures == ("static collision",) and report.static_clearance is not None and report.static_clearance < 0
+
+
+def test_every_warehouse_success_passes_an_independent_dense_check() -> None:
+    planner = Planner()
+    statuses = []
+    for seed in range(6):
+        scenario = warehouse_case(10, seed)
+        result = planner.plan(scenario)
+        statuses.append(result.status)
+        if result.success:
+            trajectory = result.trajectory
+            assert trajectory is not None
+            assert motion_static_clearance(scenario, trajectory.t, trajectory.states[0], trajectory.controls, 5e-3) >= 0.0
+            assert trajectory_clearance(scenario, trajectory, step=5e-3) >= 0.0
+    assert statuses.count(PlanStatus.SUCCESS) >= 5, statuses
+
+
+def test_the_warehouse_is_seeded_and_its_starts_and_goals_are_clear() -> None:
+    for seed in range(20):
+        scenario = warehouse_case(10, seed)
+        assert scenario == warehouse_case(10, seed) and len(scenario.obstacles) == 10
+        for state in (scenario.start, scenario.goal):
+            gx, gy = state.centre(scenario.vehicle.centre_offset)
+            # The covering circle stands clear of every piece at the start and the goal.
+            assert scenario.static.distance(gx, gy).min() > scenario.vehicle.radius
+    static = warehouse_static(0)
+    assert len(static.polygons) == 8 and len(static.maps) == 1 and static.maps[0].occupied.shape == (80, 120)
+    assert static.maps[0].occupied.sum() == 2 * 120 + 2 * 78 + 5 * 4  # walls and five of the eight pillars
+
+
+def test_a_map_read_from_a_file_plans_like_the_same_map_in_memory(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from fsto.map_file import save_map
+
+    cells = np.zeros((20, 80), dtype=bool)
+    cells[10:20, 38:42] = True  # a wall 2 m thick from the bottom to y = 5, 0.25 m cells
+    grid = OccupancyMap(cells, 0.25, (10.0, 0.0, 0.0))
+    save_map(grid, tmp_path / "map.yaml")
+    scenario = replace(table2_case(2, 1), static=StaticGeometry((), (grid,)))
+    scenario.save(tmp_path / "scenario.json")
+    loaded = fsto.Scenario.load(tmp_path / "scenario.json")
+    assert loaded == scenario and '"yaml"' not in (tmp_path / "scenario.json").read_text()
+    from_file = replace(scenario, static=StaticGeometry((), (OccupancyMap.load(tmp_path / "map.yaml"),)))
+    from_file.save(tmp_path / "referring.json")
+    assert '"yaml": "map.yaml"' in (tmp_path / "referring.json").read_text()
+    first, second = Planner().plan(scenario), Planner().plan(fsto.Scenario.load(tmp_path / "referring.json"))
+    assert first.success and second.success and first.stage2 is not None and second.stage2 is not None
+    assert first.stage2.cost == second.stage2.cost
