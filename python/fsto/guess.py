@@ -25,8 +25,9 @@ def guess_from_path(
     path_y: FloatArray,
     point: Literal["rear_axle", "centre"] = "rear_axle",
 ) -> Guess:
-    """Resamples the path to the node ``times`` and derives heading, speed, steering and controls
-    from its differences, each clipped to the vehicle's bounds and matched to the start state.
+    """Resamples the path to the node ``times`` and derives heading, speed (negative where the
+    vehicle backs along the path), steering and controls from its differences, each clipped to
+    the vehicle's bounds and matched to the start state.
 
     A path of the centre G (``point="centre"``) is moved back to the rear axle along the heading
     of its own motion, since G moves the way the vehicle points."""
@@ -37,12 +38,23 @@ def guess_from_path(
     dx, dy = np.diff(x), np.diff(y)
     length = np.hypot(dx, dy)
 
-    # Heading of each move; a waiting element keeps the last heading (the start's before any move).
+    # Heading of each move, driving forwards or backwards, whichever turns the vehicle less from
+    # its heading before (the start's at first): a path that leaves behind the vehicle is
+    # reversed along, not taken after a half turn on the spot, which the bicycle cannot make. A
+    # waiting element keeps the last heading.
     moved = length > _STILL
-    last_move = np.maximum.accumulate(np.where(moved, np.arange(len(length)), -1))
-    heading = np.where(last_move >= 0, np.arctan2(dy, dx)[np.maximum(last_move, 0)], start.theta)
-    # Unwrapped against the start so that the guess never spins by 2 pi.
-    theta = np.unwrap(np.concatenate([[start.theta], heading]))
+    direction = np.arctan2(dy, dx)
+    heading, gear = np.empty(len(length)), np.ones(len(length))
+    previous = start.theta
+    for k in range(len(length)):
+        if moved[k]:
+            turn = (direction[k] - previous + np.pi) % (2 * np.pi) - np.pi
+            if abs(turn) > np.pi / 2:
+                turn -= np.copysign(np.pi, turn)
+                gear[k] = -1.0
+            previous += turn
+        heading[k] = previous
+    theta = np.concatenate([[start.theta], heading])
     if point == "centre":
         x = x - vehicle.centre_offset * np.cos(theta)
         y = y - vehicle.centre_offset * np.sin(theta)
@@ -52,10 +64,11 @@ def guess_from_path(
         length[~moved] = 0.0
 
     v = np.empty_like(times)
-    v[:-1] = np.minimum(length / h, vehicle.v_max)
+    v[:-1] = gear * np.minimum(length / h, vehicle.v_max)
     v[0], v[-1] = start.v, goal.v
     with np.errstate(divide="ignore", invalid="ignore"):
-        curvature = np.where(length > _STILL, np.diff(theta) / np.maximum(length, _STILL), 0.0)
+        # theta' = v tan(phi) / L: the turn per signed length travelled.
+        curvature = np.where(length > _STILL, np.diff(theta) / (gear * np.maximum(length, _STILL)), 0.0)
     phi = np.empty_like(times)
     phi[:-1] = np.clip(np.arctan(vehicle.wheelbase * curvature), -vehicle.phi_max, vehicle.phi_max)
     phi[0], phi[-1] = start.phi, goal.phi

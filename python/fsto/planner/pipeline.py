@@ -300,7 +300,7 @@ class _Run:
         build_time = solve_time = 0.0
         solution, ran_out, count, solved_by = None, False, 0, first
         stalled: list[str] = []
-        for ocp in attempt.solves:
+        for ocp in attempt.solves_for(bool(scenario.static)):
             count += 1
             shape = replace(ProblemShape.of(scenario, ocp), warm=warm)
             if solver_deadline is not None:

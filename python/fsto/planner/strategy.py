@@ -26,7 +26,9 @@ list, in order, with the reason for each:
 
 Within each attempt Stage 2 tries the solves of :meth:`fsto.OcpSettings.attempts` in turn until one
 converges: the first solver, the Riccati solver's restart from a larger barrier, then each
-fallback solver. ``docs/benchmarks.md`` gives what each step buys on the Table II cases.
+fallback solver. On a scene with static geometry the CasADi fallbacks are left out
+(:meth:`Attempt.solves_for`): on the warehouse family they took 10 s and more where they ran, while
+the retries above planned every such case. ``docs/benchmarks.md`` gives what each step buys on the Table II cases.
 """
 
 from __future__ import annotations
@@ -87,6 +89,14 @@ class Attempt:
     def ocp(self) -> OcpSettings:
         """The discretization every solve of the chain shares: the first's."""
         return self.solves[0]
+
+    def solves_for(self, static: bool) -> tuple[OcpSettings, ...]:
+        """The chain on a scene with (``static``) or without static geometry: with it, the Riccati
+        solves only, since the CasADi formulations hold 16 slots of pieces, take seconds to build
+        and seconds per solve there, and fatrop often does not return (see the module)."""
+        if not static:
+            return self.solves
+        return tuple(solve for solve in self.solves if solve.solver == "riccati") or self.solves
 
 
 def _check(name: str, ok: bool, message: str) -> None:

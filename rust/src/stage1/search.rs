@@ -187,8 +187,57 @@ impl Ord for Entry {
     }
 }
 
-/// Runs the 3D A* from the node nearest to `start` at t = 0.
+/// Runs the 3D A* from the node nearest to `start` at t = 0; a path found makes its moves as early
+/// as the occupancy lets it ([`move_early`]).
 pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Result<Outcome> {
+    let mut outcome = optimal_path(occupancy, moves, start, goal, params)?;
+    if outcome.status == Status::Found {
+        outcome.path = move_early(occupancy, moves, params, &outcome.path);
+    }
+    Ok(outcome)
+}
+
+/// The same moves in the same order, each made at the first layer the occupancy allows, waiting
+/// where the next move is blocked; the path as found where the moves cannot be so timed. Waiting
+/// costs nothing, so an optimal path may wait anywhere: A* with a heuristic that ignores the
+/// obstacles waits at the start first, and a path with time to spare then rushes to the goal at
+/// the end, a poor warm start. The cost is the same, the path ending at the same node.
+fn move_early(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, path: &[[usize; 3]]) -> Vec<[usize; 3]> {
+    let first = params.start_layer.min(path.len() - 1);
+    let offset = |a: [usize; 3], b: [usize; 3]| (b[0] as i64 - a[0] as i64, b[1] as i64 - a[1] as i64);
+    let steps: Vec<(i64, i64)> = path[first..].windows(2).map(|pair| offset(pair[0], pair[1])).filter(|&step| step != (0, 0)).collect();
+    // Out of the start node, only the moves the caller allows (`start_moves`), waiting included.
+    let allowed_at_start = |step: (i64, i64)| {
+        params
+            .start_moves
+            .as_ref()
+            .is_none_or(|flags| moves.steps.iter().position(|&(di, dj)| (i64::from(di), i64::from(dj)) == step).is_some_and(|m| flags[m]))
+    };
+    let mut timed = path[..=first].to_vec();
+    let mut made = 0;
+    for k in first..path.len() - 1 {
+        let [i, j, _] = timed[k];
+        let open = |(di, dj): (i64, i64)| {
+            let (ni, nj) = ((i as i64 + di) as usize, (j as i64 + dj) as usize);
+            ((k > first || allowed_at_start((di, dj))) && !occupancy.is_occupied(ni, nj, k + 1)).then_some([ni, nj, k + 1])
+        };
+        if let Some(node) = steps.get(made).and_then(|&step| open(step)) {
+            made += 1;
+            timed.push(node);
+        } else if let Some(node) = open((0, 0)) {
+            timed.push(node);
+        } else {
+            return path.to_vec();
+        }
+    }
+    if made < steps.len() {
+        return path.to_vec();
+    }
+    timed
+}
+
+/// The 3D A* itself: an optimal path, timed as the search found it.
+fn optimal_path(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Result<Outcome> {
     let began = Instant::now();
     let start = validate(occupancy, moves, start, goal, params)?;
     let grid = occupancy.grid();
@@ -584,6 +633,31 @@ mod tests {
         assert!(outcome.path.iter().enumerate().all(|(k, node)| *node == [k, 5, k]));
         assert!((outcome.cost - 40.0).abs() < 1e-9);
         assert_eq!(outcome.expanded, 41, "a perfect heuristic expands the path only");
+    }
+
+    #[test]
+    fn a_path_with_time_to_spare_moves_first_and_waits_at_its_end() {
+        // 60 layers for 12 m along a line an obstacle blocks until t = 30 s, which the optimal
+        // path waits for rather than going round.
+        let grid = Grid::new(0.0, 40.0, 0.0, 10.0, 60.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        let obstacles = Obstacles::new(vec![0.0, 30.0, 30.5], vec![6.0, 6.0, 60.0], vec![5.0, 5.0, 5.0], vec![0.5]).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, None, None).unwrap();
+        let moves = MoveSet::omni();
+        let outcome = search(&occupancy, &moves, (0.0, 5.0), (12.0, 5.0), &SearchParams::default()).unwrap();
+        assert_eq!(outcome.status, Status::Found);
+        let path = &outcome.path;
+        assert_eq!(*path.last().unwrap(), [12, 5, 60]);
+        for (pair, k) in path.windows(2).zip(0..) {
+            let step = (pair[1][0] as i32 - pair[0][0] as i32, pair[1][1] as i32 - pair[0][1] as i32);
+            assert!(moves.steps().contains(&step) && pair[1][2] == k + 1, "{pair:?}");
+            assert!(!occupancy.is_occupied(pair[1][0], pair[1][1], pair[1][2]));
+        }
+        // Straight at the obstacle, standing in front of it until it leaves, then on to the goal:
+        // the search alone would wait at the start.
+        assert_eq!(path[3], [3, 5, 3], "{path:?}");
+        assert_eq!(path.iter().position(|node| node[..2] == [12, 5]), Some(39), "{path:?}");
+        let length: f64 = path.windows(2).map(|p| (p[1][0] as f64 - p[0][0] as f64).hypot(p[1][1] as f64 - p[0][1] as f64)).sum();
+        assert!((length - outcome.cost).abs() < 1e-6, "the timed path costs what the search found");
     }
 
     #[test]
