@@ -469,6 +469,10 @@ class _Least:
         self.disc = (math.inf, 0, 0)
 
 
+# Pairs of block and piece evaluated first in a batch of the static clearance's screening.
+STATIC_FIRST = 4
+
+
 def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -> tuple[float, int]:
     """Certified least clearance of the footprint along the sampled ``states`` from the static
     pieces, each disc within its ``bows`` (discs, intervals) of its chord between samples, and the
@@ -505,19 +509,22 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
             end = min(done + max(pieces, 4 * len(first)), int(np.searchsorted(bounds, least, side="left")))
             block, piece = np.divmod(order[done:end], pieces)
             done = end
-            # The piece itself from the block's middle.
+            # The piece itself from the block's middle, a tighter bound; pairs are then evaluated in
+            # its order, the nearest few first, so that the least found prunes the rest.
             seen = polygon_distance(gx[middle[block]], gy[middle[block]], vertices[piece], normals[piece]) - reach[block]
-            keep = seen < least
-            block, piece = block[keep], piece[keep]
-            if not len(block):
-                continue
-            samples = block_samples[block]
-            distance = polygon_distance(gx[samples], gy[samples], vertices[piece][:, None], normals[piece][:, None])
-            chord = np.hypot(np.diff(gx[samples], axis=1), np.diff(gy[samples], axis=1))
-            certified = _chord_bound(distance[:, :-1], distance[:, 1:], chord) - bow[block_intervals[block]] - radius
-            position = int(np.argmin(certified))
-            if certified.flat[position] < least:
-                least, nearest = float(certified.flat[position]), int(piece[position // SCREEN_BLOCK])
+            rank = np.argsort(seen, kind="stable")
+            for chunk in (rank[:STATIC_FIRST], rank[STATIC_FIRST:]):
+                chunk = chunk[seen[chunk] < least]
+                if not len(chunk):
+                    continue
+                pairs, owners = block[chunk], piece[chunk]
+                samples = block_samples[pairs]
+                distance = polygon_distance(gx[samples], gy[samples], vertices[owners][:, None], normals[owners][:, None])
+                chord = np.hypot(np.diff(gx[samples], axis=1), np.diff(gy[samples], axis=1))
+                certified = _chord_bound(distance[:, :-1], distance[:, 1:], chord) - bow[block_intervals[pairs]] - radius
+                position = int(np.argmin(certified))
+                if certified.flat[position] < least:
+                    least, nearest = float(certified.flat[position]), int(owners[position // SCREEN_BLOCK])
     return least, nearest
 
 
