@@ -19,6 +19,8 @@ from fsto.geometry import MAX_MAP_PIXELS, OccupancyMap
 from fsto.model import ScenarioError
 
 KEYS = {"image", "resolution", "origin", "occupied_thresh", "free_thresh", "negate", "mode"}
+# A map's YAML file holds a few keys; a larger one is not a map file (and is not read whole).
+MAX_YAML_BYTES = 1 << 20
 MODES = ("trinary", "scale", "raw")
 
 
@@ -31,6 +33,10 @@ def load_map(path: str | os.PathLike[str]) -> OccupancyMap:
     def fail(field: str, message: str) -> ScenarioError:
         return ScenarioError(field, message, file=name)
 
+    if os.path.exists(name) and not os.path.isfile(name):
+        raise fail("", "is not a regular file")
+    if os.path.isfile(name) and os.path.getsize(name) > MAX_YAML_BYTES:
+        raise fail("", f"is larger than {MAX_YAML_BYTES:,} bytes: a map's YAML file holds a few keys")
     try:
         with open(name, encoding="utf-8") as file:
             document = yaml.safe_load(file)
@@ -67,6 +73,8 @@ def load_map(path: str | os.PathLike[str]) -> OccupancyMap:
     if mode not in MODES:
         raise fail("mode", f"must be one of {MODES}, got {shown(mode)}")
     image_path = os.path.join(os.path.dirname(name), image)
+    if os.path.exists(image_path) and not os.path.isfile(image_path):
+        raise fail("image", f"{image!r} is not a regular file")
     try:
         with Image.open(image_path) as picture:
             if picture.width * picture.height > MAX_MAP_PIXELS:

@@ -138,6 +138,18 @@ def test_a_bad_map_file_names_the_key(tmp_path: Path, text: str, field: str, mes
     assert info.value.path == field and info.value.file == str(tmp_path / "map.yaml")
 
 
+def test_a_map_or_image_that_is_not_a_regular_file_is_refused_without_reading(tmp_path: Path) -> None:
+    import os
+
+    os.mkfifo(tmp_path / "fifo.yaml")  # reading it would wait for a writer forever
+    with pytest.raises(ScenarioError, match="is not a regular file"):
+        OccupancyMap.load(tmp_path / "fifo.yaml")
+    os.mkfifo(tmp_path / "fifo.pgm")
+    (tmp_path / "map.yaml").write_text("image: fifo.pgm\nresolution: 0.5\norigin: [0, 0, 0]\n")
+    with pytest.raises(ScenarioError, match=r"'fifo\.pgm' is not a regular file"):
+        OccupancyMap.load(tmp_path / "map.yaml")
+
+
 def test_an_image_that_is_not_one_is_refused(tmp_path: Path) -> None:
     (tmp_path / "map.pgm").write_bytes(b"not an image")
     (tmp_path / "map.yaml").write_text("image: map.pgm\nresolution: 0.5\norigin: [0, 0, 0]\n")
