@@ -1,4 +1,5 @@
-"""The ``fsto`` command line: ``fsto demo``, ``fsto plan``, ``fsto show``, ``fsto simulate``, ``fsto bench``."""
+"""The ``fsto`` command line: ``fsto demo``, ``fsto plan``, ``fsto show``, ``fsto simulate``, ``fsto fleet``,
+``fsto bench``."""
 
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_SEARCH_FAILED, EXIT_NLP_FAILED, EXIT_VERIFICATION_
     7,
     8,
 )
-EXIT_OUTPUT, EXIT_GOAL_NOT_REACHED, EXIT_INTERRUPTED = 9, 10, 130
+EXIT_OUTPUT, EXIT_GOAL_NOT_REACHED, EXIT_FLEET_FAILED, EXIT_INTERRUPTED = 9, 10, 11, 130
 T = TypeVar("T")
 EXIT_CODES = {
     PlanStatus.SUCCESS: EXIT_OK,
@@ -58,6 +59,7 @@ EXIT_HELP = """exit codes:
   8  Stage 2 is infeasible: no motion from the start can meet some constraint (proved, no solve)
   9  an output could not be written (the message says where the result was kept)
  10  a verified trajectory that ends farther from the goal than --goal-tolerance
+ 11  fleet: some vehicle has no verified plan clear of the others
 130  interrupted (Ctrl-C)
 
 outputs: --output DIR is a folder in every command; file options (--result, --plot, --image,
@@ -278,6 +280,48 @@ def _simulate(args: argparse.Namespace) -> int:
     return EXIT_OK if run.safe else EXIT_UNSAFE
 
 
+def _fleet(args: argparse.Namespace) -> int:
+    from fsto.fleet import Fleet, FleetStatus, independent, plan_fleet, verify_fleet
+
+    fleet = Fleet.load(args.fleet)
+    if args.output is not None:
+        names = [f"result-{i}.json" for i in range(len(fleet.vehicles))]
+        Outputs(args, args.fleet).folder(args.output, [*names, *(["fleet.png"] if _plotting_available() else [])])
+    planner = Planner(PlannerSettings(goal_tolerance=args.goal_tolerance))
+    result = plan_fleet(fleet, planner, budget_s=None if args.budget_ms is None else args.budget_ms / 1e3)
+    took = f"{result.time_s * 1e3:.0f} ms, order {list(result.order)}, {result.rounds} round(s)"
+    print(f"fleet of {len(fleet.vehicles)}: {result.status.value} in {took}")
+    for index, (planned, report) in enumerate(zip(result.results, result.verifications)):
+        if planned is None:
+            print(f"  vehicle {index}: not planned")
+            continue
+        ends = "" if planned.goal is None else f", {planned.goal.distance:.2f} m from its goal"
+        checked = "" if report is None else f", against the others: {'clear' if report.passed else 'rejects ' + ', '.join(report.failures)}"
+        print(f"  vehicle {index}: {planned.status.value}{ends}{checked}")
+    clearance = result.pair_clearance()
+    if clearance is not None:
+        print(f"certified clearance of every vehicle from the others and the obstacles: {clearance:.3f} m")
+    if args.baseline:
+        alone = independent(fleet, planner)
+        reports = verify_fleet(fleet, alone)
+        hit = sum(1 for r in reports if r is not None and "collision" in r.failures)
+        print(
+            f"baseline, each planned alone: {sum(r.verified for r in alone)} of {len(alone)} verified alone, {hit} run into another vehicle"
+        )
+    if args.output is not None:
+        for index, planned in enumerate(result.results):
+            if planned is not None:
+                _save_result(planned, args.output / f"result-{index}.json", args.force)
+        if _plotting_available():
+            from fsto import plot
+
+            plot.save_figure(plot.fleet_view(fleet, result), args.output / "fleet.png", overwrite=args.force)
+            _wrote(args.output / "fleet.png")
+    return (
+        EXIT_OK if result.status is FleetStatus.SUCCESS else EXIT_DEADLINE if result.status is FleetStatus.DEADLINE else EXIT_FLEET_FAILED
+    )
+
+
 def _show(args: argparse.Namespace) -> int:
     from fsto import plot
 
@@ -479,6 +523,14 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument("--budget-ms", type=_milliseconds, help="time budget of each replan in ms")
     simulate.add_argument("--output", type=Path, metavar="DIR", help="folder for simulation.json (executed motion, every cycle and plan)")
     simulate.set_defaults(run=_simulate)
+
+    fleet = command("fleet", "plan a fleet of AGVs (fsto.fleet/1) in priority order, each verified against the others")
+    fleet.add_argument("fleet", type=Path, help="an fsto.fleet/1 JSON file")
+    fleet.add_argument("--baseline", action="store_true", help="also plan each vehicle alone and count those that run into another")
+    fleet.add_argument("--budget-ms", type=_milliseconds, help="time budget of the whole fleet in ms")
+    fleet.add_argument("--goal-tolerance", type=float, default=None, metavar="M", help="judge each plan's arrival within M metres")
+    fleet.add_argument("--output", type=Path, metavar="DIR", help="folder for result-<i>.json per vehicle and fleet.png")
+    fleet.set_defaults(run=_fleet)
 
     bench = command("bench", "reproduce the paper's Table II (FSTO and the straight-line competitor)")
     bench.add_argument("--cases", type=_positive_int, default=5000, help="cases per N_obs (default 5000, as in the paper)")

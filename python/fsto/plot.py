@@ -30,6 +30,8 @@ from fsto.rough import SearchSettings, occupancy_of
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from fsto.fleet import Fleet, FleetResult
+
 
 class PlottingUnavailableError(FstoError):
     """matplotlib (or Pillow, for GIFs) is not installed."""
@@ -374,6 +376,50 @@ def animate(
         output.write_with(path, lambda temporary: animation.save(os.fspath(temporary), writer=writer, dpi=80), overwrite=overwrite)
     finally:
         plt.close(fig)
+
+
+def fleet_view(fleet: Fleet, result: FleetResult, snapshots: int = 5) -> Figure:
+    """Every vehicle of a fleet plan in one plane view: each vehicle's path of G in its own colour,
+    its body at a few common instants, the static geometry and the external obstacles' paths."""
+    plt = _pyplot()
+    scenario = fleet.scenario(0)
+    fig = plt.figure(figsize=_figure_size(scenario, 11.0, 2.4), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    _static_geometry(ax, scenario)
+    bounds = scenario.map
+    ax.add_patch(
+        plt.Rectangle(
+            (bounds.x_min, bounds.y_min), bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min, fill=False, lw=1.0, color="0.3"
+        )
+    )
+    times = _times(scenario, 201)
+    for points in scenario.obstacle_positions(times):
+        ax.plot(points[:, 0], points[:, 1], "-", color="tab:orange", lw=0.8, alpha=0.5)
+    colours = plt.get_cmap("tab10")
+    instants = np.linspace(0.0, fleet.horizon, snapshots)
+    for index, (member, planned) in enumerate(zip(fleet.vehicles, result.results)):
+        colour = colours(index % 10)
+        ax.plot(member.start.x, member.start.y, "o", color=colour, ms=4)
+        ax.plot(member.goal.x, member.goal.y, "*", color=colour, ms=9)
+        if planned is None or planned.trajectory is None:
+            continue
+        trajectory = planned.trajectory
+        gx, gy = trajectory.centre(member.vehicle.centre_offset)
+        ax.plot(gx, gy, "-", color=colour, lw=1.6, label=f"vehicle {index}: {planned.status.value}")
+        for x, y, theta, *_ in trajectory.sample(instants):
+            ax.add_patch(plt.Polygon(_footprint(member.vehicle, x, y, theta), fill=False, ec=colour, lw=0.8))
+    margin = 0.05 * max(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min)
+    ax.set_xlim(bounds.x_min - margin, bounds.x_max + margin)
+    ax.set_ylim(bounds.y_min - margin, bounds.y_max + margin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    clearance = result.pair_clearance()
+    shown_clearance = "" if clearance is None else f", certified clearance {clearance:.2f} m"
+    order = list(result.order)
+    ax.set_title(f"fleet of {len(fleet.vehicles)}: {result.status.value}, order {order}{shown_clearance} (bodies every {instants[1]:g} s)")
+    _legend_below(ax, columns=4)
+    return cast("Figure", fig)
 
 
 def save_figure(figure: Any, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:

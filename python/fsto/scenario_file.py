@@ -19,7 +19,7 @@ import json
 import os
 from collections.abc import Callable
 from dataclasses import fields
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -40,8 +40,12 @@ from fsto.model import (
     Waypoints,
 )
 
+if TYPE_CHECKING:
+    from fsto.fleet import Fleet
+
 FORMAT = "fsto.scenario/2"
 FORMATS = (FORMAT, "fsto.scenario/1")
+FLEET_FORMAT = "fsto.fleet/1"
 T = TypeVar("T")
 
 
@@ -138,11 +142,22 @@ def from_dict(document: Any, base: str = ".") -> Scenario:
         raise ScenarioError("format", f"must be one of {FORMATS}, got {shown(data['format'])}")
     if "static" in data and data["format"] != FORMAT:
         raise ScenarioError("static", f"needs format {FORMAT!r}: {data['format']} files have no static geometry")
+    bounds, horizon, obstacles, static = _scene(data, base)
+    vehicle = _vehicle(data.get("vehicle", {}), "vehicle")
+    start, goal = _state(data["start"], "start"), _state(data["goal"], "goal")
+    return _build("", lambda: Scenario(bounds, horizon, start, goal, obstacles, vehicle, static))
+
+
+def _vehicle(value: Any, path: str) -> Vehicle:
+    data = _object(value, path, set(), {f.name for f in fields(Vehicle)})
+    return _build(path, lambda: Vehicle(**data))
+
+
+def _scene(data: dict[str, Any], base: str) -> tuple[MapBounds, float, tuple[Obstacle, ...], StaticGeometry]:
+    """What a scenario and a fleet share: the map, the horizon, the obstacles, the static geometry."""
     horizon = _build("horizon", lambda: _positive_horizon(data["horizon"]))
     map_data = _object(data["map"], "map", {"x_min", "x_max", "y_min", "y_max"}, set())
     bounds = _build("map", lambda: MapBounds(**map_data))
-    vehicle_data = _object(data.get("vehicle", {}), "vehicle", set(), {f.name for f in fields(Vehicle)})
-    vehicle = _build("vehicle", lambda: Vehicle(**vehicle_data))
     raw_obstacles = data.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
         raise ScenarioError("obstacles", f"must be a list, got {type(raw_obstacles).__name__}")
@@ -152,9 +167,28 @@ def from_dict(document: Any, base: str = ".") -> Scenario:
         entry = _object(raw, path, {"radius"}, {"bezier", "duration", "waypoints", "samples", "position", "velocity"})
         trajectory = _trajectory(entry, path, horizon)
         obstacles.append(_build(path, functools.partial(Obstacle, entry["radius"], trajectory)))
-    start, goal = _state(data["start"], "start"), _state(data["goal"], "goal")
     static = _static(data["static"], base) if "static" in data else StaticGeometry()
-    return _build("", lambda: Scenario(bounds, horizon, start, goal, tuple(obstacles), vehicle, static))
+    return bounds, horizon, tuple(obstacles), static
+
+
+def fleet_from_dict(document: Any, base: str = ".") -> Fleet:
+    """The fleet an ``fsto.fleet/1`` document describes; map files relative to ``base``."""
+    from fsto.fleet import Fleet, FleetVehicle
+
+    data = _object(document, "", {"format", "horizon", "map", "vehicles"}, {"obstacles", "static"})
+    if data["format"] != FLEET_FORMAT:
+        raise ScenarioError("format", f"must be {FLEET_FORMAT!r}, got {shown(data['format'])}")
+    bounds, horizon, obstacles, static = _scene(data, base)
+    raw_vehicles = data["vehicles"]
+    if not isinstance(raw_vehicles, list):
+        raise ScenarioError("vehicles", f"must be a list, got {type(raw_vehicles).__name__}")
+    members = []
+    for index, raw in enumerate(raw_vehicles):
+        path = f"vehicles[{index}]"
+        entry = _object(raw, path, {"start", "goal"}, {"vehicle"})
+        vehicle = _vehicle(entry.get("vehicle", {}), f"{path}.vehicle")
+        members.append(FleetVehicle(_state(entry["start"], f"{path}.start"), _state(entry["goal"], f"{path}.goal"), vehicle))
+    return _build("", lambda: Fleet(bounds, horizon, tuple(members), obstacles, static))
 
 
 def _positive_horizon(value: Any) -> float:
@@ -181,23 +215,33 @@ def _trajectory_dict(trajectory: Trajectory, horizon: float) -> dict[str, Any]:
     return out
 
 
+def _values(obj: object) -> dict[str, float]:
+    return {f.name: getattr(obj, f.name) for f in fields(obj)}  # type: ignore[arg-type]
+
+
 def to_dict(scenario: Scenario, base: str | None = None) -> dict[str, Any]:
     """The document of ``scenario``; a map read from a file is referred to relative to ``base``
     (the folder the document goes to; absolute without one), any other map written inline."""
-
-    def values(obj: object) -> dict[str, float]:
-        return {f.name: getattr(obj, f.name) for f in fields(obj)}  # type: ignore[arg-type]
-
     document = {
         "format": FORMAT,
         "horizon": scenario.horizon,
-        "map": values(scenario.map),
-        "vehicle": values(scenario.vehicle),
-        "start": values(scenario.start),
-        "goal": values(scenario.goal),
-        "obstacles": [{"radius": o.radius, **_trajectory_dict(o.trajectory, scenario.horizon)} for o in scenario.obstacles],
+        "map": _values(scenario.map),
+        "vehicle": _values(scenario.vehicle),
+        "start": _values(scenario.start),
+        "goal": _values(scenario.goal),
     }
-    static = scenario.static
+    return document | _scene_dict(scenario.horizon, scenario.obstacles, scenario.static, base)
+
+
+def fleet_to_dict(fleet: Fleet, base: str | None = None) -> dict[str, Any]:
+    """The ``fsto.fleet/1`` document of ``fleet`` (maps as in :func:`to_dict`)."""
+    vehicles = [{"start": _values(m.start), "goal": _values(m.goal), "vehicle": _values(m.vehicle)} for m in fleet.vehicles]
+    document = {"format": FLEET_FORMAT, "horizon": fleet.horizon, "map": _values(fleet.map), "vehicles": vehicles}
+    return document | _scene_dict(fleet.horizon, fleet.obstacles, fleet.static, base)
+
+
+def _scene_dict(horizon: float, obstacles: tuple[Obstacle, ...], static: StaticGeometry, base: str | None) -> dict[str, Any]:
+    document: dict[str, Any] = {"obstacles": [{"radius": o.radius, **_trajectory_dict(o.trajectory, horizon)} for o in obstacles]}
     if static.polygons or static.maps:
         document["static"] = {
             "polygons": [piece.vertices.tolist() for piece in static.polygons],
@@ -229,13 +273,22 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 def load(path: str | os.PathLike[str]) -> Scenario:
     """Reads an fsto.scenario/2 or /1 file; every problem is a :class:`ScenarioError` naming the file and
     the field."""
+    return _read(path, from_dict, "scenario file")
+
+
+def load_fleet(path: str | os.PathLike[str]) -> Fleet:
+    """Reads an fsto.fleet/1 file, its errors as :func:`load`'s."""
+    return _read(path, fleet_from_dict, "fleet file")
+
+
+def _read(path: str | os.PathLike[str], parse: Callable[[Any, str], T], kind: str) -> T:
     name = os.fspath(path)
     try:
         with open(path, encoding="utf-8") as file:
             document = json.load(file, object_pairs_hook=_unique_keys)
-        return from_dict(document, os.path.dirname(os.path.abspath(name)))
+        return parse(document, os.path.dirname(os.path.abspath(name)))
     except OSError as err:
-        raise ScenarioError("", f"cannot read scenario file {name!r}: {err.strerror}") from None
+        raise ScenarioError("", f"cannot read {kind} {name!r}: {err.strerror}") from None
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise ScenarioError("", f"{name!r} is not valid JSON: {shown(str(err), 120)}") from None
     except ScenarioError as err:
@@ -247,7 +300,19 @@ def load(path: str | os.PathLike[str]) -> Scenario:
 def save(scenario: Scenario, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
     """Writes ``scenario`` to ``path`` atomically (:mod:`fsto.output`); with ``overwrite`` off an
     existing file is an :class:`fsto.OutputError`."""
+    _write(to_dict(scenario, _folder(path)), path, overwrite)
+
+
+def save_fleet(fleet: Fleet, path: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+    """Writes ``fleet`` to ``path`` as :func:`save` writes a scenario."""
+    _write(fleet_to_dict(fleet, _folder(path)), path, overwrite)
+
+
+def _folder(path: str | os.PathLike[str]) -> str:
+    return os.path.dirname(os.path.abspath(os.fspath(path)))
+
+
+def _write(document: dict[str, Any], path: str | os.PathLike[str], overwrite: bool) -> None:
     from fsto import output
 
-    base = os.path.dirname(os.path.abspath(os.fspath(path)))
-    output.write_text(path, json.dumps(to_dict(scenario, base), indent=1) + "\n", overwrite=overwrite)
+    output.write_text(path, json.dumps(document, indent=1) + "\n", overwrite=overwrite)

@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fsto.errors import shown
 from fsto.geometry import OccupancyMap, Polygon, StaticGeometry
-from fsto.model import Bezier, MapBounds, Obstacle, Scenario, State, Vehicle, Waypoints
+from fsto.model import Bezier, FloatArray, MapBounds, Obstacle, Scenario, State, Vehicle, Waypoints
+
+if TYPE_CHECKING:
+    from fsto.fleet import Fleet
 
 PAPER_MAP = MapBounds(0.0, 40.0, 0.0, 10.0)
 PAPER_HORIZON = 40.0
@@ -208,35 +212,81 @@ def warehouse_case(n_obstacles: int, seed: int, vehicle: Vehicle | None = None, 
     vehicle = vehicle or WAREHOUSE_VEHICLE
     static = warehouse_static(seed)
     rng = np.random.default_rng(seed + 1_000_003)
-    ys, xs = warehouse_lanes()
-
-    def lane_pose() -> State:
-        if rng.uniform() < 0.7:  # an aisle, along x
-            y, x = float(rng.choice(ys)), float(rng.uniform(8.0, 52.0))
-            theta = 0.0 if rng.integers(2) else math.pi
-        else:  # a cross aisle, along y
-            x, y = float(rng.choice(xs)), float(rng.uniform(5.0, 35.0))
-            theta = math.pi / 2 if rng.integers(2) else -math.pi / 2
-        # P sits behind G: the pose puts G on the lane.
-        return State(x - vehicle.centre_offset * math.cos(theta), y - vehicle.centre_offset * math.sin(theta), theta)
-
     while True:
-        start, goal = lane_pose(), lane_pose()
+        start, goal = _lane_pose(rng, vehicle), _lane_pose(rng, vehicle)
         if 15.0 <= math.hypot(goal.x - start.x, goal.y - start.y) <= 40.0:
             break
-    centre = np.array(start.centre(vehicle.centre_offset))
+    obstacles = _movers(rng, n_obstacles, np.array([start.centre(vehicle.centre_offset)]), vehicle.radius, motion_scale)
+    bounds = MapBounds(0.0, WAREHOUSE_WIDTH, 0.0, WAREHOUSE_HEIGHT)
+    return Scenario(bounds, WAREHOUSE_HORIZON, start, goal, obstacles, vehicle, static)
+
+
+def _lane_pose(rng: np.random.Generator, vehicle: Vehicle) -> State:
+    """A pose with G on a lane's centre line, heading along it: an aisle (seven times in ten) or a
+    cross aisle, then the position along it, then the direction."""
+    ys, xs = warehouse_lanes()
+    if rng.uniform() < 0.7:  # an aisle, along x
+        y, x = float(rng.choice(ys)), float(rng.uniform(8.0, 52.0))
+        theta = 0.0 if rng.integers(2) else math.pi
+    else:  # a cross aisle, along y
+        x, y = float(rng.choice(xs)), float(rng.uniform(5.0, 35.0))
+        theta = math.pi / 2 if rng.integers(2) else -math.pi / 2
+    # P sits behind G: the pose puts G on the lane.
+    return State(x - vehicle.centre_offset * math.cos(theta), y - vehicle.centre_offset * math.sin(theta), theta)
+
+
+def _movers(rng: np.random.Generator, count: int, centres: FloatArray, radius: float, motion_scale: float) -> tuple[Obstacle, ...]:
+    """``count`` movers on the lanes (:func:`_lane_route`), each drawn again while it comes within
+    1 m of a vehicle (covering ``radius``) at rest at one of ``centres`` in the first ``EARLY_S``
+    seconds: pedestrians, and every third a vehicle."""
     early = np.linspace(0.0, EARLY_S, 51)
     obstacles: list[Obstacle] = []
-    while len(obstacles) < n_obstacles:
+    while len(obstacles) < count:
         if len(obstacles) % 3 == 2:
-            radius, speed = float(rng.uniform(0.8, 1.0)), float(rng.uniform(0.5, 1.0))
+            size, speed = float(rng.uniform(0.8, 1.0)), float(rng.uniform(0.5, 1.0))
         else:
-            radius, speed = float(rng.uniform(0.3, 0.4)), float(rng.uniform(0.5, 1.2))
+            size, speed = float(rng.uniform(0.3, 0.4)), float(rng.uniform(0.5, 1.2))
         route = _lane_route(rng, speed / motion_scale, WAREHOUSE_HORIZON)
-        if np.linalg.norm(route.positions(early) - centre, axis=1).min() > vehicle.radius + radius + 1.0:
-            obstacles.append(Obstacle(radius, route))
-    bounds = MapBounds(0.0, WAREHOUSE_WIDTH, 0.0, WAREHOUSE_HEIGHT)
-    return Scenario(bounds, WAREHOUSE_HORIZON, start, goal, tuple(obstacles), vehicle, static)
+        gaps = np.linalg.norm(route.positions(early)[None] - centres[:, None], axis=2)
+        if gaps.min() > radius + size + 1.0:
+            obstacles.append(Obstacle(size, route))
+    return tuple(obstacles)
+
+
+# Vehicles of a warehouse fleet stand and park at least this far apart (between their centres G):
+# two covering circles and room to pass.
+FLEET_SPACING = 2 * WAREHOUSE_VEHICLE.radius + 1.3
+
+
+def warehouse_fleet(n_vehicles: int, n_obstacles: int, seed: int, vehicle: Vehicle | None = None) -> Fleet:
+    """A fleet in the warehouse of :func:`warehouse_case`: ``n_vehicles`` AGVs, each with its start
+    and goal drawn as that case's (lane poses 15 m to 40 m apart), every start and every goal at
+    least ``FLEET_SPACING`` from the other vehicles' starts and goals, and ``n_obstacles`` external
+    movers kept off every start in the first seconds. Draws: the pillars (``seed``), then each
+    vehicle's start and goal in turn, then the movers."""
+    from fsto.fleet import Fleet, FleetVehicle
+
+    if n_vehicles < 1 or n_obstacles < 0:
+        raise ValueError(f"needs n_vehicles >= 1 and n_obstacles >= 0, got {shown(n_vehicles)} and {shown(n_obstacles)}")
+    vehicle = vehicle or WAREHOUSE_VEHICLE
+    static = warehouse_static(seed)
+    rng = np.random.default_rng(seed + 2_000_003)
+    members: list[FleetVehicle] = []
+    taken: list[tuple[float, float]] = []
+    for _ in range(n_vehicles):
+        for _attempt in range(10_000):
+            start, goal = _lane_pose(rng, vehicle), _lane_pose(rng, vehicle)
+            ends = (start.centre(vehicle.centre_offset), goal.centre(vehicle.centre_offset))
+            apart = all(math.dist(end, other) >= FLEET_SPACING for end in ends for other in taken)
+            if apart and 15.0 <= math.hypot(goal.x - start.x, goal.y - start.y) <= 40.0 and math.dist(*ends) >= FLEET_SPACING:
+                break
+        else:
+            raise ValueError(f"{n_vehicles} vehicles do not fit the warehouse {FLEET_SPACING:g} m apart")
+        members.append(FleetVehicle(start, goal, vehicle))
+        taken.extend(ends)
+    centres = np.array([member.start.centre(vehicle.centre_offset) for member in members])
+    obstacles = _movers(rng, n_obstacles, centres, vehicle.radius, 1.0)
+    return Fleet(MapBounds(0.0, WAREHOUSE_WIDTH, 0.0, WAREHOUSE_HEIGHT), WAREHOUSE_HORIZON, tuple(members), obstacles, static)
 
 
 # The seeded case families the bench plans, by name: each maps (N_obs, seed, vehicle,
