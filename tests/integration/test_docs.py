@@ -12,6 +12,7 @@ from types import ModuleType
 
 import jsonschema
 import pytest
+from referencing import Registry, Resource
 
 import fsto
 from fsto import PlanResult, Replanner, ReplanSettings, scenario_file
@@ -67,13 +68,22 @@ def shape(value: object) -> object:
 
 def test_the_format_examples_are_what_fsto_reads_and_writes() -> None:
     examples = format_examples()
-    assert set(examples) == {"fsto.scenario/2", "fsto.result/2", "fsto.simulation/2", "bench"}
+    assert set(examples) == {"fsto.scenario/2", "fsto.fleet/1", "fsto.result/2", "fsto.simulation/2", "bench"}
     # The scenario: valid by the schema, loaded, and written back field for field.
     scenario = examples["fsto.scenario/2"]
     jsonschema.validate(scenario, json.loads((Path(scenario_file.__file__).parent / "scenario.schema.json").read_text()))
     loaded = scenario_file.from_dict(scenario)
     assert len(loaded.obstacles) == 6 and scenario_file.from_dict(scenario_file.to_dict(loaded)) == loaded
     assert len(loaded.static.polygons) == 2 and len(loaded.static.pieces()) == 3
+    # The fleet: valid by its schema (with the scenario's definitions), loaded, written back.
+    schemas = {
+        name: json.loads((Path(scenario_file.__file__).parent / name).read_text()) for name in ("scenario.schema.json", "fleet.schema.json")
+    }
+    registry = Registry().with_resource("urn:fsto:scenario:2", Resource.from_contents(schemas["scenario.schema.json"]))
+    jsonschema.Draft202012Validator(schemas["fleet.schema.json"], registry=registry).validate(examples["fsto.fleet/1"])
+    fleet = scenario_file.fleet_from_dict(examples["fsto.fleet/1"])
+    assert len(fleet.vehicles) == 2 and fleet.vehicles[1].vehicle.discs == 2
+    assert scenario_file.fleet_from_dict(scenario_file.fleet_to_dict(fleet)) == fleet
     # The result: the fields of a plan's document, and it loads.
     written = json.loads(json.dumps(fsto.plan(paper_example()).to_dict()))
     assert shape(examples["fsto.result/2"]) == shape(written)
