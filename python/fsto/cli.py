@@ -286,7 +286,7 @@ def _fleet(args: argparse.Namespace) -> int:
     fleet = Fleet.load(args.fleet)
     if args.output is not None:
         names = [f"result-{i}.json" for i in range(len(fleet.vehicles))]
-        Outputs(args, args.fleet).folder(args.output, [*names, *(["fleet.png"] if _plotting_available() else [])])
+        Outputs(args, args.fleet).folder(args.output, [*names, *(["fleet.png", "fleet.gif"] if _plotting_available() else [])])
     planner = Planner(PlannerSettings(goal_tolerance=args.goal_tolerance))
     result = plan_fleet(fleet, planner, budget_s=None if args.budget_ms is None else args.budget_ms / 1e3)
     took = f"{result.time_s * 1e3:.0f} ms, order {list(result.order)}, {result.rounds} round(s)"
@@ -317,6 +317,8 @@ def _fleet(args: argparse.Namespace) -> int:
 
             plot.save_figure(plot.fleet_view(fleet, result), args.output / "fleet.png", overwrite=args.force)
             _wrote(args.output / "fleet.png")
+            plot.animate_fleet(fleet, result, args.output / "fleet.gif", overwrite=args.force)
+            _wrote(args.output / "fleet.gif")
     return (
         EXIT_OK if result.status is FleetStatus.SUCCESS else EXIT_DEADLINE if result.status is FleetStatus.DEADLINE else EXIT_FLEET_FAILED
     )
@@ -529,7 +531,7 @@ def parser() -> argparse.ArgumentParser:
     fleet.add_argument("--baseline", action="store_true", help="also plan each vehicle alone and count those that run into another")
     fleet.add_argument("--budget-ms", type=_milliseconds, help="time budget of the whole fleet in ms")
     fleet.add_argument("--goal-tolerance", type=float, default=None, metavar="M", help="judge each plan's arrival within M metres")
-    fleet.add_argument("--output", type=Path, metavar="DIR", help="folder for result-<i>.json per vehicle and fleet.png")
+    fleet.add_argument("--output", type=Path, metavar="DIR", help="folder for result-<i>.json per vehicle, fleet.png and fleet.gif")
     fleet.set_defaults(run=_fleet)
 
     bench = command("bench", "reproduce the paper's Table II (FSTO and the straight-line competitor)")

@@ -23,7 +23,7 @@ import numpy as np
 
 from fsto import output
 from fsto.errors import FstoError
-from fsto.model import FloatArray, Scenario
+from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.result import PlanResult, Trajectory
 from fsto.rough import SearchSettings, occupancy_of
 
@@ -330,6 +330,28 @@ def animate(
 ) -> None:
     """Writes a GIF of the obstacles and, given a result or a trajectory, the AGV moving along it
     (atomically, :mod:`fsto.output`; ``overwrite=False`` keeps an existing file)."""
+    trajectory = result if isinstance(result, Trajectory) or result is None else result.trajectory
+    _animate(scenario, [(scenario.vehicle, trajectory)], path, frames, fps, overwrite)
+
+
+def animate_fleet(
+    fleet: Fleet, result: FleetResult, path: str | os.PathLike[str], frames: int = 61, fps: int = 10, *, overwrite: bool = True
+) -> None:
+    """Writes a GIF of every vehicle of a fleet plan moving among the external obstacles."""
+    movers = [(member.vehicle, None if planned is None else planned.trajectory) for member, planned in zip(fleet.vehicles, result.results)]
+    _animate(fleet.scenario(0), movers, path, frames, fps, overwrite)
+
+
+def _animate(
+    scenario: Scenario,
+    movers: list[tuple[Vehicle, Trajectory | None]],
+    path: str | os.PathLike[str],
+    frames: int,
+    fps: int,
+    overwrite: bool,
+) -> None:
+    """The GIF of the scenario's obstacles and of each vehicle moving along its trajectory (a vehicle
+    without one is not drawn), one colour per vehicle when there are several."""
     plt = _pyplot()
     try:
         import PIL  # noqa: F401
@@ -344,31 +366,33 @@ def animate(
         ax.add_patch(plt.Circle(positions[i, 0], o.radius, color="tab:orange", alpha=0.7, label="obstacle" if i == 0 else None))
         for i, o in enumerate(scenario.obstacles)
     ]
-    trajectory = result if isinstance(result, Trajectory) or result is None else result.trajectory
-    vehicle = scenario.vehicle
-    body = ax.add_patch(
-        plt.Polygon(np.zeros((4, 2)), closed=True, color="tab:blue", alpha=0.8, label="AGV body" if trajectory is not None else None)
-    )
-    offsets, radius = vehicle.footprint()
-    discs = [ax.add_patch(plt.Circle((0, 0), radius, fill=False, ls=":", color="tab:blue")) for _ in offsets]
-    for patch in (body, *discs):
-        patch.set_visible(trajectory is not None)
-    if trajectory is not None:
-        ax.plot(trajectory.x, trajectory.y, "-", color="tab:red", lw=1.0, alpha=0.6, label="path of P")
+    colours = plt.get_cmap("tab10")
+    drawn: list[tuple[Vehicle, Trajectory, Any, list[Any]]] = []
+    for index, (vehicle, trajectory) in enumerate(movers):
+        if trajectory is None:
+            continue
+        colour = "tab:blue" if len(movers) == 1 else colours(index % 10)
+        name = "AGV body" if len(movers) == 1 else f"vehicle {index}"
+        body = ax.add_patch(plt.Polygon(np.zeros((4, 2)), closed=True, color=colour, alpha=0.8, label=name))
+        offsets, radius = vehicle.footprint()
+        discs = [ax.add_patch(plt.Circle((0, 0), radius, fill=False, ls=":", color=colour)) for _ in offsets]
+        ax.plot(trajectory.x, trajectory.y, "-", color="tab:red" if len(movers) == 1 else colour, lw=1.0, alpha=0.6,
+                label="path of P" if len(movers) == 1 else None)  # fmt: skip
+        drawn.append((vehicle, trajectory, body, discs))
     _legend_below(ax)
     label = ax.set_title("")
 
     def draw(frame: int) -> list[Any]:
         for circle, where in zip(circles, positions[:, frame]):
             circle.center = where
-        if trajectory is not None:
-            t = times[frame]
+        t = times[frame]
+        for vehicle, trajectory, body, discs in drawn:
             x, y, theta = (float(np.interp(t, trajectory.t, getattr(trajectory, n))) for n in ("x", "y", "theta"))
             body.set_xy(_footprint(vehicle, x, y, theta))
             for disc, centre in zip(discs, _discs(vehicle, x, y, theta)):
                 disc.center = centre
         label.set_text(f"t = {times[frame]:.1f} s")
-        return [*circles, body, *discs, label]
+        return [*circles, *(patch for _, _, body, discs in drawn for patch in (body, *discs)), label]
 
     animation = FuncAnimation(fig, draw, frames=frames, blit=False)
     try:

@@ -166,6 +166,11 @@ def test_fsto_fleet_plans_writes_and_counts_the_baselines_collisions(tmp_path: P
     out = capsys.readouterr().out
     assert "fleet of 2: success" in out and "vehicle 1: success" in out and "against the others: clear" in out
     assert "baseline, each planned alone: 2 of 2 verified alone, 2 run into another vehicle" in out
-    assert fsto.PlanResult.load(tmp_path / "out" / "result-1.json").success and (tmp_path / "out" / "fleet.png").stat().st_size > 0
+    assert fsto.PlanResult.load(tmp_path / "out" / "result-1.json").success
+    from PIL import Image
+
+    with Image.open(tmp_path / "out" / "fleet.gif") as animation:
+        assert animation.n_frames == 61  # both vehicles and the map, frame by frame
+    assert (tmp_path / "out" / "fleet.png").stat().st_size > 0
     # The outputs are there now: without --force the command refuses before planning.
     assert main(["fleet", str(tmp_path / "head_on.json"), "--output", str(tmp_path / "out")]) == 9
