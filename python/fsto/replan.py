@@ -22,7 +22,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from fsto.ocp import Guess
 from fsto.planner import Planner, PlannerSettings
 from fsto.result import PlanResult, Trajectory
 from fsto.verify import certified_clearance
+
+if TYPE_CHECKING:
+    from fsto.fleet import Fleet
 
 FORMAT = "fsto.simulation/2"
 # Simulations written before the executed trajectory described its motion.
@@ -217,6 +220,22 @@ class Replanner:
         fsto.simulation/2 file as the run goes (written atomically when it ends; ``overwrite=False``
         keeps an existing file) and the returned cycles hold no plans. ``progress(done, total)``
         is called after every cycle."""
+        steps, cycles_count = self.cycles(scenario, streamed=record is not None)
+        if record is None:
+            return self._run(scenario, steps, cycles_count, None, progress)
+        output.check_target(record, overwrite=overwrite)
+        runs: list[Simulation] = []
+
+        def write(temporary: Path) -> None:
+            with open(temporary, "w", encoding="utf-8") as file:
+                runs.append(self._run(scenario, steps, cycles_count, _Record(file), progress))
+
+        output.write_with(record, write, overwrite=overwrite)
+        return runs[0]
+
+    def cycles(self, scenario: Scenario, streamed: bool = False) -> tuple[int, int]:
+        """The elements per period and the periods a run of ``scenario`` makes; raises when the
+        period does not fit the elements or the run is too long."""
         settings = self.replan
         elements = self.planner.settings.ocp.elements
         h = scenario.horizon / elements
@@ -232,80 +251,204 @@ class Replanner:
             )
         duration = settings.duration if settings.duration is not None else scenario.horizon
         cycles_count = math.ceil(duration / settings.period - 1e-9)
-        limit = MAX_CYCLES if record is None else MAX_STREAMED_CYCLES
+        limit = MAX_STREAMED_CYCLES if streamed else MAX_CYCLES
         if cycles_count > limit:
             kept = "streams;"
-            if record is None:
+            if not streamed:
                 kept = "keeps in memory; give it a record file (fsto simulate --output DIR) to stream its plans, or"
             raise InvalidInputError(
                 f"ReplanSettings.duration: {duration:g} s of {settings.period:g} s periods is {cycles_count} cycles, more than the "
                 f"{limit} a run {kept} simulate in shorter runs or with a longer period"
             )
-        if record is None:
-            return self._run(scenario, steps, cycles_count, None, progress)
-        output.check_target(record, overwrite=overwrite)
-        runs: list[Simulation] = []
-
-        def write(temporary: Path) -> None:
-            with open(temporary, "w", encoding="utf-8") as file:
-                runs.append(self._run(scenario, steps, cycles_count, _Record(file), progress))
-
-        output.write_with(record, write, overwrite=overwrite)
-        return runs[0]
+        return steps, cycles_count
 
     def _run(
         self, scenario: Scenario, steps: int, cycles_count: int, record: _Record | None, progress: Callable[[int, int], None] | None
     ) -> Simulation:
-        settings = self.replan
-        elements = self.planner.settings.ocp.elements
-        h = scenario.horizon / elements
-        rng = np.random.default_rng(settings.noise.seed)
-        self.planner.prepare([len(scenario.obstacles)], scenario.vehicle.discs, warm=True)
+        return _closed_loop(self.planner, self.replan, (scenario,), (0,), steps, cycles_count, record, progress)[0]
 
-        state = np.array([scenario.start.x, scenario.start.y, scenario.start.theta, scenario.start.v, scenario.start.phi])
-        control = np.array([scenario.start.a, scenario.start.omega])
+
+class FleetReplanner:
+    """Runs a fleet in closed loop (:mod:`fsto.fleet`): every period each vehicle replans in priority
+    order from where it is, warm from its previous plan, against the external obstacles' new
+    predictions and the plans the vehicles before it have just made, and then every vehicle
+    executes its period. Each vehicle's run is certified against the external obstacles' true
+    motion and every other vehicle's executed motion in continuous time.
+
+    >>> from fsto import MapBounds, ReplanSettings, State
+    >>> from fsto.fleet import Fleet, FleetVehicle
+    >>> from fsto.replan import FleetReplanner
+    >>> fleet = Fleet(MapBounds(0, 40, 0, 10), 40.0,
+    ...               (FleetVehicle(State(0, 5), State(40, 5)), FleetVehicle(State(40, 5, 3.14159), State(0, 5))))
+    >>> run = FleetReplanner(replan=ReplanSettings(period=4.0, duration=20.0)).run(fleet)
+    >>> run.safe, [len(r.cycles) for r in run.runs]
+    (True, [5, 5])
+    """
+
+    def __init__(self, settings: PlannerSettings | None = None, replan: ReplanSettings | None = None) -> None:
+        self.single = Replanner(settings, replan)
+
+    def run(
+        self, fleet: Fleet, order: tuple[int, ...] | None = None, *, progress: Callable[[int, int], None] | None = None
+    ) -> FleetSimulation:
+        """Runs ``fleet`` in closed loop with the vehicles in priority ``order`` (default: the
+        plan order :func:`fsto.fleet.plan_fleet` ends with)."""
+        from fsto.fleet import plan_fleet
+
+        single = self.single
+        scenarios = tuple(fleet.scenario(i) for i in range(len(fleet.vehicles)))
+        if order is None:
+            order = plan_fleet(fleet, single.planner).order
+        require(
+            sorted(order) == list(range(len(scenarios))), "FleetReplanner.run.order", f"must order every vehicle once, got {shown(order)}"
+        )
+        steps, cycles_count = single.cycles(scenarios[0])
+        runs = _closed_loop(single.planner, single.replan, scenarios, tuple(order), steps, cycles_count, None, progress)
+        return FleetSimulation(runs, tuple(order))
+
+
+@dataclass(frozen=True)
+class FleetSimulation:
+    """A fleet's closed-loop run: one :class:`Simulation` per vehicle (its clearance certified
+    against the external obstacles and every other vehicle), and the priority order."""
+
+    runs: tuple[Simulation, ...]
+    order: tuple[int, ...]
+
+    @property
+    def safe(self) -> bool:
+        return all(run.safe for run in self.runs)
+
+
+class _Driver:
+    """One vehicle in closed loop: where it is, the control it applies next, its last verified plan
+    (the cycle it was made in, its trajectory and its solver's duals) and what it has executed."""
+
+    def __init__(self, scenario: Scenario, steps: int, cycles_count: int) -> None:
+        self.scenario = scenario
+        self.state = np.array([scenario.start.x, scenario.start.y, scenario.start.theta, scenario.start.v, scenario.start.phi])
+        self.control = np.array([scenario.start.a, scenario.start.omega])
         # The executed motion, allocated once: its size is known from the start.
-        executed_states = np.empty((cycles_count * steps + 1, 5))
-        executed_controls = np.empty((cycles_count * steps, 2))
-        executed_states[0] = state
-        clearance = math.inf
-        nodes = np.arange(steps + 1, dtype=np.float64) * h
-        # The cycle the last verified plan was made in, its trajectory and its solver's duals.
-        last_plan: tuple[int, Trajectory, SolverDuals | None] | None = None
-        cycles: list[Cycle] = []
-        for cycle in range(cycles_count):
-            now = cycle * settings.period
-            drift = rng.normal(0.0, settings.noise.speed_sigma, size=(len(scenario.obstacles), 2))
-            result, error = None, ""
-            try:
-                world = _cycle_scenario(scenario, now, state, control, drift)
-                guess = None if last_plan is None else _shifted_guess(last_plan[1], last_plan[2], steps * (cycle - last_plan[0]))
-                result = self.planner.plan(world, budget_s=settings.budget_s, warm_start=guess)
-            except FstoError as err:
-                error = str(err)
-            if result is not None and result.verified and result.trajectory is not None:
-                last_plan, executed = (cycle, result.trajectory, result.duals), "plan"
-            elif last_plan is not None and steps * (cycle - last_plan[0] + 1) <= elements:
-                executed = "previous"
-            else:
-                last_plan, executed = None, "brake"
-            if last_plan is not None:
-                offset = steps * (cycle - last_plan[0])
-                plan_controls = last_plan[1].controls
-                piece_controls = plan_controls[offset : offset + steps]
-                # The next plan starts with the control this one applies next.
-                control = plan_controls[offset + steps] if offset + steps < elements else np.zeros(2)
-            else:
-                piece_controls = _brake(scenario, state, h, steps)
-                control = np.zeros(2)
-            # The vehicle makes the motion of the controls it executes, from where it is, and each
-            # period's motion is certified on its own: the least of those bounds bounds the run.
-            if scenario.obstacles:
-                clearance = min(clearance, certified_clearance(scenario, now + nodes, state, piece_controls))
-            piece_states = replay(nodes, state, piece_controls, scenario.vehicle.wheelbase, nodes)[1:]
-            executed_states[cycle * steps + 1 : (cycle + 1) * steps + 1] = piece_states
-            executed_controls[cycle * steps : (cycle + 1) * steps] = piece_controls
-            state = piece_states[-1]
+        self.states = np.empty((cycles_count * steps + 1, 5))
+        self.controls = np.empty((cycles_count * steps, 2))
+        self.states[0] = self.state
+        self.last_plan: tuple[int, Trajectory, SolverDuals | None] | None = None
+        self.clearance = math.inf
+        self.cycles: list[Cycle] = []
+        self.piece: FloatArray = np.empty((0, 2))
+        self.ahead: Trajectory | None = None
+
+    def replan(self, planner: Planner, world: Scenario, cycle: int, steps: int, budget_s: float | None) -> tuple[PlanResult | None, str]:
+        guess = (
+            None if self.last_plan is None else _shifted_guess(self.last_plan[1], self.last_plan[2], steps * (cycle - self.last_plan[0]))
+        )
+        try:
+            return planner.plan(world, budget_s=budget_s, warm_start=guess), ""
+        except FstoError as err:
+            return None, str(err)
+
+    def choose(self, result: PlanResult | None, cycle: int, steps: int, elements: int, h: float) -> str:
+        """What the vehicle executes this period ("plan", "previous", "brake"): sets the period's
+        controls, the control after it, and the motion it intends from now on (for the vehicles
+        after it)."""
+        if result is not None and result.verified and result.trajectory is not None:
+            self.last_plan, executed = (cycle, result.trajectory, result.duals), "plan"
+        elif self.last_plan is not None and steps * (cycle - self.last_plan[0] + 1) <= elements:
+            executed = "previous"
+        else:
+            self.last_plan, executed = None, "brake"
+        wheelbase = self.scenario.vehicle.wheelbase
+        if self.last_plan is not None:
+            offset = steps * (cycle - self.last_plan[0])
+            plan_controls = self.last_plan[1].controls
+            self.piece = plan_controls[offset : offset + steps]
+            # The next plan starts with the control this one applies next.
+            self.control = plan_controls[offset + steps] if offset + steps < elements else np.zeros(2)
+            shifted = _shifted_guess(self.last_plan[1], None, offset)
+            ahead_controls = shifted.controls
+        else:
+            self.piece = _brake(self.scenario, self.state, h, steps)
+            self.control = np.zeros(2)
+            ahead_controls = _brake(self.scenario, self.state, h, elements)
+        t = np.arange(elements + 1, dtype=np.float64) * h
+        states = replay(t, self.state, ahead_controls, wheelbase, t)
+        end = np.vstack([ahead_controls, [0.0, 0.0]])
+        x, y, theta, v, phi = states.T
+        self.ahead = Trajectory(t, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=wheelbase, scheme="exact", substeps=0)
+        return executed
+
+    def executed_piece(self, now: float, nodes: FloatArray) -> Trajectory:
+        """This period's motion on the scenario's clock."""
+        wheelbase = self.scenario.vehicle.wheelbase
+        states = replay(nodes, self.state, self.piece, wheelbase, nodes)
+        end = np.vstack([self.piece, [0.0, 0.0]])
+        x, y, theta, v, phi = states.T
+        return Trajectory(now + nodes, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=wheelbase, scheme="exact", substeps=0)
+
+    def advance(self, cycle: int, steps: int, nodes: FloatArray) -> None:
+        piece_states = replay(nodes, self.state, self.piece, self.scenario.vehicle.wheelbase, nodes)[1:]
+        self.states[cycle * steps + 1 : (cycle + 1) * steps + 1] = piece_states
+        self.controls[cycle * steps : (cycle + 1) * steps] = self.piece
+        self.state = piece_states[-1]
+
+    def simulation(self, h: float, certified: bool) -> Simulation:
+        t: FloatArray = np.arange(len(self.states), dtype=np.float64) * h
+        end = np.vstack([self.controls, [0.0, 0.0]])
+        x, y, theta, v, phi = self.states.T
+        wheelbase = self.scenario.vehicle.wheelbase
+        trajectory = Trajectory(t, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=wheelbase, scheme="exact", substeps=0)
+        return Simulation(tuple(self.cycles), trajectory, self.clearance if certified else None)
+
+
+def _closed_loop(
+    planner: Planner,
+    settings: ReplanSettings,
+    scenarios: tuple[Scenario, ...],
+    order: tuple[int, ...],
+    steps: int,
+    cycles_count: int,
+    record: _Record | None,
+    progress: Callable[[int, int], None] | None,
+) -> tuple[Simulation, ...]:
+    """The closed loop of one vehicle or of a fleet (``scenarios``, one per vehicle, with the
+    external obstacles alone), the vehicles replanning in ``order``. ``record`` streams the first
+    vehicle's cycles."""
+    from fsto.fleet import footprint_obstacles
+
+    elements = planner.settings.ocp.elements
+    external = scenarios[0]
+    h = external.horizon / elements
+    rng = np.random.default_rng(settings.noise.seed)
+    for discs in sorted({scenario.vehicle.discs for scenario in scenarios}):
+        planner.prepare([len(external.obstacles)], discs, warm=True)
+    drivers = [_Driver(scenario, steps, cycles_count) for scenario in scenarios]
+    nodes = np.arange(steps + 1, dtype=np.float64) * h
+    for cycle in range(cycles_count):
+        now = cycle * settings.period
+        drift = rng.normal(0.0, settings.noise.speed_sigma, size=(len(external.obstacles), 2))
+        outcomes: dict[int, tuple[PlanResult | None, str, str]] = {}
+        before: list[Obstacle] = []
+        for index in order:
+            driver = drivers[index]
+            world = _cycle_scenario(driver.scenario, now, driver.state, driver.control, drift)
+            world = replace(world, obstacles=world.obstacles + tuple(before))
+            result, error = driver.replan(planner, world, cycle, steps, settings.budget_s)
+            executed = driver.choose(result, cycle, steps, elements, h)
+            assert driver.ahead is not None
+            before.extend(footprint_obstacles(driver.scenario.vehicle, driver.ahead))
+            outcomes[index] = (result, error, executed)
+        # Each vehicle makes the motion of the controls it executes, from where it is, and each
+        # period's motion is certified on its own against the obstacles' true motion and the
+        # other vehicles' executed motion: the least of those bounds bounds the run.
+        pieces = [driver.executed_piece(now, nodes) for driver in drivers]
+        for index, driver in enumerate(drivers):
+            others = tuple(
+                o for j, piece in enumerate(pieces) if j != index for o in footprint_obstacles(drivers[j].scenario.vehicle, piece)
+            )
+            truth = replace(driver.scenario, obstacles=driver.scenario.obstacles + others)
+            if truth.obstacles or truth.static:
+                driver.clearance = min(driver.clearance, certified_clearance(truth, now + nodes, driver.state, driver.piece))
+            result, error, executed = outcomes[index]
             summary = Cycle(
                 now,
                 "error" if result is None else result.status.value,
@@ -316,22 +459,19 @@ class Replanner:
                 result,
                 error,
             )
-            if record is not None:
+            if record is not None and index == 0:
                 record.cycle(summary)
                 summary = replace(summary, plan=None)
-            cycles.append(summary)
-            if progress is not None:
-                progress(cycle + 1, cycles_count)
-        t: FloatArray = np.arange(len(executed_states), dtype=np.float64) * h
-        end = np.vstack([executed_controls, [0.0, 0.0]])
-        x, y, theta, v, phi = executed_states.T
-        trajectory = Trajectory(
-            t, x, y, theta, v, phi, end[:, 0], end[:, 1], wheelbase=scenario.vehicle.wheelbase, scheme="exact", substeps=0
-        )
-        simulation = Simulation(tuple(cycles), trajectory, clearance if scenario.obstacles else None)
-        if record is not None:
-            record.finish(simulation)
-        return simulation
+            driver.cycles.append(summary)
+        for driver in drivers:
+            driver.advance(cycle, steps, nodes)
+        if progress is not None:
+            progress(cycle + 1, cycles_count)
+    certified = bool(external.obstacles or external.static) or len(drivers) > 1
+    simulations = tuple(driver.simulation(h, certified) for driver in drivers)
+    if record is not None:
+        record.finish(simulations[0])
+    return simulations
 
 
 def _cycle_scenario(scenario: Scenario, now: float, state: FloatArray, control: FloatArray, drift: FloatArray) -> Scenario:

@@ -174,3 +174,20 @@ def test_fsto_fleet_plans_writes_and_counts_the_baselines_collisions(tmp_path: P
     assert (tmp_path / "out" / "fleet.png").stat().st_size > 0
     # The outputs are there now: without --force the command refuses before planning.
     assert main(["fleet", str(tmp_path / "head_on.json"), "--output", str(tmp_path / "out")]) == 9
+
+
+def test_a_fleet_in_closed_loop_replans_warm_and_its_executed_motions_stay_apart() -> None:
+    from fsto import ReplanSettings
+    from fsto.replan import FleetReplanner
+
+    run = FleetReplanner(replan=ReplanSettings(period=2.0, duration=40.0)).run(HEAD_ON)
+    assert run.safe and run.order == (0, 1) and [len(r.cycles) for r in run.runs] == [20, 20]
+    # Every cycle after the first replans warm from the previous plan, and every plan verifies.
+    assert all(c.executed == "plan" for r in run.runs for c in r.cycles)
+    assert sum(c.warm for r in run.runs for c in r.cycles) >= 36
+    executed = tuple(
+        replace(fsto.plan(HEAD_ON.scenario(0)), trajectory=r.executed) for r in run.runs
+    )  # results carrying the executed motions, for the dense check
+    assert dense_pair_clearance(HEAD_ON, executed) >= 0.0
+    for r in run.runs:
+        assert r.certified_clearance is not None and r.certified_clearance >= 0.0
