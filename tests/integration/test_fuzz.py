@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import jsonschema
@@ -27,17 +28,20 @@ from fsto import (
     FstoError,
     MapBounds,
     Obstacle,
+    OccupancyMap,
     OcpSettings,
     Planner,
     PlannerSettings,
     PlanResult,
     PlanStatus,
+    Polygon,
     PredictionNoise,
     Replanner,
     ReplanSettings,
     Scenario,
     ScenarioError,
     State,
+    StaticGeometry,
     Vehicle,
     Waypoints,
     scenario_file,
@@ -164,6 +168,34 @@ def plans_honestly(planner: Planner, scenario: Scenario) -> None:
 @given(scenarios())
 def test_plan_on_adversarial_scenarios_is_honest(scenario: Scenario) -> None:
     plans_honestly(PLANNER, scenario)
+
+
+@st.composite
+def static_geometry(draw: st.DrawFn, bounds: MapBounds) -> StaticGeometry:
+    """Turned boxes anywhere over the map (on the start or the goal too), and sometimes a random
+    occupancy map with any resolution and origin."""
+    pieces = []
+    for _ in range(draw(st.integers(0, 8))):
+        cx, cy = draw(st.floats(bounds.x_min - 5, bounds.x_max + 5)), draw(st.floats(bounds.y_min - 5, bounds.y_max + 5))
+        w, h, turn = draw(st.floats(0.01, 30.0)), draw(st.floats(0.01, 30.0)), draw(st.floats(-3.2, 3.2))
+        rotation = np.array([[math.cos(turn), math.sin(turn)], [-math.sin(turn), math.cos(turn)]])
+        corners = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2 @ rotation
+        pieces.append(Polygon(corners + np.array([cx, cy])))
+    maps = []
+    if draw(st.booleans()):
+        rows, columns = draw(st.integers(1, 30)), draw(st.integers(1, 30))
+        cells = np.random.default_rng(draw(st.integers(0, 2**32 - 1))).uniform(size=(rows, columns)) < draw(st.floats(0.0, 1.0))
+        origin = (draw(st.floats(-50, 50)), draw(st.floats(-50, 50)), draw(st.floats(-3.2, 3.2)))
+        maps.append(OccupancyMap(cells, draw(st.floats(0.05, 3.0)), origin))
+    return StaticGeometry(tuple(pieces), tuple(maps))
+
+
+@pytest.mark.slow
+@settings(max_examples=PLAN_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_plan_among_adversarial_static_geometry_is_honest(data: st.DataObject) -> None:
+    scenario = data.draw(scenarios())
+    plans_honestly(PLANNER, replace(scenario, static=data.draw(static_geometry(scenario.map))))
 
 
 # Huge, tiny and subnormal magnitudes, and integers no float holds, anywhere a document has a number.
