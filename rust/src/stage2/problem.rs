@@ -565,8 +565,9 @@ pub(super) mod tests {
                 let offset = problem.disc_offsets[j];
                 p.distance([x + offset * theta.cos(), y + offset * theta.sin()])
             }).collect();
-            // Skip the states where a disc centre sits near a feature's border or the boundary.
-            prop_assume!(features.iter().all(|d| d.abs() > 0.05));
+            // Skip the states where a disc centre sits within half a metre of a polygon, where the
+            // smoothing's own curvature (e / root^3, left out of the sum) is no longer negligible.
+            prop_assume!(features.iter().all(|d| d.abs() > 0.5));
             prop_assert!((curvature - expected).amax() <= 1e-3 * (1.0 + expected.amax()), "{curvature} against {expected}");
         }
     }
