@@ -480,9 +480,9 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
 
     Between two samples the disc centre's chord keeps the signed distance :func:`_chord_bound`
     gives from the ends' signed distances and the chord's length; the true centre is within the
-    bow of the chord. Blocks of ``SCREEN_BLOCK`` intervals are screened first: a block's samples lie within a
-    circle about its middle sample, so the piece's bounding circle, and then the piece itself, seen
-    from the middle bound every figure of the block from below. Pairs of block and piece are
+    bow of the chord. Blocks of ``SCREEN_BLOCK`` intervals are screened first: a block's samples lie
+    within a circle about its middle sample, so the piece's bounding circle, and then the piece
+    itself, seen from the middle bound every figure of the block from below. Pairs of block and piece are
     evaluated sample by sample in the order of their bounds until no bound left is below the least
     figure found: the result is that of evaluating every sample."""
     offsets, radius = scenario.vehicle.footprint()
@@ -498,8 +498,11 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
     least, nearest = math.inf, 0
     for offset, bow in zip(offsets, bows):
         gx, gy = _disc_centre(states, offset)
-        reach = np.hypot(gx[block_samples] - gx[middle][:, None], gy[block_samples] - gy[middle][:, None]).max(axis=1)
-        reach += np.maximum.reduceat(bow, first) + radius
+        # Every sample of a block lies within `spread` of its middle, so every figure of the block,
+        # the chord bound included (at least the nearer end's distance less half the chord, both
+        # within `spread`), is at least the middle's distance less twice that, the bow and the radius.
+        spread = np.hypot(gx[block_samples] - gx[middle][:, None], gy[block_samples] - gy[middle][:, None]).max(axis=1)
+        reach = 2.0 * spread + np.maximum.reduceat(bow, first) + radius
         apart = np.hypot(gx[middle][:, None] - circles[None, :, 0], gy[middle][:, None] - circles[None, :, 1])
         screen = (apart - circles[None, :, 2] - reach[:, None]).ravel()  # (blocks x pieces)
         order = np.argsort(screen, kind="stable")
