@@ -27,8 +27,9 @@ list, in order, with the reason for each:
 Within each attempt Stage 2 tries the solves of :meth:`fsto.OcpSettings.attempts` in turn until one
 converges: the first solver, the Riccati solver's restart from a larger barrier, then each
 fallback solver. On a scene with static geometry the CasADi fallbacks are left out
-(:meth:`Attempt.solves_for`): on the warehouse family they took 10 s and more where they ran, while
-the retries above planned every such case. ``docs/benchmarks.md`` gives what each step buys on the Table II cases.
+(:meth:`Attempt.solves_for`): there they hold only the nearest pieces, take seconds to build and
+to solve, and fatrop may not return, while the retries above plan such cases
+(``docs/benchmarks.md``). ``docs/benchmarks.md`` gives what each step buys on the Table II cases.
 """
 
 from __future__ import annotations
@@ -92,8 +93,7 @@ class Attempt:
 
     def solves_for(self, static: bool) -> tuple[OcpSettings, ...]:
         """The chain on a scene with (``static``) or without static geometry: with it, the Riccati
-        solves only, since the CasADi formulations hold 16 slots of pieces, take seconds to build
-        and seconds per solve there, and fatrop often does not return (see the module)."""
+        solves only (see the module), unless the chain has no Riccati solve at all."""
         if not static:
             return self.solves
         return tuple(solve for solve in self.solves if solve.solver == "riccati") or self.solves
