@@ -141,8 +141,10 @@ def footprint_obstacles(vehicle: Vehicle, trajectory: Trajectory, step: float = 
     radius grown by the most the disc strays from those chords at the vehicle's bounds. After t_f
     each holds its last position, where the vehicle stands when its goal speed is 0."""
     nodes = trajectory.t
-    pieces = np.maximum(1, np.ceil(np.diff(nodes) / step).astype(int))
-    times = np.concatenate([np.linspace(a, b, n + 1)[:-1] for a, b, n in zip(nodes[:-1], nodes[1:], pieces)] + [nodes[-1:]])
+    spans = np.diff(nodes)
+    # Every element cut into as many equal pieces as the longest needs.
+    pieces = max(1, math.ceil(float(spans.max()) / step))
+    times = np.append((nodes[:-1, None] + spans[:, None] * (np.arange(pieces) / pieces)[None, :]).ravel(), nodes[-1])
     states = trajectory.sample(times)
     offsets, radius = vehicle.footprint()
     steer = math.tan(vehicle.phi_max)
@@ -155,13 +157,22 @@ def footprint_obstacles(vehicle: Vehicle, trajectory: Trajectory, step: float = 
     return tuple(obstacles)
 
 
-def _footprints(fleet: Fleet, results: dict[int, PlanResult], which: list[int]) -> tuple[Obstacle, ...]:
-    found: list[Obstacle] = []
-    for index in which:
-        trajectory = results[index].trajectory
-        assert trajectory is not None
-        found.extend(footprint_obstacles(fleet.vehicles[index].vehicle, trajectory))
-    return tuple(found)
+class _Footprints:
+    """Each planned vehicle's footprint obstacles, computed once per plan."""
+
+    def __init__(self, fleet: Fleet) -> None:
+        self.fleet = fleet
+        self.known: dict[int, tuple[PlanResult, tuple[Obstacle, ...]]] = {}
+
+    def of(self, results: dict[int, PlanResult], which: list[int]) -> tuple[Obstacle, ...]:
+        found: list[Obstacle] = []
+        for index in which:
+            result = results[index]
+            if index not in self.known or self.known[index][0] is not result:
+                assert result.trajectory is not None
+                self.known[index] = (result, footprint_obstacles(self.fleet.vehicles[index].vehicle, result.trajectory))
+            found.extend(self.known[index][1])
+        return tuple(found)
 
 
 def _clear(fleet: Fleet, index: int, result: PlanResult, others: tuple[Obstacle, ...]) -> bool:
@@ -193,6 +204,7 @@ def plan_fleet(
     rounds_left = count if max_rounds is None else max_rounds
     order = list(range(count))
     results: dict[int, PlanResult] = {}
+    footprints = _Footprints(fleet)
     rounds = 0
     status = FleetStatus.SUCCESS
     while True:
@@ -200,7 +212,7 @@ def plan_fleet(
         failed = None
         planned: list[int] = []
         for index in order:
-            others = _footprints(fleet, results, planned)
+            others = footprints.of(results, planned)
             previous = results.get(index)
             if previous is None or not _clear(fleet, index, previous, others):
                 left = None if budget_s is None else budget_s - (time.perf_counter() - began)
