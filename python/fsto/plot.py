@@ -99,7 +99,8 @@ def _static_geometry(ax: Any, scenario: Scenario) -> None:
         ax.add_patch(plt.Polygon(piece.vertices, facecolor="tan", edgecolor="saddlebrown", lw=0.8, zorder=1, label=label))
 
 
-def _frame_map(ax: Any, scenario: Scenario) -> None:
+def _frame_map(ax: Any, scenario: Scenario, ends: bool = True) -> None:
+    """The map's rectangle, limits and static geometry, with the scenario's start and goal (``ends``)."""
     bounds = scenario.map
     ax.add_patch(
         _pyplot().Rectangle(
@@ -107,8 +108,9 @@ def _frame_map(ax: Any, scenario: Scenario) -> None:
         )
     )
     _static_geometry(ax, scenario)
-    ax.plot(scenario.start.x, scenario.start.y, "o", color="tab:green", label="start")
-    ax.plot(scenario.goal.x, scenario.goal.y, "*", color="tab:red", ms=12, label="goal")
+    if ends:
+        ax.plot(scenario.start.x, scenario.start.y, "o", color="tab:green", label="start")
+        ax.plot(scenario.goal.x, scenario.goal.y, "*", color="tab:red", ms=12, label="goal")
     margin = 0.05 * max(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min)
     ax.set_xlim(bounds.x_min - margin, bounds.x_max + margin)
     ax.set_ylim(bounds.y_min - margin, bounds.y_max + margin)
@@ -409,13 +411,7 @@ def fleet_view(fleet: Fleet, result: FleetResult, snapshots: int = 5) -> Figure:
     scenario = fleet.scenario(0)
     fig = plt.figure(figsize=_figure_size(scenario, 11.0, 2.4), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
-    _static_geometry(ax, scenario)
-    bounds = scenario.map
-    ax.add_patch(
-        plt.Rectangle(
-            (bounds.x_min, bounds.y_min), bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min, fill=False, lw=1.0, color="0.3"
-        )
-    )
+    _frame_map(ax, scenario, ends=False)
     times = _times(scenario, 201)
     for points in scenario.obstacle_positions(times):
         ax.plot(points[:, 0], points[:, 1], "-", color="tab:orange", lw=0.8, alpha=0.5)
@@ -432,12 +428,6 @@ def fleet_view(fleet: Fleet, result: FleetResult, snapshots: int = 5) -> Figure:
         ax.plot(gx, gy, "-", color=colour, lw=1.6, label=f"vehicle {index}: {planned.status.value}")
         for x, y, theta, *_ in trajectory.sample(instants):
             ax.add_patch(plt.Polygon(_footprint(member.vehicle, x, y, theta), fill=False, ec=colour, lw=0.8))
-    margin = 0.05 * max(bounds.x_max - bounds.x_min, bounds.y_max - bounds.y_min)
-    ax.set_xlim(bounds.x_min - margin, bounds.x_max + margin)
-    ax.set_ylim(bounds.y_min - margin, bounds.y_max + margin)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
     clearance = result.pair_clearance()
     shown_clearance = "" if clearance is None else f", certified clearance {clearance:.2f} m"
     order = list(result.order)
