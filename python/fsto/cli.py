@@ -308,6 +308,20 @@ def _fleet(args: argparse.Namespace) -> int:
         print(
             f"baseline, each planned alone: {sum(r.verified for r in alone)} of {len(alone)} verified alone, {hit} run into another vehicle"
         )
+    safe = True
+    if args.period is not None:
+        from fsto.replan import FleetReplanner, ReplanSettings
+
+        replanner = FleetReplanner(PlannerSettings(goal_tolerance=args.goal_tolerance), ReplanSettings(args.period, args.duration))
+        run = replanner.run(fleet, result.order, progress=Progress("cycles"))
+        safe = run.safe
+        print(f"closed loop every {args.period:g} s, order {list(run.order)}: {'safe' if safe else 'NOT SAFE'}")
+        for index, (member, simulation) in enumerate(zip(fleet.vehicles, run.runs)):
+            end = simulation.executed
+            distance = math.hypot(end.x[-1] - member.goal.x, end.y[-1] - member.goal.y)
+            bound = "" if simulation.certified_clearance is None else f", certified clearance {simulation.certified_clearance:.3f} m"
+            plans = sum(c.executed == "plan" for c in simulation.cycles)
+            print(f"  vehicle {index}: {plans} of {len(simulation.cycles)} cycles on a new plan, {distance:.2f} m from its goal{bound}")
     if args.output is not None:
         for index, planned in enumerate(result.results):
             if planned is not None:
@@ -319,9 +333,11 @@ def _fleet(args: argparse.Namespace) -> int:
             _wrote(args.output / "fleet.png")
             plot.animate_fleet(fleet, result, args.output / "fleet.gif", overwrite=args.force)
             _wrote(args.output / "fleet.gif")
-    return (
-        EXIT_OK if result.status is FleetStatus.SUCCESS else EXIT_DEADLINE if result.status is FleetStatus.DEADLINE else EXIT_FLEET_FAILED
-    )
+    if result.status is FleetStatus.DEADLINE:
+        return EXIT_DEADLINE
+    if result.status is not FleetStatus.SUCCESS:
+        return EXIT_FLEET_FAILED
+    return EXIT_OK if safe else EXIT_UNSAFE
 
 
 def _show(args: argparse.Namespace) -> int:
@@ -532,6 +548,13 @@ def parser() -> argparse.ArgumentParser:
     fleet.add_argument("--budget-ms", type=_milliseconds, help="time budget of the whole fleet in ms")
     fleet.add_argument("--goal-tolerance", type=float, default=None, metavar="M", help="judge each plan's arrival within M metres")
     fleet.add_argument("--output", type=Path, metavar="DIR", help="folder for result-<i>.json per vehicle, fleet.png and fleet.gif")
+    fleet.add_argument(
+        "--period",
+        type=float,
+        metavar="S",
+        help="then run the fleet in closed loop, replanning every S seconds",
+    )
+    fleet.add_argument("--duration", type=float, metavar="S", help="seconds of the closed loop (default: the horizon)")
     fleet.set_defaults(run=_fleet)
 
     bench = command("bench", "reproduce the paper's Table II (FSTO and the straight-line competitor)")

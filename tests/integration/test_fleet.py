@@ -172,6 +172,10 @@ def test_fsto_fleet_plans_writes_and_counts_the_baselines_collisions(tmp_path: P
     with Image.open(tmp_path / "out" / "fleet.gif") as animation:
         assert animation.n_frames == 61  # both vehicles and the map, frame by frame
     assert (tmp_path / "out" / "fleet.png").stat().st_size > 0
+    # Then in closed loop: every vehicle on a new plan each cycle, and safe.
+    assert main(["fleet", str(tmp_path / "head_on.json"), "--period", "4", "--duration", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "closed loop every 4 s, order [0, 1]: safe" in out and "vehicle 1: 5 of 5 cycles on a new plan" in out
     # The outputs are there now: without --force the command refuses before planning.
     assert main(["fleet", str(tmp_path / "head_on.json"), "--output", str(tmp_path / "out")]) == 9
 
