@@ -55,7 +55,7 @@ EXIT_HELP = """exit codes:
   4  Stage 2: the NLP solver did not converge
   5  the verifier rejected the optimized trajectory
   6  the time budget ran out first (--budget-ms)
-  7  simulate: the executed motion came closer to an obstacle than allowed (not safe)
+  7  simulate, fleet --period: the executed motion came closer to an obstacle than allowed (not safe)
   8  Stage 2 is infeasible: no motion from the start can meet some constraint (proved, no solve)
   9  an output could not be written (the message says where the result was kept)
  10  a verified trajectory that ends farther from the goal than --goal-tolerance
