@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import replace
 
 import numpy as np
@@ -148,6 +149,21 @@ def obstacle(draw: st.DrawFn, horizon: float) -> Obstacle:
     return Obstacle(radius, ConstantVelocity(draw(st.tuples(coordinates, coordinates)), velocity))
 
 
+def bounded_controls(
+    vehicle: Vehicle, h: float, raw: Iterable[tuple[float, float]], v: float = 0.0, phi: float = 0.0
+) -> tuple[FloatArray, float, float]:
+    """Controls from ``raw`` values in [-1, 1] scaled to the vehicle's bounds and clipped so that,
+    from ``v`` and ``phi``, both stay within theirs at every node of elements ``h`` long; with the
+    last node's v and phi."""
+    controls = []
+    for a, omega in raw:
+        a = float(np.clip(a * vehicle.a_max, (-vehicle.v_max - v) / h, (vehicle.v_max - v) / h))
+        omega = float(np.clip(omega * vehicle.omega_max, (-vehicle.phi_max - phi) / h, (vehicle.phi_max - phi) / h))
+        controls.append((a, omega))
+        v, phi = v + h * a, phi + h * omega
+    return np.array(controls), v, phi
+
+
 @st.composite
 def motion_case(draw: st.DrawFn) -> tuple[Scenario, FloatArray, FloatArray, FloatArray]:
     """A scenario and the nodes and controls of a motion within the vehicle's bounds."""
@@ -159,20 +175,13 @@ def motion_case(draw: st.DrawFn) -> tuple[Scenario, FloatArray, FloatArray, Floa
     phi0 = draw(st.floats(-0.35, 0.35))
     start = State(draw(coordinates), draw(coordinates), draw(st.floats(-3.2, 3.2)), v0, phi0)
     raw = draw(st.lists(st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)), min_size=elements, max_size=elements))
-    # Controls that keep v and phi within their bounds at every node.
-    controls, v, phi = [], v0, phi0
-    for a, omega in raw:
-        a = float(np.clip(a * vehicle.a_max, (-vehicle.v_max - v) / h, (vehicle.v_max - v) / h))
-        omega = float(np.clip(omega * vehicle.omega_max, (-vehicle.phi_max - phi) / h, (vehicle.phi_max - phi) / h))
-        controls.append((a, omega))
-        v, phi = v + h * a, phi + h * omega
-    start = State(start.x, start.y, start.theta, v0, phi0, controls[0][0], controls[0][1])
+    control_array, v, phi = bounded_controls(vehicle, h, raw, v0, phi0)
+    start = State(start.x, start.y, start.theta, v0, phi0, control_array[0, 0], control_array[0, 1])
     obstacles = tuple(draw(st.lists(obstacle(horizon), min_size=1, max_size=3)))
     # The last sums may round past the bounds by an ulp, which the goal state would refuse.
     goal = State(0.0, 0.0, v=float(np.clip(v, -vehicle.v_max, vehicle.v_max)), phi=float(np.clip(phi, -vehicle.phi_max, vehicle.phi_max)))
     scenario = Scenario(MapBounds(-30.0, 30.0, -30.0, 30.0), horizon, start, goal, obstacles, vehicle)
     t = np.linspace(0.0, horizon, elements + 1)
-    control_array = np.array(controls)
     states = rollout(np.array([start.x, start.y, start.theta, v0, phi0]), control_array, h, vehicle.wheelbase, "rk4", 64)
     return scenario, t, states, control_array
 
@@ -262,16 +271,10 @@ def test_the_screened_clearance_is_that_of_every_sample(
     rng = np.random.default_rng(seed)
     vehicle, elements = scenario.vehicle, 80
     h = scenario.horizon / elements
-    controls, v, phi = [], 0.0, 0.0
-    for a, omega in rng.uniform(-1.0, 1.0, size=(elements, 2)):
-        a = float(np.clip(a * vehicle.a_max, (-vehicle.v_max - v) / h, (vehicle.v_max - v) / h))
-        omega = float(np.clip(omega * vehicle.omega_max, (-vehicle.phi_max - phi) / h, (vehicle.phi_max - phi) / h))
-        controls.append((a, omega))
-        v, phi = v + h * a, phi + h * omega
+    control_array, _, _ = bounded_controls(vehicle, h, rng.uniform(-1.0, 1.0, size=(elements, 2)))
     t = np.linspace(0.0, scenario.horizon, elements + 1)
     breakpoints = np.concatenate([o.trajectory.breakpoints() for o in scenario.obstacles])
     times = sample_times(t, Tolerances().sample_step, breakpoints if breakpoints_sampled else None)
-    control_array = np.array(controls)
     motion = replay(t, np.array([0.0, 5.0, 0.0, 0.0, 0.0]), control_array, vehicle.wheelbase, times)
     element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, elements - 1)
     bows = disc_bows(scenario, motion, control_array[element], np.diff(times))
@@ -292,14 +295,8 @@ def test_the_screened_static_clearance_is_that_of_every_sample_and_a_lower_bound
     scenario = replace(table2_case(0, 0, Vehicle(discs=discs)), static=StaticGeometry(tuple(pieces)))
     vehicle, elements = scenario.vehicle, 40
     h = scenario.horizon / elements
-    controls, v, phi = [], 0.0, 0.0
-    for a, omega in rng.uniform(-1.0, 1.0, size=(elements, 2)):
-        a = float(np.clip(a * vehicle.a_max, (-vehicle.v_max - v) / h, (vehicle.v_max - v) / h))
-        omega = float(np.clip(omega * vehicle.omega_max, (-vehicle.phi_max - phi) / h, (vehicle.phi_max - phi) / h))
-        controls.append((a, omega))
-        v, phi = v + h * a, phi + h * omega
+    control_array, _, _ = bounded_controls(vehicle, h, rng.uniform(-1.0, 1.0, size=(elements, 2)))
     t = np.linspace(0.0, scenario.horizon, elements + 1)
-    control_array = np.array(controls)
     start = np.array([0.0, 5.0, 0.0, 0.0, 0.0])
     times = sample_times(t, Tolerances().sample_step, None)
     motion = replay(t, start, control_array, vehicle.wheelbase, times)
