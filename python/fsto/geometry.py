@@ -19,7 +19,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -32,6 +32,7 @@ MAX_POLYGON_VERTICES = 64
 # The most pixels a map image may have (a 4,000 x 4,000 image): beyond, reading and merging it
 # outgrow a real-time service's memory and start-up.
 MAX_MAP_PIXELS = 16_000_000
+# The most convex pieces a scene may hold: a map's boxes count one each.
 MAX_POLYGONS = 100_000
 
 # Relative tolerance of the convexity test: collinear neighbours within it count as straight.
@@ -117,9 +118,6 @@ def polygon_distance(x: FloatArray, y: FloatArray, vertices: FloatArray, normals
     lines = np.max(rx * normals[..., 0] + ry * normals[..., 1], axis=-1)
     distance: FloatArray = np.where(lines > 0.0, outside, lines)
     return distance
-
-
-MapMode = Literal["trinary", "scale", "raw"]
 
 
 @dataclass(frozen=True, eq=False)
