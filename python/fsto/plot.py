@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -356,11 +357,11 @@ def _animate(
     without one is not drawn), one colour per vehicle when there are several."""
     plt = _pyplot()
     try:
-        import PIL  # noqa: F401
-        from matplotlib.animation import FuncAnimation, PillowWriter
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from PIL import Image
     except ImportError:
         raise PlottingUnavailableError("GIFs need Pillow: pip install pillow") from None
-    fig, ax = plt.subplots(figsize=_figure_size(scenario, 10, 1.0), layout="constrained")
+    fig, ax = plt.subplots(figsize=_figure_size(scenario, 10, 1.0), layout="constrained", dpi=80)
     _frame_map(ax, scenario)
     times = _times(scenario, frames)
     positions = scenario.obstacle_positions(times)
@@ -382,26 +383,37 @@ def _animate(
                 label="path of P" if len(movers) == 1 else None)  # fmt: skip
         drawn.append((vehicle, trajectory, body, discs))
     _legend_below(ax)
-    label = ax.set_title("")
-
-    def draw(frame: int) -> list[Any]:
+    label = ax.set_title("t = 0.0 s")
+    moving = [*circles, *(patch for _, _, body, discs in drawn for patch in (body, *discs)), label]
+    # The map, the paths and the legend are drawn once, with the layout fixed after that draw; each
+    # frame redraws only the moving artists over that background.
+    canvas: Any = FigureCanvasAgg(fig)
+    canvas.draw()
+    fig.set_layout_engine("none")
+    for artist in moving:
+        artist.set_animated(True)
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for frame, t in enumerate(times):
         for circle, where in zip(circles, positions[:, frame]):
             circle.center = where
-        t = times[frame]
         for vehicle, trajectory, body, discs in drawn:
             x, y, theta = (float(np.interp(t, trajectory.t, getattr(trajectory, n))) for n in ("x", "y", "theta"))
             body.set_xy(_footprint(vehicle, x, y, theta))
             for disc, centre in zip(discs, _discs(vehicle, x, y, theta)):
                 disc.center = centre
-        label.set_text(f"t = {times[frame]:.1f} s")
-        return [*circles, *(patch for _, _, body, discs in drawn for patch in (body, *discs)), label]
+        label.set_text(f"t = {t:.1f} s")
+        canvas.restore_region(background)
+        for artist in moving:
+            fig.draw_artist(artist)
+        images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]))
+    plt.close(fig)
 
-    animation = FuncAnimation(fig, draw, frames=frames, blit=False)
-    try:
-        writer = PillowWriter(fps=fps)
-        output.write_with(path, lambda temporary: animation.save(os.fspath(temporary), writer=writer, dpi=80), overwrite=overwrite)
-    finally:
-        plt.close(fig)
+    def write(temporary: Path) -> None:
+        images[0].save(temporary, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+
+    output.write_with(path, write, overwrite=overwrite)
 
 
 def fleet_view(fleet: Fleet, result: FleetResult, snapshots: int = 5) -> Figure:
