@@ -268,7 +268,9 @@ def test_terminal_safe_plans_on_adversarial_scenarios_are_honest(scenario: Scena
     plans_honestly(TERMINAL_PLANNER, scenario)
 
 
-REPLANNER = Replanner()
+# Without the CasADi fallbacks, whose builds take seconds for every obstacle count drawn: the
+# closed loop's honesty does not hang on which solver planned a cycle.
+REPLANNER = Replanner(PlannerSettings(ocp=OcpSettings(fallback=())))
 
 
 @pytest.mark.slow
