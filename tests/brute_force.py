@@ -161,8 +161,20 @@ def motion_static_clearance(scenario: Scenario, t: FloatArray, start: FloatArray
     least = math.inf
     for offset in offsets:
         gx, gy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
-        for piece, (cx, cy, reach) in zip(scenario.static.pieces(), scenario.static.circles()):
-            near = np.hypot(gx - cx, gy - cy) - reach - radius < least
-            if near.any():
-                least = min(least, float((boundary_distance(piece.vertices, gx[near], gy[near]) - radius).min()))
+        lower = [np.hypot(gx - cx, gy - cy) - reach - radius for cx, cy, reach in scenario.static.circles()]
+        # Every 64th sample first: the least found there bounds the rest from above, so the pass
+        # over every sample measures only those whose bounding circle comes nearer, and of those
+        # finely only the ones a coarse boundary (16 samples an edge, at most half its spacing
+        # below the fine figure) does not already rule out.
+        for stride in (64, 1):
+            for piece, bound in zip(scenario.static.pieces(), lower):
+                near = np.nonzero(bound[::stride] < least)[0]
+                if not len(near):
+                    continue
+                x, y = gx[::stride][near], gy[::stride][near]
+                edges = np.hypot(*(np.roll(piece.vertices, -1, axis=0) - piece.vertices).T)
+                coarse = boundary_distance(piece.vertices, x, y, samples=16) - edges.max() / 30.0
+                close = coarse - radius < least
+                if close.any():
+                    least = min(least, float((boundary_distance(piece.vertices, x[close], y[close]) - radius).min()))
     return least
