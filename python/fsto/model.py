@@ -199,8 +199,8 @@ class Bezier:
     __hash__ = None  # type: ignore[assignment]
 
     def positions(self, t: npt.ArrayLike) -> FloatArray:
-        positions: FloatArray = self.basis(t) @ self.points
-        return positions
+        t = np.asarray(t, dtype=np.float64)
+        return _bezier_product(self.basis(t.reshape(-1)), self.points[None])[0].reshape(*t.shape, 2)
 
     def basis(self, t: npt.ArrayLike) -> FloatArray:
         """The Bernstein basis at times ``t``, shape ``(*t.shape, len(points))``: the same for
@@ -406,6 +406,15 @@ def _chord_errors(trajectory: Bezier | Waypoints, starts: npt.ArrayLike, ends: n
     return errors
 
 
+def _bezier_product(basis: FloatArray, points: FloatArray, out: FloatArray | None = None) -> FloatArray:
+    """The positions (curves, samples, 2) of Bézier curves of one degree from their basis (samples,
+    count) and control points (curves, count, 2), into ``out`` if given. Every Bézier position is
+    computed by this one product, so that curves evaluated together are, bit for bit, each curve
+    evaluated alone."""
+    product: FloatArray = np.matmul(basis[None], points, out=out)
+    return product
+
+
 def _bezier_form(trajectory: Trajectory) -> tuple[Bezier, float, tuple[float, float]] | None:
     """The Bézier curve, clock shift and drift that make up ``trajectory``, when it is one."""
     if isinstance(trajectory, Bezier):
@@ -474,6 +483,19 @@ def _no_static_geometry() -> StaticGeometry:
     return StaticGeometry()
 
 
+@dataclass(frozen=True, eq=False)
+class _BezierGroup:
+    """Bézier obstacles that share one basis: the first one's ``curve`` (degree, duration), the
+    clock ``start``, the obstacles' indices ``members``, their control points ``points`` (members,
+    count, 2) and their ``drifts`` (members, 2), None when all are zero."""
+
+    curve: Bezier
+    start: float
+    members: npt.NDArray[np.intp]
+    points: FloatArray
+    drifts: FloatArray | None
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One planning problem: map, horizon t_f, vehicle, start (eq. 3), goal (eqs. 4-5), obstacles,
@@ -532,20 +554,46 @@ class Scenario:
 
     def obstacle_positions(self, t: npt.ArrayLike) -> FloatArray:
         """Positions of every obstacle at times ``t``: shape (obstacles, len(t), 2). Bézier
-        obstacles of one degree and duration, seen from one clock, share the basis."""
+        obstacles of one degree and duration, seen from one clock, share the basis and are
+        evaluated by one matrix product."""
         t = np.asarray(t, dtype=np.float64)
         positions = np.empty((len(self.obstacles), *t.shape, 2))
-        bases: dict[tuple[int, float, float], FloatArray] = {}
+        groups, others = self._bezier_groups
+        for index in others:
+            positions[index] = self.obstacles[index].trajectory.positions(t)
+        flat = t.reshape(-1)
+        for group in groups:
+            # (samples, count) @ (members, count, 2): every member in one product, written in
+            # place where the members are consecutive.
+            basis = group.curve.basis(flat + group.start)
+            first, count = int(group.members[0]), len(group.members)
+            consecutive = bool((group.members == np.arange(first, first + count)).all())
+            block = positions[first : first + count].reshape(count, len(flat), 2) if consecutive else None
+            block = _bezier_product(basis, group.points, block)
+            if group.drifts is not None:
+                block += flat[None, :, None] * group.drifts[:, None, :]
+            if not consecutive:
+                positions[group.members] = block.reshape(count, *t.shape, 2)
+        return positions
+
+    @cached_property
+    def _bezier_groups(self) -> tuple[list[_BezierGroup], list[int]]:
+        """The obstacles that are Bézier curves, grouped by degree, duration and clock shift, and
+        the indices of the others."""
+        members: dict[tuple[int, float, float], list[tuple[int, Bezier, tuple[float, float]]]] = {}
+        others = []
         for index, obstacle in enumerate(self.obstacles):
             form = _bezier_form(obstacle.trajectory)
             if form is None:
-                positions[index] = obstacle.trajectory.positions(t)
+                others.append(index)
                 continue
             curve, start, drift = form
-            key = (len(curve.points), curve.duration, start)
-            if key not in bases:
-                bases[key] = curve.basis(t + start)
-            positions[index] = bases[key] @ curve.points
-            if drift != (0.0, 0.0):
-                positions[index] += t[..., None] * np.asarray(drift)
-        return positions
+            members.setdefault((len(curve.points), curve.duration, start), []).append((index, curve, drift))
+        groups = []
+        for (_, _, start), group in members.items():
+            points = np.stack([curve.points for _, curve, _ in group])
+            drifts = np.array([drift for _, _, drift in group], dtype=np.float64)
+            groups.append(
+                _BezierGroup(group[0][1], start, np.array([index for index, _, _ in group]), points, drifts if drifts.any() else None)
+            )
+        return groups, others
