@@ -200,7 +200,8 @@ class Bezier:
 
     def positions(self, t: npt.ArrayLike) -> FloatArray:
         t = np.asarray(t, dtype=np.float64)
-        return _bezier_product(self.basis(t.reshape(-1)), self.points[None])[0].reshape(*t.shape, 2)
+        positions: FloatArray = _bezier_product(self.basis(t.reshape(-1)), self.points[None])[0].reshape(*t.shape, 2)
+        return positions
 
     def basis(self, t: npt.ArrayLike) -> FloatArray:
         """The Bernstein basis at times ``t``, shape ``(*t.shape, len(points))``: the same for
