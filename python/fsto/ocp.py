@@ -116,8 +116,8 @@ class OcpSettings:
       > 0, default 5): with that many obstacles the Riccati solver keeps the rows of only those
       that come within ``screen_margin`` of what their rows require of the warm start at some
       node. An obstacle whose rows the solution then breaks or comes within half the margin of
-      rejoins, and the solve resumes from the solution, up to ``SCREEN_ROUNDS`` times, then runs
-      with every obstacle. A solution is one of the whole problem; the verifier checks every
+      rejoins, and the solve resumes from the solution (from the warm start where the solution
+      runs through what rejoins), up to ``SCREEN_ROUNDS`` times, then runs with every obstacle. A solution is one of the whole problem; the verifier checks every
       obstacle anyway.
 
     Size:
@@ -768,14 +768,22 @@ class TrajectoryProblem:
                 if kept.all()
                 else _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, margin)
             )
-            near_pieces = near_polygons(scenario, solution.states, walls, margin)
+            gaps = piece_gaps(scenario, solution.states, walls, margin)
+            near_pieces = gaps < margin
             joining = (near & ~kept).any() or (near_pieces & ~kept_pieces).any()
             if not joining or (deadline is not None and time.perf_counter() >= deadline):
                 break
+            # A converged solution is near the next one, unless it runs through what joins: from
+            # inside a shelf or an obstacle the next solve finds no way out, and the guess is better.
+            breaks = (gaps[~kept_pieces] < 0).any() or (
+                not kept.all()
+                and _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, 0.0)[~kept].any()
+            )
             kept |= near
             kept_pieces |= near_pieces
-            # A converged solution is near the next one; from one that is not, the guess is better.
-            if solution.converged:
+            if breaks:
+                states, controls = guess.states, guess.controls
+            elif solution.converged:
                 states, controls = solution.states, solution.controls
         return replace(
             solution,
