@@ -292,6 +292,10 @@ class Waypoints:
         return np.stack([np.interp(t, self.t, self.x), np.interp(t, self.t, self.y)], axis=-1)
 
     def speed_bound(self) -> float:
+        return self._speed_bound
+
+    @cached_property
+    def _speed_bound(self) -> float:
         if len(self.t) < 2:
             return 0.0
         return float((np.hypot(np.diff(self.x), np.diff(self.y)) / np.diff(self.t)).max())
