@@ -116,9 +116,10 @@ class OcpSettings:
       > 0, default 5): with that many obstacles the Riccati solver keeps the rows of only those
       that come within ``screen_margin`` of what their rows require of the warm start at some
       node. An obstacle whose rows the solution then breaks or comes within half the margin of
-      rejoins, and the solve resumes from the solution (from the warm start where the solution
-      runs through what rejoins), up to ``SCREEN_ROUNDS`` times, then runs with every obstacle. A solution is one of the whole problem; the verifier checks every
-      obstacle anyway.
+      rejoins, and the solve resumes from the solution, up to ``SCREEN_ROUNDS`` times, then runs
+      with every obstacle; a resumed solve that ends inside a static piece whose rows it has runs
+      once more from the warm start. A solution is one of the whole problem; the verifier checks
+      every obstacle anyway.
 
     Size:
 
@@ -754,6 +755,7 @@ class TrajectoryProblem:
         for round_ in range(SCREEN_ROUNDS + 1 if screened or scenario.static else 1):
             if round_ == SCREEN_ROUNDS:
                 kept[:] = True
+            resumed = states is not guess.states
             solution = self._riccati_once(
                 scenario, settings, states, controls, duals, positions[kept], distances[:, kept], deadline,
                 terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls,
@@ -768,23 +770,28 @@ class TrajectoryProblem:
                 if kept.all()
                 else _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, margin)
             )
-            gaps = piece_gaps(scenario, solution.states, walls, margin)
-            near_pieces = gaps < margin
+            near_pieces = near_polygons(scenario, solution.states, walls, margin)
             joining = (near & ~kept).any() or (near_pieces & ~kept_pieces).any()
             if not joining or (deadline is not None and time.perf_counter() >= deadline):
                 break
-            # A converged solution is near the next one, unless it runs through what joins: from
-            # inside a shelf or an obstacle the next solve finds no way out, and the guess is better.
-            breaks = (gaps[~kept_pieces] < 0).any() or (
-                not kept.all()
-                and _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, 0.0)[~kept].any()
-            )
             kept |= near
             kept_pieces |= near_pieces
-            if breaks:
-                states, controls = guess.states, guess.controls
-            elif solution.converged:
+            # A converged solution is near the next one; from one that is not, the guess is better.
+            if solution.converged:
                 states, controls = solution.states, solution.controls
+        # A solve resumed from a solution through a piece that joined may end still inside it,
+        # the rows' penalty outweighed: once more from the guess, where those rows keep it out.
+        if resumed and scenario.static and (deadline is None or time.perf_counter() < deadline):
+            inside = piece_gaps(scenario, solution.states, walls, 0.0)[kept_pieces] < -settings.safety_margin
+            if inside.any():
+                again = self._riccati_once(
+                    scenario, settings, guess.states, guess.controls, duals, positions[kept], distances[:, kept], deadline,
+                    terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls,
+                )  # fmt: skip
+                iterations += again.iterations
+                elapsed += again.time_s
+                if again.converged:
+                    solution = again
         return replace(
             solution,
             iterations=iterations,

@@ -85,10 +85,10 @@ def test_every_warehouse_success_passes_an_independent_dense_check() -> None:
     assert statuses.count(PlanStatus.SUCCESS) >= 5, statuses
 
 
-def test_a_solve_that_runs_through_a_piece_it_left_out_resumes_from_the_guess() -> None:
-    # Stage 2 first keeps the 8 shelves near the rough path; its solution runs 1.25 m deep through
-    # a ninth. Resumed from inside that shelf with its rows, the solve ended 1.1 m deep after every
-    # retry; resumed from the rough path's guess it goes round.
+def test_a_solve_left_inside_a_piece_it_resumed_through_runs_again_from_the_guess() -> None:
+    # Stage 2 first keeps the 8 pieces near the rough path; its solution runs 1.25 m deep through
+    # a ninth. Resumed from inside that piece with its rows, the solve ends 1.1 m deep, after every
+    # retry too; once more from the rough path's guess it goes round.
     result = Planner().plan(warehouse_case(10, 136))
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 0, result.summary()
 
