@@ -33,11 +33,8 @@ from fsto import (
 from fsto.guess import guess_from_path
 from fsto.model import FloatArray, Scenario
 from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, _near, collision_row, node_times, required_distances
-from fsto.planner.strategy import Attempt
-from fsto.result import Stage1Report, Stage1Status, Stage2Report, Stage2Status
 from fsto.rough import rough_plan, start_hold_layers
 from fsto.scenarios import big_scene_case, paper_example, table2_case
-from fsto.verify import Verification
 from regressions import REGRESSIONS, planned
 
 FSTO = Planner()
@@ -344,28 +341,6 @@ def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
     path = result.stage1.path
     assert path is not None and path.t[np.argmax(path.x != path.x[0])] == 3.0  # waits 2 s, leaves at the third layer
-
-
-@pytest.mark.parametrize(("failures", "tried"), [
-    (("static collision",), ["search", "moves omni", "160 elements"]),
-    (("collision",), ["search", "wait 2 s", "wait 4 s", "wait 6 s", "wait 8 s", "moves omni", "160 elements"]),
-])  # fmt: skip
-def test_after_a_static_collision_alone_the_strategy_waits_no_longer(
-    failures: tuple[str, ...], tried: list[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    # A longer start wait changes when the vehicle meets the movers, not its way among the walls.
-    labels: list[str] = []
-
-    def failing(run: object, attempt: Attempt, searches: object) -> PlanResult:
-        labels.append(attempt.label)
-        stage1, stage2 = Stage1Report(Stage1Status.FOUND, 0.0), Stage2Report(Stage2Status.CONVERGED, 0.0, "riccati", "search")
-        return PlanResult(PlanStatus.VERIFICATION_FAILED, stage1, stage2, None, Verification(False, failures))
-
-    monkeypatch.setattr("fsto.planner.pipeline._Run.attempt", failing)
-    scenario = table2_case(1, 0)
-    assert start_hold_layers(scenario, SearchSettings()) == 0  # nothing to hold through: no hold attempts
-    assert Planner().plan(scenario).stage1.retries == len(tried) - 1
-    assert labels == tried
 
 
 def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -> None:

@@ -204,9 +204,6 @@ class _Run:
             failed = result.status in _STAGE2_FAILURES
             if attempt.when is When.STAGE2_FAILED:
                 applies = failed and not blocked
-            elif attempt.when is When.STAGE2_FAILED_NOT_STATIC:
-                static_only = result.verification is not None and result.verification.failures == ("static collision",)
-                applies = failed and not blocked and not static_only
             elif attempt.when is When.STAGE2_FAILED_OR_NO_PATH:
                 applies = (failed and not blocked) or result.stage1.status in _NO_PATH
             else:

@@ -14,8 +14,6 @@ list, in order, with the reason for each:
    vehicle can pass, and the rough path is only a warm start.
 3. ``wait N s`` for each of ``retry_waits`` longer than the wait already tried: a vehicle at rest
    lags a path that leaves early, and the warm start then threads a gap it cannot reach in time.
-   Not after a plan whose only failure is a static collision: the wait changes the timing, not
-   the way among the walls, and such plans came out the same after every wait.
 4. ``moves omni`` for each of ``retry_moves``, also when Stage 1 found no path: forward moves
    never turn back or step aside in place, so they may find no way past obstacles that come at the
    vehicle, and a warm start that cannot may lead Stage 2 into an obstacle it cannot leave.
@@ -56,9 +54,6 @@ class When(str, Enum):
     FIRST = "first"
     #: While the plan so far failed in Stage 2 (nlp_failed or verification_failed).
     STAGE2_FAILED = "stage2_failed"
-    #: As STAGE2_FAILED, unless the verifier found a static collision and nothing else: a wait
-    #: changes when the vehicle meets the moving obstacles, not its way among the walls.
-    STAGE2_FAILED_NOT_STATIC = "stage2_failed_not_static"
     #: While the plan so far failed in Stage 2, or Stage 1 found no path (from a start it left).
     STAGE2_FAILED_OR_NO_PATH = "stage2_failed_or_no_path"
     #: While the plan so far failed in Stage 2, or Stage 1 called the start blocked.
@@ -190,10 +185,7 @@ class PlannerSettings:
         searches = (search, replace(search, mode="point")) if search.mode == "swept" and search.point_fallback else (search,)
         attempts.append(Attempt("search", When.FIRST, Rough.SEARCH, first, searches))
         failed = When.STAGE2_FAILED
-        attempts += [
-            Attempt(f"wait {seconds:g} s", When.STAGE2_FAILED_NOT_STATIC, Rough.SEARCH, first, searches, wait_s=seconds)
-            for seconds in self.retry_waits
-        ]
+        attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
         attempts += [
             Attempt(f"moves {moves}", When.STAGE2_FAILED_OR_NO_PATH, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
             for moves in self.retry_moves
