@@ -187,25 +187,45 @@ impl Ord for Entry {
     }
 }
 
-/// Runs the 3D A* from the node nearest to `start` at t = 0; a path found makes its moves as early
-/// as the occupancy lets it ([`move_early`]).
+/// Runs the 3D A* from the node nearest to `start` at t = 0; a path found is retimed ([`retime`]):
+/// its moves paced evenly over the layers after the start wait, else as early as the occupancy
+/// lets them, else as found.
 pub fn search(occupancy: &Occupancy, moves: &MoveSet, start: (f64, f64), goal: (f64, f64), params: &SearchParams) -> Result<Outcome> {
     let mut outcome = optimal_path(occupancy, moves, start, goal, params)?;
     if outcome.status == Status::Found {
-        outcome.path = move_early(occupancy, moves, params, &outcome.path);
+        let path = &outcome.path;
+        outcome.path = retime(occupancy, moves, params, path, Timing::Paced)
+            .or_else(|| retime(occupancy, moves, params, path, Timing::Early))
+            .unwrap_or_else(|| path.clone());
     }
     Ok(outcome)
 }
 
-/// The same moves in the same order, each made at the first layer the occupancy allows, waiting
-/// where the next move is blocked; the path as found where the moves cannot be so timed. Waiting
-/// costs nothing, so an optimal path may wait anywhere: A* with a heuristic that ignores the
-/// obstacles waits at the start first, and a path with time to spare then rushes to the goal at
-/// the end, a poor warm start. The cost is the same, the path ending at the same node.
-fn move_early(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, path: &[[usize; 3]]) -> Vec<[usize; 3]> {
+/// When [`retime`] makes a path's moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Timing {
+    /// Move m of M over the L layers after the start wait is due at layer L m / M: the path keeps
+    /// an even pace and arrives at the end, as a vehicle with time to spare would drive.
+    Paced,
+    /// Every move is due at once: the path moves first and waits at its end.
+    Early,
+}
+
+/// The same moves in the same order, each made at the first layer from its due time (`timing`)
+/// the occupancy allows, waiting where it is not due yet or blocked; `None` where the moves cannot
+/// be so timed. Waiting costs nothing, so an optimal path may wait anywhere: A* with a heuristic
+/// that ignores the obstacles waits at the start first, and a path with time to spare then rushes
+/// to the goal at the end, a poor warm start; one that arrives early and waits at the goal warms
+/// long plans poorly too. The cost is the same, the path ending at the same node.
+fn retime(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, path: &[[usize; 3]], timing: Timing) -> Option<Vec<[usize; 3]>> {
     let first = params.start_layer.min(path.len() - 1);
     let offset = |a: [usize; 3], b: [usize; 3]| (b[0] as i64 - a[0] as i64, b[1] as i64 - a[1] as i64);
     let steps: Vec<(i64, i64)> = path[first..].windows(2).map(|pair| offset(pair[0], pair[1])).filter(|&step| step != (0, 0)).collect();
+    let layers = path.len() - 1 - first;
+    let due = |made: usize| match timing {
+        Timing::Paced => first + made * layers / steps.len().max(1),
+        Timing::Early => first,
+    };
     // Out of the start node, only the moves the caller allows (`start_moves`), waiting included.
     let allowed_at_start = |step: (i64, i64)| {
         params
@@ -221,19 +241,15 @@ fn move_early(occupancy: &Occupancy, moves: &MoveSet, params: &SearchParams, pat
             let (ni, nj) = ((i as i64 + di) as usize, (j as i64 + dj) as usize);
             ((k > first || allowed_at_start((di, dj))) && !occupancy.is_occupied(ni, nj, k + 1)).then_some([ni, nj, k + 1])
         };
-        if let Some(node) = steps.get(made).and_then(|&step| open(step)) {
+        let next = steps.get(made).filter(|_| k >= due(made)).and_then(|&step| open(step));
+        if let Some(node) = next {
             made += 1;
             timed.push(node);
-        } else if let Some(node) = open((0, 0)) {
-            timed.push(node);
         } else {
-            return path.to_vec();
+            timed.push(open((0, 0))?);
         }
     }
-    if made < steps.len() {
-        return path.to_vec();
-    }
-    timed
+    (made == steps.len()).then_some(timed)
 }
 
 /// The 3D A* itself: an optimal path, timed as the search found it.
@@ -635,8 +651,19 @@ mod tests {
         assert_eq!(outcome.expanded, 41, "a perfect heuristic expands the path only");
     }
 
+    /// Checks that `path` is a path of `moves` through free nodes, a layer a step, costing `cost`.
+    fn assert_timed_path(occupancy: &Occupancy, moves: &MoveSet, path: &[[usize; 3]], cost: f64) {
+        for (pair, k) in path.windows(2).zip(0..) {
+            let step = (pair[1][0] as i32 - pair[0][0] as i32, pair[1][1] as i32 - pair[0][1] as i32);
+            assert!(moves.steps().contains(&step) && pair[1][2] == k + 1, "{pair:?}");
+            assert!(!occupancy.is_occupied(pair[1][0], pair[1][1], pair[1][2]));
+        }
+        let length: f64 = path.windows(2).map(|p| (p[1][0] as f64 - p[0][0] as f64).hypot(p[1][1] as f64 - p[0][1] as f64)).sum();
+        assert!((length - cost).abs() < 1e-6, "the timed path costs what the search found");
+    }
+
     #[test]
-    fn a_path_with_time_to_spare_moves_first_and_waits_at_its_end() {
+    fn a_path_with_time_to_spare_keeps_an_even_pace_and_waits_out_a_blocked_move() {
         // 60 layers for 12 m along a line an obstacle blocks until t = 30 s, which the optimal
         // path waits for rather than going round.
         let grid = Grid::new(0.0, 40.0, 0.0, 10.0, 60.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
@@ -647,17 +674,32 @@ mod tests {
         assert_eq!(outcome.status, Status::Found);
         let path = &outcome.path;
         assert_eq!(*path.last().unwrap(), [12, 5, 60]);
-        for (pair, k) in path.windows(2).zip(0..) {
-            let step = (pair[1][0] as i32 - pair[0][0] as i32, pair[1][1] as i32 - pair[0][1] as i32);
-            assert!(moves.steps().contains(&step) && pair[1][2] == k + 1, "{pair:?}");
-            assert!(!occupancy.is_occupied(pair[1][0], pair[1][1], pair[1][2]));
-        }
-        // Straight at the obstacle, standing in front of it until it leaves, then on to the goal:
-        // the search alone would wait at the start.
-        assert_eq!(path[3], [3, 5, 3], "{path:?}");
-        assert_eq!(path.iter().position(|node| node[..2] == [12, 5]), Some(39), "{path:?}");
-        let length: f64 = path.windows(2).map(|p| (p[1][0] as f64 - p[0][0] as f64).hypot(p[1][1] as f64 - p[0][1] as f64)).sum();
-        assert!((length - outcome.cost).abs() < 1e-6, "the timed path costs what the search found");
+        assert_timed_path(&occupancy, &moves, path, outcome.cost);
+        // 12 moves over 60 layers: move m is due at layer 5 m, until the obstacle holds the vehicle
+        // at x = 3; once it has left, a move a layer until the moves are due again, and the last
+        // at layer 55.
+        let at = |x: usize| path.iter().position(|node| node[..2] == [x, 5]).unwrap();
+        assert_eq!((at(1), at(2), at(3), at(4)), (1, 6, 11, 31), "{path:?}");
+        assert_eq!((at(7), at(8), at(12)), (34, 36, 56), "{path:?}");
+    }
+
+    #[test]
+    fn a_path_that_cannot_keep_pace_moves_as_early_as_it_can() {
+        // 20 m in 60 layers; from t = 15 s an obstacle stands on the line at x = 10 for good. An
+        // even pace would reach it there at t = 30 s: the moves come first instead, passing it
+        // before it arrives.
+        let grid = Grid::new(0.0, 40.0, 0.0, 10.0, 60.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        let obstacles = Obstacles::new(vec![0.0, 14.0, 15.0], vec![10.0, 10.0, 10.0], vec![40.0, 40.0, 5.0], vec![0.5]).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, None, None).unwrap();
+        let moves = MoveSet::omni();
+        let params = SearchParams::default();
+        let outcome = search(&occupancy, &moves, (0.0, 5.0), (20.0, 5.0), &params).unwrap();
+        assert_eq!(outcome.status, Status::Found);
+        let path = &outcome.path;
+        assert_timed_path(&occupancy, &moves, path, outcome.cost);
+        assert!(retime(&occupancy, &moves, &params, path, Timing::Paced).is_none());
+        assert_eq!(retime(&occupancy, &moves, &params, path, Timing::Early).as_ref(), Some(path));
+        assert_eq!(path.iter().position(|node| node[..2] == [20, 5]), Some(20), "{path:?}");
     }
 
     #[test]
