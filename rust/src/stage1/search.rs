@@ -651,30 +651,34 @@ mod tests {
         assert_eq!(outcome.expanded, 41, "a perfect heuristic expands the path only");
     }
 
-    /// Checks that `path` is a path of `moves` through free nodes, a layer a step, costing `cost`.
-    fn assert_timed_path(occupancy: &Occupancy, moves: &MoveSet, path: &[[usize; 3]], cost: f64) {
+    /// The omni search over 60 one-second layers along y = 5 from x = 0 to `goal_x`, among one
+    /// obstacle of radius 0.5 at the samples `(t, x, y)`, checked to be a path of the moves
+    /// through free nodes, a layer a step, costing what the search found.
+    fn along_the_line(t: Vec<f64>, x: Vec<f64>, y: Vec<f64>, goal_x: f64) -> (Occupancy, Outcome) {
+        let grid = Grid::new(0.0, 40.0, 0.0, 10.0, 60.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
+        let obstacles = Obstacles::new(t, x, y, vec![0.5]).unwrap();
+        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, None, None).unwrap();
+        let moves = MoveSet::omni();
+        let outcome = search(&occupancy, &moves, (0.0, 5.0), (goal_x, 5.0), &SearchParams::default()).unwrap();
+        assert_eq!(outcome.status, Status::Found);
+        let path = &outcome.path;
         for (pair, k) in path.windows(2).zip(0..) {
             let step = (pair[1][0] as i32 - pair[0][0] as i32, pair[1][1] as i32 - pair[0][1] as i32);
             assert!(moves.steps().contains(&step) && pair[1][2] == k + 1, "{pair:?}");
             assert!(!occupancy.is_occupied(pair[1][0], pair[1][1], pair[1][2]));
         }
         let length: f64 = path.windows(2).map(|p| (p[1][0] as f64 - p[0][0] as f64).hypot(p[1][1] as f64 - p[0][1] as f64)).sum();
-        assert!((length - cost).abs() < 1e-6, "the timed path costs what the search found");
+        assert!((length - outcome.cost).abs() < 1e-6, "the timed path costs what the search found");
+        (occupancy, outcome)
     }
 
     #[test]
     fn a_path_with_time_to_spare_keeps_an_even_pace_and_waits_out_a_blocked_move() {
         // 60 layers for 12 m along a line an obstacle blocks until t = 30 s, which the optimal
         // path waits for rather than going round.
-        let grid = Grid::new(0.0, 40.0, 0.0, 10.0, 60.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
-        let obstacles = Obstacles::new(vec![0.0, 30.0, 30.5], vec![6.0, 6.0, 60.0], vec![5.0, 5.0, 5.0], vec![0.5]).unwrap();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, None, None).unwrap();
-        let moves = MoveSet::omni();
-        let outcome = search(&occupancy, &moves, (0.0, 5.0), (12.0, 5.0), &SearchParams::default()).unwrap();
-        assert_eq!(outcome.status, Status::Found);
+        let (_, outcome) = along_the_line(vec![0.0, 30.0, 30.5], vec![6.0, 6.0, 60.0], vec![5.0, 5.0, 5.0], 12.0);
         let path = &outcome.path;
         assert_eq!(*path.last().unwrap(), [12, 5, 60]);
-        assert_timed_path(&occupancy, &moves, path, outcome.cost);
         // 12 moves over 60 layers: move m is due at layer 5 m, until the obstacle holds the vehicle
         // at x = 3; once it has left, a move a layer until the moves are due again, and the last
         // at layer 55.
@@ -688,15 +692,8 @@ mod tests {
         // 20 m in 60 layers; from t = 15 s an obstacle stands on the line at x = 10 for good. An
         // even pace would reach it there at t = 30 s: the moves come first instead, passing it
         // before it arrives.
-        let grid = Grid::new(0.0, 40.0, 0.0, 10.0, 60.0, 1.0, 1.0, 1.0, DEFAULT_MAX_MEMORY_BYTES).unwrap();
-        let obstacles = Obstacles::new(vec![0.0, 14.0, 15.0], vec![10.0, 10.0, 10.0], vec![40.0, 40.0, 5.0], vec![0.5]).unwrap();
-        let occupancy = rasterize(&grid, &obstacles, Ego::new(1.0, 0.0).unwrap(), 2f64.sqrt(), Mode::Swept, None, None).unwrap();
-        let moves = MoveSet::omni();
-        let params = SearchParams::default();
-        let outcome = search(&occupancy, &moves, (0.0, 5.0), (20.0, 5.0), &params).unwrap();
-        assert_eq!(outcome.status, Status::Found);
-        let path = &outcome.path;
-        assert_timed_path(&occupancy, &moves, path, outcome.cost);
+        let (occupancy, outcome) = along_the_line(vec![0.0, 14.0, 15.0], vec![10.0, 10.0, 10.0], vec![40.0, 40.0, 5.0], 20.0);
+        let (path, moves, params) = (&outcome.path, MoveSet::omni(), SearchParams::default());
         assert!(retime(&occupancy, &moves, &params, path, Timing::Paced).is_none());
         assert_eq!(retime(&occupancy, &moves, &params, path, Timing::Early).as_ref(), Some(path));
         assert_eq!(path.iter().position(|node| node[..2] == [20, 5]), Some(20), "{path:?}");
