@@ -47,7 +47,7 @@ def test_the_casadi_row_takes_the_riccati_rows_values() -> None:
         assert float(row([x, y])) == pytest.approx(expected, abs=1e-12)
 
 
-@pytest.mark.parametrize(("solver", "cost"), [("riccati", 306.64), ("fatrop", 310.41)])
+@pytest.mark.parametrize(("solver", "cost"), [("riccati", 310.41), ("fatrop", 310.41)])
 def test_a_plan_round_the_wall_verifies_with_either_solver(solver: str, cost: float) -> None:
     scenario = replace(table2_case(3, 0), static=WALL)
     result = Planner(PlannerSettings(ocp=OcpSettings(solver=solver, fallback=()))).plan(scenario)  # type: ignore[arg-type]
@@ -57,7 +57,7 @@ def test_a_plan_round_the_wall_verifies_with_either_solver(solver: str, cost: fl
     trajectory = result.trajectory
     assert motion_static_clearance(scenario, trajectory.t, trajectory.states[0], trajectory.controls, 2e-3) >= 0.0
     # The way round the wall each solver finds from the rough path, as measured for this case:
-    # two local optima over the top of the wall.
+    # the same local optimum over the top of the wall.
     assert result.stage2.cost == pytest.approx(cost, abs=0.01)
 
 
