@@ -750,18 +750,25 @@ class TrajectoryProblem:
         # Static pieces are always screened: most of a warehouse is far from any one plan.
         walls = polygon_distances(scenario, node_times(scenario, self.shape.elements), settings)
         kept_pieces = near_polygons(scenario, guess.states, walls, settings.screen_margin)
-        states, controls, duals = guess.states, guess.controls, guess.duals
+        states, controls = guess.states, guess.controls
         iterations, elapsed = 0, 0.0
-        for round_ in range(SCREEN_ROUNDS + 1 if screened or scenario.static else 1):
-            if round_ == SCREEN_ROUNDS:
-                kept[:] = True
-            resumed = states is not guess.states
+
+        def solve_from(states: FloatArray, controls: FloatArray) -> OcpSolution:
+            """One solve with the obstacles and pieces kept so far, counted in the totals."""
+            nonlocal iterations, elapsed
             solution = self._riccati_once(
-                scenario, settings, states, controls, duals, positions[kept], distances[:, kept], deadline,
+                scenario, settings, states, controls, guess.duals, positions[kept], distances[:, kept], deadline,
                 terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls,
             )  # fmt: skip
             iterations += solution.iterations
             elapsed += solution.time_s
+            return solution
+
+        for round_ in range(SCREEN_ROUNDS + 1 if screened or scenario.static else 1):
+            if round_ == SCREEN_ROUNDS:
+                kept[:] = True
+            resumed = states is not guess.states
+            solution = solve_from(states, controls)
             # Obstacles and pieces left out whose rows the solution breaks or nearly reaches join
             # the next solve.
             margin = settings.screen_margin / 2
@@ -784,12 +791,7 @@ class TrajectoryProblem:
         if resumed and scenario.static and (deadline is None or time.perf_counter() < deadline):
             inside = piece_gaps(scenario, solution.states, walls, 0.0)[kept_pieces] < -settings.safety_margin
             if inside.any():
-                again = self._riccati_once(
-                    scenario, settings, guess.states, guess.controls, duals, positions[kept], distances[:, kept], deadline,
-                    terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls,
-                )  # fmt: skip
-                iterations += again.iterations
-                elapsed += again.time_s
+                again = solve_from(guess.states, guess.controls)
                 if again.converged:
                     solution = again
         return replace(
