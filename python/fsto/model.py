@@ -491,12 +491,13 @@ def _no_static_geometry() -> StaticGeometry:
 @dataclass(frozen=True, eq=False)
 class _BezierGroup:
     """Bézier obstacles that share one basis: the first one's ``curve`` (degree, duration), the
-    clock ``start``, the obstacles' indices ``members``, their control points ``points`` (members,
-    count, 2) and their ``drifts`` (members, 2), None when all are zero."""
+    clock ``start``, the obstacles' indices ``members`` (a slice where they are consecutive, so
+    that their positions are written in place), their control points ``points`` (members, count,
+    2) and their ``drifts`` (members, 2), None when all are zero."""
 
     curve: Bezier
     start: float
-    members: npt.NDArray[np.intp]
+    members: slice | npt.NDArray[np.intp]
     points: FloatArray
     drifts: FloatArray | None
 
@@ -568,12 +569,11 @@ class Scenario:
             positions[index] = self.obstacles[index].trajectory.positions(t)
         flat = t.reshape(-1)
         for group in groups:
-            # (samples, count) @ (members, count, 2): every member in one product, written in
-            # place where the members are consecutive.
+            # (samples, count) @ (members, count, 2): every member in one product.
             basis = group.curve.basis(flat + group.start)
-            first, count = int(group.members[0]), len(group.members)
-            consecutive = bool((group.members == np.arange(first, first + count)).all())
-            block = positions[first : first + count].reshape(count, len(flat), 2) if consecutive else None
+            count = len(group.points)
+            consecutive = isinstance(group.members, slice)
+            block = positions[group.members].reshape(count, len(flat), 2) if consecutive else None
             block = _bezier_product(basis, group.points, block)
             if group.drifts is not None:
                 block += flat[None, :, None] * group.drifts[:, None, :]
@@ -598,7 +598,8 @@ class Scenario:
         for (_, _, start), group in members.items():
             points = np.stack([curve.points for _, curve, _ in group])
             drifts = np.array([drift for _, _, drift in group], dtype=np.float64)
-            groups.append(
-                _BezierGroup(group[0][1], start, np.array([index for index, _, _ in group]), points, drifts if drifts.any() else None)
-            )
+            indices = [index for index, _, _ in group]
+            consecutive = indices == list(range(indices[0], indices[0] + len(indices)))
+            span = slice(indices[0], indices[0] + len(indices)) if consecutive else np.array(indices)
+            groups.append(_BezierGroup(group[0][1], start, span, points, drifts if drifts.any() else None))
         return groups, others
