@@ -49,9 +49,13 @@ class Tolerances:
     ``bounds`` and ``boundary``: violations of the bounds and of the boundary conditions.
     ``clearance`` (m): how far inside an obstacle the certified clearance may go (0: not at all).
 
-    ``sample_step`` (s) is the spacing of the clearance samples, widened where the horizon would
-    need more than ``max_samples``: the certified clearance stays a lower bound at any spacing,
-    only looser, and an hour-long horizon then costs milliseconds instead of 180,000 samples."""
+    ``first_step`` (s) is the spacing of the clearance samples, and ``sample_step`` (s) the finer
+    spacing of a second certificate for a plan the first does not clear (``map``, ``collision`` or
+    ``static collision``); both are widened where the horizon would need more than
+    ``max_samples``. The certified clearance is a lower bound at any spacing, only looser (by up
+    to about ``A step^2 / 4`` for accelerations up to ``A``): a pass at the first spacing is a
+    proof, and a clearance it cannot prove gets the tighter bound; an hour-long horizon then
+    costs milliseconds instead of 180,000 samples."""
 
     dynamics: float = 1e-4
     heading: float = 1e-5
@@ -59,6 +63,7 @@ class Tolerances:
     bounds: float = 1e-7
     boundary: float = 1e-6
     clearance: float = 0.0
+    first_step: float = 0.1
     sample_step: float = 0.02
     max_samples: int = 20_000
 
@@ -66,11 +71,9 @@ class Tolerances:
         for name in ("dynamics", "heading", "drift", "bounds", "boundary", "clearance"):
             value = getattr(self, name)
             require(is_number(value) and value >= 0, f"Tolerances.{name}", f"must be a finite number >= 0, got {shown(value)}")
-        require(
-            is_number(self.sample_step) and self.sample_step > 0,
-            "Tolerances.sample_step",
-            f"must be a finite number > 0, got {shown(self.sample_step)}",
-        )
+        for name in ("first_step", "sample_step"):
+            value = getattr(self, name)
+            require(is_number(value) and value > 0, f"Tolerances.{name}", f"must be a finite number > 0, got {shown(value)}")
         require(is_count(self.max_samples, 1), "Tolerances.max_samples", f"must be an integer >= 1, got {shown(self.max_samples)}")
 
 
@@ -171,12 +174,13 @@ def verify(
         failures.append("dynamics")
 
     initial = np.array([start.x, start.y, start.theta, start.v, start.phi])
-    obstacle_breakpoints = [o.trajectory.breakpoints() for o in scenario.obstacles]
-    breakpoints = np.concatenate([np.empty(0), *obstacle_breakpoints])
-    step = max(tolerances.sample_step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
-    breakpoints_sampled = len(breakpoints) <= tolerances.max_samples
-    times = sample_times(t, step, breakpoints if breakpoints_sampled else None)
-    motion = replay(t, initial, controls, wheelbase, times)
+    breakpoints = np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])
+    # A certificate is a lower bound at any spacing: one at the first spacing that holds is a
+    # proof, and only a plan it does not clear is sampled again at the fine spacing.
+    sampled = _sampled(scenario, t, controls, initial, breakpoints, tolerances.first_step, require_in_map, tolerances)
+    if sampled.failures and tolerances.first_step > tolerances.sample_step:
+        sampled = _sampled(scenario, t, controls, initial, breakpoints, tolerances.sample_step, require_in_map, tolerances)
+    times, motion = sampled.times, sampled.motion
     at_nodes = np.searchsorted(times, t)
     # The motion's v and phi are sums of the controls: they must meet the nodes' as each element does.
     offset = motion[at_nodes] - states
@@ -203,7 +207,70 @@ def verify(
     boundary = float(np.abs(np.concatenate([first, last])).max())
     if boundary > tolerances.boundary:
         failures.append("boundary conditions")
+    failures += sampled.failures
 
+    node_clearance = None
+    if scenario.obstacles:
+        offsets, radius = vehicle.footprint()
+        at = scenario.obstacle_positions(t)
+        obstacle_radii = np.array([o.radius for o in scenario.obstacles])[:, None]
+        node_clearance = min(
+            float((np.hypot(gx_ - at[..., 0], gy_ - at[..., 1]) - radius - obstacle_radii).min())
+            for gx_, gy_ in (_disc_centre(states, offset) for offset in offsets)
+        )
+    braking = (scenario.obstacles or scenario.static) and terminal_safety > 0
+    if braking and braking_clearance(scenario, motion[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
+        failures.append("terminal safety")
+    return Verification(
+        not failures,
+        tuple(failures),
+        dynamics,
+        bound,
+        boundary,
+        sampled.map_violation,
+        *sampled.clearance,
+        node_clearance=node_clearance,
+        samples=len(times),
+        heading_residual=heading,
+        drift=drift,
+        static_clearance=sampled.walls[0],
+        static_clearance_piece=sampled.walls[1],
+    )
+
+
+@dataclass(frozen=True)
+class _Sampled:
+    """The motion at the clearance samples and what it certifies: the map violation, the footprint
+    clearance figures (sampled, its time and obstacle, certified), the static clearance and its
+    piece, and the requirements among ``map``, ``collision`` and ``static collision`` it fails."""
+
+    times: FloatArray
+    motion: FloatArray
+    map_violation: float
+    clearance: tuple[float | None, float | None, int | None, float | None]
+    walls: tuple[float | None, int | None]
+    failures: list[str]
+
+
+def _sampled(
+    scenario: Scenario,
+    t: FloatArray,
+    controls: FloatArray,
+    initial: FloatArray,
+    breakpoints: FloatArray,
+    step: float,
+    require_in_map: bool,
+    tolerances: Tolerances,
+) -> _Sampled:
+    """The motion from ``initial`` sampled at most ``step`` apart (wider where the horizon would
+    need more than ``tolerances.max_samples``), with the obstacles' breakpoints among the samples
+    where they fit, and the clearances certified on those samples."""
+    vehicle = scenario.vehicle
+    step = max(step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
+    breakpoints_sampled = len(breakpoints) <= tolerances.max_samples
+    times = sample_times(t, step, breakpoints if breakpoints_sampled else None)
+    motion = replay(t, initial, controls, vehicle.wheelbase, times)
+    failures: list[str] = []
     element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
     bows = disc_bows(scenario, motion, controls[element], np.diff(times))
     bounds = scenario.map
@@ -214,45 +281,17 @@ def verify(
     )
     if require_in_map and map_violation > tolerances.bounds:
         failures.append("map")
-
     clearance: tuple[float | None, float | None, int | None, float | None] = (None, None, None, None)
-    node_clearance = None
     if scenario.obstacles:
-        positions = scenario.obstacle_positions(times)
-        clearance = footprint_clearance(scenario, times, motion, bows, positions, breakpoints_sampled)
+        clearance = footprint_clearance(scenario, times, motion, bows, scenario.obstacle_positions(times), breakpoints_sampled)
         if clearance[3] < -tolerances.clearance:
             failures.append("collision")
-        offsets, radius = vehicle.footprint()
-        at = positions[:, at_nodes]
-        obstacle_radii = np.array([o.radius for o in scenario.obstacles])[:, None]
-        node_clearance = min(
-            float((np.hypot(gx_ - at[..., 0], gy_ - at[..., 1]) - radius - obstacle_radii).min())
-            for gx_, gy_ in (_disc_centre(states, offset) for offset in offsets)
-        )
     walls: tuple[float | None, int | None] = (None, None)
     if scenario.static:
-        least, piece = static_clearance(scenario, motion, bows)
-        walls = (least, piece)
-        if least < -tolerances.clearance:
+        walls = static_clearance(scenario, motion, bows)
+        if walls[0] < -tolerances.clearance:
             failures.append("static collision")
-    braking = (scenario.obstacles or scenario.static) and terminal_safety > 0
-    if braking and braking_clearance(scenario, motion[-1], terminal_safety, tolerances.sample_step) < -tolerances.clearance:
-        failures.append("terminal safety")
-    return Verification(
-        not failures,
-        tuple(failures),
-        dynamics,
-        bound,
-        boundary,
-        map_violation,
-        *clearance,
-        node_clearance=node_clearance,
-        samples=len(times),
-        heading_residual=heading,
-        drift=drift,
-        static_clearance=walls[0],
-        static_clearance_piece=walls[1],
-    )
+    return _Sampled(times, motion, map_violation, clearance, walls, failures)
 
 
 def disc_bows(

@@ -48,6 +48,29 @@ def test_collision_between_nodes_is_caught() -> None:
     assert report.node_clearance is not None and math.isclose(report.node_clearance, 2.5, abs_tol=1e-9)
 
 
+def test_a_clearance_the_first_spacing_cannot_prove_is_certified_at_the_finer_one() -> None:
+    """Accelerating at 0.5 m/s^2 along y = 0 past a parked obstacle 0.3 mm clear of the disc: it may
+    stray 0.5 tau^2 / 8 from its chord, 0.6 mm at the first spacing of 0.1 s, 0.025 mm at 0.02 s."""
+    vehicle = Vehicle()
+    offsets, radius = vehicle.footprint()
+    gap, obstacle_radius = 3e-4, 0.5
+    parked = Obstacle(obstacle_radius, ConstantVelocity((offsets[0] + 0.5, radius + obstacle_radius + gap)))
+    horizon, elements = 2.0, 4
+    t = np.linspace(0.0, horizon, elements + 1)
+    controls = np.tile([0.5, 0.0], (elements, 1))
+    states = rollout(np.zeros(5), controls, horizon / elements, vehicle.wheelbase, "rk4", 64)
+    scenario = Scenario(MapBounds(-5.0, 20.0, -5.0, 5.0), horizon, State(0.0, 0.0, a=0.5), State(1.0, 0.0, v=1.0), (parked,), vehicle)
+    tolerances = Tolerances()
+    single = verify(scenario, t, states, controls, tolerances=replace(tolerances, sample_step=tolerances.first_step))
+    assert single.failures == ("collision",) and single.certified_clearance is not None
+    assert gap - 0.5 * 0.1**2 / 8 - 1e-9 <= single.certified_clearance < 0.0
+    report = verify(scenario, t, states, controls, tolerances=tolerances)
+    assert report.passed and report.certified_clearance is not None and report.min_clearance is not None
+    assert gap - 0.5 * 0.02**2 / 8 - 1e-9 <= report.certified_clearance <= gap
+    assert report.samples == len(sample_times(t, tolerances.sample_step, np.array([0.0, horizon])))
+    assert gap <= report.min_clearance < gap + 1e-5
+
+
 def accelerating_turn(horizon: float = 4.0, elements: int = 8) -> tuple[Scenario, FloatArray, FloatArray]:
     scenario = Scenario(MapBounds(-50.0, 50.0, -50.0, 50.0), horizon, State(0.0, 0.0), State(3.0, 0.0))
     return scenario, np.linspace(0.0, horizon, elements + 1), np.tile([0.5, 0.1], (elements, 1))
@@ -205,7 +228,11 @@ def test_certified_clearance_never_exceeds_the_true_minimum(case: tuple[Scenario
     ).max()
     obstacles = max(o.trajectory.acceleration_bound() for o in scenario.obstacles)
     closing = 2 * vehicle.v_max + max(o.trajectory.speed_bound() for o in scenario.obstacles)
-    assert report.certified_clearance >= truth - 2 * (ego + obstacles) * Tolerances().sample_step ** 2 / 8 - closing * 1e-3 / 2 - 1e-9
+    # The figure is certified at the first spacing, or at the finer one where the first falls short.
+    tolerances = Tolerances()
+    single = verify(scenario, t, states, controls, tolerances=replace(tolerances, sample_step=tolerances.first_step))
+    step = tolerances.sample_step if {"map", "collision", "static collision"} & set(single.failures) else tolerances.first_step
+    assert report.certified_clearance >= truth - 2 * (ego + obstacles) * step**2 / 8 - closing * 1e-3 / 2 - 1e-9
     assert report.certified_clearance <= report.min_clearance + 1e-12
     assert ("collision" in report.failures) == (report.certified_clearance < 0.0)
     # Fewer samples than nodes and breakpoints (as on long horizons) loosen the figure, never break it.
