@@ -57,6 +57,7 @@ class Planner:
         self._pool = SolverPool()
         # The frozen settings' attempts, without and with a warm start: a plan only reads them.
         self._strategies = {warm: self._settings.strategy(warm=warm) for warm in (False, True)}
+        self._max_elements = max(ocp.elements for ocp in self._settings.solve_settings())
 
     @property
     def settings(self) -> PlannerSettings:
@@ -122,7 +123,7 @@ class Planner:
 
     def _check_size(self, obstacles: int, discs: int) -> None:
         """Refuses, before anything is built, a problem with more collision rows than allowed."""
-        elements = max(ocp.elements for ocp in self.settings.solve_settings())
+        elements = self._max_elements
         rows = elements * discs * obstacles
         limit = self.settings.ocp.max_collision_rows
         if rows > limit:
