@@ -8,7 +8,8 @@ Each case drives the paper's vehicle (1 to 3 footprint discs) under random contr
 bounds for 1 to 40 s past 1 to 3 obstacles; the truth is the least clearance of the same motion
 sampled every millisecond (fsto.motion, which the tests hold to a brute-force RK4). Prints the
 certified clearance less the truth (never positive: the certificate is a lower bound) at the
-default sampling and with at most 50 samples.
+default sampling (0.1 s apart, 0.02 s where that does not clear the plan), at 0.02 s alone, and
+with at most 50 samples.
 """
 
 from __future__ import annotations
@@ -80,11 +81,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
-    gaps: dict[str, list[float]] = {"default": [], "50 samples": []}
+    samplings = {"default": Tolerances(), "0.02 s alone": Tolerances(first_step=0.02), "50 samples": Tolerances(max_samples=50)}
+    gaps: dict[str, list[float]] = {name: [] for name in samplings}
     for _ in range(args.cases):
         scenario, t, states, controls = case(rng)
         true = truth(scenario, t, states, controls)
-        for name, tolerances in (("default", Tolerances()), ("50 samples", Tolerances(max_samples=50))):
+        for name, tolerances in samplings.items():
             certified = verify(scenario, t, states, controls, tolerances=tolerances).certified_clearance
             assert certified is not None
             gaps[name].append(certified - true)
