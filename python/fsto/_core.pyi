@@ -236,6 +236,7 @@ class Stage2Options:
     bound_push: float
     slack_init: float
     slack_floor: float
+    bound_multiplier_init: float
     warm_bound_push: float
     warm_floor: float
     warm_complementarity: float

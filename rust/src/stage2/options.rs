@@ -93,6 +93,11 @@ pub struct Options {
     pub bound_push: f64,
     pub slack_init: f64,
     pub slack_floor: f64,
+    /// A cold start's multiplier of each bound row (speed, steering, controls, elastic slack),
+    /// 1 as IPOPT's `bound_mult_init_val`: on the central path, `mu / t`, a bound the guess nearly
+    /// reaches takes a large multiplier, and the first steps are cut short. Clearance and map rows
+    /// start on the central path.
+    pub bound_multiplier_init: f64,
     /// A warm start's share of the bounds (1 - 1e-9: a solution holds them to rounding), each
     /// row's least slack `warm_floor` (1e-8, its value however small), the most a row's
     /// complementarity may exceed the previous barrier by, `warm_complementarity` (1), and the
@@ -148,6 +153,7 @@ impl Default for Options {
             bound_push: 0.99,
             slack_init: 0.01,
             slack_floor: 0.01,
+            bound_multiplier_init: 1.0,
             warm_bound_push: 1.0 - 1e-9,
             warm_floor: 1e-8,
             warm_complementarity: 1.0,
@@ -177,6 +183,7 @@ impl Options {
             ("theta_min_factor", self.theta_min_factor),
             ("bound_push", self.bound_push),
             ("slack_floor", self.slack_floor),
+            ("bound_multiplier_init", self.bound_multiplier_init),
             ("warm_bound_push", self.warm_bound_push),
             ("warm_floor", self.warm_floor),
             ("warm_complementarity", self.warm_complementarity),

@@ -2,7 +2,7 @@
 //! solution's slacks and multipliers shifted in time (warm), which a solve returns for that.
 
 use super::convergence::KktError;
-use super::layout::{Evaluation, Layout};
+use super::layout::{Dependence, Evaluation, Layout};
 use super::problem::Problem;
 use super::{Iterate, Options, Vec3, Vec5, NX};
 
@@ -119,7 +119,15 @@ impl Start {
                     eval = Evaluation::new(problem, layout, &iterate);
                 }
                 iterate.t = eval.rows.value.iter().map(|g| g.max(options.slack_floor)).collect();
-                iterate.lambda = iterate.t.iter().map(|t| mu / t).collect();
+                iterate.lambda = iterate
+                    .t
+                    .iter()
+                    .zip(&layout.rows)
+                    .map(|(t, row)| match row {
+                        Dependence::Bound { .. } => options.bound_multiplier_init,
+                        Dependence::General { .. } => mu / t,
+                    })
+                    .collect();
             }
             Some((previous_mu, copied)) => {
                 iterate.t = eval.rows.value.iter().map(|g| g.max(options.warm_floor)).collect();
@@ -146,5 +154,35 @@ impl Start {
         }
         iterate.slacks_changed();
         Start { iterate, eval, nu, eta, mu }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stage2::problem::tests::problem;
+
+    #[test]
+    fn a_cold_start_gives_bound_rows_the_set_multiplier_and_other_rows_the_central_one() {
+        let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
+        let layout = Layout::new(&problem);
+        let n = problem.elements;
+        let states: Vec<f64> = (0..=n).flat_map(|k| [16.0 * k as f64 / n as f64, 0.0, 0.0, 0.5, 0.0]).collect();
+        let options = Options { bound_multiplier_init: 0.7, ..Options::default() };
+        let start = Start::new(&problem, &layout, &states, &vec![0.0; 2 * n], &options, None);
+        let (mut bounds, mut general) = (0, 0);
+        for ((row, lambda), t) in layout.rows.iter().zip(&start.iterate.lambda).zip(&start.iterate.t) {
+            match row {
+                Dependence::Bound { .. } => {
+                    bounds += 1;
+                    assert_eq!(*lambda, 0.7);
+                }
+                Dependence::General { .. } => {
+                    general += 1;
+                    assert!((lambda * t - start.mu).abs() <= 1e-12 * start.mu, "t {t} lambda {lambda}");
+                }
+            }
+        }
+        assert!(bounds > 0 && general > 0, "{bounds} bound rows, {general} general rows");
     }
 }
