@@ -210,9 +210,9 @@ def verify(
     failures += sampled.failures
 
     node_clearance = None
-    if scenario.obstacles:
+    if sampled.positions is not None:
         offsets, radius = vehicle.footprint()
-        at = scenario.obstacle_positions(t)
+        at = sampled.positions[:, at_nodes]
         obstacle_radii = np.array([o.radius for o in scenario.obstacles])[:, None]
         node_clearance = min(
             float((np.hypot(gx_ - at[..., 0], gy_ - at[..., 1]) - radius - obstacle_radii).min())
@@ -240,12 +240,14 @@ def verify(
 
 @dataclass(frozen=True)
 class _Sampled:
-    """The motion at the clearance samples and what it certifies: the map violation, the footprint
-    clearance figures (sampled, its time and obstacle, certified), the static clearance and its
-    piece, and the requirements among ``map``, ``collision`` and ``static collision`` it fails."""
+    """The motion and the obstacles' positions (None without obstacles) at the clearance samples,
+    and what they certify: the map violation, the footprint clearance figures (sampled, its time
+    and obstacle, certified), the static clearance and its piece, and the requirements among
+    ``map``, ``collision`` and ``static collision`` they fail."""
 
     times: FloatArray
     motion: FloatArray
+    positions: FloatArray | None
     map_violation: float
     clearance: tuple[float | None, float | None, int | None, float | None]
     walls: tuple[float | None, int | None]
@@ -272,18 +274,20 @@ def _sampled(
     motion = replay(t, initial, controls, vehicle.wheelbase, times)
     failures: list[str] = []
     element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
-    bows = disc_bows(scenario, motion, controls[element], np.diff(times))
+    held, steps = controls[element], np.diff(times)
+    bows = disc_bows(scenario, motion, held, steps)
     bounds = scenario.map
     gx, gy = _disc_centre(motion, vehicle.centre_offset)
-    centre_bow = disc_bows(scenario, motion, controls[element], np.diff(times), np.array([vehicle.centre_offset]))[0]
+    centre_bow = disc_bows(scenario, motion, held, steps, np.array([vehicle.centre_offset]))[0]
     map_violation = max(
         0.0, max(_beyond(edge, centre_bow) for edge in (bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max))
     )
     if require_in_map and map_violation > tolerances.bounds:
         failures.append("map")
     clearance: tuple[float | None, float | None, int | None, float | None] = (None, None, None, None)
-    if scenario.obstacles:
-        clearance = footprint_clearance(scenario, times, motion, bows, scenario.obstacle_positions(times), breakpoints_sampled)
+    positions = scenario.obstacle_positions(times) if scenario.obstacles else None
+    if positions is not None:
+        clearance = footprint_clearance(scenario, times, motion, bows, positions, breakpoints_sampled)
         if clearance[3] < -tolerances.clearance:
             failures.append("collision")
     walls: tuple[float | None, int | None] = (None, None)
@@ -291,7 +295,7 @@ def _sampled(
         walls = static_clearance(scenario, motion, bows)
         if walls[0] < -tolerances.clearance:
             failures.append("static collision")
-    return _Sampled(times, motion, map_violation, clearance, walls, failures)
+    return _Sampled(times, motion, positions, map_violation, clearance, walls, failures)
 
 
 def disc_bows(

@@ -116,8 +116,8 @@ options_fields!(
     damping_decrease: f64, damping_min: f64, damping_increase: f64, damping_max: f64, proximal: f64, terminal_curvature: f64,
     gamma_theta: f64, gamma_phi: f64, armijo: f64, switching_objective: f64, switching_infeasibility: f64, theta_max_factor: f64,
     theta_min_factor: f64, second_order_corrections: usize, correction_progress: f64, backtrack: f64, min_step: f64, bound_push: f64,
-    slack_init: f64, slack_floor: f64, bound_multiplier_init: f64, warm_bound_push: f64, warm_floor: f64, warm_complementarity: f64, warm_active: f64,
-    warm_active_floor: f64, warm_mu_infeasible: f64,
+    slack_init: f64, slack_floor: f64, bound_multiplier_init: f64, warm_bound_push: f64, warm_floor: f64, warm_complementarity: f64,
+    warm_active: f64, warm_active_floor: f64, warm_mu_infeasible: f64,
 );
 
 /// The interior-point solver's options, every field of the core's `Options` (its documentation
