@@ -31,8 +31,8 @@ pub struct Options {
     pub acceptable_primal: f64,
     pub acceptable_complementarity: f64,
     pub acceptable_dual: f64,
-    /// The solve has stalled after this many steps in a row shorter than `short_step` at the
-    /// smallest barrier. Defaults 10 and 0.01.
+    /// The solve has stalled after this many steps in a row shorter than `short_step`, at any
+    /// barrier (a solve that only backtracks makes no progress). Defaults 10 and 0.01.
     pub short_steps: usize,
     pub short_step: f64,
 

@@ -107,8 +107,9 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], options: &Opti
         iterate = trial;
         eval = trial_eval;
         iterations += 1;
-        // At the smallest barrier, steps this short make no progress any more.
-        short_steps = if alpha < options.short_step && mu <= options.mu_min() { short_steps + 1 } else { 0 };
+        // Steps this short, one after another, make no progress any more, at any barrier: a solve
+        // that only backtracks ends, and the chain of solves goes on to the next.
+        short_steps = if alpha < options.short_step { short_steps + 1 } else { 0 };
         if short_steps >= options.short_steps {
             break Status::Stalled;
         }
@@ -241,6 +242,17 @@ mod tests {
         assert!(solved(warm.status) && solved(fresh.status));
         assert!(warm.iterations < fresh.iterations, "warm {} against cold {}", warm.iterations, fresh.iterations);
         assert!(violation(&shifted, &warm) <= settings().acceptable_primal);
+    }
+
+    #[test]
+    fn short_steps_in_a_row_stall_the_solve_at_any_barrier() {
+        // Every step is shorter than 1.1: three in a row end the solve, at the first barrier.
+        let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
+        let (states, controls) = guess(&problem);
+        let options = Options { short_step: 1.1, short_steps: 3, ..settings() };
+        let solution = solve(&problem, &states, &controls, &options, None).unwrap();
+        assert_eq!((solution.status, solution.iterations), (Status::Stalled, 3));
+        assert!(solution.duals.mu > options.mu_min(), "barrier {}", solution.duals.mu);
     }
 
     #[test]
