@@ -23,7 +23,8 @@ pub enum Status {
     MaxIterations,
     /// It reached `Options::deadline`.
     Deadline,
-    /// The line search found no acceptable step, or the iterates stopped being finite.
+    /// The line search found no acceptable step, `Options::short_steps` steps in a row were
+    /// shorter than `Options::short_step`, or the iterates stopped being finite.
     Stalled,
 }
 
