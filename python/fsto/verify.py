@@ -174,7 +174,7 @@ def verify(
         failures.append("dynamics")
 
     initial = np.array([start.x, start.y, start.theta, start.v, start.phi])
-    breakpoints = np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])
+    breakpoints = _breakpoints(scenario)
     # A certificate is a lower bound at any spacing: one at the first spacing that holds is a
     # proof, and only a plan it does not clear is sampled again at the fine spacing.
     sampled = _sampled(scenario, t, controls, initial, breakpoints, tolerances.first_step, require_in_map, tolerances)
@@ -236,6 +236,11 @@ def verify(
         static_clearance=sampled.walls[0],
         static_clearance_piece=sampled.walls[1],
     )
+
+
+def _breakpoints(scenario: Scenario) -> FloatArray:
+    """Every instant where an obstacle's motion is not smooth."""
+    return np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])
 
 
 @dataclass(frozen=True)
@@ -369,14 +374,10 @@ def certified_clearance(
 ) -> float:
     """The certified least clearance from the obstacles and the static geometry of the motion from
     ``start`` (x, y, theta, v, phi) under ``controls`` held over the elements of ``t``: what
-    :func:`verify` requires of a plan."""
-    breakpoints = np.concatenate([np.empty(0), *(o.trajectory.breakpoints() for o in scenario.obstacles)])
-    step = max(tolerances.sample_step, (t[-1] - t[0]) / max(1, tolerances.max_samples))
-    times = sample_times(t, step, breakpoints)
-    motion = replay(t, start, controls, scenario.vehicle.wheelbase, times)
-    element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
-    bows = disc_bows(scenario, motion, controls[element], np.diff(times))
-    return _clearance(scenario, times, motion, bows, True)
+    :func:`verify` requires of a plan, at its finer spacing ``tolerances.sample_step``."""
+    sampled = _sampled(scenario, t, controls, start, _breakpoints(scenario), tolerances.sample_step, False, tolerances)
+    obstacles, walls = sampled.clearance[3], sampled.walls[0]
+    return min(math.inf if obstacles is None else obstacles, math.inf if walls is None else walls)
 
 
 # Intervals per block of the clearance's screening, and the size (obstacles x samples) up to which
