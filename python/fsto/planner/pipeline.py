@@ -55,8 +55,11 @@ class Planner:
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self._settings = settings or PlannerSettings()
         self._pool = SolverPool()
-        # The frozen settings' attempts, without and with a warm start: a plan only reads them.
-        self._strategies = {warm: self._settings.strategy(warm=warm) for warm in (False, True)}
+        # The frozen settings' attempts, without and with a warm start, on scenes without and with
+        # static geometry: a plan only reads them.
+        self._strategies = {
+            (warm, static): self._settings.strategy(warm=warm, static=static) for warm in (False, True) for static in (False, True)
+        }
         self._max_elements = max(ocp.elements for ocp in self._settings.solve_settings())
 
     @property
@@ -163,7 +166,7 @@ class Planner:
                 )
         clock = _Clock()
         run = _Run(self, scenario, clock, None if budget_s is None else clock.wall + budget_s, warm_start)
-        result = run.execute(self._strategies[warm_start is not None])
+        result = run.execute(self._strategies[warm_start is not None, bool(scenario.static)])
         if result.trajectory is None:
             return result
         tolerance = self.settings.goal_tolerance

@@ -11,7 +11,10 @@ list, in order, with the reason for each:
 2. ``search`` (or ``straight line`` with ``init="straight"``, the paper's competitor, after which
    nothing else runs): the rough path of Stage 1, with the paper's point test when the swept
    search finds none (``SearchSettings.point_fallback``): the swept occupancy closes gaps the
-   vehicle can pass, and the rough path is only a warm start.
+   vehicle can pass, and the rough path is only a warm start. On a scene with static geometry
+   the searches use ``static_moves`` (the eight neighbours and waiting) instead of
+   ``search.moves``, which step 4 then tries: among shelves the forward fan's path often leads
+   Stage 2 into a retry.
 3. ``wait N s`` for each of ``retry_waits`` longer than the wait already tried: a vehicle at rest
    lags a path that leaves early, and the warm start then threads a gap it cannot reach in time.
 4. ``moves omni`` for each of ``retry_moves``, also when Stage 1 found no path: forward moves
@@ -115,6 +118,9 @@ class PlannerSettings:
     ("forward", "omni", "toward_goal"). ``retry_elements``: element counts NE to retry Stage 2 on, with the first
     solver alone, from the first rough path (plans without a budget only). ``retry_hold``: last,
     hold at the start through an obstacle that reaches it, on NE and on each of ``retry_elements``.
+    ``static_moves``: the first search's move set on a scene with static geometry ("omni", the
+    default: walls and shelves stop the paper's forward fan, which never turns back or steps aside,
+    and a rough path among them must; None: ``search.moves`` there too).
     ``goal_tolerance`` (m): with a value, a verified plan whose rear axle ends farther than this
     from the goal is ``goal_not_reached`` instead of ``success``; None (the default) keeps the
     paper's relaxed goal, where success means a verified trajectory over t_f, not arrival.
@@ -127,6 +133,7 @@ class PlannerSettings:
     retry_moves: tuple[Moves, ...] = ("omni",)
     retry_elements: tuple[int, ...] = (160,)
     retry_hold: bool = True
+    static_moves: Moves | None = "omni"
     goal_tolerance: float | None = None
 
     def __post_init__(self) -> None:
@@ -147,6 +154,11 @@ class PlannerSettings:
             f"must name move sets ({', '.join(repr(name) for name in MOVE_SETS)}), got {shown(self.retry_moves)}",
         )
         _check(
+            "static_moves",
+            self.static_moves is None or self.static_moves in MOVE_SETS,
+            f"must be None or name a move set ({', '.join(repr(name) for name in MOVE_SETS)}), got {shown(self.static_moves)}",
+        )
+        _check(
             "retry_elements",
             all(is_count(n, 2) and n <= MAX_ELEMENTS for n in self.retry_elements),
             f"must be element counts from 2 to {MAX_ELEMENTS}, got {shown(self.retry_elements)}",
@@ -165,6 +177,7 @@ class PlannerSettings:
             retry_moves=(),
             retry_elements=(),
             retry_hold=False,
+            static_moves=None,
         )
 
     def element_retries(self) -> list[OcpSettings]:
@@ -175,20 +188,24 @@ class PlannerSettings:
         """Every discretization and solver a plan may run Stage 2 with."""
         return [*self.ocp.attempts(), *(solve for ocp in self.element_retries() for solve in ocp.attempts())]
 
-    def strategy(self, warm: bool = False) -> tuple[Attempt, ...]:
-        """The attempts a plan makes, in order (see the module); ``warm``: a warm start is given."""
+    def strategy(self, warm: bool = False, static: bool = False) -> tuple[Attempt, ...]:
+        """The attempts a plan makes, in order (see the module); ``warm``: a warm start is given;
+        ``static``: the scene has static geometry, searched with ``static_moves``."""
         first = self.ocp.attempts()
         attempts = [Attempt("warm start", When.WARM, Rough.GIVEN, first[:1])] if warm else []
         if self.init == "straight":
             return (*attempts, Attempt("straight line", When.FIRST, Rough.STRAIGHT, first))
-        search = self.search
+        search, retry_moves = self.search, self.retry_moves
+        if static and self.static_moves is not None:
+            # Among walls the move sets trade places: the scene's first, the usual one a retry.
+            search, retry_moves = replace(search, moves=self.static_moves), (search.moves, *retry_moves)
         searches = (search, replace(search, mode="point")) if search.mode == "swept" and search.point_fallback else (search,)
         attempts.append(Attempt("search", When.FIRST, Rough.SEARCH, first, searches))
         failed = When.STAGE2_FAILED
         attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
         attempts += [
             Attempt(f"moves {moves}", When.STAGE2_FAILED_OR_NO_PATH, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
-            for moves in self.retry_moves
+            for moves in dict.fromkeys(retry_moves)
             if moves != search.moves
         ]
         finer = self.element_retries()
