@@ -118,9 +118,9 @@ class PlannerSettings:
     ("forward", "omni", "toward_goal"). ``retry_elements``: element counts NE to retry Stage 2 on, with the first
     solver alone, from the first rough path (plans without a budget only). ``retry_hold``: last,
     hold at the start through an obstacle that reaches it, on NE and on each of ``retry_elements``.
-    ``static_moves``: the first search's move set on a scene with static geometry ("omni", the
-    default: walls and shelves stop the paper's forward fan, which never turns back or steps aside,
-    and a rough path among them must; None: ``search.moves`` there too).
+    ``static_moves``: the searches' move set on a scene with static geometry, ``search.moves``
+    then a retry ("omni", the default: walls and shelves stop the paper's forward fan, which never
+    turns back or steps aside, and a rough path among them must; None: ``search.moves`` there too).
     ``goal_tolerance`` (m): with a value, a verified plan whose rear axle ends farther than this
     from the goal is ``goal_not_reached`` instead of ``success``; None (the default) keeps the
     paper's relaxed goal, where success means a verified trajectory over t_f, not arrival.
