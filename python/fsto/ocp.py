@@ -119,7 +119,9 @@ class OcpSettings:
       rejoins, and the solve resumes from the solution, up to ``SCREEN_ROUNDS`` times, then runs
       with every obstacle; a resumed solve that ends inside a static piece whose rows it has runs
       once more from the warm start. A solution is one of the whole problem; the verifier checks
-      every obstacle anyway.
+      every obstacle anyway. With more than ``CASADI_OBSTACLE_SLOTS`` (32) obstacles the fallbacks
+      hold rows for that many, the nearest to the warm start (one solver per count, not per
+      scene), and a solution that breaks a left-out obstacle's rows has not converged.
 
     Size:
 
@@ -263,7 +265,7 @@ class ProblemShape:
         slots, vertices = polygon_slots(scenario) if settings.solver != "riccati" else (0, 0)
         return cls(
             settings.elements,
-            len(scenario.obstacles),
+            obstacle_slots(scenario, settings),
             settings.solver,
             settings.max_iterations,
             settings.tolerance,
@@ -424,6 +426,23 @@ def polygon_slots(scenario: Scenario) -> tuple[int, int]:
         return 0, 0
     most = scenario.static.padded()[0].shape[1]
     return min(pieces, CASADI_POLYGON_SLOTS), next(count for count in POLYGON_VERTEX_COUNTS if count >= most)
+
+
+# With screening (``OcpSettings.screen_from``) and more obstacles than this, the CasADi
+# formulations hold rows for this many, those nearest to the warm start: build time, memory and
+# time per iteration grow with the rows, and with every obstacle of a big scene the fallbacks
+# took seconds to build and hundreds of megabytes (docs/benchmarks.md). One solver per count.
+CASADI_OBSTACLE_SLOTS = 32
+
+
+def obstacle_slots(scenario: Scenario, settings: OcpSettings) -> int:
+    """How many obstacles the formulation of ``settings.solver`` holds rows for on ``scenario``:
+    all of them for the Riccati solver, which screens them itself per solve, and without
+    screening; else at most :data:`CASADI_OBSTACLE_SLOTS`."""
+    count = len(scenario.obstacles)
+    if settings.solver == "riccati" or settings.screen_from is None or count < settings.screen_from:
+        return count
+    return min(count, CASADI_OBSTACLE_SLOTS)
 
 
 def polygon_row(centre_x: Any, centre_y: Any, vertices: Any, normals: Any, required: Any) -> Any:
@@ -650,20 +669,30 @@ class TrajectoryProblem:
         ``deadline`` (a ``time.perf_counter()`` instant)."""
         ne, n_obs = self.shape.elements, self.shape.obstacles
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
-        if (vehicle.discs, len(scenario.obstacles)) != (self.shape.discs, n_obs) or (terminal is None) != (
+        if (vehicle.discs, obstacle_slots(scenario, settings)) != (self.shape.discs, n_obs) or (terminal is None) != (
             self.shape.terminal_samples == 0
         ):
             raise ValueError(f"this solver was built for {self.shape}, which the scenario or its terminal rows do not fit")
         if self.shape.solver != "riccati" and polygon_slots(scenario) != (self.shape.polygon_slots, self.shape.polygon_vertices):
             raise ValueError(f"this solver was built for {self.shape}, which the scenario's static geometry does not fit")
         h = scenario.horizon / ne
+        every = len(scenario.obstacles)
         terminal_positions, terminal_distances = (
-            terminal if terminal is not None else (np.zeros((n_obs, 0, 2)), np.zeros((vehicle.discs, n_obs, 0)))
+            terminal if terminal is not None else (np.zeros((every, 0, 2)), np.zeros((vehicle.discs, every, 0)))
         )
         if self.shape.solver == "riccati":
             return self._solve_riccati(
                 scenario, settings, guess, obstacle_positions, distances, deadline, terminal_positions, terminal_distances
             )
+        # The slots hold the obstacles nearest to the warm start; the rest are checked afterwards.
+        all_positions, all_distances, all_terminal, all_terminal_distances = (
+            obstacle_positions, distances, terminal_positions, terminal_distances
+        )  # fmt: skip
+        gaps = obstacle_gaps(scenario, guess.states, all_positions, all_distances, all_terminal, all_terminal_distances)
+        kept = np.zeros(every, dtype=bool)
+        kept[np.argsort(gaps, kind="stable")[:n_obs]] = True
+        obstacle_positions, distances = all_positions[kept], all_distances[:, kept]
+        terminal_positions, terminal_distances = all_terminal[kept], all_terminal_distances[:, kept]
         required = np.zeros((max(vehicle.discs * n_obs, 1), ne + 1))
         required[: vehicle.discs * n_obs] = distances.reshape(-1, ne + 1)
         parameters = np.concatenate(
@@ -710,12 +739,34 @@ class TrajectoryProblem:
         stages = values[:-NX].reshape(ne, stage_width)
         states = np.vstack([stages[:, :NX], values[-NX:]])
         penalty = settings.elastic_penalty * float(stages[:, NX + NU].sum()) if self.shape.elastic else 0.0
+        # fatrop reports a number; CasADi's unified status is the readable word for it.
+        status = str(
+            stats["return_status"] if isinstance(stats.get("return_status"), str) else stats.get("unified_return_status", "unknown")
+        )
+        converged = bool(stats.get("success", False))
+        if not kept.all():
+            # A solution solves the whole problem only where the left-out obstacles' rows hold too
+            # (from node 1: node 0 is the start).
+            out = ~kept
+            broken = int(
+                (
+                    obstacle_gaps(
+                        scenario,
+                        states[1:],
+                        all_positions[out, 1:],
+                        all_distances[:, out, 1:],
+                        all_terminal[out],
+                        all_terminal_distances[:, out],
+                    )
+                    < 0
+                ).sum()
+            )
+            if converged and broken:
+                converged = False
+                status += f", but the solution breaks the rows of {broken} of the obstacles left out of its {n_obs} slots"
         return OcpSolution(
-            converged=bool(stats.get("success", False)),
-            # fatrop reports a number; CasADi's unified status is the readable word for it.
-            return_status=str(
-                stats["return_status"] if isinstance(stats.get("return_status"), str) else stats.get("unified_return_status", "unknown")
-            ),
+            converged=converged,
+            return_status=status,
             iterations=int(stats.get("iter_count", -1)),
             cost=float(solution["f"]) - penalty,
             states=states,
@@ -913,15 +964,30 @@ def _near(
 ) -> npt.NDArray[np.bool_]:
     """Which obstacles come within ``margin`` of what their rows require of the footprint discs of
     ``states`` at some node, or of the last node at a terminal-safety sample."""
-    near = np.zeros(len(scenario.obstacles), dtype=bool)
+    near: npt.NDArray[np.bool_] = obstacle_gaps(scenario, states, positions, distances, terminal_positions, terminal_distances) < margin
+    return near
+
+
+def obstacle_gaps(
+    scenario: Scenario,
+    states: FloatArray,
+    positions: FloatArray,
+    distances: FloatArray,
+    terminal_positions: FloatArray,
+    terminal_distances: FloatArray,
+) -> FloatArray:
+    """Per obstacle of ``positions`` (obstacles, nodes, 2), the least over the nodes and discs of
+    its distance from the disc centres of ``states`` less what its rows require (``distances``,
+    discs x obstacles x nodes), and over the terminal-safety samples at the last node."""
+    gaps = np.full(len(positions), math.inf)
     for j, offset in enumerate(scenario.vehicle.footprint()[0]):
         cx, cy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
         gap = np.hypot(cx[None, :] - positions[..., 0], cy[None, :] - positions[..., 1]) - distances[j]
-        near |= (gap < margin).any(axis=1)
+        gaps = np.minimum(gaps, gap.min(axis=1, initial=math.inf))
         if terminal_positions.shape[1]:
             end = np.hypot(cx[-1] - terminal_positions[..., 0], cy[-1] - terminal_positions[..., 1]) - terminal_distances[j]
-            near |= (end < margin).any(axis=1)
-    return near
+            gaps = np.minimum(gaps, end.min(axis=1))
+    return gaps
 
 
 @functools.lru_cache(maxsize=64)

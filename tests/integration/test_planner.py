@@ -30,7 +30,7 @@ from fsto import (
     plan,
     verify,
 )
-from fsto.guess import guess_from_path
+from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
 from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, _near, collision_row, node_times, required_distances
 from fsto.rough import rough_plan, start_hold_layers
@@ -508,3 +508,38 @@ def test_obstacles_near_the_warm_start_are_those_within_the_margin() -> None:
     gap_20 = math.hypot(offset, 4.0) - 2.5
     assert near.tolist() == [False, gap_20 < 1.51, False]
     assert _near(scenario, states, positions, distances, *empty, margin=100.0).all()
+
+
+def _two_on_the_line(far: int) -> Scenario:
+    """Table II's map with obstacles parked on the straight line at x = 12 and 26 m, and ``far``
+    more parked in the top corners, out of every plan's way."""
+    on_line = [Obstacle(0.6, ConstantVelocity((x, 5.0))) for x in (12.0, 26.0)]
+    corners = [Obstacle(0.5, ConstantVelocity((1.0 + 2.0 * (i % 2) + 34.0 * (i // 2 % 2), 9.0))) for i in range(far)]
+    return replace(table2_case(0, 0), obstacles=(*on_line, *corners))
+
+
+def test_casadi_solvers_hold_the_obstacles_nearest_to_the_warm_start(monkeypatch: pytest.MonkeyPatch) -> None:
+    # 20 obstacles, screening from 20: fatrop holds rows for the 8 nearest to the warm start; its
+    # solution keeps clear of all 20, which the verifier checks.
+    monkeypatch.setattr(fsto.ocp, "CASADI_OBSTACLE_SLOTS", 8)
+    scenario = _two_on_the_line(18)
+    ocp = OcpSettings(solver="fatrop", fallback=())
+    assert ProblemShape.of(scenario, ocp).obstacles == 8
+    assert ProblemShape.of(scenario, replace(ocp, screen_from=None)).obstacles == 20
+    assert ProblemShape.of(scenario, replace(ocp, solver="riccati")).obstacles == 20
+    result = Planner(PlannerSettings(ocp=ocp, init="straight")).plan(scenario)
+    assert result.success and result.verification is not None and result.verification.passed, result.summary()
+    assert result.stage2.solver == "fatrop"
+
+
+def test_a_casadi_solution_through_a_left_out_obstacle_has_not_converged(monkeypatch: pytest.MonkeyPatch) -> None:
+    # One slot: fatrop's rows keep it clear of one of the two obstacles its warm start (the
+    # straight line) runs through, and it drives through the other: no solution of the whole problem.
+    monkeypatch.setattr(fsto.ocp, "CASADI_OBSTACLE_SLOTS", 1)
+    scenario = _two_on_the_line(18)
+    ocp = OcpSettings(solver="fatrop", fallback=())
+    times = node_times(scenario, ocp.elements)
+    problem = TrajectoryProblem(ProblemShape.of(scenario, ocp))
+    positions = scenario.obstacle_positions(times)
+    solution = problem.solve(scenario, ocp, straight_line_guess(scenario, times), positions, required_distances(scenario, times, ocp))
+    assert not solution.converged and "breaks the rows of 1 of the obstacles left out of its 1 slots" in solution.return_status
