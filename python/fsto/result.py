@@ -188,8 +188,9 @@ class Stage1Report:
     ``time_s`` is wall time, ``cpu_s`` the planning thread's CPU time. ``retries``: how many times
     the plan ran Stage 1 again, with a longer start wait (``PlannerSettings.retry_waits``), other
     moves (``PlannerSettings.retry_moves``) or for another discretization of Stage 2
-    (``PlannerSettings.retry_elements``) or holding at the start (``PlannerSettings.retry_hold``);
-    the report, path and Stage 2 report are those of the last run. ``mode``: the occupancy test of
+    (``PlannerSettings.retry_elements``) or holding at the start (``PlannerSettings.retry_hold``),
+    and counts the straight line's attempt (``PlannerSettings.retry_straight``), which keeps the
+    failed search's report; the report, path and Stage 2 report are those of the last run. ``mode``: the occupancy test of
     the search that gave the path, "point" when the swept search found none
     (``SearchSettings.point_fallback``). ``hold``: the search did not check the wait at the start
     (``PlannerSettings.retry_hold``), so unlike other rough paths this one may run through an
@@ -217,7 +218,9 @@ class Stage2Report:
     ``time_s`` covers the whole stage (warm start, parameters, solve); ``build_time_s`` is the part
     spent building the solver, non-zero only on a planner's first plan of a problem shape.
     ``elements``: NE of the discretization the solves ran on (``PlannerSettings.retry_elements``
-    may change it from ``OcpSettings.elements``); 0 when no Stage 2 was set up."""
+    may change it from ``OcpSettings.elements``); 0 when no Stage 2 was set up. ``init``: the warm
+    start of the last solves: "search" (Stage 1's rough path), "straight" (the straight line) or
+    "warm" (the given guess)."""
 
     status: Stage2Status
     time_s: float
@@ -316,7 +319,7 @@ class PlanResult:
         parts = [f"{self.status.value}", f"stage 1 {self.stage1.status.value} in {self.stage1.time_s * 1e3:.2f} ms"]
         parts.append(
             f"stage 2 {self.stage2.status.value} ({self.stage2.return_status or '-'}) after {self.stage2.iterations} iterations "
-            f"in {self.stage2.time_s * 1e3:.1f} ms"
+            f"in {self.stage2.time_s * 1e3:.1f} ms" + (" from the straight line" if self.stage2.init == "straight" else "")
         )
         if self.verification is not None and self.verification.failures:
             parts.append("verifier rejects: " + ", ".join(self.verification.failures))

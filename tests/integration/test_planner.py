@@ -34,7 +34,7 @@ from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
 from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, _near, collision_row, node_times, required_distances
 from fsto.rough import rough_plan, start_hold_layers
-from fsto.scenarios import big_scene_case, paper_example, table2_case
+from fsto.scenarios import big_scene_case, paper_example, table2_case, warehouse_fleet
 from regressions import REGRESSIONS, planned
 
 FSTO = Planner()
@@ -404,7 +404,7 @@ def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies
     with pytest.raises(StartBlockedError, match="every move out of the start is hit"):
         rough_plan(scenario)
     assert start_hold_layers(scenario, SearchSettings()) == 6
-    without = Planner(PlannerSettings(retry_hold=False)).plan(scenario)
+    without = Planner(PlannerSettings(retry_hold=False, retry_straight=False)).plan(scenario)
     assert without.status is PlanStatus.SEARCH_FAILED and without.stage1.status == "start_blocked" and without.stage1.retries == 0
     result = planned("blocked_start_hold")
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1, result.summary()
@@ -414,9 +414,22 @@ def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies
     assert start_hold_layers(REGRESSIONS["blocked_moves_hold"].scenario(), SearchSettings()) == 1
     later = planned("blocked_moves_hold")
     assert later.status is PlanStatus.SUCCESS and later.stage1.hold and later.stage1.retries == 1, later.summary()
-    # The hold does not verify at all, and the plan reports the blocked start.
+    # Neither the hold nor the straight line verifies, and the plan reports the blocked start.
     blocked = planned("blocked_start_reported")
-    assert blocked.status is PlanStatus.SEARCH_FAILED and blocked.stage1.status == "start_blocked" and blocked.stage1.retries == 2
+    assert blocked.status is PlanStatus.SEARCH_FAILED and blocked.stage1.status == "start_blocked" and blocked.stage1.retries == 3
+
+
+def test_a_plan_no_search_finds_a_path_for_tries_the_straight_line() -> None:
+    # A vehicle at rest in an aisle, a mover coming down the aisle at it, there at t = 10 s: Stage
+    # 1's occupancy leaves no way out in time with any move set, while Stage 2 from the straight
+    # line drives it clear, and the verifier passes it.
+    scenario = warehouse_fleet(10, 10, 0).scenario(1)
+    without = Planner(PlannerSettings(retry_straight=False)).plan(scenario)
+    assert without.status is PlanStatus.SEARCH_FAILED and without.stage1.status == "no_path"
+    result = FSTO.plan(scenario)
+    assert result.success and result.verification is not None and result.verification.passed, result.summary()
+    assert (result.stage1.status, result.stage2.init) == ("no_path", "straight") and "from the straight line" in result.summary()
+    assert result.trajectory is not None and trajectory_clearance(scenario, result.trajectory, step=2e-3) >= 0.0
 
 
 def test_the_reported_cost_is_the_papers_without_the_elastic_penalty() -> None:

@@ -40,6 +40,8 @@ BAD: list[tuple[Any, dict[str, Any], str]] = [
     (PlannerSettings, {"retry_moves": ("sideways",)}, "PlannerSettings.retry_moves"),
     (PlannerSettings, {"retry_elements": (1,)}, "PlannerSettings.retry_elements"),
     (PlannerSettings, {"static_moves": "sideways"}, "PlannerSettings.static_moves"),
+    (PlannerSettings, {"retry_hold": "yes"}, "PlannerSettings.retry_hold"),
+    (PlannerSettings, {"retry_straight": 1}, "PlannerSettings.retry_straight"),
     (Tolerances, {"dynamics": -1.0}, "Tolerances.dynamics"),
     (Tolerances, {"sample_step": 0.0}, "Tolerances.sample_step"),
     (Tolerances, {"max_samples": 0}, "Tolerances.max_samples"),

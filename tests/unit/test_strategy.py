@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fsto import PlannerSettings
-from fsto.planner.strategy import Attempt
+from fsto.planner.strategy import Attempt, Rough, When
 
 
 def searched_moves(attempts: tuple[Attempt, ...]) -> list[tuple[str, str]]:
@@ -27,3 +27,13 @@ def test_a_scene_with_static_geometry_searches_with_the_static_moves_and_retries
     # Without static moves, and for the paper's pipeline, the scene changes nothing.
     for same in (PlannerSettings(static_moves=None), PlannerSettings.paper()):
         assert same.strategy(static=True) == same.strategy(static=False)
+
+
+def test_the_straight_line_is_the_last_attempt_and_runs_only_while_no_search_found_a_path() -> None:
+    for static in (False, True):
+        attempts = PlannerSettings().strategy(static=static)
+        assert [a.label for a in attempts].count("straight line") == 1
+        last = attempts[-1]
+        assert (last.label, last.when, last.rough, last.searches) == ("straight line", When.SEARCH_FAILED, Rough.STRAIGHT, ())
+        assert "straight line" not in [a.label for a in PlannerSettings(retry_straight=False).strategy(static=static)]
+    assert "straight line" not in [a.label for a in PlannerSettings.paper().strategy()]

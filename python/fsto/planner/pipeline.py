@@ -210,6 +210,8 @@ class _Run:
                 applies = failed and not blocked
             elif attempt.when is When.STAGE2_FAILED_OR_NO_PATH:
                 applies = (failed and not blocked) or result.stage1.status in _NO_PATH
+            elif attempt.when is When.SEARCH_FAILED:
+                applies = result.status is PlanStatus.SEARCH_FAILED
             else:
                 applies = failed or blocked
             if not applies or (attempt.unbudgeted and self.deadline is not None):
@@ -230,9 +232,17 @@ class _Run:
                 break
             retries += 1
             again = self.attempt(attempt, searches)
-            # A search that finds nothing says less than the failed plan before it, and a plan
-            # from a start Stage 1 calls blocked stands only where it verified.
-            if again.status is not PlanStatus.SEARCH_FAILED and (not blocked or again.status is PlanStatus.SUCCESS):
+            if attempt.rough is Rough.STRAIGHT:
+                # The straight line stands in for the rough path no search found: the plan reports that search.
+                again = replace(again, stage1=result.stage1)
+            # A search that finds nothing says less than the failed plan before it; a plan from a
+            # start Stage 1 calls blocked, or from the straight line after every search found
+            # nothing, stands only where it verified.
+            if (
+                (again.status is PlanStatus.SUCCESS)
+                if (blocked or attempt.rough is Rough.STRAIGHT)
+                else again.status is not PlanStatus.SEARCH_FAILED
+            ):
                 result, blocked = again, False
         assert result is not None
         if not retries:
@@ -288,7 +298,7 @@ class _Run:
         until one converges, then the verifier."""
         scenario, pool, total = self.scenario, self.planner._pool, self.clock
         first, warm = attempt.ocp, attempt.rough is Rough.GIVEN
-        init = "warm" if warm else self.planner.settings.init
+        init = "warm" if warm else "straight" if attempt.rough is Rough.STRAIGHT else self.planner.settings.init
         clock = _Clock()
         positions = scenario.obstacle_positions(times)
         distances = required_distances(scenario, times, first, positions)

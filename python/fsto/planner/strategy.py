@@ -26,6 +26,10 @@ list, in order, with the reason for each:
    the rough path holds at the start through the first obstacle that reaches the vehicle there,
    and Stage 2 may back off or edge aside, which no grid path expresses at a start on the map's
    edge. From a blocked start such a plan stands only where it verifies.
+7. ``straight line`` (``retry_straight``), while no search so far found a rough path: Stage 1's
+   conservative occupancy may block every way the vehicle can still take (fleeing down an aisle
+   ahead of an oncoming mover), and Stage 2 from the straight line may find it; the verifier
+   decides. This plan stands only where it verifies; else the plan reports the failed search.
 
 Within each attempt Stage 2 tries the solves of :meth:`fsto.OcpSettings.attempts` in turn until one
 converges: the first solver, the Riccati solver's restart from a larger barrier, then each
@@ -61,6 +65,8 @@ class When(str, Enum):
     STAGE2_FAILED_OR_NO_PATH = "stage2_failed_or_no_path"
     #: While the plan so far failed in Stage 2, or Stage 1 called the start blocked.
     STAGE2_FAILED_OR_BLOCKED = "stage2_failed_or_blocked"
+    #: While no search so far found a rough path.
+    SEARCH_FAILED = "search_failed"
 
 
 class Rough(str, Enum):
@@ -118,6 +124,7 @@ class PlannerSettings:
     ("forward", "omni", "toward_goal"). ``retry_elements``: element counts NE to retry Stage 2 on, with the first
     solver alone, from the first rough path (plans without a budget only). ``retry_hold``: last,
     hold at the start through an obstacle that reaches it, on NE and on each of ``retry_elements``.
+    ``retry_straight``: last, Stage 2 from the straight line while no search found a rough path.
     ``static_moves``: the searches' move set on a scene with static geometry, ``search.moves``
     then a retry ("omni", the default: walls and shelves stop the paper's forward fan, which never
     turns back or steps aside, and a rough path among them must; None: ``search.moves`` there too).
@@ -133,6 +140,7 @@ class PlannerSettings:
     retry_moves: tuple[Moves, ...] = ("omni",)
     retry_elements: tuple[int, ...] = (160,)
     retry_hold: bool = True
+    retry_straight: bool = True
     static_moves: Moves | None = "omni"
     goal_tolerance: float | None = None
 
@@ -143,6 +151,8 @@ class PlannerSettings:
             f"must be None or metres from 0 to {LARGEST:g}, got {shown(self.goal_tolerance)}",
         )
         _check("init", self.init in ("search", "straight"), f"must be 'search' or 'straight', got {shown(self.init)}")
+        for name in ("retry_hold", "retry_straight"):
+            _check(name, isinstance(getattr(self, name), bool), f"must be True or False, got {shown(getattr(self, name))}")
         _check(
             "retry_waits",
             all(is_number(w) and 0 <= w <= LARGEST for w in self.retry_waits),
@@ -177,6 +187,7 @@ class PlannerSettings:
             retry_moves=(),
             retry_elements=(),
             retry_hold=False,
+            retry_straight=False,
             static_moves=None,
         )
 
@@ -218,4 +229,6 @@ class PlannerSettings:
                 Attempt(f"hold on {ocp.elements} elements", blocked, Rough.SEARCH, ocp.attempts(), held, hold=True, unbudgeted=True)
                 for ocp in finer
             ]
+        if self.retry_straight:
+            attempts.append(Attempt("straight line", When.SEARCH_FAILED, Rough.STRAIGHT, first))
         return tuple(attempts)
