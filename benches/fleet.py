@@ -6,7 +6,16 @@ into another vehicle), then the fleet (``fsto.fleet.plan_fleet``: status, rounds
 "Fleet success where alone" counts the fleets that succeed among those whose every vehicle alone
 verifies. Fleets run in parallel worker processes, each fleet on one.
 
+With ``--closed-loop``, each fleet instead runs in closed loop (``fsto.replan.FleetReplanner``):
+every ``--period`` seconds over ``--duration`` each vehicle replans in priority order, warm from
+its previous plan, and every vehicle's executed motion is certified against the external
+obstacles' true motion and the other vehicles' executed motion. The table gives the fleets whose
+every run is certified clear, what the vehicles executed after their replans (their new plan, the
+rest of the previous one, or braking), the share of replans that verified warm, and the wall time
+of a cycle (every vehicle's replan).
+
     python benches/fleet.py [--vehicles 2 5 10 20] [--cases 20] [--obstacles 10] [--workers 2]
+    python benches/fleet.py --closed-loop [--vehicles 2 5 10] [--cases 10] [--period 1.5] [--duration 30]
 """
 
 from __future__ import annotations
@@ -17,8 +26,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from fsto import Planner
+from fsto import Planner, ReplanSettings
 from fsto.fleet import FleetStatus, independent, plan_fleet, verify_fleet
+from fsto.replan import FleetReplanner
 from fsto.scenarios import warehouse_fleet
 
 _PLANNER: Planner | None = None
@@ -40,6 +50,41 @@ def run(vehicles: int, obstacles: int, seed: int) -> tuple[int, bool, int, int, 
     return vehicles, verified == vehicles, verified, collided, result.status.value, result.rounds, wall
 
 
+def closed_loop(vehicles: int, obstacles: int, seed: int, period: float, duration: float) -> tuple[int, bool, list[str], int, list[float]]:
+    """One fleet in closed loop: (vehicles, every run certified clear, what each vehicle executed
+    in each cycle, replans that verified warm, each cycle's wall seconds over every vehicle)."""
+    run = FleetReplanner(replan=ReplanSettings(period=period, duration=duration)).run(warehouse_fleet(vehicles, obstacles, seed))
+    executed = [cycle.executed for simulation in run.runs for cycle in simulation.cycles]
+    warm = sum(cycle.warm for simulation in run.runs for cycle in simulation.cycles)
+    cycles = np.sum([[cycle.plan_time_s for cycle in simulation.cycles] for simulation in run.runs], axis=0)
+    return vehicles, run.safe, executed, warm, [float(seconds) for seconds in cycles]
+
+
+def report_closed_loop(args: argparse.Namespace) -> None:
+    jobs = [(n, args.obstacles, args.seed + i, args.period, args.duration) for n in args.vehicles for i in range(args.cases)]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(closed_loop, *zip(*jobs)))
+    print(
+        f"warehouse fleets in closed loop, {args.obstacles} external movers, a replan every {args.period:g} s over "
+        f"{args.duration:g} s, {args.cases} seeds from {args.seed} per size\n"
+    )
+    print(
+        "| vehicles | fleets | certified clear | executed: new plan | previous plan | brake | verified warm | "
+        "cycle median ms | cycle p90 ms | cycle max ms |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n in args.vehicles:
+        mine = [row for row in rows if row[0] == n]
+        executed = [kind for row in mine for kind in row[2]]
+        cycles = np.array([seconds for row in mine for seconds in row[4]]) * 1e3
+        share = {kind: 100 * executed.count(kind) / len(executed) for kind in ("plan", "previous", "brake")}
+        print(
+            f"| {n} | {len(mine)} | {sum(row[1] for row in mine)} | {share['plan']:.1f} % | {share['previous']:.1f} % | "
+            f"{share['brake']:.1f} % | {100 * sum(row[3] for row in mine) / len(executed):.1f} % | {np.median(cycles):.0f} | "
+            f"{np.percentile(cycles, 90):.0f} | {cycles.max():.0f} |"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", type=int, nargs="+", default=[2, 5, 10, 20])
@@ -47,7 +92,13 @@ def main() -> None:
     parser.add_argument("--obstacles", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--closed-loop", action="store_true", help="run each fleet in closed loop instead")
+    parser.add_argument("--period", type=float, default=1.5, help="closed loop: seconds between replans")
+    parser.add_argument("--duration", type=float, default=30.0, help="closed loop: seconds simulated")
     args = parser.parse_args()
+    if args.closed_loop:
+        report_closed_loop(args)
+        return
     jobs = [(n, args.obstacles, args.seed + i) for n in args.vehicles for i in range(args.cases)]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, *zip(*jobs)))
