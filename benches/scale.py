@@ -43,7 +43,8 @@ def point(sweep: str, value: int, seeds: int) -> dict[str, Any]:
     else:
         width, horizon = float(value), 1.2 * value
     settings = PlannerSettings(ocp=replace(OcpSettings(), elements=elements))
-    planner = Planner(settings)
+    # The planner of the sweep's discretization (more elements on the long horizons).
+    planner = Planner(settings).planner_for(big_scene_case(n, 0, width=width, height=0.4 * width, horizon=horizon))
     planner.prepare([n])
     rows = []
     for seed in range(seeds):

@@ -32,6 +32,7 @@ STEPS: list[tuple[str, PlannerSettings]] = [
             retry_moves=(),
             retry_elements=(),
             retry_hold=False,
+            retry_straight=False,
         ),
     ),
 ]
@@ -39,7 +40,8 @@ STEPS.append(("+ point fallback", replace(STEPS[-1][1], search=SearchSettings())
 STEPS.append(("+ retry_waits", replace(STEPS[-1][1], retry_waits=DEFAULT.retry_waits)))
 STEPS.append(("+ retry_moves", replace(STEPS[-1][1], retry_moves=DEFAULT.retry_moves)))
 STEPS.append(("+ retry_elements", replace(STEPS[-1][1], retry_elements=DEFAULT.retry_elements)))
-STEPS.append(("+ retry_hold (the default)", DEFAULT))
+STEPS.append(("+ retry_hold", replace(STEPS[-1][1], retry_hold=DEFAULT.retry_hold)))
+STEPS.append(("+ retry_straight (the default)", DEFAULT))
 
 _planners: dict[int, Planner] = {}
 

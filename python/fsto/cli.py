@@ -210,7 +210,7 @@ def _plan(args: argparse.Namespace) -> int:
     scenario = Scenario.load(args.scenario)
     ocp = OcpSettings.paper(args.solver or "ipopt") if args.paper else OcpSettings(**({"solver": args.solver} if args.solver else {}))
     ocp = replace(ocp, terminal_safety=args.terminal_safety)
-    planner = Planner(PlannerSettings(ocp=ocp, init=args.init, goal_tolerance=args.goal_tolerance))
+    planner = Planner(PlannerSettings(ocp=ocp, init=args.init, goal_tolerance=args.goal_tolerance)).planner_for(scenario)
     if args.budget_ms is not None:
         planner.prepare([len(scenario.obstacles)], scenario.vehicle.discs)
     result = planner.plan(scenario, budget_s=None if args.budget_ms is None else args.budget_ms / 1e3)

@@ -72,6 +72,11 @@ class OcpSettings:
     Discretization:
 
     - ``elements`` (2 to ``MAX_ELEMENTS`` = 10,000, default 80): NE of Table I.
+    - ``max_element_s`` (s, > 0, or None; default 3): the longest element a plan discretizes with.
+      On a horizon longer than ``elements`` x this, a plan takes ``ceil(t_f / max_element_s)``
+      elements instead (:meth:`elements_for`; at most ``MAX_ELEMENTS``): over a long element the
+      bicycle's motion is strongly nonlinear and the warm start far from it, and the solves stall
+      (``docs/benchmarks.md``, growth). None: always ``elements``.
     - ``scheme`` ("rk4", default; or "euler"): how each element's motion is integrated with the
       controls held. "rk4" is classical Runge-Kutta in ``substeps`` equal steps (None, default:
       the fewest whose error over an element stays below ``integration_tolerance`` metres,
@@ -132,6 +137,7 @@ class OcpSettings:
     """
 
     elements: int = 80
+    max_element_s: float | None = 3.0
     scheme: Scheme = "rk4"
     substeps: int | None = None
     integration_tolerance: float = 6e-5
@@ -160,6 +166,11 @@ class OcpSettings:
             require(ok, f"OcpSettings.{name}", f"must be {expected}, got {shown(getattr(self, name))}")
 
         check("elements", is_count(self.elements, 2) and self.elements <= MAX_ELEMENTS, f"an integer from 2 to {MAX_ELEMENTS}")
+        check(
+            "max_element_s",
+            self.max_element_s is None or (is_number(self.max_element_s) and SMALLEST <= self.max_element_s <= LARGEST),
+            "None or seconds > 0",
+        )
         check("scheme", self.scheme in SCHEMES, f"one of {SCHEMES}")
         check("substeps", self.substeps is None or is_count(self.substeps, 1), "None or an integer >= 1")
         check("integration_tolerance", is_number(self.integration_tolerance) and self.integration_tolerance > 0, "a finite number > 0")
@@ -199,6 +210,13 @@ class OcpSettings:
         ``restart_barrier``, then each other fallback solver with the fallback's iteration cap."""
         return _attempts(self)
 
+    def elements_for(self, scenario: Scenario) -> int:
+        """NE a plan of ``scenario`` discretizes with: ``elements``, or more where its elements
+        would be longer than ``max_element_s``."""
+        if self.max_element_s is None:
+            return self.elements
+        return min(MAX_ELEMENTS, max(self.elements, math.ceil(scenario.horizon / self.max_element_s - 1e-9)))
+
     def substeps_for(self, scenario: Scenario) -> int:
         """The RK4 substeps per element on ``scenario`` (1 with Euler)."""
         if self.scheme == "euler":
@@ -220,6 +238,7 @@ class OcpSettings:
             collision_rows="squared",
             elastic=False,
             fallback=(),
+            max_element_s=None,
         )
 
 
@@ -500,7 +519,10 @@ def _keep_apart(
     travel = np.diff(positions, axis=1)
     delta = ego_step[:, None, None] + np.hypot(travel[..., 0], travel[..., 1])[None]
     keep = radii + _either_side(bows) + ego_spread[:, None, None] + margin
-    distances: FloatArray = np.sqrt(keep**2 + _either_side(delta) ** 2 / 4.0)
+    # An obstacle too fast for floating point (a waypoint 1 m on in 1e-300 s) needs an infinite
+    # distance, which the proofs and the solvers' input checks then report.
+    with np.errstate(over="ignore"):
+        distances: FloatArray = np.sqrt(keep**2 + _either_side(delta) ** 2 / 4.0)
     return distances
 
 

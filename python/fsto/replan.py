@@ -237,7 +237,7 @@ class Replanner:
         """The elements per period and the periods a run of ``scenario`` makes; raises when the
         period does not fit the elements or the run is too long."""
         settings = self.replan
-        elements = self.planner.settings.ocp.elements
+        elements = self.planner.elements_for(scenario)
         h = scenario.horizon / elements
         steps = round(settings.period / h)
         if steps < 1 or abs(steps * h - settings.period) > 1e-9 * max(1.0, settings.period):
@@ -415,10 +415,11 @@ def _closed_loop(
     vehicle's cycles."""
     from fsto.fleet import footprint_obstacles
 
-    elements = planner.settings.ocp.elements
     external = scenarios[0]
+    elements = planner.elements_for(external)
     h = external.horizon / elements
     rng = np.random.default_rng(settings.noise.seed)
+    planner = planner.planner_for(external)
     for discs in sorted({scenario.vehicle.discs for scenario in scenarios}):
         planner.prepare([len(external.obstacles)], discs, warm=True)
     drivers = [_Driver(scenario, steps, cycles_count) for scenario in scenarios]

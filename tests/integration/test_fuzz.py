@@ -277,7 +277,7 @@ REPLANNER = Replanner(PlannerSettings(ocp=OcpSettings(fallback=())))
 @settings(max_examples=max(10, PLAN_EXAMPLES // 4), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(), st.integers(1, 40), st.floats(0.0, 2.0))
 def test_closed_loop_runs_on_adversarial_scenarios_are_honest(scenario: Scenario, elements: int, noise: float) -> None:
-    period = scenario.horizon / 80 * elements
+    period = scenario.horizon / REPLANNER.planner.elements_for(scenario) * elements
     REPLANNER.replan = ReplanSettings(period=period, duration=3 * period, noise=PredictionNoise(noise), budget_s=0.3)
     try:
         run = REPLANNER.run(scenario)

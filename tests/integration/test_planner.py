@@ -32,7 +32,7 @@ from fsto import (
 )
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import ROOT_SMOOTHING, ProblemShape, TrajectoryProblem, _near, collision_row, node_times, required_distances
+from fsto.ocp import ROOT_SMOOTHING, Guess, ProblemShape, TrajectoryProblem, _near, collision_row, node_times, required_distances
 from fsto.rough import rough_plan, start_hold_layers
 from fsto.scenarios import big_scene_case, paper_example, table2_case, warehouse_fleet
 from regressions import REGRESSIONS, planned
@@ -556,3 +556,21 @@ def test_a_casadi_solution_through_a_left_out_obstacle_has_not_converged(monkeyp
     positions = scenario.obstacle_positions(times)
     solution = problem.solve(scenario, ocp, straight_line_guess(scenario, times), positions, required_distances(scenario, times, ocp))
     assert not solution.converged and "breaks the rows of 1 of the obstacles left out of its 1 slots" in solution.return_status
+
+
+def test_a_long_horizon_is_planned_on_elements_no_longer_than_max_element_s() -> None:
+    # 600 s on the default 80 elements would be 7.5 s each; the plan takes 200 of 3 s, and a
+    # planner without the cap plans on its 80.
+    scenario = big_scene_case(5, 3, horizon=600.0)
+    planner = Planner()
+    result = planner.plan(scenario)
+    assert planner.elements_for(scenario) == 200 and result.stage2.elements == 200
+    assert result.success and result.trajectory is not None and len(result.trajectory.t) == 201, result.summary()
+    assert trajectory_clearance(scenario, result.trajectory, step=0.05) >= 0.0
+    capless = PlannerSettings(
+        ocp=OcpSettings(max_element_s=None, fallback=()), retry_waits=(), retry_moves=(), retry_elements=(), retry_hold=False
+    )
+    assert Planner(capless).plan(scenario).stage2.elements == 80
+    # A warm start must fit the plan's own elements.
+    with pytest.raises(fsto.InvalidInputError, match="NE = 200"):
+        planner.plan(scenario, warm_start=Guess(np.zeros((81, 5)), np.zeros((80, 2))))

@@ -23,7 +23,7 @@ from fsto import (
     verify,
 )
 from fsto.cli import main
-from fsto.scenarios import table2_case
+from fsto.scenarios import big_scene_case, table2_case
 
 PERIOD = 2.0
 
@@ -131,3 +131,13 @@ def test_run_length_is_bounded_before_the_first_plan(tmp_path: Path) -> None:
     with pytest.raises(InvalidInputError, match=r"ReplanSettings.period: 80 s is longer than the horizon of 40 s"):
         Replanner(replan=ReplanSettings(period=80.0)).run(scenario)
     assert not (tmp_path / "run.json").exists()
+
+
+@pytest.mark.slow
+def test_a_long_horizon_replans_on_its_plans_elements() -> None:
+    # 600 s: plans take 200 elements of 3 s, so a 3 s period is one element.
+    scenario = big_scene_case(5, 3, horizon=600.0)
+    replanner = Replanner(replan=ReplanSettings(period=3.0, duration=6.0))
+    assert replanner.cycles(scenario) == (1, 2)
+    run = replanner.run(scenario)
+    assert run.safe and [cycle.executed for cycle in run.cycles] == ["plan", "plan"] and run.cycles[1].warm

@@ -22,14 +22,15 @@ from regressions import DATA
 # fatrop never returns on this fuzzed scenario (3600 s horizon, h = 45 s) with the paper's squared
 # collision rows and explicit Euler: its search-direction loop keeps failing to factorize (with
 # distance rows it converges). The map is left out: over elements of 45 s the inset the nodes
-# would keep leaves no room in it. It stalls from the rough path of the forward moves, with which
-# it was found. The child process is ended after the test, stuck thread and all.
+# would keep leaves no room in it. It stalls from the rough path of the forward moves on 80 such
+# elements (``max_element_s=None``), with which it was found. The child process is ended after the
+# test, stuck thread and all.
 CHILD = """
 import json, sys, time
 from fsto import OcpSettings, Planner, PlannerSettings, SearchSettings
 from fsto.scenario_file import load
 scenario = load(sys.argv[1])
-ocp = OcpSettings(solver="fatrop", collision_rows="squared", scheme="euler", keep_in_map=False)
+ocp = OcpSettings(solver="fatrop", collision_rows="squared", scheme="euler", keep_in_map=False, max_element_s=None)
 settings = PlannerSettings(
     search=SearchSettings(moves="forward"), ocp=ocp, retry_waits=(), retry_moves=(), retry_elements=(), retry_hold=False
 )

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import pytest
 
 from fsto import InvalidInputError, OcpSettings, PlannerSettings, PredictionNoise, ReplanSettings, SearchSettings, Tolerances
 from fsto._core import Stage2Options
+from fsto.scenarios import table2_case
 
 BAD: list[tuple[Any, dict[str, Any], str]] = [
     (OcpSettings, {"elements": 1}, "OcpSettings.elements: must be an integer from 2 to 10000, got 1"),
@@ -17,6 +19,7 @@ BAD: list[tuple[Any, dict[str, Any], str]] = [
     (OcpSettings, {"elements": True}, "OcpSettings.elements"),
     (OcpSettings, {"scheme": "rk45"}, "OcpSettings.scheme"),
     (OcpSettings, {"substeps": 0}, "OcpSettings.substeps"),
+    (OcpSettings, {"max_element_s": 0.0}, "OcpSettings.max_element_s"),
     (OcpSettings, {"integration_tolerance": math.nan}, "OcpSettings.integration_tolerance"),
     (OcpSettings, {"solver": "snopt"}, "OcpSettings.solver"),
     (OcpSettings, {"safety_margin": -1.0}, "OcpSettings.safety_margin"),
@@ -67,3 +70,15 @@ def test_the_defaults_are_valid_and_the_solver_options_read_back() -> None:
     assert (options.max_iterations, options.proximal, options.tolerance) == (40, 1e-7, 1e-6)
     with pytest.raises(TypeError, match='no option "speed"'):
         Stage2Options(speed=1.0)
+
+
+@pytest.mark.parametrize(
+    ("horizon", "max_element_s", "expected"),
+    [(40.0, 3.0, 80), (240.0, 3.0, 80), (241.0, 3.0, 81), (600.0, 3.0, 200), (600.0, None, 80), (1e6, 3.0, 10_000)],
+)
+def test_a_plan_discretizes_long_horizons_on_elements_of_at_most_max_element_s(
+    horizon: float, max_element_s: float | None, expected: int
+) -> None:
+    scenario = replace(table2_case(1, 0), horizon=horizon)
+    assert OcpSettings(max_element_s=max_element_s).elements_for(scenario) == expected
+    assert OcpSettings.paper().elements_for(scenario) == 80

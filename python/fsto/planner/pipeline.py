@@ -61,11 +61,33 @@ class Planner:
             (warm, static): self._settings.strategy(warm=warm, static=static) for warm in (False, True) for static in (False, True)
         }
         self._max_elements = max(ocp.elements for ocp in self._settings.solve_settings())
+        # Planners of these settings on more elements, for horizons whose elements would be longer
+        # than OcpSettings.max_element_s, made on first use.
+        self._finer: dict[int, Planner] = {}
+        self._finer_lock = threading.Lock()
 
     @property
     def settings(self) -> PlannerSettings:
         """The settings every plan of this planner uses (fixed: make another planner for others)."""
         return self._settings
+
+    def elements_for(self, scenario: Scenario) -> int:
+        """NE a plan of ``scenario`` discretizes with (:meth:`fsto.OcpSettings.elements_for`)."""
+        return self._settings.ocp.elements_for(scenario)
+
+    def planner_for(self, scenario: Scenario) -> Planner:
+        """The planner that plans ``scenario``: this one, or where its horizon needs more elements
+        (:meth:`elements_for`), the one of these settings on that count, made on first use. Its
+        :meth:`prepare` builds the solvers such plans use."""
+        elements = self.elements_for(scenario)
+        if elements == self._settings.ocp.elements:
+            return self
+        with self._finer_lock:
+            planner = self._finer.get(elements)
+            if planner is None:
+                ocp = replace(self._settings.ocp, elements=elements)
+                planner = self._finer[elements] = Planner(replace(self._settings, ocp=ocp))
+        return planner
 
     def solver_count(self, shape: ProblemShape) -> int:
         """How many solvers of ``shape`` are idle (all of them, between plans)."""
@@ -150,9 +172,15 @@ class Planner:
         ``warm_start``: values for every NLP variable, e.g. the previous plan shifted in time; the
         first attempt solves from there, skipping Stage 1, with a barrier that starts small
         (:data:`fsto.ocp.WARM_MU_INIT`). When it does not end verified, the plan goes on as without
-        it, within what is left of the budget; a warm plan's ``stage2.init`` is "warm"."""
+        it, within what is left of the budget; a warm plan's ``stage2.init`` is "warm". It must fit
+        :meth:`elements_for` of the scenario: a horizon longer than ``OcpSettings.elements`` x
+        ``max_element_s`` is planned on more elements, by a planner of these settings on that
+        count (:meth:`planner_for`, whose :meth:`prepare` builds its solvers)."""
         if not isinstance(scenario, Scenario):
             raise InvalidInputError(f"scenario: must be an fsto.Scenario, got {shown(scenario)}")
+        planner = self.planner_for(scenario)
+        if planner is not self:
+            return planner.plan(scenario, budget_s=budget_s, warm_start=warm_start)
         self._check_size(len(scenario.obstacles), scenario.vehicle.discs)
         if budget_s is not None and not (is_number(budget_s) and budget_s > 0):
             raise InvalidInputError(f"budget_s: must be a finite number of seconds > 0, got {shown(budget_s)}")
