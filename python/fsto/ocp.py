@@ -819,7 +819,8 @@ class TrajectoryProblem:
         screened = settings.screen_from is not None and n_obs >= settings.screen_from and guess.duals is None
         kept = np.ones(n_obs, dtype=bool)
         if screened:
-            kept = _near(scenario, guess.states, positions, distances, terminal_positions, terminal_distances, settings.screen_margin)
+            gaps = obstacle_gaps(scenario, guess.states, positions, distances, terminal_positions, terminal_distances)
+            kept = gaps < settings.screen_margin
         # Static pieces are always screened: most of a warehouse is far from any one plan.
         walls = polygon_distances(scenario, node_times(scenario, self.shape.elements), settings)
         kept_pieces = near_polygons(scenario, guess.states, walls, settings.screen_margin)
@@ -848,7 +849,7 @@ class TrajectoryProblem:
             near = (
                 kept
                 if kept.all()
-                else _near(scenario, solution.states, positions, distances, terminal_positions, terminal_distances, margin)
+                else obstacle_gaps(scenario, solution.states, positions, distances, terminal_positions, terminal_distances) < margin
             )
             near_pieces = near_polygons(scenario, solution.states, walls, margin)
             joining = (near & ~kept).any() or (near_pieces & ~kept_pieces).any()
@@ -973,21 +974,6 @@ class TrajectoryProblem:
 # How often a screened Riccati solve resumes with the obstacles its solution came near before it
 # runs with every obstacle.
 SCREEN_ROUNDS = 3
-
-
-def _near(
-    scenario: Scenario,
-    states: FloatArray,
-    positions: FloatArray,
-    distances: FloatArray,
-    terminal_positions: FloatArray,
-    terminal_distances: FloatArray,
-    margin: float,
-) -> npt.NDArray[np.bool_]:
-    """Which obstacles come within ``margin`` of what their rows require of the footprint discs of
-    ``states`` at some node, or of the last node at a terminal-safety sample."""
-    near: npt.NDArray[np.bool_] = obstacle_gaps(scenario, states, positions, distances, terminal_positions, terminal_distances) < margin
-    return near
 
 
 def obstacle_gaps(

@@ -32,7 +32,7 @@ from fsto import (
 )
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import ROOT_SMOOTHING, Guess, ProblemShape, TrajectoryProblem, _near, collision_row, node_times, required_distances
+from fsto.ocp import ROOT_SMOOTHING, Guess, ProblemShape, TrajectoryProblem, collision_row, node_times, obstacle_gaps, required_distances
 from fsto.rough import rough_plan, start_hold_layers
 from fsto.scenarios import big_scene_case, paper_example, table2_case, warehouse_fleet
 from regressions import REGRESSIONS, planned
@@ -517,10 +517,10 @@ def test_obstacles_near_the_warm_start_are_those_within_the_margin() -> None:
     empty = (np.zeros((3, 0, 2)), np.zeros((1, 3, 0)))
     offset = scenario.vehicle.footprint()[0][0]
     # The disc's centre passes (10 + offset, 9) and (20 + offset, 9), 4 m and more from the obstacles.
-    near = _near(scenario, states, positions, distances, *empty, margin=4.0 - 2.5 + 0.01)
+    near = obstacle_gaps(scenario, states, positions, distances, *empty) < 4.0 - 2.5 + 0.01
     gap_20 = math.hypot(offset, 4.0) - 2.5
     assert near.tolist() == [False, gap_20 < 1.51, False]
-    assert _near(scenario, states, positions, distances, *empty, margin=100.0).all()
+    assert (obstacle_gaps(scenario, states, positions, distances, *empty) < 100.0).all()
 
 
 def _two_on_the_line(far: int) -> Scenario:
