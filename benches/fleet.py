@@ -8,14 +8,15 @@ verifies. Fleets run in parallel worker processes, each fleet on one.
 
 With ``--closed-loop``, each fleet instead runs in closed loop (``fsto.replan.FleetReplanner``):
 every ``--period`` seconds over ``--duration`` each vehicle replans in priority order, warm from
-its previous plan, and every vehicle's executed motion is certified against the external
+its previous plan, against the external obstacles' predictions (off by ``--noise`` m/s, seeded by
+the fleet's seed), and every vehicle's executed motion is certified against the external
 obstacles' true motion and the other vehicles' executed motion. The table gives the fleets whose
 every run is certified clear, what the vehicles executed after their replans (their new plan, the
 rest of the previous one, or braking), the share of replans that verified warm, and the wall time
 of a cycle (every vehicle's replan).
 
     python benches/fleet.py [--vehicles 2 5 10 20] [--cases 20] [--obstacles 10] [--workers 2]
-    python benches/fleet.py --closed-loop [--vehicles 2 5 10] [--cases 10] [--period 1.5] [--duration 30]
+    python benches/fleet.py --closed-loop [--vehicles 2 5 10] [--cases 10] [--period 1.5] [--duration 30] [--noise 0]
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from fsto import Planner, ReplanSettings
+from fsto import Planner, PredictionNoise, ReplanSettings
 from fsto.fleet import FleetStatus, independent, plan_fleet, verify_fleet
 from fsto.replan import FleetReplanner
 from fsto.scenarios import warehouse_fleet
@@ -50,10 +51,13 @@ def run(vehicles: int, obstacles: int, seed: int) -> tuple[int, bool, int, int, 
     return vehicles, verified == vehicles, verified, collided, result.status.value, result.rounds, wall
 
 
-def closed_loop(vehicles: int, obstacles: int, seed: int, period: float, duration: float) -> tuple[int, bool, list[str], int, list[float]]:
+def closed_loop(
+    vehicles: int, obstacles: int, seed: int, period: float, duration: float, noise: float
+) -> tuple[int, bool, list[str], int, list[float]]:
     """One fleet in closed loop: (vehicles, every run certified clear, what each vehicle executed
     in each cycle, replans that verified warm, each cycle's wall seconds over every vehicle)."""
-    run = FleetReplanner(replan=ReplanSettings(period=period, duration=duration)).run(warehouse_fleet(vehicles, obstacles, seed))
+    replan = ReplanSettings(period=period, duration=duration, noise=PredictionNoise(noise, seed))
+    run = FleetReplanner(replan=replan).run(warehouse_fleet(vehicles, obstacles, seed))
     executed = [cycle.executed for simulation in run.runs for cycle in simulation.cycles]
     warm = sum(cycle.warm for simulation in run.runs for cycle in simulation.cycles)
     cycles = np.sum([[cycle.plan_time_s for cycle in simulation.cycles] for simulation in run.runs], axis=0)
@@ -61,12 +65,12 @@ def closed_loop(vehicles: int, obstacles: int, seed: int, period: float, duratio
 
 
 def report_closed_loop(args: argparse.Namespace) -> None:
-    jobs = [(n, args.obstacles, args.seed + i, args.period, args.duration) for n in args.vehicles for i in range(args.cases)]
+    jobs = [(n, args.obstacles, args.seed + i, args.period, args.duration, args.noise) for n in args.vehicles for i in range(args.cases)]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(closed_loop, *zip(*jobs)))
     print(
         f"warehouse fleets in closed loop, {args.obstacles} external movers, a replan every {args.period:g} s over "
-        f"{args.duration:g} s, {args.cases} seeds from {args.seed} per size\n"
+        f"{args.duration:g} s, prediction noise {args.noise:g} m/s, {args.cases} seeds from {args.seed} per size\n"
     )
     print(
         "| vehicles | fleets | certified clear | executed: new plan | previous plan | brake | verified warm | "
@@ -95,6 +99,7 @@ def main() -> None:
     parser.add_argument("--closed-loop", action="store_true", help="run each fleet in closed loop instead")
     parser.add_argument("--period", type=float, default=1.5, help="closed loop: seconds between replans")
     parser.add_argument("--duration", type=float, default=30.0, help="closed loop: seconds simulated")
+    parser.add_argument("--noise", type=float, default=0.0, help="closed loop: prediction noise, m/s (PredictionNoise.speed_sigma)")
     args = parser.parse_args()
     if args.closed_loop:
         report_closed_loop(args)
