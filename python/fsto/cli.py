@@ -75,9 +75,10 @@ def describe(scenario: Scenario, result: PlanResult) -> str:
     lines.append(f"stage 1: {s1.status.value} in {s1.time_s * 1e3:.2f} ms ({s1.expanded} nodes expanded){held}{retried}")
     if s2.status != "skipped":
         built = f", of which {s2.build_time_s * 1e3:.0f} ms building the solver" if s2.build_time_s else ""
+        straight = " from the straight line" if s2.init == "straight" else ""
         lines.append(
             f"stage 2: {s2.status.value} ({s2.solver}: {s2.return_status}) after {s2.iterations} iterations on {s2.elements} elements "
-            f"in {s2.time_s * 1e3:.1f} ms{built}"
+            f"in {s2.time_s * 1e3:.1f} ms{straight}{built}"
         )
     if result.trajectory is not None:
         end = result.trajectory

@@ -30,6 +30,7 @@ from fsto import (
     plan,
     verify,
 )
+from fsto.cli import describe
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
 from fsto.ocp import ROOT_SMOOTHING, Guess, ProblemShape, TrajectoryProblem, collision_row, node_times, obstacle_gaps, required_distances
@@ -429,6 +430,7 @@ def test_a_plan_no_search_finds_a_path_for_tries_the_straight_line() -> None:
     result = FSTO.plan(scenario)
     assert result.success and result.verification is not None and result.verification.passed, result.summary()
     assert (result.stage1.status, result.stage2.init) == ("no_path", "straight") and "from the straight line" in result.summary()
+    assert "stage 1: no_path" in describe(scenario, result) and " from the straight line" in describe(scenario, result)
     assert result.trajectory is not None and trajectory_clearance(scenario, result.trajectory, step=2e-3) >= 0.0
 
 
