@@ -706,15 +706,17 @@ class TrajectoryProblem:
             return self._solve_riccati(
                 scenario, settings, guess, obstacle_positions, distances, deadline, terminal_positions, terminal_distances
             )
-        # The slots hold the obstacles nearest to the warm start; the rest are checked afterwards.
         all_positions, all_distances, all_terminal, all_terminal_distances = (
             obstacle_positions, distances, terminal_positions, terminal_distances
         )  # fmt: skip
-        gaps = obstacle_gaps(scenario, guess.states, all_positions, all_distances, all_terminal, all_terminal_distances)
-        kept = np.zeros(every, dtype=bool)
-        kept[np.argsort(gaps, kind="stable")[:n_obs]] = True
-        obstacle_positions, distances = all_positions[kept], all_distances[:, kept]
-        terminal_positions, terminal_distances = all_terminal[kept], all_terminal_distances[:, kept]
+        kept = np.ones(every, dtype=bool)
+        if n_obs < every:
+            # The slots hold the obstacles nearest to the warm start; the rest are checked afterwards.
+            gaps = obstacle_gaps(scenario, guess.states, all_positions, all_distances, all_terminal, all_terminal_distances)
+            kept[:] = False
+            kept[np.argsort(gaps, kind="stable")[:n_obs]] = True
+            obstacle_positions, distances = all_positions[kept], all_distances[:, kept]
+            terminal_positions, terminal_distances = all_terminal[kept], all_terminal_distances[:, kept]
         required = np.zeros((max(vehicle.discs * n_obs, 1), ne + 1))
         required[: vehicle.discs * n_obs] = distances.reshape(-1, ne + 1)
         parameters = np.concatenate(
