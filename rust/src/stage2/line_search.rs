@@ -2,7 +2,7 @@
 //! corrections, and the fraction-to-boundary rule that keeps slacks and multipliers positive.
 
 use super::layout::{Evaluation, Residuals};
-use super::riccati::{Condensed, Linearization, Step};
+use super::riccati::{Condensed, Factorization, Linearization, Step};
 use super::{Iterate, Options};
 
 /// The largest step in (0, 1] that keeps every entry of `values + alpha * steps` at least
@@ -71,6 +71,7 @@ impl Filter {
 /// second-order corrections when the full step raises the infeasibility.
 pub(super) struct LineSearch<'a> {
     pub(super) linearization: &'a Linearization<'a>,
+    pub(super) factorization: &'a Factorization,
     pub(super) condensed: &'a Condensed,
     pub(super) residuals: &'a Residuals,
     pub(super) filter: &'a Filter,
@@ -114,7 +115,7 @@ impl LineSearch<'_> {
             let mut rhs = self.residuals.blend(alpha, &Residuals::of(&trial_eval, &trial));
             let mut previous = current.0;
             for _ in 0..options.second_order_corrections {
-                let correction = self.linearization.step(self.condensed, &rhs)?;
+                let correction = self.linearization.solve(self.factorization, self.condensed, &rhs)?;
                 let reach = fraction_to_boundary(&iterate.t, &correction.dt, tau);
                 let (trial, trial_eval) = self.advanced(&correction, reach);
                 let (verdict, theta) = test(&trial, &trial_eval, alpha);

@@ -1,6 +1,8 @@
-//! The Newton step: each stage's rows condensed into its Hessian, and the KKT system solved by a
-//! Riccati recursion over the elements, with the two terminal rows by two more sweeps and a 2 x 2
-//! system. An inertia correction (a multiple of the identity) makes the control blocks definite.
+//! The Newton step: each stage's rows condensed into its Hessian, the KKT matrix factorized by a
+//! Riccati recursion over the elements (with the two terminal rows' unit right-hand sides swept
+//! once), and each right-hand side of that matrix (the Newton step, its second-order
+//! corrections) solved by one backward and one forward sweep and a 2 x 2 system. An inertia
+//! correction (a multiple of the identity) makes the control blocks definite.
 
 use super::bicycle::Linearized;
 use super::layout::{Dependence, Evaluation, Layout, Residuals, GENERAL_SUPPORT};
@@ -32,16 +34,31 @@ pub(super) struct Condensed {
     pub(super) cost_gradients: Vec<Vec8>,
 }
 
-/// One stage of the Riccati factorization, k = 1 .. N-1.
-pub(super) struct Factor {
-    pub(super) a: Mat5,
-    pub(super) b: Mat53,
-    pub(super) gain: Mat35,
-    /// Feedforward for the main right-hand side and for each terminal row's unit gradient.
-    pub(super) feedforward: [Vec3; 3],
-    /// The value function at stage k + 1: its Hessian and its gradients for the three right-hand sides.
-    pub(super) next_hessian: Mat5,
-    pub(super) next_gradient: [Vec5; 3],
+/// One stage of the Riccati factorization, k = 1 .. N-1: what solving for any right-hand side needs.
+struct Factor {
+    a: Mat5,
+    b: Mat53,
+    gain: Mat35,
+    /// The Cholesky factor of the control block `R + B' P B`.
+    control: nalgebra::Cholesky<f64, nalgebra::Const<NU>>,
+    s_bar: Mat35,
+    /// The value function's Hessian at stage k + 1 and its gradients for each terminal row's unit
+    /// gradient there, with the feedforward those give at stage k.
+    next_hessian: Mat5,
+    next_units: [Vec5; 2],
+    unit_feedforward: [Vec3; 2],
+}
+
+/// The KKT matrix of one iterate, barrier and inertia correction factorized: the Riccati factors
+/// and the steps the two terminal rows' unit right-hand sides give, which every right-hand side
+/// of this matrix (the Newton step, its second-order corrections) reuses.
+pub(super) struct Factorization {
+    factors: Vec<Factor>,
+    /// The state steps of each terminal row's unit right-hand side, and their controls.
+    unit_dx: [Vec<Vec5>; 2],
+    unit_du: [Vec<Vec3>; 2],
+    /// How the terminal rows' values at N move with their multipliers: the 2 x 2 system's matrix.
+    terminal: nalgebra::LU<f64, nalgebra::U2, nalgebra::U2>,
 }
 
 /// The Newton step and what the line search and the error need from it.
@@ -79,16 +96,16 @@ pub(super) struct Linearization<'a> {
 }
 
 impl Linearization<'_> {
-    /// The Newton step for `residuals` with IPOPT's inertia correction: none if the recursion's
-    /// control blocks are definite, else from a share of the `last` correction up (or the first
-    /// one), a multiple more each time, until they are, or `None` past the largest. Keeps the
-    /// correction it needed in `self.damping` and, if any, in `last`.
-    pub(super) fn corrected_step(&mut self, condensed: &Condensed, residuals: &Residuals, last: &mut f64) -> Option<Step> {
+    /// Factorizes the KKT matrix with IPOPT's inertia correction: none if the recursion's control
+    /// blocks are definite, else from a share of the `last` correction up (or the first one), a
+    /// multiple more each time, until they are, or `None` past the largest. Keeps the correction
+    /// it needed in `self.damping` and, if any, in `last`.
+    pub(super) fn corrected_factorization(&mut self, condensed: &Condensed, last: &mut f64) -> Option<Factorization> {
         let options = self.options;
         self.damping = 0.0;
-        let step = loop {
-            match self.step(condensed, residuals) {
-                Some(step) => break Some(step),
+        let factorization = loop {
+            match self.factorize(condensed) {
+                Some(factorization) => break Some(factorization),
                 None if self.damping < options.damping_max => {
                     self.damping = if self.damping > 0.0 {
                         self.damping * options.damping_increase
@@ -104,7 +121,7 @@ impl Linearization<'_> {
         if self.damping > 0.0 {
             *last = self.damping;
         }
-        step
+        factorization
     }
 
     /// Condenses the rows' barrier terms and the curvature into each stage's Hessian: the same
@@ -166,86 +183,105 @@ impl Linearization<'_> {
         Condensed { hessians, cost_gradients }
     }
 
-    /// Solves the Newton system for `residuals` by a Riccati recursion over the condensed stages,
-    /// with the inertia correction `self.damping`; `None` when a control block is not positive definite.
-    pub(super) fn step(&self, condensed: &Condensed, residuals: &Residuals) -> Option<Step> {
-        let (problem, layout, iterate, eval, mu) = (self.problem, self.layout, self.iterate, self.eval, self.mu);
-        let n = problem.elements;
-        let cost_gradients = &condensed.cost_gradients;
-        // Stage k's damped Hessian and its gradient with the rows' pull.
-        let stage = |k: usize| -> (Mat8, Vec8) {
-            let mut q = cost_gradients[k];
-            for r in layout.stage(k) {
-                let (t, lambda) = (iterate.t[r], iterate.lambda[r]);
-                layout.rows[r].add_to(&eval.rows.gradient, -(mu - lambda * residuals.gaps[r]) / t, &mut q);
-            }
-            (condensed.hessians[k] + Mat8::identity() * self.damping, q)
-        };
-        let (last_hessian, mut last_gradient) = stage(n);
-        for i in 0..2 {
-            last_gradient[3 + i] += self.options.terminal_curvature * residuals.terminal[i];
-        }
-        let unit = |i: usize| Vec5::ith(3 + i, 1.0);
-        let mut value_hessian: Mat5 = last_hessian.fixed_view::<NX, NX>(0, 0).into();
-        let mut value_gradient = [last_gradient.fixed_rows::<NX>(0).into_owned(), unit(0), unit(1)];
+    /// The Riccati recursion over the condensed stages with the inertia correction `self.damping`,
+    /// and the steps of the terminal rows' unit right-hand sides; `None` when a control block is
+    /// not positive definite or the terminal rows do not move with their multipliers.
+    fn factorize(&self, condensed: &Condensed) -> Option<Factorization> {
+        let n = self.problem.elements;
+        let damped = |k: usize| condensed.hessians[k] + Mat8::identity() * self.damping;
+        let mut value_hessian: Mat5 = damped(n).fixed_view::<NX, NX>(0, 0).into();
+        let mut value_units = [Vec5::ith(3, 1.0), Vec5::ith(4, 1.0)];
         let mut factors: Vec<Factor> = Vec::with_capacity(n);
         for k in (1..n).rev() {
             let (a, b) = self.dynamics.jacobians(k);
-            let (w, q_k) = stage(k);
+            let w = damped(k);
             let q: Mat5 = w.fixed_view::<NX, NX>(0, 0).into();
             let s: Mat35 = w.fixed_view::<NU, NX>(NX, 0).into();
             let r: Mat3 = w.fixed_view::<NU, NU>(NX, NX).into();
             let pb = value_hessian * b;
             let r_bar = r + b.transpose() * pb;
             let s_bar = s + pb.transpose() * a;
-            let chol = r_bar.cholesky()?;
-            let gain = -chol.solve(&s_bar);
-            let mut feedforward = [Vec3::zeros(); 3];
-            let mut gradient = [Vec5::zeros(); 3];
-            for i in 0..3 {
-                // X_k+1 = f + A dx + B du - defect: the defect enters the main right-hand side only.
-                let (shifted, r_vec, q_vec) = if i == 0 {
-                    (
-                        value_gradient[0] - value_hessian * residuals.defects[k],
-                        q_k.fixed_rows::<NU>(NX).into_owned(),
-                        q_k.fixed_rows::<NX>(0).into_owned(),
-                    )
-                } else {
-                    (value_gradient[i], Vec3::zeros(), Vec5::zeros())
-                };
-                feedforward[i] = -chol.solve(&(r_vec + b.transpose() * shifted));
-                gradient[i] = q_vec + a.transpose() * shifted + s_bar.transpose() * feedforward[i];
-            }
+            let control = r_bar.cholesky()?;
+            let gain = -control.solve(&s_bar);
+            let unit_feedforward = value_units.map(|unit| -control.solve(&(b.transpose() * unit)));
+            let units = [0, 1].map(|i| a.transpose() * value_units[i] + s_bar.transpose() * unit_feedforward[i]);
             let hessian = q + a.transpose() * value_hessian * a + s_bar.transpose() * gain;
-            factors.push(Factor { a, b, gain, feedforward, next_hessian: value_hessian, next_gradient: value_gradient });
+            factors.push(Factor { a, b, gain, control, s_bar, next_hessian: value_hessian, next_units: value_units, unit_feedforward });
             value_hessian = (hessian + hessian.transpose()) * 0.5;
-            value_gradient = gradient;
+            value_units = units;
         }
         factors.reverse();
-        let forward = |weights: [f64; 3]| -> (Vec<Vec5>, Vec<Vec3>) {
+        let sweep = |i: usize| {
             let mut dx = vec![Vec5::zeros(); n + 1];
             let mut du = vec![Vec3::zeros(); n];
             for k in 1..n {
                 let f = &factors[k - 1];
-                let feedforward = f.feedforward[0] * weights[0] + f.feedforward[1] * weights[1] + f.feedforward[2] * weights[2];
-                du[k] = f.gain * dx[k] + feedforward;
-                dx[k + 1] = f.a * dx[k] + f.b * du[k] - residuals.defects[k] * weights[0];
+                du[k] = f.gain * dx[k] + f.unit_feedforward[i];
+                dx[k + 1] = f.a * dx[k] + f.b * du[k];
             }
             (dx, du)
         };
-        // The step is linear in the terminal rows' multipliers eta: two more sweeps and a 2 x 2
-        // system give the eta whose step satisfies their linearization.
-        let (dx0, _) = forward([1.0, 0.0, 0.0]);
-        let (dx1, _) = forward([0.0, 1.0, 0.0]);
-        let (dx2, _) = forward([0.0, 0.0, 1.0]);
-        let m = nalgebra::Matrix2::new(dx1[n][3], dx2[n][3], dx1[n][4], dx2[n][4]);
-        let rhs = nalgebra::Vector2::new(-residuals.terminal[0] - dx0[n][3], -residuals.terminal[1] - dx0[n][4]);
-        let eta = m.lu().solve(&rhs)?;
-        let (dx, du) = forward([1.0, eta[0], eta[1]]);
+        let ((dx1, du1), (dx2, du2)) = (sweep(0), sweep(1));
+        let terminal = nalgebra::Matrix2::new(dx1[n][3], dx2[n][3], dx1[n][4], dx2[n][4]).lu();
+        if !terminal.is_invertible() {
+            return None;
+        }
+        Some(Factorization { factors, unit_dx: [dx1, dx2], unit_du: [du1, du2], terminal })
+    }
+
+    /// Solves the factorized Newton system for `residuals`: one backward and one forward sweep for
+    /// the main right-hand side, and the terminal rows' multipliers eta from the 2 x 2 system
+    /// their linearization gives, the step being linear in them.
+    pub(super) fn solve(&self, factorization: &Factorization, condensed: &Condensed, residuals: &Residuals) -> Option<Step> {
+        let (problem, layout, iterate, eval, mu) = (self.problem, self.layout, self.iterate, self.eval, self.mu);
+        let n = problem.elements;
+        let cost_gradients = &condensed.cost_gradients;
+        // Stage k's gradient with the rows' pull.
+        let gradient = |k: usize| -> Vec8 {
+            let mut q = cost_gradients[k];
+            for r in layout.stage(k) {
+                let (t, lambda) = (iterate.t[r], iterate.lambda[r]);
+                layout.rows[r].add_to(&eval.rows.gradient, -(mu - lambda * residuals.gaps[r]) / t, &mut q);
+            }
+            q
+        };
+        let mut last_gradient = gradient(n);
+        for i in 0..2 {
+            last_gradient[3 + i] += self.options.terminal_curvature * residuals.terminal[i];
+        }
+        let mut value_gradient: Vec5 = last_gradient.fixed_rows::<NX>(0).into_owned();
+        let mut feedforward = vec![Vec3::zeros(); n];
+        let mut next_gradient = vec![Vec5::zeros(); n];
+        for k in (1..n).rev() {
+            let f = &factorization.factors[k - 1];
+            let q_k = gradient(k);
+            // X_k+1 = f + A dx + B du - defect.
+            let shifted = value_gradient - f.next_hessian * residuals.defects[k];
+            feedforward[k] = -f.control.solve(&(q_k.fixed_rows::<NU>(NX) + f.b.transpose() * shifted));
+            next_gradient[k] = value_gradient;
+            value_gradient = q_k.fixed_rows::<NX>(0) + f.a.transpose() * shifted + f.s_bar.transpose() * feedforward[k];
+        }
+        let mut dx = vec![Vec5::zeros(); n + 1];
+        let mut du = vec![Vec3::zeros(); n];
+        for k in 1..n {
+            let f = &factorization.factors[k - 1];
+            du[k] = f.gain * dx[k] + feedforward[k];
+            dx[k + 1] = f.a * dx[k] + f.b * du[k] - residuals.defects[k];
+        }
+        let rhs = nalgebra::Vector2::new(-residuals.terminal[0] - dx[n][3], -residuals.terminal[1] - dx[n][4]);
+        let eta = factorization.terminal.solve(&rhs)?;
+        let [dx1, dx2] = &factorization.unit_dx;
+        let [du1, du2] = &factorization.unit_du;
+        for k in 1..=n {
+            dx[k] += dx1[k] * eta[0] + dx2[k] * eta[1];
+            if k < n {
+                du[k] += du1[k] * eta[0] + du2[k] * eta[1];
+            }
+        }
         let mut nu = vec![Vec5::zeros(); n];
         for k in 1..n {
-            let f = &factors[k - 1];
-            nu[k] = f.next_hessian * dx[k + 1] + f.next_gradient[0] + f.next_gradient[1] * eta[0] + f.next_gradient[2] * eta[1];
+            let f = &factorization.factors[k - 1];
+            nu[k] = f.next_hessian * dx[k + 1] + next_gradient[k] + f.next_units[0] * eta[0] + f.next_units[1] * eta[1];
         }
         let mut slope = 0.0;
         let mut dt = vec![0.0; layout.rows.len()];

@@ -89,8 +89,15 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], options: &Opti
             damping: 0.0,
         };
         let condensed = linearization.condense();
-        let Some(step) = linearization.corrected_step(&condensed, &residuals, &mut last_damping) else { break Status::Stalled };
-        let search = LineSearch { linearization: &linearization, condensed: &condensed, residuals: &residuals, filter: &filter };
+        let Some(factorization) = linearization.corrected_factorization(&condensed, &mut last_damping) else { break Status::Stalled };
+        let Some(step) = linearization.solve(&factorization, &condensed, &residuals) else { break Status::Stalled };
+        let search = LineSearch {
+            linearization: &linearization,
+            factorization: &factorization,
+            condensed: &condensed,
+            residuals: &residuals,
+            filter: &filter,
+        };
         let Some((mut trial, trial_eval, step, alpha, kind)) = search.run(step) else { break Status::Stalled };
         if kind == Acceptance::Infeasibility {
             filter.augment((eval.infeasibility(&iterate), eval.barrier(&iterate, mu)), options);
