@@ -299,3 +299,74 @@ impl Linearization<'_> {
         Some(Step { dx, du, nu, eta: [eta[0], eta[1]], dt, dlambda, slope })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stage2::problem::tests::problem;
+    use crate::stage2::start::Start;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// Every right-hand side solved from one factorization (the Newton step, and a
+        /// second-order correction's blend with other residuals) meets the linearized dynamics
+        /// and terminal rows it stands for, and moves each row's slack by its linearization.
+        #[test]
+        fn each_right_hand_side_meets_its_linearization(
+            gx in 4.0..25.0f64, gy in -6.0..6.0f64, wiggle in -0.3..0.3f64, blend in 0.0..1.0f64,
+            parked in proptest::collection::vec((2.0..30.0f64, -8.0..8.0f64), 0..3),
+        ) {
+            let problem = problem((gx, gy), &parked, 2.5);
+            let n = problem.elements;
+            let layout = Layout::new(&problem);
+            let states: Vec<f64> = (0..=n)
+                .flat_map(|k| {
+                    let s = k as f64 / n as f64;
+                    [s * gx, s * gy + wiggle * (7.0 * s).sin(), wiggle, 0.5, 0.1 * wiggle]
+                })
+                .collect();
+            let options = Options::default();
+            let start = Start::new(&problem, &layout, &states, &vec![0.05; 2 * n], &options, None);
+            let dynamics = problem.linearize(&start.iterate);
+            let mut linearization = Linearization {
+                problem: &problem,
+                layout: &layout,
+                options: &options,
+                iterate: &start.iterate,
+                eval: &start.eval,
+                dynamics: &dynamics,
+                nu: &start.nu,
+                mu: start.mu,
+                damping: 0.0,
+            };
+            let condensed = linearization.condense();
+            let factorization = linearization.corrected_factorization(&condensed, &mut 0.0).unwrap();
+            let residuals = Residuals::of(&start.eval, &start.iterate);
+            let other = Residuals {
+                defects: residuals.defects.iter().map(|d| d * 0.5).collect(),
+                terminal: [0.1, -0.2],
+                gaps: residuals.gaps.iter().map(|g| g + 0.01).collect(),
+            };
+            for rhs in [residuals.clone(), residuals.blend(blend, &other)] {
+                let step = linearization.solve(&factorization, &condensed, &rhs).unwrap();
+                for k in 1..n {
+                    let (a, b) = dynamics.jacobians(k);
+                    let miss = step.dx[k + 1] - (a * step.dx[k] + b * step.du[k] - rhs.defects[k]);
+                    prop_assert!(miss.amax() <= 1e-8 * (1.0 + step.dx[k + 1].amax()), "stage {k}: {}", miss.amax());
+                }
+                for i in 0..2 {
+                    let miss = step.dx[n][3 + i] + rhs.terminal[i];
+                    prop_assert!(miss.abs() <= 1e-8, "terminal row {i}: {miss}");
+                }
+                for k in 1..=n {
+                    let z = stacked(&step.dx[k], (k < n).then(|| &step.du[k]));
+                    for r in layout.stage(k) {
+                        let change = layout.rows[r].dot(&start.eval.rows.gradient, &z) + rhs.gaps[r];
+                        prop_assert!((step.dt[r] - change).abs() <= 1e-12 * (1.0 + change.abs()));
+                    }
+                }
+            }
+        }
+    }
+}
