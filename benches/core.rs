@@ -147,6 +147,7 @@ fn stage2(c: &mut Criterion) {
             obstacles: count,
             positions,
             distances,
+            node_rows: None,
             terminal_positions: Vec::new(),
             terminal_distances: Vec::new(),
             polygons: Vec::new(),

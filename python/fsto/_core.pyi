@@ -283,6 +283,7 @@ class Stage2Problem:
         polygon_vertices: npt.ArrayLike | None = None,
         polygon_counts: list[int] = ...,
         polygon_distances: npt.ArrayLike | None = None,
+        node_rows: npt.NDArray[np.bool_] | None = None,
     ) -> Stage2Problem: ...
     @property
     def elements(self) -> int: ...

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use numpy::ndarray::Array2;
-use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLikeDyn};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLikeDyn, PyReadonlyArrayDyn};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -135,8 +135,9 @@ pub struct PyStage2Options {
 /// (nodes, obstacles, 2) with the distances each disc keeps (nodes, discs, obstacles), the same at
 /// the terminal-safety samples, the regularization weight and the elastic slack's price (None:
 /// hard rows), and the static convex polygons (their vertices one polygon after another with
-/// `polygon_counts` each) with the distance each disc keeps from them (nodes, discs). Solve it
-/// with :meth:`solve`, as often as needed.
+/// `polygon_counts` each) with the distance each disc keeps from them (nodes, discs), and which
+/// node clearances have rows (`node_rows`, bool like `distances`; None for all). Solve it with
+/// :meth:`solve`, as often as needed.
 #[pyclass(name = "Stage2Problem", module = "fsto._core", frozen)]
 pub struct PyStage2Problem {
     inner: Problem,
@@ -146,7 +147,7 @@ pub struct PyStage2Problem {
 impl PyStage2Problem {
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (*, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, polygon_vertices = None, polygon_counts = Vec::new(), polygon_distances = None))]
+    #[pyo3(signature = (*, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, polygon_vertices = None, polygon_counts = Vec::new(), polygon_distances = None, node_rows = None))]
     fn new(
         py: Python<'_>,
         step: f64,
@@ -172,6 +173,7 @@ impl PyStage2Problem {
         polygon_vertices: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
         polygon_counts: Vec<usize>,
         polygon_distances: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
+        node_rows: Option<PyReadonlyArrayDyn<'_, bool>>,
     ) -> PyResult<Self> {
         let vertices = match &polygon_vertices {
             Some(array) => owned(py, "polygon_vertices", array, 2)?.0,
@@ -192,7 +194,14 @@ impl PyStage2Problem {
             None => Vec::new(),
         };
         let (positions, position_shape) = owned(py, "positions", &positions, 3)?;
-        let (distances, _) = owned(py, "distances", &distances, 3)?;
+        let (distances, distance_shape) = owned(py, "distances", &distances, 3)?;
+        let node_rows = match &node_rows {
+            Some(array) if array.as_array().shape() != distance_shape.as_slice() => {
+                return Err(core_error(py, Error::invalid("node_rows", format!("must have the shape of distances, {distance_shape:?}"))));
+            }
+            Some(array) => Some(array.as_array().iter().copied().collect()),
+            None => None,
+        };
         let (terminal_positions, _) = owned(py, "terminal_positions", &terminal_positions, 3)?;
         let (terminal_distances, _) = owned(py, "terminal_distances", &terminal_distances, 3)?;
         let scheme = match scheme {
@@ -217,6 +226,7 @@ impl PyStage2Problem {
             obstacles: position_shape[1],
             positions,
             distances,
+            node_rows,
             terminal_positions,
             terminal_distances,
             polygons,

@@ -100,9 +100,11 @@ impl Layout {
         Layout { start, general_start, rows }
     }
 
-    /// What a solve's duals must match to start another: elements, obstacles, discs and rows.
-    pub(super) fn shape(&self, problem: &Problem) -> [usize; 4] {
-        [problem.elements, problem.obstacles, problem.discs(), self.rows.len()]
+    /// What a solve's duals must match to start another: elements, obstacles, discs and rows;
+    /// `None`, matching nothing, where [`Problem::node_rows`] screens pairs out, since the rows
+    /// kept differ from solve to solve.
+    pub(super) fn shape(&self, problem: &Problem) -> Option<[usize; 4]> {
+        problem.node_rows.is_none().then(|| [problem.elements, problem.obstacles, problem.discs(), self.rows.len()])
     }
 
     pub(super) fn general(&self, k: usize) -> std::ops::Range<usize> {

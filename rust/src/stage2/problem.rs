@@ -39,6 +39,10 @@ pub struct Problem {
     pub positions: Vec<f64>,
     /// Distance each disc centre keeps from each obstacle centre, (elements + 1, discs, obstacles).
     pub distances: Vec<f64>,
+    /// Which node clearances have rows, (elements + 1, discs, obstacles) like `distances`; `None`
+    /// for all of them. A caller screens out the disc-obstacle pairs too far from the vehicle at
+    /// a node to matter there, and checks the solution against them.
+    pub node_rows: Option<Vec<bool>>,
     /// Terminal-safety samples that X_N keeps clear: (samples, obstacles, 2) and (samples, discs, obstacles).
     pub terminal_positions: Vec<f64>,
     pub terminal_distances: Vec<f64>,
@@ -83,6 +87,9 @@ impl Problem {
                 "positions",
                 format!("positions and distances must have shapes ({nodes}, {obstacles}, 2) and ({nodes}, {discs}, {obstacles})"),
             ));
+        }
+        if self.node_rows.as_ref().is_some_and(|rows| rows.len() != nodes * discs * obstacles) {
+            return Err(Error::invalid("node_rows", format!("must have shape ({nodes}, {discs}, {obstacles}) like distances")));
         }
         if self.terminal_positions.len() != self.samples() * obstacles * 2
             || self.terminal_distances.len() != self.samples() * discs * obstacles
@@ -150,8 +157,15 @@ impl Problem {
         let last = k == self.elements;
         let slacked = self.slacked(k);
         let per_sample = self.discs() * self.obstacles;
-        let nodes = if k >= FIRST_FREE_POSE || slacked { per_sample } else { 0 };
+        let nodes = if k >= FIRST_FREE_POSE || slacked { self.node_pairs(k).count() } else { 0 };
         (nodes, if last { self.samples() * per_sample } else { 0 }, slacked)
+    }
+
+    /// The disc-obstacle pairs `j * obstacles + i` that have rows at node k ([`Problem::node_rows`]).
+    fn node_pairs(&self, k: usize) -> impl Iterator<Item = usize> + '_ {
+        let per_sample = self.discs() * self.obstacles;
+        let kept = self.node_rows.as_ref().map(|rows| &rows[k * per_sample..(k + 1) * per_sample]);
+        (0..per_sample).filter(move |&n| kept.is_none_or(|kept| kept[n]))
     }
 
     /// How many rows stage k keeps against the polygons: one per disc and polygon where it keeps
@@ -175,7 +189,7 @@ impl Problem {
     pub(super) fn clearances(&self, k: usize) -> impl Iterator<Item = (f64, [f64; 2], f64, bool)> + '_ {
         let (discs, obstacles) = (self.discs(), self.obstacles);
         let (nodes, samples, slacked) = self.clearance_tally(k);
-        let node = (0..nodes).map(move |n| {
+        let node = self.node_pairs(k).take(nodes).map(move |n| {
             let (j, i) = (n / obstacles, n % obstacles);
             let at = 2 * (k * obstacles + i);
             (self.disc_offsets[j], [self.positions[at], self.positions[at + 1]], self.distances[(k * discs + j) * obstacles + i], slacked)
@@ -259,20 +273,19 @@ impl Problem {
         inverse_root: &[f64],
     ) -> SMatrix<f64, 3, 3> {
         let (sin, cos) = (pose.sin, pose.cos);
-        let (nodes, samples, _) = self.clearance_tally(k);
-        let (obstacle_rows, count) = (nodes + samples, self.clearance_count(k));
+        let count = self.clearance_count(k);
         // A clearance's Hessian is (J'J - g g') / root, less offset (dx cos + dy sin) / root in
         // theta, where (dx, dy) = root (g_x, g_y) and the gap's Jacobian J over x, y, theta is
         // [1 0 -o sin; 0 1 o cos]: J'J depends on the row only through its offset o, so the
         // rows' weights are summed against 1, o and o^2 and J'J is formed once.
         let (mut plain, mut first, mut second) = (0.0, 0.0, 0.0);
         let mut outer = [0.0; 6];
-        // The obstacle rows come disc by disc, `obstacles` at a time, then the polygon rows disc by
+        // The obstacle rows come first ([`Problem::clearances`]), then the polygon rows disc by
         // disc, `polygons` at a time. A polygon row is a clearance from its nearest vertex, or one
         // whose `inverse_root` is 0: a distance along an edge's normal, curved only through the
         // disc's turn ([`polygon_clearance`]).
-        let obstacle_offsets = (0..obstacle_rows).map(|r| self.disc_offsets[(r / self.obstacles.max(1)) % self.discs()]);
-        let polygon_offsets = (0..count - obstacle_rows).map(|r| self.disc_offsets[r / self.polygons.len().max(1)]);
+        let obstacle_offsets = self.clearances(k).map(|(offset, ..)| offset);
+        let polygon_offsets = (0..self.polygon_count(k)).map(|r| self.disc_offsets[r / self.polygons.len().max(1)]);
         for (r, offset) in obstacle_offsets.chain(polygon_offsets).enumerate() {
             let g = &gradient[r];
             let c = lambda[r] * inverse_root[r];
@@ -414,6 +427,7 @@ pub(super) mod tests {
             obstacles: parked.len(),
             positions,
             distances: vec![reach; nodes * parked.len()],
+            node_rows: None,
             terminal_positions: Vec::new(),
             terminal_distances: Vec::new(),
             polygons: Vec::new(),
@@ -425,19 +439,34 @@ pub(super) mod tests {
 
     proptest! {
         /// The stage curvature sums the clearance Hessians in closed form; written out row by row
-        /// they agree, and they are the derivative of the clearance's gradient.
+        /// they agree, and they are the derivative of the clearance's gradient. With
+        /// `node_rows`, a stage has rows for its kept disc-obstacle pairs alone, in their order.
         #[test]
         fn row_curvature_sums_the_clearance_hessians(
             x in -5.0..5.0f64, y in -5.0..5.0f64, theta in -3.2..3.2f64,
             parked in proptest::collection::vec((-9.0..9.0f64, -9.0..9.0f64), 1..4),
             weights in proptest::collection::vec(0.0..10.0f64, 8),
+            kept in proptest::option::of(proptest::collection::vec(any::<bool>(), 41 * 2 * 3)),
         ) {
             let single = problem((20.0, 0.0), &parked, 2.5);
-            let problem = Problem { disc_offsets: vec![-0.7, 2.1], distances: [single.distances.clone(), single.distances.clone()].concat(), ..single };
+            let pairs = 2 * parked.len();
+            let node_rows = kept.map(|kept| kept[..41 * pairs].to_vec());
+            let problem = Problem {
+                disc_offsets: vec![-0.7, 2.1],
+                distances: (0..41).flat_map(|k| [&single.distances[k * parked.len()..(k + 1) * parked.len()]; 2].concat()).collect(),
+                node_rows,
+                ..single
+            };
             let (k, state) = (5, Vec5::new(x, y, theta, 0.5, 0.1));
             let pose = Pose::of(&state);
             for stage in [1, k, problem.elements] {
                 prop_assert_eq!(problem.clearance_count(stage), problem.clearances(stage).count());
+            }
+            if let Some(node_rows) = &problem.node_rows {
+                let stage = &node_rows[k * pairs..(k + 1) * pairs];
+                let offsets: Vec<f64> = problem.clearances(k).map(|(offset, ..)| offset).collect();
+                let expected: Vec<f64> = (0..pairs).filter(|&n| stage[n]).map(|n| problem.disc_offsets[n / parked.len()]).collect();
+                prop_assert_eq!(offsets, expected);
             }
             let rows = problem.clearance_count(k);
             let lambda: Vec<f64> = weights.iter().cycle().take(rows + 4).copied().collect();

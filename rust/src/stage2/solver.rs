@@ -253,6 +253,26 @@ mod tests {
     }
 
     #[test]
+    fn rows_left_out_for_far_pairs_leave_the_solution_and_give_no_warm_start() {
+        // The obstacle at (8, 0.3) is on the way; the one at (30, -9) is never near it.
+        let full = problem((16.0, 0.0), &[(8.0, 0.3), (30.0, -9.0)], 3.0);
+        let nodes = full.elements + 1;
+        let screened = Problem { node_rows: Some((0..nodes).flat_map(|_| [true, false]).collect()), ..full.clone() };
+        let (a, b) = (solve_from_guess(&full), solve_from_guess(&screened));
+        assert!((a.cost - b.cost).abs() <= 1e-4 * (1.0 + a.cost), "cost {} against {}", a.cost, b.cost);
+        let apart = a.states.iter().zip(&b.states).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(apart < 1e-2, "states {apart} apart");
+        assert!(a.duals.shape.is_some() && b.duals.shape.is_none());
+        // The screened solve's duals start no solve: it runs as from the guess alone.
+        let (states, controls) = guess(&screened);
+        let cold = solve(&screened, &states, &controls, &settings(), None).unwrap();
+        let warm = solve(&screened, &states, &controls, &settings(), Some(WarmStart { duals: &b.duals, shift: 0 })).unwrap();
+        assert_eq!((cold.iterations, cold.cost), (warm.iterations, warm.cost));
+        let wrong = Problem { node_rows: Some(vec![true; 3]), ..full };
+        assert!(solve(&wrong, &states, &controls, &settings(), None).is_err());
+    }
+
+    #[test]
     fn short_steps_in_a_row_stall_the_solve_at_any_barrier() {
         // Every step is shorter than 1.1: three in a row end the solve, at the first barrier.
         let problem = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);

@@ -9,10 +9,10 @@ use super::{Iterate, Options, Vec3, Vec5, NX};
 /// The solver's own variables at a solution besides the states and controls: each element's
 /// elastic slack, each row's multiplier, the multipliers of the dynamics and of the terminal
 /// rows, and the barrier parameter. A later solve of the same shape, shifted in time,
-/// starts from them ([`WarmStart`]).
+/// starts from them ([`WarmStart`]); a solve that screens pairs out ([`Problem::node_rows`]) starts none.
 #[derive(Clone, Debug)]
 pub struct Duals {
-    pub(super) shape: [usize; 4],
+    pub(super) shape: Option<[usize; 4]>,
     pub(super) slacks: Vec<f64>,
     pub(super) lambda: Vec<f64>,
     pub(super) nu: Vec<Vec5>,
@@ -86,7 +86,7 @@ impl Start {
         warm: Option<WarmStart<'_>>,
     ) -> Self {
         let n = problem.elements;
-        let warm = warm.filter(|warm| warm.duals.shape == layout.shape(problem));
+        let warm = warm.filter(|warm| warm.duals.shape.is_some() && warm.duals.shape == layout.shape(problem));
         // A warm start comes from a solution whose bounds hold to rounding: it stays where it is.
         let inside = if warm.is_some() { options.warm_bound_push } else { options.bound_push };
         let push = |value: f64, bound: f64| value.clamp(-inside * bound, inside * bound);
