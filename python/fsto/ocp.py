@@ -118,15 +118,17 @@ class OcpSettings:
       with up to ``fallback_iterations`` (>= 1, default 1000) iterations, while none converged:
       IPOPT's adaptive barrier crosses the slow valleys the others stall in.
     - ``screen_from`` (obstacles, >= 1, or None for never; default 20) and ``screen_margin`` (m,
-      > 0, default 5): with that many obstacles the Riccati solver keeps the rows of only those
-      that come within ``screen_margin`` of what their rows require of the warm start at some
-      node. An obstacle whose rows the solution then breaks or comes within half the margin of
-      rejoins, and the solve resumes from the solution, up to ``SCREEN_ROUNDS`` times, then runs
-      with every obstacle; a resumed solve that ends inside a static piece whose rows it has runs
-      once more from the warm start. A solution is one of the whole problem; the verifier checks
-      every obstacle anyway. With more than ``CASADI_OBSTACLE_SLOTS`` (32) obstacles the fallbacks
-      hold rows for that many, the nearest to the warm start (one solver per count, not per
-      scene), and a solution that breaks a left-out obstacle's rows has not converged.
+      > 0, default 5): with that many obstacles the Riccati solver keeps, at each node, the rows
+      of only the disc-obstacle pairs that come within twice ``screen_margin`` of what their rows
+      require of the warm start's discs at the nodes within ``SCREEN_WINDOW_S`` (5 s) of it. A
+      pair whose row the solution then breaks or comes within half the margin of joins, and the
+      solve resumes (from the solution if it breaks none of the joining rows, else from the warm
+      start), up to ``SCREEN_ROUNDS`` times, then runs with every row; a resumed solve that ends
+      inside a static piece whose rows it has runs once more from the warm start. A solution is
+      one of the whole problem; the verifier checks every obstacle anyway. With more than
+      ``CASADI_OBSTACLE_SLOTS`` (32) obstacles the fallbacks hold rows for that many, the nearest
+      to the warm start (one solver per count, not per scene), and a solution that breaks a
+      left-out obstacle's rows has not converged.
 
     Size:
 
@@ -819,10 +821,14 @@ class TrajectoryProblem:
         n_obs = len(scenario.obstacles)
         # A warm start's duals are those of every obstacle's rows: such a solve keeps them all.
         screened = settings.screen_from is not None and n_obs >= settings.screen_from and guess.duals is None
-        kept = np.ones(n_obs, dtype=bool)
+        # Which disc-obstacle pairs have rows at which node (nodes, discs, obstacles), and which
+        # obstacles keep their terminal-safety rows.
+        rows = np.ones((self.shape.elements + 1, scenario.vehicle.discs, n_obs), dtype=bool)
+        terminal_kept = np.ones(n_obs, dtype=bool)
         if screened:
-            gaps = obstacle_gaps(scenario, guess.states, positions, distances, terminal_positions, terminal_distances)
-            kept = gaps < settings.screen_margin
+            window = math.ceil(SCREEN_WINDOW_S * self.shape.elements / scenario.horizon)
+            rows = node_gaps(scenario, guess.states, positions, distances, window) < SCREEN_PAIR_FACTOR * settings.screen_margin
+            terminal_kept = terminal_gaps(scenario, guess.states, terminal_positions, terminal_distances) < settings.screen_margin
         # Static pieces are always screened: most of a warehouse is far from any one plan.
         walls = polygon_distances(scenario, node_times(scenario, self.shape.elements), settings)
         kept_pieces = near_polygons(scenario, guess.states, walls, settings.screen_margin)
@@ -830,11 +836,13 @@ class TrajectoryProblem:
         iterations, elapsed = 0, 0.0
 
         def solve_from(states: FloatArray, controls: FloatArray) -> OcpSolution:
-            """One solve with the obstacles and pieces kept so far, counted in the totals."""
+            """One solve with the rows and pieces kept so far, counted in the totals."""
             nonlocal iterations, elapsed
+            kept = rows.any(axis=(0, 1)) | terminal_kept
+            node_rows = None if rows.all() and terminal_kept.all() else np.ascontiguousarray(rows[:, :, kept])
             solution = self._riccati_once(
                 scenario, settings, states, controls, guess.duals, positions[kept], distances[:, kept], deadline,
-                terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls,
+                terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls, node_rows,
             )  # fmt: skip
             iterations += solution.iterations
             elapsed += solution.time_s
@@ -842,26 +850,32 @@ class TrajectoryProblem:
 
         for round_ in range(SCREEN_ROUNDS + 1 if screened or scenario.static else 1):
             if round_ == SCREEN_ROUNDS:
-                kept[:] = True
+                rows[:] = True
+                terminal_kept[:] = True
             resumed = states is not guess.states
             solution = solve_from(states, controls)
-            # Obstacles and pieces left out whose rows the solution breaks or nearly reaches join
-            # the next solve.
+            # Rows and pieces left out that the solution breaks or nearly reaches join the next solve.
             margin = settings.screen_margin / 2
-            near = (
-                kept
-                if kept.all()
-                else obstacle_gaps(scenario, solution.states, positions, distances, terminal_positions, terminal_distances) < margin
-            )
+            joining, broken = False, False
+            if not (rows.all() and terminal_kept.all()):
+                gaps = node_gaps(scenario, solution.states, positions, distances)
+                terminal = terminal_gaps(scenario, solution.states, terminal_positions, terminal_distances)
+                joins, terminal_joins = (gaps < margin) & ~rows, (terminal < margin) & ~terminal_kept
+                joining = bool(joins.any() or terminal_joins.any())
+                # A plan through a joining obstacle is a poor start: the rows' penalty can keep it there.
+                broken = bool((gaps[joins] < 0.0).any() or (terminal[terminal_joins] < 0.0).any())
+                rows |= joins
+                terminal_kept |= terminal_joins
             near_pieces = near_polygons(scenario, solution.states, walls, margin)
-            joining = (near & ~kept).any() or (near_pieces & ~kept_pieces).any()
+            joining = joining or bool((near_pieces & ~kept_pieces).any())
             if not joining or (deadline is not None and time.perf_counter() >= deadline):
                 break
-            kept |= near
             kept_pieces |= near_pieces
-            # A converged solution is near the next one; from one that is not, the guess is better.
-            if solution.converged:
+            # A converged solution clear of what joins is near the next one; else the guess is better.
+            if solution.converged and not broken:
                 states, controls = solution.states, solution.controls
+            else:
+                states, controls = guess.states, guess.controls
         # A solve resumed from a solution through a piece that joined may end still inside it,
         # the rows' penalty outweighed: once more from the guess, where those rows keep it out.
         if resumed and scenario.static and (deadline is None or time.perf_counter() < deadline):
@@ -874,9 +888,9 @@ class TrajectoryProblem:
             solution,
             iterations=iterations,
             time_s=elapsed,
-            # Duals of a subset of the obstacles' rows cannot start a later solve of them all; a
-            # later solve with other pieces has other rows, which the solver's shape check sees.
-            duals=solution.duals if kept.all() else None,
+            # Duals of a subset of the rows cannot start a later solve of them all (the solver returns
+            # none); a later solve with other pieces has other rows, which its shape check sees.
+            duals=solution.duals if rows.all() and terminal_kept.all() else None,
         )
 
     def _riccati_once(
@@ -893,6 +907,7 @@ class TrajectoryProblem:
         terminal_distances: FloatArray,
         kept_pieces: npt.NDArray[np.bool_],
         walls: FloatArray,
+        node_rows: npt.NDArray[np.bool_] | None,
     ) -> OcpSolution:
         vehicle, start, goal = scenario.vehicle, scenario.start, scenario.goal
         area = self._map_area(scenario, settings) if settings.keep_in_map else None
@@ -921,6 +936,7 @@ class TrajectoryProblem:
             polygon_vertices=piece_vertices if piece_counts else None,
             polygon_counts=piece_counts,
             polygon_distances=walls.T if piece_counts else None,
+            node_rows=node_rows,
         )
         options = _riccati_options(
             self.shape.max_iterations, self.shape.tolerance, WARM_MU_INIT if self.shape.warm else settings.barrier_init
@@ -973,9 +989,50 @@ class TrajectoryProblem:
         return bounds.x_min + inset, bounds.x_max - inset, bounds.y_min + inset, bounds.y_max - inset
 
 
+# A screened solve keeps the rows of a disc-obstacle pair at a node where the obstacle comes
+# within this many times ``screen_margin`` of what the rows require of the warm start's disc at
+# the nodes up to ``SCREEN_WINDOW_S`` seconds before or after: the plan may run ahead of or behind
+# the warm start along its path, and each pair that joins later costs a solve.
+SCREEN_PAIR_FACTOR = 2.0
+SCREEN_WINDOW_S = 5.0
+
 # How often a screened Riccati solve resumes with the obstacles its solution came near before it
 # runs with every obstacle.
 SCREEN_ROUNDS = 3
+
+
+def node_gaps(scenario: Scenario, states: FloatArray, positions: FloatArray, distances: FloatArray, window: int = 0) -> FloatArray:
+    """Per node, disc and obstacle of ``positions`` (obstacles, nodes, 2), the distance of the disc
+    centre of ``states`` from the obstacle less what its row requires (``distances``, discs x
+    obstacles x nodes): shape (nodes, discs, obstacles). With ``window``, the least over the disc
+    centres of the nodes up to that many before and after each node: a plan that keeps to the
+    path of ``states`` but runs ahead or behind it by as many elements comes no nearer."""
+    offsets = scenario.vehicle.footprint()[0]
+    cx = states[:, 0] + offsets[:, None] * np.cos(states[:, 2])
+    cy = states[:, 1] + offsets[:, None] * np.sin(states[:, 2])
+    nodes = len(states)
+    gaps = np.full((len(offsets), len(positions), nodes), math.inf)
+    for shift in range(-min(window, nodes - 1), min(window, nodes - 1) + 1):
+        # Disc centres of node k + shift against the obstacles at node k.
+        at, to = slice(max(0, -shift), nodes - max(0, shift)), slice(max(0, shift), nodes - max(0, -shift))
+        gap = np.hypot(cx[:, None, to] - positions[None, :, at, 0], cy[:, None, to] - positions[None, :, at, 1]) - distances[..., at]
+        np.minimum(gaps[..., at], gap, out=gaps[..., at])
+    result: FloatArray = gaps.transpose(2, 0, 1)
+    return result
+
+
+def terminal_gaps(scenario: Scenario, states: FloatArray, terminal_positions: FloatArray, terminal_distances: FloatArray) -> FloatArray:
+    """Per obstacle, the least over the discs and the terminal-safety samples (``terminal_positions``,
+    obstacles x samples x 2, with ``terminal_distances``, discs x obstacles x samples) of the gap
+    of the last node's disc centres; inf without samples."""
+    if not terminal_positions.shape[1]:
+        return np.full(len(terminal_positions), math.inf)
+    offsets = scenario.vehicle.footprint()[0]
+    x, y, theta = states[-1, :3]
+    cx, cy = x + offsets * math.cos(theta), y + offsets * math.sin(theta)
+    end = np.hypot(cx[:, None, None] - terminal_positions[None, ..., 0], cy[:, None, None] - terminal_positions[None, ..., 1])
+    least: FloatArray = (end - terminal_distances).min(axis=(0, 2))
+    return least
 
 
 def obstacle_gaps(
@@ -987,16 +1044,11 @@ def obstacle_gaps(
     terminal_distances: FloatArray,
 ) -> FloatArray:
     """Per obstacle of ``positions`` (obstacles, nodes, 2), the least over the nodes and discs of
-    its distance from the disc centres of ``states`` less what its rows require (``distances``,
-    discs x obstacles x nodes), and over the terminal-safety samples at the last node."""
-    gaps = np.full(len(positions), math.inf)
-    for j, offset in enumerate(scenario.vehicle.footprint()[0]):
-        cx, cy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
-        gap = np.hypot(cx[None, :] - positions[..., 0], cy[None, :] - positions[..., 1]) - distances[j]
-        gaps = np.minimum(gaps, gap.min(axis=1, initial=math.inf))
-        if terminal_positions.shape[1]:
-            end = np.hypot(cx[-1] - terminal_positions[..., 0], cy[-1] - terminal_positions[..., 1]) - terminal_distances[j]
-            gaps = np.minimum(gaps, end.min(axis=1))
+    :func:`node_gaps` and over the terminal-safety samples of :func:`terminal_gaps`."""
+    gaps: FloatArray = np.minimum(
+        node_gaps(scenario, states, positions, distances).min(axis=(0, 1), initial=math.inf),
+        terminal_gaps(scenario, states, terminal_positions, terminal_distances),
+    )
     return gaps
 
 

@@ -33,7 +33,17 @@ from fsto import (
 from fsto.cli import describe
 from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario
-from fsto.ocp import ROOT_SMOOTHING, Guess, ProblemShape, TrajectoryProblem, collision_row, node_times, obstacle_gaps, required_distances
+from fsto.ocp import (
+    ROOT_SMOOTHING,
+    Guess,
+    ProblemShape,
+    TrajectoryProblem,
+    collision_row,
+    node_gaps,
+    node_times,
+    obstacle_gaps,
+    required_distances,
+)
 from fsto.rough import rough_plan, start_hold_layers
 from fsto.scenarios import big_scene_case, paper_example, table2_case, warehouse_fleet
 from regressions import REGRESSIONS, planned
@@ -481,10 +491,13 @@ def test_a_screened_solve_solves_the_whole_problem(margin: float, elastic: bool,
     # obstacle its solution comes near. With hard rows (no elastic slack, which may relax a row
     # within the margins the verifier does not need) every obstacle's rows hold.
     kept: list[int] = []
+    pairs: list[float] = []
     once = TrajectoryProblem._riccati_once
 
     def counted(self: TrajectoryProblem, scenario: Scenario, settings: OcpSettings, *rest: object) -> object:
         kept.append(len(rest[3]))  # type: ignore[arg-type]
+        node_rows = rest[-1]
+        pairs.append(1.0 if node_rows is None else float(np.mean(node_rows)))  # type: ignore[arg-type]
         return once(self, scenario, settings, *rest)  # type: ignore[arg-type]
 
     monkeypatch.setattr(TrajectoryProblem, "_riccati_once", counted)
@@ -505,8 +518,10 @@ def test_a_screened_solve_solves_the_whole_problem(margin: float, elastic: bool,
             cx, cy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
             gaps = np.hypot(cx - positions[..., 0], cy - positions[..., 1]) - distances[j]
             assert gaps[:, 2:].min() >= -1e-6
-    # Solves kept fewer than the 30 obstacles, and one took obstacles in after its first round.
+    # Solves kept fewer than the 30 obstacles, and one took obstacles in after its first round;
+    # of the obstacles kept, each solve held rows at some nodes only.
     assert min(kept) < 30 and any(later > first for first, later in itertools.pairwise(kept) if first < 30)
+    assert min(pairs) < 0.5
 
 
 def test_obstacles_near_the_warm_start_are_those_within_the_margin() -> None:
@@ -523,6 +538,44 @@ def test_obstacles_near_the_warm_start_are_those_within_the_margin() -> None:
     gap_20 = math.hypot(offset, 4.0) - 2.5
     assert near.tolist() == [False, gap_20 < 1.51, False]
     assert (obstacle_gaps(scenario, states, positions, distances, *empty) < 100.0).all()
+
+
+@pytest.mark.parametrize("seed", [1, 6])
+def test_a_screened_solve_through_obstacles_that_join_resumes_from_the_warm_start(seed: int) -> None:
+    # The big scene with 60 obstacles and a 0.5 m screening margin: the first screened solution
+    # runs through pairs left out. Resumed from it, the elastic rows' penalty kept the plan inside
+    # an obstacle (verification_failed); resumed from the warm start, it verifies.
+    planner = Planner(PlannerSettings(ocp=replace(OcpSettings(), screen_margin=0.5)))
+    scenario = big_scene_case(60, seed)
+    result = planner.planner_for(scenario).plan(scenario)
+    assert result.status is PlanStatus.SUCCESS, result.summary()
+    assert result.trajectory is not None and trajectory_clearance(scenario, result.trajectory, step=1e-2) >= 0.0
+
+
+def test_a_pair_is_near_where_the_warm_start_passes_within_the_window() -> None:
+    # An obstacle parked at (20, 5) and one passing (20, 5) at t = 20 s, 4 s after the warm
+    # start's disc does, on a warm start along y = 5 at 1 m/s from x = 4 (nodes 1 s apart).
+    parked = Obstacle(0.5, ConstantVelocity((20.0, 5.0)))
+    passing = Obstacle(0.5, ConstantVelocity((20.0, 25.0), (0.0, -1.0)))
+    scenario = replace(table2_case(0, 0), obstacles=(parked, passing))
+    times = node_times(scenario, 40)
+    offset = scenario.vehicle.footprint()[0][0]
+    states = np.zeros((41, 5))
+    states[:, 0], states[:, 1] = 4.0 - offset + times, 5.0
+    positions = scenario.obstacle_positions(times)
+    distances = np.full((1, 2, 41), 1.0)
+    exact, windowed = (node_gaps(scenario, states, positions, distances, window) for window in (0, 5))
+    assert exact.shape == (41, 1, 2)
+    # At t = 16 s the disc is at the parked obstacle: gap -1 there, growing 1 m a second either side.
+    assert exact[16, 0, 0] == pytest.approx(-1.0) and exact[20, 0, 0] == pytest.approx(3.0)
+    # At t = 20 s the passing one is where the disc was at 16 s: far at its node, near within 5 s.
+    assert exact[20, 0, 1] == pytest.approx(3.0) and windowed[20, 0, 1] == pytest.approx(-1.0)
+    assert (windowed <= exact + 1e-12).all()
+    # The windowed gap at a node is the least over the nodes 5 either side.
+    for k in (0, 3, 20, 40):
+        near = slice(max(0, k - 5), min(41, k + 6))
+        by_hand = np.hypot(states[near, 0] + offset - positions[1, k, 0], states[near, 1] - positions[1, k, 1]).min() - 1.0
+        assert windowed[k, 0, 1] == pytest.approx(by_hand)
 
 
 def _two_on_the_line(far: int) -> Scenario:
