@@ -996,8 +996,8 @@ class TrajectoryProblem:
 SCREEN_PAIR_FACTOR = 2.0
 SCREEN_WINDOW_S = 5.0
 
-# How often a screened Riccati solve resumes with the obstacles its solution came near before it
-# runs with every obstacle.
+# How often a screened Riccati solve resumes with the pairs its solution came near before it
+# runs with every row.
 SCREEN_ROUNDS = 3
 
 
