@@ -4,7 +4,7 @@ steps of ``PlannerSettings.strategy()`` are added one at a time, in the list's o
     python benches/strategy.py [--cases 500] [--obstacles 1 ... 10] [--seed 0] [--workers 2]
 
 The first row plans with the first attempt alone (the swept search, no point fallback, no
-retries); each later row adds one step. A step runs only after every earlier one failed, so a
+retries, no fallback solvers); each later row adds one step. A step runs only after every earlier one failed, so a
 case verified with fewer steps keeps its plan, and each row plans again only the cases the row
 before left unverified.
 """
@@ -28,6 +28,7 @@ STEPS: list[tuple[str, PlannerSettings]] = [
         replace(
             DEFAULT,
             search=SearchSettings(point_fallback=False),
+            ocp=replace(DEFAULT.ocp, fallback=()),
             retry_waits=(),
             retry_moves=(),
             retry_elements=(),
@@ -41,6 +42,7 @@ STEPS.append(("+ retry_waits", replace(STEPS[-1][1], retry_waits=DEFAULT.retry_w
 STEPS.append(("+ retry_moves", replace(STEPS[-1][1], retry_moves=DEFAULT.retry_moves)))
 STEPS.append(("+ retry_elements", replace(STEPS[-1][1], retry_elements=DEFAULT.retry_elements)))
 STEPS.append(("+ retry_hold", replace(STEPS[-1][1], retry_hold=DEFAULT.retry_hold)))
+STEPS.append(("+ fallback solvers", replace(STEPS[-1][1], ocp=DEFAULT.ocp)))
 STEPS.append(("+ retry_straight (the default)", DEFAULT))
 
 _planners: dict[int, Planner] = {}

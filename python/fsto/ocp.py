@@ -114,9 +114,10 @@ class OcpSettings:
     - ``barrier_init`` (> 0, default 0.1): the Riccati solver's first barrier parameter;
       ``restart_barrier`` (> 0 or None, default 10): it restarts once from there when that solve
       does not converge.
-    - ``fallback`` (solvers, default fatrop then IPOPT): tried in turn from the same warm start,
-      with up to ``fallback_iterations`` (>= 1, default 1000) iterations, while none converged:
-      IPOPT's adaptive barrier crosses the slow valleys the others stall in.
+    - ``fallback`` (solvers, default fatrop then IPOPT): tried in turn, with up to
+      ``fallback_iterations`` (>= 1, default 1000) iterations, while none converged: IPOPT's
+      adaptive barrier crosses the slow valleys the others stall in. A plan tries them in an
+      attempt of their own after its retries (:mod:`fsto.planner.strategy`).
     - ``screen_from`` (obstacles, >= 1, or None for never; default 20) and ``screen_margin`` (m,
       > 0, default 5): with that many obstacles the Riccati solver keeps, at each node, the rows
       of only the disc-obstacle pairs that come within twice ``screen_margin`` of what their rows

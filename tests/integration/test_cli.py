@@ -87,9 +87,11 @@ def test_nlp_failure_has_its_own_code_and_the_fallback_rescues_it() -> None:
     result = Planner(PlannerSettings(ocp=OcpSettings(max_iterations=2, fallback=(), restart_barrier=None))).plan(paper_example())
     assert result.status is PlanStatus.NLP_FAILED and EXIT_CODES[result.status] == 4
     assert result.stage2.attempts == 1 and result.stage2.iterations <= 3
-    # The Riccati solver's restart gets the same 2 iterations; fatrop's fallback cap rescues it.
+    # The Riccati solver's restart gets the same 2 iterations, as does every retry; the fallback
+    # solvers' attempt, fatrop with the fallback cap, rescues it.
     rescued = Planner(PlannerSettings(ocp=OcpSettings(max_iterations=2))).plan(paper_example())
-    assert rescued.success and rescued.stage2.attempts == 3 and rescued.stage2.solver == "fatrop"
+    assert rescued.success and rescued.stage2.attempts == 1 and rescued.stage2.solver == "fatrop"
+    assert rescued.stage1.retries > 1
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ from fsto import (
     PlanResult,
     PlanStatus,
     SearchSettings,
+    Stage2Status,
     StartBlockedError,
     Vehicle,
     plan,
@@ -321,14 +322,16 @@ def test_budgets_cut_plans_short_honestly() -> None:
 
 
 def test_a_budgeted_plan_builds_no_solver_and_oversized_problems_are_refused_up_front() -> None:
-    # Two Riccati iterations do not converge: the plan needs the fatrop fallback.
+    # Two Riccati iterations do not converge: the plan needs the fatrop fallback, whose attempt
+    # an unprepared planner under a budget does not build it for.
     settings = PlannerSettings(
         ocp=OcpSettings(max_iterations=2, restart_barrier=None, fallback=("fatrop",)), retry_waits=(), retry_moves=()
     )
     settings = replace(settings, retry_elements=(), retry_hold=False)
     unprepared = Planner(settings)
     rushed = unprepared.plan(paper_example(), budget_s=5.0)
-    assert rushed.status is PlanStatus.DEADLINE and rushed.stage2.build_time_s == 0.0 and rushed.stage2.solver == "riccati"
+    assert rushed.status is PlanStatus.DEADLINE and rushed.stage2.build_time_s == 0.0
+    assert (rushed.stage2.solver, rushed.stage2.status, rushed.stage1.retries) == ("fatrop", Stage2Status.SKIPPED, 1)
     prepared = Planner(settings)
     prepared.prepare([len(paper_example().obstacles)])
     rescued = prepared.plan(paper_example(), budget_s=5.0)

@@ -57,9 +57,9 @@ def test_a_fatrop_stall_ends_in_the_budget_or_falls_back_to_ipopt() -> None:
     # The plan waits for a late solve at most the rest of its budget and a millisecond.
     waited = re.search(r"fatrop did not return within ([0-9.]+) s", why)
     assert waited is not None and float(waited.group(1)) <= 0.5 + 0.001
-    # Without a budget IPOPT takes over; its explicit-Euler nodes do not verify.
+    # Without a budget the fallback solvers' attempt runs IPOPT; its explicit-Euler nodes do not verify.
     status, stage2, solver, attempts, *_ = report["none"]
-    assert (status, stage2, solver, attempts) == ("verification_failed", "converged", "ipopt", 2)
+    assert (status, stage2, solver, attempts) == ("verification_failed", "converged", "ipopt", 1)
 
 
 def test_a_solver_left_behind_rejoins_the_pool_when_it_returns(monkeypatch: pytest.MonkeyPatch) -> None:

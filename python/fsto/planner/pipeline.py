@@ -218,7 +218,7 @@ class _Run:
 
     def execute(self, attempts: Iterable[Attempt]) -> PlanResult:
         result: PlanResult | None = None
-        blocked, retries = False, 0
+        blocked, retries, unconverged = False, 0, False
         search = self.planner.settings.search
         first_wait = waited = start_wait_layers(self.scenario, search)
         hold: int | None = None
@@ -231,11 +231,14 @@ class _Run:
             if attempt.when is When.FIRST:
                 result = self.attempt(attempt, attempt.searches)
                 blocked = result.stage1.status is Stage1Status.START_BLOCKED
+                unconverged = result.status is PlanStatus.NLP_FAILED
                 continue
             assert result is not None
             failed = result.status in _STAGE2_FAILURES
             if attempt.when is When.STAGE2_FAILED:
                 applies = failed and not blocked
+            elif attempt.when is When.STAGE2_UNCONVERGED:
+                applies = failed and not blocked and unconverged
             elif attempt.when is When.STAGE2_FAILED_OR_NO_PATH:
                 applies = (failed and not blocked) or result.stage1.status in _NO_PATH
             elif attempt.when is When.SEARCH_FAILED:
@@ -260,6 +263,7 @@ class _Run:
                 break
             retries += 1
             again = self.attempt(attempt, searches)
+            unconverged = unconverged or again.status is PlanStatus.NLP_FAILED
             if attempt.rough is Rough.STRAIGHT:
                 # The straight line stands in for the rough path no search found: the plan reports that search.
                 again = replace(again, stage1=result.stage1)

@@ -26,17 +26,23 @@ list, in order, with the reason for each:
    the rough path holds at the start through the first obstacle that reaches the vehicle there,
    and Stage 2 may back off or edge aside, which no grid path expresses at a start on the map's
    edge. From a blocked start such a plan stands only where it verifies.
-7. ``straight line`` (``retry_straight``), while no search so far found a rough path: Stage 1's
+7. ``fallback solvers`` (``OcpSettings.fallback``, scenes without static geometry), while the
+   plan has not verified and some attempt's solves did not converge: each fallback solver in turn
+   from the first search's rough path. They take far longer than the retries above (a CasADi
+   build takes from a third of a second to seconds, a solve up to a second at 200 obstacles) and
+   hold their memory once built, and the retries plan nearly every case they would.
+8. ``straight line`` (``retry_straight``), while no search so far found a rough path: Stage 1's
    conservative occupancy may block every way the vehicle can still take (fleeing down an aisle
    ahead of an oncoming mover), and Stage 2 from the straight line may find it; the verifier
    decides. This plan stands only where it verifies; else the plan reports the failed search.
 
-Within each attempt Stage 2 tries the solves of :meth:`fsto.OcpSettings.attempts` in turn until one
-converges: the first solver, the Riccati solver's restart from a larger barrier, then each
-fallback solver. On a scene with static geometry the CasADi fallbacks are left out
-(:meth:`Attempt.solves_for`): there they hold only the nearest pieces, take seconds to build and
-to solve, and fatrop may not return, while the retries above plan such cases
-(``docs/benchmarks.md``). ``docs/benchmarks.md`` gives what each step buys on the Table II cases.
+Within each attempt Stage 2 tries its solves in turn until one converges: in steps 1 to 6 the
+first solver and the Riccati solver's restart from a larger barrier, in step 7 the fallback
+solvers, in step 8 all of :meth:`fsto.OcpSettings.attempts`. On a scene with static geometry the
+CasADi fallbacks are left out (:meth:`Attempt.solves_for`): there they hold only the nearest
+pieces, take seconds to build and to solve, and fatrop may not return, while the retries above
+plan such cases (``docs/benchmarks.md``). ``docs/benchmarks.md`` gives what each step buys on the
+Table II cases.
 """
 
 from __future__ import annotations
@@ -61,6 +67,8 @@ class When(str, Enum):
     FIRST = "first"
     #: While the plan so far failed in Stage 2 (nlp_failed or verification_failed).
     STAGE2_FAILED = "stage2_failed"
+    #: While the plan so far failed in Stage 2 and some attempt's solves did not converge (nlp_failed).
+    STAGE2_UNCONVERGED = "stage2_unconverged"
     #: While the plan so far failed in Stage 2, or Stage 1 found no path (from a start it left).
     STAGE2_FAILED_OR_NO_PATH = "stage2_failed_or_no_path"
     #: While the plan so far failed in Stage 2, or Stage 1 called the start blocked.
@@ -202,10 +210,14 @@ class PlannerSettings:
     def strategy(self, warm: bool = False, static: bool = False) -> tuple[Attempt, ...]:
         """The attempts a plan makes, in order (see the module); ``warm``: a warm start is given;
         ``static``: the scene has static geometry, searched with ``static_moves``."""
-        first = self.ocp.attempts()
-        attempts = [Attempt("warm start", When.WARM, Rough.GIVEN, first[:1])] if warm else []
+        chain = self.ocp.attempts()
+        attempts = [Attempt("warm start", When.WARM, Rough.GIVEN, chain[:1])] if warm else []
         if self.init == "straight":
-            return (*attempts, Attempt("straight line", When.FIRST, Rough.STRAIGHT, first))
+            return (*attempts, Attempt("straight line", When.FIRST, Rough.STRAIGHT, chain))
+        # The first solver and its restart serve every attempt; the fallback solvers, which take
+        # far longer and hold memory once built, serve one attempt of their own and the last.
+        first = replace(self.ocp, fallback=()).attempts()
+        fallbacks = chain[len(first) :]
         search, retry_moves = self.search, self.retry_moves
         if static and self.static_moves is not None:
             # Among walls the move sets trade places: the scene's first, the usual one a retry.
@@ -224,11 +236,13 @@ class PlannerSettings:
         if self.retry_hold:
             held = tuple(replace(s, check_wait=False) for s in searches)
             blocked = When.STAGE2_FAILED_OR_BLOCKED
-            attempts.append(Attempt("hold", blocked, Rough.SEARCH, replace(self.ocp, fallback=()).attempts(), held, hold=True))
+            attempts.append(Attempt("hold", blocked, Rough.SEARCH, first, held, hold=True))
             attempts += [
                 Attempt(f"hold on {ocp.elements} elements", blocked, Rough.SEARCH, ocp.attempts(), held, hold=True, unbudgeted=True)
                 for ocp in finer
             ]
+        if fallbacks and not static:
+            attempts.append(Attempt("fallback solvers", When.STAGE2_UNCONVERGED, Rough.SEARCH, fallbacks, searches))
         if self.retry_straight:
-            attempts.append(Attempt("straight line", When.SEARCH_FAILED, Rough.STRAIGHT, first))
+            attempts.append(Attempt("straight line", When.SEARCH_FAILED, Rough.STRAIGHT, chain))
         return tuple(attempts)
