@@ -16,16 +16,20 @@
 //! the nodes a path from the start can reach only ([`Reach`]). Each layer is stored column by
 //! column with a border of blocked cells, so that every move is one fixed offset and a layer is
 //! relaxed in one vectorized pass, without a check per row or per node. A sweep touches every
-//! reachable node, so it pays on small grids only ([`SWEEP_UP_TO`]); the searched fraction of
-//! large grids is small.
+//! reachable node, at about a nanosecond each, where A* spends some 300 ns per expansion and
+//! expands tens of thousands of nodes wherever obstacles lie across the way: on the 100 m x 40 m,
+//! 120 s grid (500,000 nodes) the sweep takes 0.5 ms against A*'s 3 to 7. It pays up to
+//! [`SWEEP_UP_TO`] nodes; beyond, its table would hold tens of megabytes per thread, and on maps
+//! that large the obstacles usually leave A* a small fraction to search.
 
 use std::cell::Cell;
 use std::time::Instant;
 
 use crate::stage1::grid::{Grid, Occupancy};
 
-/// Grids up to this many nodes are swept before the search.
-pub const SWEEP_UP_TO: usize = 1 << 16;
+/// Grids up to this many nodes (4.2 million) are swept before the search. The sweep's table, kept
+/// per thread, holds 8 bytes a cell: 35 MB on a 200 x 80 x 262 grid.
+pub const SWEEP_UP_TO: usize = 1 << 22;
 
 /// The widest border of the sweep's table, in cells: move sets with a longer step along an axis
 /// are searched without the sweep.

@@ -517,14 +517,20 @@ mod tests {
         let moves = MoveSet::forward();
         let occupancy = rasterize(&grid, &obstacles, Ego::new(2.0, 0.0).unwrap(), moves.reach(&grid), Mode::Swept, None, None).unwrap();
         let params = SearchParams::default();
-        let mapped = search(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
         let start = validate(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
         let free_space = FreeSpace::new(&grid, moves.steps(), (200.0, 25.0), params.goal_weight);
         let lengths = moves.lengths(&grid);
+        let mapped =
+            astar(&occupancy, &moves, &lengths, &params, start, MapThenArrays::new(grid.nodes()), &free_space, 0.0, Instant::now());
         let reference = astar(&occupancy, &moves, &lengths, &params, start, Arrays::new(grid.nodes()), &free_space, 0.0, Instant::now());
         assert_eq!(mapped.status, Status::Found);
         assert!(mapped.path.iter().any(|node| node[1] != 25), "the obstacles force a detour");
-        assert_eq!((mapped.path, mapped.cost, mapped.expanded), (reference.path, reference.cost, reference.expanded));
+        assert_eq!((&mapped.path, mapped.cost, mapped.expanded), (&reference.path, reference.cost, reference.expanded));
+        // The search sweeps a grid of this size, and finds a path as short.
+        assert!(sweeps(&grid, moves.steps()));
+        let swept = search(&occupancy, &moves, (0.0, 25.0), (200.0, 25.0), &params).unwrap();
+        assert_eq!(swept.status, Status::Found);
+        assert!((swept.cost - reference.cost).abs() <= 1e-9 * reference.cost, "{} against {}", swept.cost, reference.cost);
     }
 
     /// The free-space A* on the same inputs, without the sweep.
