@@ -38,6 +38,10 @@ def hall(size: int, seed: int) -> np.ndarray:
     for _ in range(size // 2):
         r, c = rng.integers(5, size - 8, size=2)
         cells[r : r + rng.integers(1, 4), c : c + rng.integers(1, 4)] = True
+    # No clutter within 6 m of the start and goal corners (a 1.6 m vehicle 2.5 m from two walls).
+    clear = round(6.0 / RESOLUTION)
+    cells[size - clear : size - 1, 1:clear] = False
+    cells[1:clear, size - clear : size - 1] = False
     return cells
 
 

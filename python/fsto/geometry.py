@@ -331,3 +331,20 @@ class StaticGeometry:
         """Signed distance of each point from each piece, shape ``x.shape + (pieces,)``."""
         vertices, normals = self.padded()
         return polygon_distance(np.asarray(x, dtype=np.float64)[..., None], np.asarray(y, dtype=np.float64)[..., None], vertices, normals)
+
+    def least_distance(self, x: npt.ArrayLike, y: npt.ArrayLike) -> FloatArray:
+        """Signed distance of each point from the nearest piece, shape ``x.shape``: the least of
+        :meth:`distance`, from the pieces that can hold it only. With the points within ``spread``
+        of their box's centre ``c``, every point is within ``d(c) + spread`` of the piece nearest to
+        ``c`` (a signed distance moves no faster than the point), and no nearer than its distance
+        from ``c``'s bounding circle, less ``spread``, to any other: the pieces whose circle bound
+        exceeds the first figure cannot be the nearest."""
+        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        centre = np.array([(x.min() + x.max()) / 2.0, (y.min() + y.max()) / 2.0])
+        spread = float(np.hypot(x - centre[0], y - centre[1]).max())
+        circles = self.circles()
+        vertices, normals = self.padded()
+        farthest = float(polygon_distance(centre[0], centre[1], vertices, normals).min()) + spread
+        near = np.hypot(circles[:, 0] - centre[0], circles[:, 1] - centre[1]) - circles[:, 2] - spread <= farthest
+        least: FloatArray = polygon_distance(x[..., None], y[..., None], vertices[near], normals[near]).min(axis=-1)
+        return least

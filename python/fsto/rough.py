@@ -285,7 +285,7 @@ def start_moves(scenario: Scenario, settings: SearchSettings, grid: Grid, wait: 
     if scenario.static:
         # Static geometry is in the grid, but the start node is vouched for here: a move may not
         # take the covering circle closer into a wall than it stands at the start.
-        walls = scenario.static.distance(centres[..., 0], centres[..., 1]).min(axis=2) - scenario.vehicle.radius - inflation
+        walls = scenario.static.least_distance(centres[..., 0], centres[..., 1]) - scenario.vehicle.radius - inflation
         bounds = np.minimum(bounds, np.where(walls.min(axis=1) >= np.minimum(walls[:, 0], 0.0), np.inf, -1.0))
     allowed = [bool(ok) for ok in bounds >= 0.0]
     if not any(allowed):

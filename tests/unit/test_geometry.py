@@ -169,3 +169,24 @@ def test_the_pieces_are_the_polygons_then_the_maps_boxes() -> None:
     assert distance[:, 1] == pytest.approx(Polygon([[5, 5], [6, 5], [5.5, 6]]).distance([[5.5, 4.0], [2.0, 4.0]]))
     with pytest.raises(ScenarioError, match=r"static.polygons\[0\]"):
         StaticGeometry(("not a polygon",))  # type: ignore[arg-type]
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(convex_polygons(), min_size=1, max_size=12),
+    st.lists(st.tuples(st.floats(-30, 30), st.floats(-30, 30)), min_size=1, max_size=5),
+    st.floats(0.0, 20.0),
+    st.integers(0, 2**32 - 1),
+)
+def test_the_least_distance_is_the_least_over_every_piece(
+    shapes: list[np.ndarray], centres: list[tuple[float, float]], spread: float, seed: int
+) -> None:
+    # Pieces scattered over a 60 m square, points in clusters of any spread: the screened least
+    # must be the least of every piece's distance, to the last bit.
+    rng = np.random.default_rng(seed)
+    geometry = StaticGeometry(tuple(Polygon(vertices + rng.uniform(-25, 25, size=2)) for vertices in shapes))
+    points = np.array(centres)[:, None, :] + rng.uniform(-spread, spread, size=(len(centres), 7, 2))
+    least = geometry.least_distance(points[..., 0], points[..., 1])
+    every = geometry.distance(points[..., 0], points[..., 1])
+    assert least.shape == points.shape[:2]
+    np.testing.assert_array_equal(least, every.min(axis=-1))
