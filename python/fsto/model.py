@@ -558,6 +558,38 @@ class Scenario:
 
         save(self, path, overwrite=overwrite)
 
+    def obstacle_speed_bounds(self) -> FloatArray:
+        """Each obstacle's bound on its speed (its trajectory's ``speed_bound()``), (obstacles,)."""
+        return self._motion_bounds[0]
+
+    def obstacle_acceleration_bounds(self) -> FloatArray:
+        """Each obstacle's bound on its acceleration between breakpoints (its trajectory's
+        ``acceleration_bound()``), (obstacles,)."""
+        return self._motion_bounds[1]
+
+    @cached_property
+    def _motion_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """The speed and acceleration bounds, the Bézier obstacles of a group in one array
+        operation each, by the same arithmetic as :class:`Bezier`'s and :class:`Shifted`'s own: a
+        hundred obstacles one at a time take milliseconds."""
+        count = len(self.obstacles)
+        speeds, accelerations = np.empty(count), np.empty(count)
+        groups, others = self._bezier_groups
+        for index in others:
+            trajectory = self.obstacles[index].trajectory
+            speeds[index], accelerations[index] = trajectory.speed_bound(), trajectory.acceleration_bound()
+        for group in groups:
+            degree, duration = len(group.curve.points) - 1, group.curve.duration
+            speed = degree * np.linalg.norm(np.diff(group.points, axis=1), axis=2).max(axis=1) / duration
+            if group.drifts is not None:
+                speed = speed + np.array([math.hypot(*drift) for drift in group.drifts])
+            second = np.linalg.norm(np.diff(group.points, n=2, axis=1), axis=2).max(axis=1) if degree >= 2 else np.zeros(len(speed))
+            speeds[group.members] = speed
+            accelerations[group.members] = degree * (degree - 1) * second / duration**2
+        speeds.setflags(write=False)
+        accelerations.setflags(write=False)
+        return speeds, accelerations
+
     def obstacle_positions(self, t: npt.ArrayLike) -> FloatArray:
         """Positions of every obstacle at times ``t``: shape (obstacles, len(t), 2). Bézier
         obstacles of one degree and duration, seen from one clock, share the basis and are

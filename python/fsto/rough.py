@@ -177,7 +177,7 @@ def obstacle_samples(scenario: Scenario, grid: Grid, samples_per_step: int) -> t
         spacing = float(times[1] - times[0])
         times = np.union1d(times, breakpoints)
         # Every obstacle is smooth between samples: its chord error is its acceleration's.
-        radii = [o.radius + o.trajectory.acceleration_bound() * spacing**2 / 8.0 for o in scenario.obstacles]
+        radii = [o.radius + bound * spacing**2 / 8.0 for o, bound in zip(scenario.obstacles, scenario.obstacle_acceleration_bounds())]
     else:
         radii = [o.radius + float(o.trajectory.chord_errors(times[:-1], times[1:]).max(initial=0.0)) for o in scenario.obstacles]
     return times, scenario.obstacle_positions(times), radii
@@ -240,7 +240,7 @@ def clearance_profile(
     obstacles = scenario.obstacles
     if positions is None:
         positions = scenario.obstacle_positions(times)
-    speeds = np.array([o.trajectory.speed_bound() for o in obstacles])
+    speeds = scenario.obstacle_speed_bounds()
     radii = np.array([o.radius for o in obstacles]) + scenario.vehicle.radius + inflation
     gaps = np.linalg.norm(centres[:, None] - positions[None], axis=3)
     bounds: FloatArray = (gaps - ((speeds[None] + ego_speed[:, None]) * step / 2.0 + radii[None])[..., None]).min(axis=1)

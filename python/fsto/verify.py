@@ -409,10 +409,10 @@ def footprint_clearance(
     steps = np.diff(times)
     intervals = len(steps)
     if breakpoints_sampled:
-        obstacle_bows = np.array([o.trajectory.acceleration_bound() for o in obstacles])[:, None] * (steps**2 / 8.0)[None, :]
+        obstacle_bows = scenario.obstacle_acceleration_bounds()[:, None] * (steps**2 / 8.0)[None, :]
     else:
         obstacle_bows = np.stack([o.trajectory.chord_errors(times[:-1], times[1:]) for o in obstacles])
-    speeds = np.array([o.trajectory.speed_bound() for o in obstacles])
+    speeds = scenario.obstacle_speed_bounds()
     # How far each offset can move over an interval: the disc's and the obstacle's travel.
     obstacle_travel = speeds[:, None] * steps[None, :]
     least = _Least()

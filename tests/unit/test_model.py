@@ -279,3 +279,35 @@ def test_generators_are_reproducible() -> None:
         for obstacle in case.obstacles:
             p0 = obstacle.trajectory.positions([0.0])[0]
             assert np.hypot(p0[0] - 0.707, p0[1] - 5.0) > 2.0 + obstacle.radius
+
+
+@st.composite
+def mixed_obstacles(draw: st.DrawFn) -> list[Obstacle]:
+    """Béziers of degree 1 to 5 on a few durations (so that several share a group), the same
+    shifted with a drift or not, constant velocities and waypoints, in any order."""
+    coordinate = st.floats(-50, 50, allow_nan=False)
+    obstacles = []
+    for _ in range(draw(st.integers(1, 12))):
+        kind = draw(st.sampled_from(["bezier", "shifted", "constant", "waypoints"]))
+        if kind in ("bezier", "shifted"):
+            points = draw(st.lists(st.tuples(coordinate, coordinate), min_size=2, max_size=6))
+            trajectory: object = Bezier(points, duration=draw(st.sampled_from([10.0, 40.0, 55.5])))
+            if kind == "shifted":
+                drift = draw(st.sampled_from([(0.0, 0.0), (0.3, -0.4)]))
+                trajectory = Shifted(trajectory, start=draw(st.sampled_from([0.0, 1.5])), drift=drift)
+        elif kind == "constant":
+            trajectory = ConstantVelocity(draw(st.tuples(coordinate, coordinate)), draw(st.tuples(coordinate, coordinate)))
+        else:
+            trajectory = Waypoints([0.0, 5.0, 20.0], [0.0, 3.0, 1.0], [0.0, -2.0, 4.0])
+        obstacles.append(Obstacle(0.5, trajectory))  # type: ignore[arg-type]
+    return obstacles
+
+
+@given(mixed_obstacles())
+def test_the_scenario_bounds_every_obstacle_as_its_trajectory_does(obstacles: list[Obstacle]) -> None:
+    scenario = Scenario(MapBounds(-60, 60, -60, 60), 40.0, State(0, 0), State(10, 0), tuple(obstacles))
+    speeds = [o.trajectory.speed_bound() for o in obstacles]
+    accelerations = [o.trajectory.acceleration_bound() for o in obstacles]
+    # The same arithmetic, to the bit, whichever obstacles share an array operation.
+    assert scenario.obstacle_speed_bounds().tolist() == speeds
+    assert scenario.obstacle_acceleration_bounds().tolist() == accelerations
