@@ -567,6 +567,22 @@ class Scenario:
         ``acceleration_bound()``), (obstacles,)."""
         return self._motion_bounds[1]
 
+    def obstacle_chord_errors(self, starts: npt.ArrayLike, ends: npt.ArrayLike) -> FloatArray:
+        """Each obstacle's ``chord_errors`` over the intervals ``[starts[i], ends[i]]``, shape
+        (obstacles, intervals): the Béziers whose one smooth stretch holds every interval, the
+        common case, in one product, by the same arithmetic as their own."""
+        starts, ends = np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64)
+        step = ends - starts
+        first, last = float(starts.min(initial=np.inf)), float(ends.max(initial=-np.inf))
+        smooth = np.array(
+            [isinstance(o.trajectory, Bezier) and first >= 0.0 and last <= o.trajectory.duration for o in self.obstacles], dtype=bool
+        )
+        errors = np.empty((len(self.obstacles), len(step)))
+        errors[smooth] = self.obstacle_acceleration_bounds()[smooth, None] / 8.0 * step * step
+        for index in np.flatnonzero(~smooth):
+            errors[index] = self.obstacles[index].trajectory.chord_errors(starts, ends)
+        return errors
+
     @cached_property
     def _motion_bounds(self) -> tuple[FloatArray, FloatArray]:
         """The speed and acceleration bounds, the Bézier obstacles of a group in one array

@@ -518,7 +518,7 @@ def _keep_apart(
     so it keeps the larger of their figures."""
     _, radius = scenario.vehicle.footprint()
     radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
-    bows = np.array([o.trajectory.chord_errors(times[:-1], times[1:]) for o in scenario.obstacles]).reshape(1, -1, len(times) - 1)
+    bows = scenario.obstacle_chord_errors(times[:-1], times[1:])[None]
     travel = np.diff(positions, axis=1)
     delta = ego_step[:, None, None] + np.hypot(travel[..., 0], travel[..., 1])[None]
     keep = radii + _either_side(bows) + ego_spread[:, None, None] + margin

@@ -179,7 +179,8 @@ def obstacle_samples(scenario: Scenario, grid: Grid, samples_per_step: int) -> t
         # Every obstacle is smooth between samples: its chord error is its acceleration's.
         radii = [o.radius + bound * spacing**2 / 8.0 for o, bound in zip(scenario.obstacles, scenario.obstacle_acceleration_bounds())]
     else:
-        radii = [o.radius + float(o.trajectory.chord_errors(times[:-1], times[1:]).max(initial=0.0)) for o in scenario.obstacles]
+        errors = scenario.obstacle_chord_errors(times[:-1], times[1:]).max(axis=1, initial=0.0)
+        radii = [o.radius + float(error) for o, error in zip(scenario.obstacles, errors)]
     return times, scenario.obstacle_positions(times), radii
 
 

@@ -411,7 +411,7 @@ def footprint_clearance(
     if breakpoints_sampled:
         obstacle_bows = scenario.obstacle_acceleration_bounds()[:, None] * (steps**2 / 8.0)[None, :]
     else:
-        obstacle_bows = np.stack([o.trajectory.chord_errors(times[:-1], times[1:]) for o in obstacles])
+        obstacle_bows = scenario.obstacle_chord_errors(times[:-1], times[1:])
     speeds = scenario.obstacle_speed_bounds()
     # How far each offset can move over an interval: the disc's and the obstacle's travel.
     obstacle_travel = speeds[:, None] * steps[None, :]

@@ -303,11 +303,15 @@ def mixed_obstacles(draw: st.DrawFn) -> list[Obstacle]:
     return obstacles
 
 
-@given(mixed_obstacles())
-def test_the_scenario_bounds_every_obstacle_as_its_trajectory_does(obstacles: list[Obstacle]) -> None:
+@given(mixed_obstacles(), st.lists(st.floats(-5, 70), min_size=2, max_size=30, unique=True))
+def test_the_scenario_bounds_every_obstacle_as_its_trajectory_does(obstacles: list[Obstacle], times: list[float]) -> None:
     scenario = Scenario(MapBounds(-60, 60, -60, 60), 40.0, State(0, 0), State(10, 0), tuple(obstacles))
     speeds = [o.trajectory.speed_bound() for o in obstacles]
     accelerations = [o.trajectory.acceleration_bound() for o in obstacles]
     # The same arithmetic, to the bit, whichever obstacles share an array operation.
     assert scenario.obstacle_speed_bounds().tolist() == speeds
     assert scenario.obstacle_acceleration_bounds().tolist() == accelerations
+    # Intervals within the curves' smooth stretch or past it, across breakpoints or not.
+    for samples in (np.sort(times), np.linspace(0.0, 10.0, len(times))):
+        errors = scenario.obstacle_chord_errors(samples[:-1], samples[1:])
+        np.testing.assert_array_equal(errors, np.array([o.trajectory.chord_errors(samples[:-1], samples[1:]) for o in obstacles]))
