@@ -302,6 +302,24 @@ def test_guess_respects_bounds_and_starts_at_the_start(steps: list[tuple[float, 
     assert (np.abs(np.diff(guess.states[:, 2])) <= np.pi + 1e-12).all()
 
 
+def test_an_unconverged_plan_is_reported_from_the_first_spacing_alone() -> None:
+    # Three iterations leave the plan inside an obstacle: nlp_failed whatever the verifier says,
+    # so its report skips the second look at five times the samples, which a plan that could
+    # still pass gets.
+    settings = PlannerSettings(
+        ocp=OcpSettings(max_iterations=3, fallback=(), restart_barrier=None), retry_waits=(), retry_moves=(), retry_elements=()
+    )
+    scenario = table2_case(10, 0)
+    result = Planner(replace(settings, retry_hold=False, retry_straight=False)).plan(scenario)
+    assert result.status is PlanStatus.NLP_FAILED and result.verification is not None and result.trajectory is not None
+    assert "collision" in result.verification.failures and result.verification.samples == 401
+    trajectory = result.trajectory
+    again = verify(scenario, trajectory.t, trajectory.states, trajectory.controls)
+    assert "collision" in again.failures and again.samples == 2001
+    assert again.certified_clearance is not None and result.verification.certified_clearance is not None
+    assert result.verification.certified_clearance <= again.certified_clearance
+
+
 def test_budgets_cut_plans_short_honestly() -> None:
     planner = Planner()
     # The Riccati solver, 6 caps of the fatrop fallback, the IPOPT one and the Riccati solver on

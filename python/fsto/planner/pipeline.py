@@ -25,7 +25,7 @@ from fsto.reach import first_conflict
 from fsto.result import GoalReport, Path, PlanResult, PlanStatus, Stage1Report, Stage1Status, Stage2Report, Stage2Status, Trajectory
 from fsto.rough import Blocked, SearchSettings, plan_rough, start_hold_layers, start_wait_layers
 from fsto.scenarios import table2_case
-from fsto.verify import verify
+from fsto.verify import Tolerances, verify
 
 # Plan outcomes that another attempt may turn into a verified trajectory.
 _STAGE2_FAILURES = (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED)
@@ -33,6 +33,10 @@ _STAGE2_FAILURES = (PlanStatus.NLP_FAILED, PlanStatus.VERIFICATION_FAILED)
 _NO_PATH = (Stage1Status.NO_PATH, Stage1Status.EXPANSION_LIMIT)
 # Room kept for the verifier and the result after the solver returns, out of a budget.
 VERIFY_RESERVE_S = 0.002
+# An unconverged solution fails whatever the verifier finds, and is often far from clear: its
+# report is the first spacing's certificate alone, without the finer second look at five times
+# the samples (a proof where it passes, only looser).
+UNCONVERGED_TOLERANCES = Tolerances(sample_step=Tolerances().first_step)
 
 
 class Planner:
@@ -430,7 +434,15 @@ class _Run:
             scheme=solved_by.scheme,
             substeps=solved_by.substeps_for(scenario),
         )
-        verification = verify(scenario, times, states, controls, require_in_map=first.keep_in_map, terminal_safety=first.terminal_safety)
+        verification = verify(
+            scenario,
+            times,
+            states,
+            controls,
+            require_in_map=first.keep_in_map,
+            terminal_safety=first.terminal_safety,
+            tolerances=Tolerances() if solution.converged else UNCONVERGED_TOLERANCES,
+        )
         if not solution.converged:
             status = PlanStatus.DEADLINE if ran_out else PlanStatus.NLP_FAILED
         elif not verification.passed:
