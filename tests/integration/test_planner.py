@@ -378,11 +378,11 @@ def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
 def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -> None:
     # With fatrop, from every forward rough path, whatever the start wait, Stage 2 converges with
     # slack left inside an obstacle; a rough path that steps sideways in place (move (0, 1)) leads
-    # it to a verified trajectory.
+    # it to a verified trajectory. (By default the hold, tried first, verifies it.)
     scenario, fatrop = REGRESSIONS["sideways_moves_retry"].scenario(), OcpSettings(solver="fatrop")
     forward = Planner(PlannerSettings(ocp=fatrop, retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
     assert forward.status is PlanStatus.VERIFICATION_FAILED and forward.stage1.retries == 4, forward.summary()
-    result = Planner(PlannerSettings(ocp=fatrop)).plan(scenario)
+    result = Planner(PlannerSettings(ocp=fatrop, retry_hold=False)).plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 5, result.summary()
     path = result.stage1.path
     assert path is not None
@@ -393,12 +393,15 @@ def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -
 
 
 def test_a_plan_no_rough_path_verifies_retries_on_twice_the_elements() -> None:
-    # On 80 elements every retry ends a millimetre inside an obstacle, on 160 the vehicle passes it.
+    # On 80 elements every retry but the hold ends a millimetre inside an obstacle, on 160 the
+    # vehicle passes it; by default the hold, tried first, verifies on 80.
     scenario = REGRESSIONS["elements_retry"].scenario()
     coarse = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
     assert coarse.status is PlanStatus.VERIFICATION_FAILED and coarse.stage1.retries == 5, coarse.summary()
     assert coarse.verification is not None and -0.01 < coarse.verification.min_clearance < 0.0
-    result = planned("elements_retry")
+    held = planned("elements_retry")
+    assert held.success and held.stage1.hold and held.stage1.retries == 1 and held.stage2.elements == 80, held.summary()
+    result = Planner(PlannerSettings(retry_hold=False)).plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 6, result.summary()
     assert result.stage2.elements == 160 and result.trajectory is not None and len(result.trajectory.t) == 161
     assert coarse.stage2.elements == 80
@@ -420,7 +423,7 @@ def test_a_plan_the_other_retries_leave_unverified_holds_at_the_start_through_th
     others = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
     assert others.status is PlanStatus.VERIFICATION_FAILED and others.stage1.retries == 5, others.summary()
     result = planned("hold_through_obstacle")
-    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 7 and result.stage2.elements == 80, result.summary()
+    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1 and result.stage2.elements == 80, result.summary()
     path, trajectory = result.stage1.path, result.trajectory
     assert path is not None and trajectory is not None
     assert np.all(path.x[path.t <= 8.0] == path.x[0]) and np.all(path.y[path.t <= 8.0] == path.y[0])
