@@ -38,10 +38,10 @@ STEPS: list[tuple[str, PlannerSettings]] = [
     ),
 ]
 STEPS.append(("+ point fallback", replace(STEPS[-1][1], search=SearchSettings())))
-STEPS.append(("+ retry_hold", replace(STEPS[-1][1], retry_hold=DEFAULT.retry_hold)))
 STEPS.append(("+ retry_waits", replace(STEPS[-1][1], retry_waits=DEFAULT.retry_waits)))
 STEPS.append(("+ retry_moves", replace(STEPS[-1][1], retry_moves=DEFAULT.retry_moves)))
-STEPS.append(("+ retry_elements (and the hold on them)", replace(STEPS[-1][1], retry_elements=DEFAULT.retry_elements)))
+STEPS.append(("+ retry_elements", replace(STEPS[-1][1], retry_elements=DEFAULT.retry_elements)))
+STEPS.append(("+ retry_hold", replace(STEPS[-1][1], retry_hold=DEFAULT.retry_hold)))
 STEPS.append(("+ fallback solvers", replace(STEPS[-1][1], ocp=DEFAULT.ocp)))
 STEPS.append(("+ retry_straight (the default)", DEFAULT))
 

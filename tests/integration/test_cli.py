@@ -53,14 +53,13 @@ def test_demo_writes_scenario_result_and_figures(demo_dir: Path, capsys: pytest.
 
 
 def test_the_summary_says_how_many_runs_a_plan_took_and_on_how_many_elements() -> None:
-    # Without the hold, verifies only on 160 elements (tests/data/regressions.json).
-    scenario = REGRESSIONS["elements_retry"].scenario()
-    text = describe(scenario, Planner(PlannerSettings(retry_hold=False)).plan(scenario))
+    # Verifies only on 160 elements (tests/data/regressions.json).
+    text = describe(REGRESSIONS["elements_retry"].scenario(), planned("elements_retry"))
     assert "status: success" in text and "; the last of 7 runs, " in text and "iterations on 160 elements" in text, text
     assert "holding" not in text
-    # Verifies only from a rough path that holds at the start, the first retry.
+    # Verifies only from a rough path that holds at the start.
     held = describe(REGRESSIONS["hold_through_obstacle"].scenario(), planned("hold_through_obstacle"))
-    assert "(31 nodes expanded), holding at the start through an obstacle there; the last of 2 runs" in held
+    assert "(31 nodes expanded), holding at the start through an obstacle there; the last of 8 runs" in held
 
 
 def test_plan_exit_codes_and_json(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

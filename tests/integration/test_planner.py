@@ -378,11 +378,11 @@ def test_a_plan_that_fails_to_verify_retries_with_a_longer_start_wait() -> None:
 def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -> None:
     # With fatrop, from every forward rough path, whatever the start wait, Stage 2 converges with
     # slack left inside an obstacle; a rough path that steps sideways in place (move (0, 1)) leads
-    # it to a verified trajectory. (By default the hold, tried first, verifies it.)
+    # it to a verified trajectory.
     scenario, fatrop = REGRESSIONS["sideways_moves_retry"].scenario(), OcpSettings(solver="fatrop")
     forward = Planner(PlannerSettings(ocp=fatrop, retry_moves=(), retry_hold=False, retry_elements=())).plan(scenario)
     assert forward.status is PlanStatus.VERIFICATION_FAILED and forward.stage1.retries == 4, forward.summary()
-    result = Planner(PlannerSettings(ocp=fatrop, retry_hold=False)).plan(scenario)
+    result = Planner(PlannerSettings(ocp=fatrop)).plan(scenario)
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 5, result.summary()
     path = result.stage1.path
     assert path is not None
@@ -393,15 +393,12 @@ def test_a_plan_the_waits_leave_unverified_retries_with_the_eight_neighbours() -
 
 
 def test_a_plan_no_rough_path_verifies_retries_on_twice_the_elements() -> None:
-    # On 80 elements every retry but the hold ends a millimetre inside an obstacle, on 160 the
-    # vehicle passes it; by default the hold, tried first, verifies on 80.
+    # On 80 elements every retry ends a millimetre inside an obstacle, on 160 the vehicle passes it.
     scenario = REGRESSIONS["elements_retry"].scenario()
     coarse = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
     assert coarse.status is PlanStatus.VERIFICATION_FAILED and coarse.stage1.retries == 5, coarse.summary()
     assert coarse.verification is not None and -0.01 < coarse.verification.min_clearance < 0.0
-    held = planned("elements_retry")
-    assert held.success and held.stage1.hold and held.stage1.retries == 1 and held.stage2.elements == 80, held.summary()
-    result = Planner(PlannerSettings(retry_hold=False)).plan(scenario)
+    result = planned("elements_retry")
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 6, result.summary()
     assert result.stage2.elements == 160 and result.trajectory is not None and len(result.trajectory.t) == 161
     assert coarse.stage2.elements == 80
@@ -423,13 +420,23 @@ def test_a_plan_the_other_retries_leave_unverified_holds_at_the_start_through_th
     others = Planner(PlannerSettings(retry_hold=False, retry_elements=())).plan(scenario)
     assert others.status is PlanStatus.VERIFICATION_FAILED and others.stage1.retries == 5, others.summary()
     result = planned("hold_through_obstacle")
-    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 1 and result.stage2.elements == 80, result.summary()
+    assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 7 and result.stage2.elements == 80, result.summary()
     path, trajectory = result.stage1.path, result.trajectory
     assert path is not None and trajectory is not None
     assert np.all(path.x[path.t <= 8.0] == path.x[0]) and np.all(path.y[path.t <= 8.0] == path.y[0])
     assert trajectory.v.min() < -0.5 and trajectory.x.min() < -0.5, "backs off towards the map's edge"
     # Without an obstacle on the start there is nothing to hold through.
     assert start_hold_layers(table2_case(10, 5), SearchSettings()) == 0
+
+
+def test_the_hold_follows_the_retries_whose_failure_it_needs() -> None:
+    # The hold runs after a Stage 2 failure (or a blocked start). Here the first search finds no
+    # path, so Stage 2 first fails at the moves retry, whose rough path runs into a mover; only a
+    # hold after it verifies. With the hold first among the retries, the plan failed.
+    result = Planner().plan(big_scene_case(200, 7))
+    assert result.status is PlanStatus.SUCCESS and result.stage1.hold, result.summary()
+    labels = [attempt.label for attempt in PlannerSettings().strategy()]
+    assert labels.index("moves omni") < labels.index("hold")
 
 
 def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies() -> None:

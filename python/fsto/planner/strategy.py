@@ -13,21 +13,19 @@ list, in order, with the reason for each:
    search finds none (``SearchSettings.point_fallback``): the swept occupancy closes gaps the
    vehicle can pass, and the rough path is only a warm start. On a scene with static geometry
    the searches use ``static_moves`` (the eight neighbours and waiting) instead of
-   ``search.moves``, which step 5 then tries: among shelves the forward fan's path often leads
+   ``search.moves``, which step 4 then tries: among shelves the forward fan's path often leads
    Stage 2 into a retry.
-3. ``hold`` and ``hold on N elements`` (``retry_hold``; also from a start Stage 1 calls blocked),
-   only where an obstacle reaches the vehicle at rest at the start: the rough path holds there
-   through it, and Stage 2 may back off or edge aside, which no grid path expresses at a start on
-   the map's edge. From a blocked start such a plan stands only where it verifies. First among
-   the retries: where it applies, a rough path that leaves earlier leads Stage 2 into that
-   obstacle whatever the wait, and the hold verifies most such plans (``docs/benchmarks.md``).
-4. ``wait N s`` for each of ``retry_waits`` longer than the wait already tried: a vehicle at rest
+3. ``wait N s`` for each of ``retry_waits`` longer than the wait already tried: a vehicle at rest
    lags a path that leaves early, and the warm start then threads a gap it cannot reach in time.
-5. ``moves omni`` for each of ``retry_moves``, also when Stage 1 found no path: forward moves
+4. ``moves omni`` for each of ``retry_moves``, also when Stage 1 found no path: forward moves
    never turn back or step aside in place, so they may find no way past obstacles that come at the
    vehicle, and a warm start that cannot may lead Stage 2 into an obstacle it cannot leave.
-6. ``N elements`` for each of ``retry_elements`` (plans without a budget only: their solvers have
+5. ``N elements`` for each of ``retry_elements`` (plans without a budget only: their solvers have
    no iteration caps for deadlines): shorter elements need less room between the nodes.
+6. ``hold`` and ``hold on N elements`` (``retry_hold``; also from a start Stage 1 calls blocked):
+   the rough path holds at the start through the first obstacle that reaches the vehicle there,
+   and Stage 2 may back off or edge aside, which no grid path expresses at a start on the map's
+   edge. From a blocked start such a plan stands only where it verifies.
 7. ``fallback solvers`` (``OcpSettings.fallback``, scenes without static geometry), while the
    plan has not verified and some attempt's solves did not converge: each fallback solver in turn
    from the first search's rough path. They take far longer than the retries above (a CasADi
@@ -226,7 +224,15 @@ class PlannerSettings:
             search, retry_moves = replace(search, moves=self.static_moves), (search.moves, *retry_moves)
         searches = (search, replace(search, mode="point")) if search.mode == "swept" and search.point_fallback else (search,)
         attempts.append(Attempt("search", When.FIRST, Rough.SEARCH, first, searches))
+        failed = When.STAGE2_FAILED
+        attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
+        attempts += [
+            Attempt(f"moves {moves}", When.STAGE2_FAILED_OR_NO_PATH, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
+            for moves in dict.fromkeys(retry_moves)
+            if moves != search.moves
+        ]
         finer = self.element_retries()
+        attempts += [Attempt(f"{ocp.elements} elements", failed, Rough.SEARCH, ocp.attempts(), searches, unbudgeted=True) for ocp in finer]
         if self.retry_hold:
             held = tuple(replace(s, check_wait=False) for s in searches)
             blocked = When.STAGE2_FAILED_OR_BLOCKED
@@ -235,14 +241,6 @@ class PlannerSettings:
                 Attempt(f"hold on {ocp.elements} elements", blocked, Rough.SEARCH, ocp.attempts(), held, hold=True, unbudgeted=True)
                 for ocp in finer
             ]
-        failed = When.STAGE2_FAILED
-        attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
-        attempts += [
-            Attempt(f"moves {moves}", When.STAGE2_FAILED_OR_NO_PATH, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
-            for moves in dict.fromkeys(retry_moves)
-            if moves != search.moves
-        ]
-        attempts += [Attempt(f"{ocp.elements} elements", failed, Rough.SEARCH, ocp.attempts(), searches, unbudgeted=True) for ocp in finer]
         if fallbacks and not static:
             attempts.append(Attempt("fallback solvers", When.STAGE2_UNCONVERGED, Rough.SEARCH, fallbacks, searches))
         if self.retry_straight:
