@@ -586,8 +586,8 @@ class Scenario:
     @cached_property
     def _motion_bounds(self) -> tuple[FloatArray, FloatArray]:
         """The speed and acceleration bounds, the Bézier obstacles of a group in one array
-        operation each, by the same arithmetic as :class:`Bezier`'s and :class:`Shifted`'s own: a
-        hundred obstacles one at a time take milliseconds."""
+        operation each, by the same arithmetic as :class:`Bezier`'s and :class:`Shifted`'s own,
+        instead of several numpy calls per obstacle."""
         count = len(self.obstacles)
         speeds, accelerations = np.empty(count), np.empty(count)
         groups, others = self._bezier_groups

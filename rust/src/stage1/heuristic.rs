@@ -16,11 +16,10 @@
 //! the nodes a path from the start can reach only ([`Reach`]). Each layer is stored column by
 //! column with a border of blocked cells, so that every move is one fixed offset and a layer is
 //! relaxed in one vectorized pass, without a check per row or per node. A sweep touches every
-//! reachable node, at about a nanosecond each, where A* spends some 300 ns per expansion and
-//! expands tens of thousands of nodes wherever obstacles lie across the way: on the 100 m x 40 m,
-//! 120 s grid (500,000 nodes) the sweep takes 0.5 ms against A*'s 3 to 7. It pays up to
-//! [`SWEEP_UP_TO`] nodes; beyond, its table would hold tens of megabytes per thread, and on maps
-//! that large the obstacles usually leave A* a small fraction to search.
+//! reachable node at a small fixed cost each, where A* pays far more per expansion and expands
+//! many nodes wherever obstacles lie across the way, so the sweep pays up to [`SWEEP_UP_TO`]
+//! nodes (`docs/benchmarks.md`, growth); beyond, its table would hold tens of megabytes per
+//! thread, and on maps that large the obstacles usually leave A* a small fraction to search.
 
 use std::cell::Cell;
 use std::time::Instant;
