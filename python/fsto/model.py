@@ -224,26 +224,16 @@ class Bezier:
         return np.array([math.comb(degree, i) for i in range(degree + 1)], dtype=np.float64)
 
     @cached_property
-    def _speed_bound(self) -> float:
-        # The hodograph is a Bézier of the scaled differences: the convex hull bounds it.
-        degree = len(self.points) - 1
-        return degree * float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).max()) / self.duration
+    def _bounds(self) -> tuple[float, float]:
+        speeds, accelerations = _bezier_bounds(self.points[None], self.duration)
+        return float(speeds[0]), float(accelerations[0])
 
     def speed_bound(self) -> float:
-        return self._speed_bound
-
-    @cached_property
-    def _acceleration_bound(self) -> float:
-        # The second derivative is a Bézier of the scaled second differences: the hull bounds it.
-        degree = len(self.points) - 1
-        if degree < 2:
-            return 0.0
-        second = np.linalg.norm(np.diff(self.points, n=2, axis=0), axis=1).max()
-        return degree * (degree - 1) * float(second) / self.duration**2
+        return self._bounds[0]
 
     def acceleration_bound(self) -> float:
         """A bound on the acceleration between breakpoints."""
-        return self._acceleration_bound
+        return self._bounds[1]
 
     def breakpoints(self) -> FloatArray:
         """Where the motion is not smooth: it starts at t = 0 and stops at ``duration``."""
@@ -253,7 +243,7 @@ class Bezier:
         """Bounds on the distance from the chord over each interval ``[starts[i], ends[i]]``:
         ``|accel| step^2 / 8`` within ``[0, duration]``, nothing where the curve holds still, and
         on an interval across a breakpoint, where the velocity jumps, ``speed step / 2``."""
-        return _chord_errors(self, starts, ends, self._acceleration_bound)
+        return _chord_errors(self, starts, ends, self._bounds[1])
 
 
 @dataclass(frozen=True, eq=False)
@@ -409,6 +399,17 @@ def _chord_errors(trajectory: Bezier | Waypoints, starts: npt.ArrayLike, ends: n
         across = np.searchsorted(inside, ends, side="left") > np.searchsorted(inside, starts, side="right")
         errors[across] = trajectory.speed_bound() * step[across] / 2.0
     return errors
+
+
+def _bezier_bounds(points: FloatArray, duration: float) -> tuple[FloatArray, FloatArray]:
+    """Bounds on the speed and on the acceleration of Bézier curves of one degree and duration
+    (control points (curves, count, 2)): the hodograph and the second derivative are Béziers of the
+    scaled differences, whose convex hulls bound them."""
+    degree = points.shape[1] - 1
+    speeds: FloatArray = degree * np.linalg.norm(np.diff(points, axis=1), axis=2).max(axis=1) / duration
+    second = np.linalg.norm(np.diff(points, n=2, axis=1), axis=2).max(axis=1) if degree >= 2 else np.zeros(len(points))
+    accelerations: FloatArray = degree * (degree - 1) * second / duration**2
+    return speeds, accelerations
 
 
 def _bezier_product(basis: FloatArray, points: FloatArray, out: FloatArray | None = None) -> FloatArray:
@@ -595,13 +596,10 @@ class Scenario:
             trajectory = self.obstacles[index].trajectory
             speeds[index], accelerations[index] = trajectory.speed_bound(), trajectory.acceleration_bound()
         for group in groups:
-            degree, duration = len(group.curve.points) - 1, group.curve.duration
-            speed = degree * np.linalg.norm(np.diff(group.points, axis=1), axis=2).max(axis=1) / duration
+            speed, acceleration = _bezier_bounds(group.points, group.curve.duration)
             if group.drifts is not None:
                 speed = speed + np.array([math.hypot(*drift) for drift in group.drifts])
-            second = np.linalg.norm(np.diff(group.points, n=2, axis=1), axis=2).max(axis=1) if degree >= 2 else np.zeros(len(speed))
-            speeds[group.members] = speed
-            accelerations[group.members] = degree * (degree - 1) * second / duration**2
+            speeds[group.members], accelerations[group.members] = speed, acceleration
         speeds.setflags(write=False)
         accelerations.setflags(write=False)
         return speeds, accelerations
