@@ -4,11 +4,14 @@
 use super::problem::{Pose, Problem};
 use super::{Vec3, Vec5, Vec8, NX};
 
-/// Row values `g(z) >= 0`, stage after stage, and the gradients over `[X_k, U_k]` of the general
-/// rows (clearances and map rows; a bound's gradient is its [`Dependence`]).
+/// A general row's gradient over [`GENERAL_SUPPORT`], the only variables it depends on.
+pub(super) type SupportGradient = [f64; 4];
+
+/// Row values `g(z) >= 0`, stage after stage, and the gradients of the general rows (clearances
+/// and map rows) over [`GENERAL_SUPPORT`]; a bound's gradient is its [`Dependence`].
 pub(super) struct Rows {
     pub(super) value: Vec<f64>,
-    pub(super) gradient: Vec<Vec8>,
+    pub(super) gradient: Vec<SupportGradient>,
     /// A general row's `1 / |D - o|` if it is a clearance, from which its curvature follows; else 0.
     pub(super) inverse_root: Vec<f64>,
 }
@@ -17,7 +20,7 @@ impl Rows {
     pub(super) fn with_capacity(rows: usize, general: usize) -> Self {
         Rows { value: Vec::with_capacity(rows), gradient: Vec::with_capacity(general), inverse_root: Vec::with_capacity(general) }
     }
-    pub(super) fn push_general(&mut self, value: f64, gradient: Vec8, inverse_root: f64) {
+    pub(super) fn push_general(&mut self, value: f64, gradient: SupportGradient, inverse_root: f64) {
         self.value.push(value);
         self.gradient.push(gradient);
         self.inverse_root.push(inverse_root);
@@ -38,20 +41,20 @@ pub(super) enum Dependence {
 
 impl Dependence {
     /// `gradient' z`, using only the variables the row depends on.
-    pub(super) fn dot(self, gradients: &[Vec8], z: &Vec8) -> f64 {
+    pub(super) fn dot(self, gradients: &[SupportGradient], z: &Vec8) -> f64 {
         match self {
             Dependence::Bound { index, coefficient } => coefficient * z[index],
-            Dependence::General { slot } => GENERAL_SUPPORT.iter().map(|&i| gradients[slot][i] * z[i]).sum(),
+            Dependence::General { slot } => GENERAL_SUPPORT.iter().zip(&gradients[slot]).map(|(&i, g)| g * z[i]).sum(),
         }
     }
 
     /// `gradient += weight * the row's gradient`.
-    pub(super) fn add_to(self, gradients: &[Vec8], weight: f64, gradient: &mut Vec8) {
+    pub(super) fn add_to(self, gradients: &[SupportGradient], weight: f64, gradient: &mut Vec8) {
         match self {
             Dependence::Bound { index, coefficient } => gradient[index] += weight * coefficient,
             Dependence::General { slot } => {
-                for &i in &GENERAL_SUPPORT {
-                    gradient[i] += weight * gradients[slot][i];
+                for (&i, g) in GENERAL_SUPPORT.iter().zip(&gradients[slot]) {
+                    gradient[i] += weight * g;
                 }
             }
         }
@@ -113,6 +116,11 @@ impl Layout {
 
     pub(super) fn stage(&self, k: usize) -> std::ops::Range<usize> {
         self.start[k]..self.start[k + 1]
+    }
+
+    /// Stage k's bound rows, which follow its general rows.
+    pub(super) fn bounds(&self, k: usize) -> std::ops::Range<usize> {
+        self.start[k] + self.general(k).len()..self.start[k + 1]
     }
 
     /// How many rows stage k has of each kind, in their order: clearances, map, state bounds,

@@ -2,9 +2,9 @@
 //! stage with their gradients and curvature, the cost, and the element map of the dynamics.
 
 use super::bicycle::{Discretization, Scheme};
-use super::layout::{Rows, FIRST_FREE_POSE};
+use super::layout::{Rows, SupportGradient, FIRST_FREE_POSE};
 use super::riccati::Dynamics;
-use super::{Iterate, Vec3, Vec5, Vec8, NU, NX};
+use super::{Iterate, Vec3, Vec5, Vec8, NX};
 use crate::error::{Error, Result};
 use crate::geometry::{ConvexPolygon, Nearest};
 use nalgebra::SMatrix;
@@ -213,24 +213,18 @@ impl Problem {
     pub(super) fn rows(&self, k: usize, x: &Vec5, pose: Pose, u: Option<&Vec3>, rows: &mut Rows) {
         let s = u.map_or(0.0, |u| u[2]);
         for (offset, centre, required, slacked) in self.clearances(k) {
-            let (value, gradient, inverse_root, _) = clearance(pose, offset, centre, required);
-            let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
-            if slacked {
-                gradient[NX + 2] = 1.0;
-            }
-            rows.push_general(value + if slacked { s } else { 0.0 }, gradient, inverse_root);
+            let (value, [gx, gy, gtheta], inverse_root, _) = clearance(pose, offset, centre, required);
+            let relax = if slacked { 1.0 } else { 0.0 };
+            rows.push_general(value + if slacked { s } else { 0.0 }, [gx, gy, gtheta, relax], inverse_root);
         }
         if self.polygon_count(k) > 0 {
             let slacked = self.slacked(k);
             for (j, &offset) in self.disc_offsets.iter().enumerate() {
                 let required = self.polygon_distances[k * self.discs() + j];
                 for polygon in &self.polygons {
-                    let (value, gradient, inverse_root) = polygon_clearance(pose, offset, polygon, required);
-                    let mut gradient = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
-                    if slacked {
-                        gradient[NX + 2] = 1.0;
-                    }
-                    rows.push_general(value + if slacked { s } else { 0.0 }, gradient, inverse_root);
+                    let (value, [gx, gy, gtheta], inverse_root) = polygon_clearance(pose, offset, polygon, required);
+                    let relax = if slacked { 1.0 } else { 0.0 };
+                    rows.push_general(value + if slacked { s } else { 0.0 }, [gx, gy, gtheta, relax], inverse_root);
                 }
             }
         }
@@ -238,16 +232,13 @@ impl Problem {
             let (cos, sin) = (pose.cos, pose.sin);
             let (gx, gy) = (x[0] + self.centre_offset * cos, x[1] + self.centre_offset * sin);
             let relax = if relaxed { 1.0 } else { 0.0 };
-            let along_x = Vec8::from_column_slice(&[1.0, 0.0, -self.centre_offset * sin, 0.0, 0.0, 0.0, 0.0, 0.0]);
-            let along_y = Vec8::from_column_slice(&[0.0, 1.0, self.centre_offset * cos, 0.0, 0.0, 0.0, 0.0, 0.0]);
-            let mut push = |value: f64, mut gradient: Vec8| {
-                gradient[NX + 2] = relax;
-                rows.push_general(value + relax * s, gradient, 0.0);
-            };
+            let along_x = [1.0, 0.0, -self.centre_offset * sin];
+            let along_y = [0.0, 1.0, self.centre_offset * cos];
+            let mut push = |value: f64, [gx, gy, gtheta]: [f64; 3]| rows.push_general(value + relax * s, [gx, gy, gtheta, relax], 0.0);
             push(gx - x_min, along_x);
-            push(x_max - gx, -along_x);
+            push(x_max - gx, along_x.map(|g| -g));
             push(gy - y_min, along_y);
-            push(y_max - gy, -along_y);
+            push(y_max - gy, along_y.map(|g| -g));
         }
         if k > 1 {
             rows.push_bounds(x[3], self.v_max);
@@ -269,7 +260,7 @@ impl Problem {
         k: usize,
         pose: &Pose,
         lambda: &[f64],
-        gradient: &[Vec8],
+        gradient: &[SupportGradient],
         inverse_root: &[f64],
     ) -> SMatrix<f64, 3, 3> {
         let (sin, cos) = (pose.sin, pose.cos);
@@ -527,8 +518,7 @@ pub(super) mod tests {
             }
             // One row's curvature through the stage's sum against the derivative of its gradient in theta.
             let problem = Problem { polygons: vec![polygon.clone()], polygon_distances: vec![required; 41], disc_offsets: vec![offset], ..problem((20.0, 0.0), &[], 2.5) };
-            let mut g = Vec8::from_iterator(gradient.iter().copied().chain([0.0; NX - 3 + NU]));
-            g[NX + 2] = 1.0;
+            let g = [gradient[0], gradient[1], gradient[2], 1.0];
             let curvature = problem.row_curvature(5, &Pose::of(&state), &[1.0, 0.0, 0.0, 0.0, 0.0], &[g], &[inverse_root]);
             let (mut ahead, mut behind) = (state, state);
             ahead[2] += step;

@@ -150,19 +150,30 @@ impl Linearization<'_> {
                 let mut nonlinear = w.fixed_view_mut::<5, 5>(2, 2);
                 nonlinear += self.dynamics.at(k).curvature(&self.nu[k]);
             }
-            for r in stage {
+            // The general rows, which come first, summed over their support in a block of its own.
+            let mut support = [[0.0; 4]; 4];
+            for (a, &i) in GENERAL_SUPPORT.iter().enumerate() {
+                for (b, &j) in GENERAL_SUPPORT.iter().enumerate() {
+                    support[a][b] = w[(i, j)];
+                }
+            }
+            for (r, grad) in stage.clone().zip(&rows.gradient[layout.general(k)]) {
                 let sigma = iterate.lambda[r] / iterate.t[r];
-                match layout.rows[r] {
-                    // coefficient^2 = 1
-                    Dependence::Bound { index, .. } => w[(index, index)] += sigma,
-                    Dependence::General { slot } => {
-                        let grad = &rows.gradient[slot];
-                        for &i in &GENERAL_SUPPORT {
-                            for &j in &GENERAL_SUPPORT {
-                                w[(i, j)] += sigma * grad[i] * grad[j];
-                            }
-                        }
+                for (entries, gi) in support.iter_mut().zip(grad) {
+                    for (entry, gj) in entries.iter_mut().zip(grad) {
+                        *entry += sigma * gi * gj;
                     }
+                }
+            }
+            for (a, &i) in GENERAL_SUPPORT.iter().enumerate() {
+                for (b, &j) in GENERAL_SUPPORT.iter().enumerate() {
+                    w[(i, j)] = support[a][b];
+                }
+            }
+            for r in layout.bounds(k) {
+                if let Dependence::Bound { index, .. } = layout.rows[r] {
+                    // coefficient^2 = 1
+                    w[(index, index)] += iterate.lambda[r] / iterate.t[r];
                 }
             }
             // The slack is not a variable without elastic rows, nor anywhere at the last node.
