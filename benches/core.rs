@@ -148,6 +148,8 @@ fn stage2(c: &mut Criterion) {
             positions,
             distances,
             node_rows: None,
+            obstacle_keys: None,
+            polygon_keys: None,
             terminal_positions: Vec::new(),
             terminal_distances: Vec::new(),
             polygons: Vec::new(),

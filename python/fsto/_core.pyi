@@ -284,6 +284,8 @@ class Stage2Problem:
         polygon_counts: list[int] = ...,
         polygon_distances: npt.ArrayLike | None = None,
         node_rows: npt.NDArray[np.bool_] | None = None,
+        obstacle_keys: list[int] | None = None,
+        polygon_keys: list[int] | None = None,
     ) -> Stage2Problem: ...
     @property
     def elements(self) -> int: ...

@@ -833,17 +833,17 @@ class TrajectoryProblem:
         # Static pieces are always screened: most of a warehouse is far from any one plan.
         walls = polygon_distances(scenario, node_times(scenario, self.shape.elements), settings)
         kept_pieces = near_polygons(scenario, guess.states, walls, settings.screen_margin)
-        states, controls = guess.states, guess.controls
+        states, controls, duals = guess.states, guess.controls, guess.duals
         iterations, elapsed = 0, 0.0
 
-        def solve_from(states: FloatArray, controls: FloatArray) -> OcpSolution:
+        def solve_from(states: FloatArray, controls: FloatArray, duals: tuple[SolverDuals, int] | None) -> OcpSolution:
             """One solve with the rows and pieces kept so far, counted in the totals."""
             nonlocal iterations, elapsed
             kept = rows.any(axis=(0, 1)) | terminal_kept
             node_rows = None if rows.all() and terminal_kept.all() else np.ascontiguousarray(rows[:, :, kept])
             solution = self._riccati_once(
-                scenario, settings, states, controls, guess.duals, positions[kept], distances[:, kept], deadline,
-                terminal_positions[kept], terminal_distances[:, kept], kept_pieces, walls, node_rows,
+                scenario, settings, states, controls, duals, positions[kept], distances[:, kept], deadline,
+                terminal_positions[kept], terminal_distances[:, kept], np.flatnonzero(kept), kept_pieces, walls, node_rows,
             )  # fmt: skip
             iterations += solution.iterations
             elapsed += solution.time_s
@@ -853,8 +853,7 @@ class TrajectoryProblem:
             if round_ == SCREEN_ROUNDS:
                 rows[:] = True
                 terminal_kept[:] = True
-            resumed = states is not guess.states
-            solution = solve_from(states, controls)
+            solution = solve_from(states, controls, duals)
             # Rows and pieces left out that the solution breaks or nearly reaches join the next solve.
             margin = settings.screen_margin / 2
             joining, broken = False, False
@@ -867,24 +866,22 @@ class TrajectoryProblem:
                 broken = bool((gaps[joins] < 0.0).any() or (terminal[terminal_joins] < 0.0).any())
                 rows |= joins
                 terminal_kept |= terminal_joins
-            near_pieces = near_polygons(scenario, solution.states, walls, margin)
-            joining = joining or bool((near_pieces & ~kept_pieces).any())
+            piece_gap = piece_gaps(scenario, solution.states, walls, margin)
+            near_pieces = piece_gap < margin
+            joining_pieces = near_pieces & ~kept_pieces
+            joining = joining or bool(joining_pieces.any())
+            broken = broken or bool((piece_gap[joining_pieces] < 0.0).any())
             if not joining or (deadline is not None and time.perf_counter() >= deadline):
                 break
             kept_pieces |= near_pieces
-            # A converged solution clear of what joins is near the next one; else the guess is better.
+            # A converged solution clear of what joins is near the next one, which starts from it and
+            # from its multipliers (the joining rows' on the central path). Else the guess is better:
+            # resumed from inside a joining piece or obstacle, the rows' penalty can keep it there.
             if solution.converged and not broken:
                 states, controls = solution.states, solution.controls
+                duals = None if solution.duals is None else (solution.duals, 0)
             else:
-                states, controls = guess.states, guess.controls
-        # A solve resumed from a solution through a piece that joined may end still inside it,
-        # the rows' penalty outweighed: once more from the guess, where those rows keep it out.
-        if resumed and scenario.static and (deadline is None or time.perf_counter() < deadline):
-            inside = piece_gaps(scenario, solution.states, walls, 0.0)[kept_pieces] < -settings.safety_margin
-            if inside.any():
-                again = solve_from(guess.states, guess.controls)
-                if again.converged:
-                    solution = again
+                states, controls, duals = guess.states, guess.controls, guess.duals
         return replace(
             solution,
             iterations=iterations,
@@ -906,6 +903,7 @@ class TrajectoryProblem:
         deadline: float | None,
         terminal_positions: FloatArray,
         terminal_distances: FloatArray,
+        obstacle_keys: npt.NDArray[np.int64],
         kept_pieces: npt.NDArray[np.bool_],
         walls: FloatArray,
         node_rows: npt.NDArray[np.bool_] | None,
@@ -938,10 +936,19 @@ class TrajectoryProblem:
             polygon_counts=piece_counts,
             polygon_distances=walls.T if piece_counts else None,
             node_rows=node_rows,
+            obstacle_keys=obstacle_keys.tolist(),
+            polygon_keys=np.flatnonzero(kept_pieces).tolist(),
         )
-        options = _riccati_options(
-            self.shape.max_iterations, self.shape.tolerance, WARM_MU_INIT if self.shape.warm else settings.barrier_init
-        )
+        # A replan starts from the warm barrier; a solve resumed with rows that joined from the least
+        # one, so that it carries on from the barrier its previous solve ended with (the solver starts
+        # no lower) and the joining rows, on that central path, start with next to no pull.
+        if self.shape.warm:
+            mu_init = WARM_MU_INIT
+        elif duals is not None:
+            mu_init = self.shape.tolerance / 10.0
+        else:
+            mu_init = settings.barrier_init
+        options = _riccati_options(self.shape.max_iterations, self.shape.tolerance, mu_init)
         started = time.perf_counter()
         limit = None if deadline is None else max(deadline - started, 0.0)
         solution = problem.solve(states, controls, options, time_limit_s=limit, warm=duals)

@@ -12,7 +12,7 @@ import pytest
 import fsto
 from brute_force import motion_static_clearance, trajectory_clearance
 from fsto import OccupancyMap, OcpSettings, Planner, PlannerSettings, PlanStatus, Polygon, StaticGeometry, verify
-from fsto.ocp import ROOT_SMOOTHING, polygon_row
+from fsto.ocp import ROOT_SMOOTHING, OcpSolution, TrajectoryProblem, polygon_row
 from fsto.rough import occupancy_of, rough_plan
 from fsto.scenarios import table2_case, warehouse_case, warehouse_static
 
@@ -85,12 +85,36 @@ def test_every_warehouse_success_passes_an_independent_dense_check() -> None:
     assert statuses.count(PlanStatus.SUCCESS) >= 5, statuses
 
 
-def test_a_solve_left_inside_a_piece_it_resumed_through_runs_again_from_the_guess() -> None:
+def test_a_solve_through_a_piece_that_joins_runs_again_from_the_guess() -> None:
     # Stage 2 first keeps the 8 pieces near the rough path; its solution runs 1.25 m deep through
-    # a ninth. Resumed from inside that piece with its rows, the solve ends 1.1 m deep, after every
-    # retry too; once more from the rough path's guess it goes round.
+    # a ninth. Resumed from inside that piece with its rows, the solve ended 1.1 m deep, after every
+    # retry too; from the rough path's guess it goes round.
     result = Planner().plan(warehouse_case(10, 136))
     assert result.status is PlanStatus.SUCCESS and result.stage1.retries == 0, result.summary()
+
+
+def test_a_solve_that_pieces_join_clear_of_its_solution_resumes_from_its_multipliers(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Stage 2 first keeps the 5 pieces near the rough path; its solution comes within the margin
+    # of a sixth, clear of it. The next solve starts from that solution and its duals, matched row
+    # by row, the sixth piece's rows on the central path; from the solution alone it takes longer.
+    solves: list[tuple[tuple[object, ...], OcpSolution]] = []
+    once = TrajectoryProblem._riccati_once
+
+    def recorded(*args: object) -> OcpSolution:
+        solution = once(*args)  # type: ignore[arg-type]
+        solves.append((args, solution))
+        return solution
+
+    monkeypatch.setattr(TrajectoryProblem, "_riccati_once", recorded)
+    result = Planner().plan(warehouse_case(10, 45))
+    assert result.success and len(solves) == 2, result.summary()
+    (_, first), (args, warm) = solves
+    states, duals = args[3], args[5]
+    assert duals == (first.duals, 0) and np.array_equal(states, first.states)
+    cold = once(*args[:5], None, *args[6:])  # type: ignore[arg-type]
+    assert warm.converged and cold.converged
+    assert warm.iterations < cold.iterations, (warm.iterations, cold.iterations)
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-3, abs=1e-6)
 
 
 def test_the_warehouse_is_seeded_and_its_starts_and_goals_are_clear() -> None:

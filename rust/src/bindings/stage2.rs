@@ -136,8 +136,10 @@ pub struct PyStage2Options {
 /// the terminal-safety samples, the regularization weight and the elastic slack's price (None:
 /// hard rows), and the static convex polygons (their vertices one polygon after another with
 /// `polygon_counts` each) with the distance each disc keeps from them (nodes, discs), and which
-/// node clearances have rows (`node_rows`, bool like `distances`; None for all). Solve it with
-/// :meth:`solve`, as often as needed.
+/// node clearances have rows (`node_rows`, bool like `distances`; None for all), and which of the
+/// caller's obstacles and pieces these are (`obstacle_keys`, `polygon_keys`, increasing; None for
+/// 0, 1, 2, ...), by which a warm start matches rows. Solve it with :meth:`solve`, as often as
+/// needed.
 #[pyclass(name = "Stage2Problem", module = "fsto._core", frozen)]
 pub struct PyStage2Problem {
     inner: Problem,
@@ -147,7 +149,7 @@ pub struct PyStage2Problem {
 impl PyStage2Problem {
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (*, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, polygon_vertices = None, polygon_counts = Vec::new(), polygon_distances = None, node_rows = None))]
+    #[pyo3(signature = (*, step, wheelbase, scheme, substeps, start, target, v_max, phi_max, a_max, omega_max, disc_offsets, centre_offset, map, map_slacked, positions, distances, terminal_positions, terminal_distances, regularization, slack_penalty, polygon_vertices = None, polygon_counts = Vec::new(), polygon_distances = None, node_rows = None, obstacle_keys = None, polygon_keys = None))]
     fn new(
         py: Python<'_>,
         step: f64,
@@ -174,6 +176,8 @@ impl PyStage2Problem {
         polygon_counts: Vec<usize>,
         polygon_distances: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
         node_rows: Option<PyReadonlyArrayDyn<'_, bool>>,
+        obstacle_keys: Option<Vec<usize>>,
+        polygon_keys: Option<Vec<usize>>,
     ) -> PyResult<Self> {
         let vertices = match &polygon_vertices {
             Some(array) => owned(py, "polygon_vertices", array, 2)?.0,
@@ -227,6 +231,8 @@ impl PyStage2Problem {
             positions,
             distances,
             node_rows,
+            obstacle_keys,
+            polygon_keys,
             terminal_positions,
             terminal_distances,
             polygons,

@@ -61,12 +61,19 @@ impl Dependence {
     }
 }
 
+/// What a row stands for within its stage, the same in any solve of the same elements and discs:
+/// its kind (0 node clearance, 1 terminal-sample clearance, 2 polygon, 3 map, 4 state bound, 5
+/// control bound, 6 slack) and its indices (disc, obstacle or piece key, sample, which bound).
+/// Within a stage the rows are in increasing order of their keys, by which a warm start matches them.
+pub(super) type RowKey = [usize; 4];
+
 /// Row counts are the same at every iterate: where each stage's rows and general rows start in the
-/// flat arrays, and how each row depends on the variables.
+/// flat arrays, how each row depends on the variables, and each row's key.
 pub(super) struct Layout {
     pub(super) start: Vec<usize>,
     pub(super) general_start: Vec<usize>,
     pub(super) rows: Vec<Dependence>,
+    pub(super) keys: Vec<RowKey>,
 }
 
 /// The first node whose position and heading the variables move freely: node 1 follows from the
@@ -84,7 +91,7 @@ impl Layout {
     pub(super) fn new(problem: &Problem) -> Self {
         let n = problem.elements;
         let (mut start, mut general_start) = (vec![0; n + 2], vec![0; n + 2]);
-        let mut rows = Vec::new();
+        let (mut rows, mut keys) = (Vec::new(), Vec::new());
         let mut general = 0;
         // Each bounded variable has its upper bound (bound - z) and its lower bound (bound + z).
         let bounds = |indices: [usize; 2]| {
@@ -97,17 +104,21 @@ impl Layout {
             rows.extend(bounds([3, 4]).take(state));
             rows.extend(bounds([NX, NX + 1]).take(control));
             rows.extend(std::iter::repeat_n(Dependence::Bound { index: NX + 2, coefficient: 1.0 }, slack));
+            keys.extend(problem.clearance_keys(k));
+            for (kind, count) in [(3, map), (4, state), (5, control), (6, slack)] {
+                keys.extend((0..count).map(|i| [kind, i, 0, 0]));
+            }
             start[k + 1] = rows.len();
             general_start[k + 1] = general;
         }
-        Layout { start, general_start, rows }
+        debug_assert_eq!(keys.len(), rows.len());
+        Layout { start, general_start, rows, keys }
     }
 
-    /// What a solve's duals must match to start another: elements, obstacles, discs and rows;
-    /// `None`, matching nothing, where [`Problem::node_rows`] screens pairs out, since the rows
-    /// kept differ from solve to solve.
-    pub(super) fn shape(&self, problem: &Problem) -> Option<[usize; 4]> {
-        problem.node_rows.is_none().then(|| [problem.elements, problem.obstacles, problem.discs(), self.rows.len()])
+    /// What a solve's duals must match to start another: the elements and the discs, within
+    /// which the rows' keys mean the same.
+    pub(super) fn shape(problem: &Problem) -> [usize; 2] {
+        [problem.elements, problem.discs()]
     }
 
     pub(super) fn general(&self, k: usize) -> std::ops::Range<usize> {

@@ -2,7 +2,7 @@
 //! stage with their gradients and curvature, the cost, and the element map of the dynamics.
 
 use super::bicycle::{Discretization, Scheme};
-use super::layout::{Rows, SupportGradient, FIRST_FREE_POSE};
+use super::layout::{RowKey, Rows, SupportGradient, FIRST_FREE_POSE};
 use super::riccati::Dynamics;
 use super::{Iterate, Vec3, Vec5, Vec8, NX};
 use crate::error::{Error, Result};
@@ -43,6 +43,12 @@ pub struct Problem {
     /// for all of them. A caller screens out the disc-obstacle pairs too far from the vehicle at
     /// a node to matter there, and checks the solution against them.
     pub node_rows: Option<Vec<bool>>,
+    /// Which obstacle of the caller's scene each obstacle is, and which piece each polygon is,
+    /// increasing; `None` for 0, 1, 2, ... A warm start matches rows by them ([`RowKey`]), so that
+    /// a solve with more obstacles or pieces than the one before it (screened ones joining)
+    /// starts every row the two share from its multiplier there.
+    pub obstacle_keys: Option<Vec<usize>>,
+    pub polygon_keys: Option<Vec<usize>>,
     /// Terminal-safety samples that X_N keeps clear: (samples, obstacles, 2) and (samples, discs, obstacles).
     pub terminal_positions: Vec<f64>,
     pub terminal_distances: Vec<f64>,
@@ -95,6 +101,12 @@ impl Problem {
             || self.terminal_distances.len() != self.samples() * discs * obstacles
         {
             return Err(Error::invalid("terminal_positions", "terminal positions and distances must describe the same samples"));
+        }
+        let increasing = |keys: &Option<Vec<usize>>, count: usize| {
+            keys.as_ref().is_none_or(|keys| keys.len() == count && keys.windows(2).all(|pair| pair[0] < pair[1]))
+        };
+        if !increasing(&self.obstacle_keys, obstacles) || !increasing(&self.polygon_keys, self.polygons.len()) {
+            return Err(Error::invalid("obstacle_keys", "obstacle and polygon keys must be increasing, one per obstacle and per polygon"));
         }
         if self.polygon_distances.len() != if self.polygons.is_empty() { 0 } else { nodes * discs } {
             return Err(Error::invalid("polygon_distances", format!("must have shape ({nodes}, {discs}) with polygons, none without")));
@@ -205,6 +217,19 @@ impl Problem {
             )
         });
         node.chain(terminal)
+    }
+
+    /// The keys of stage k's clearance rows, in the order of [`Problem::clearances`] and then the
+    /// polygon rows, disc by disc: each kind's rows in increasing order of their keys.
+    pub(super) fn clearance_keys(&self, k: usize) -> impl Iterator<Item = RowKey> + '_ {
+        let (discs, obstacles, polygons) = (self.discs(), self.obstacles, self.polygons.len());
+        let (nodes, samples, _) = self.clearance_tally(k);
+        let key = |keys: &Option<Vec<usize>>, i: usize| keys.as_ref().map_or(i, |keys| keys[i]);
+        let node = self.node_pairs(k).take(nodes).map(move |n| [0, n / obstacles, key(&self.obstacle_keys, n % obstacles), 0]);
+        let terminal =
+            (0..samples).map(move |n| [1, n / (discs * obstacles), (n / obstacles) % discs, key(&self.obstacle_keys, n % obstacles)]);
+        let polygon = (0..self.polygon_count(k)).map(move |r| [2, r / polygons, key(&self.polygon_keys, r % polygons), 0]);
+        node.chain(terminal).chain(polygon)
     }
 
     /// Stage k's rows at `x`, `u` (`u` is `None` at the last node): the clearances, G in the map
@@ -419,6 +444,8 @@ pub(super) mod tests {
             positions,
             distances: vec![reach; nodes * parked.len()],
             node_rows: None,
+            obstacle_keys: None,
+            polygon_keys: None,
             terminal_positions: Vec::new(),
             terminal_distances: Vec::new(),
             polygons: Vec::new(),

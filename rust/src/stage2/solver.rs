@@ -125,8 +125,16 @@ pub fn solve(problem: &Problem, states: &[f64], controls: &[f64], options: &Opti
     let cost = eval.cost - eval.penalty;
     let states = iterate.x.iter().flat_map(|x| x.iter().copied()).collect();
     let controls = iterate.u.iter().flat_map(|u| [u[0], u[1]]).collect();
-    let duals =
-        Duals { shape: layout.shape(problem), slacks: iterate.u.iter().map(|u| u[2]).collect(), lambda: iterate.lambda, nu, eta, mu };
+    let duals = Duals {
+        shape: Layout::shape(problem),
+        keys: layout.keys,
+        starts: layout.start,
+        slacks: iterate.u.iter().map(|u| u[2]).collect(),
+        lambda: iterate.lambda,
+        nu,
+        eta,
+        mu,
+    };
     Ok(Solution { status, iterations, cost, states, controls, duals })
 }
 
@@ -253,23 +261,33 @@ mod tests {
     }
 
     #[test]
-    fn rows_left_out_for_far_pairs_leave_the_solution_and_give_no_warm_start() {
+    fn rows_left_out_for_far_pairs_leave_the_solution_and_their_duals_start_the_full_solve() {
         // The obstacle at (8, 0.3) is on the way; the one at (30, -9) is never near it.
         let full = problem((16.0, 0.0), &[(8.0, 0.3), (30.0, -9.0)], 3.0);
         let nodes = full.elements + 1;
         let screened = Problem { node_rows: Some((0..nodes).flat_map(|_| [true, false]).collect()), ..full.clone() };
-        let (a, b) = (solve_from_guess(&full), solve_from_guess(&screened));
-        assert!((a.cost - b.cost).abs() <= 1e-4 * (1.0 + a.cost), "cost {} against {}", a.cost, b.cost);
-        let apart = a.states.iter().zip(&b.states).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-        assert!(apart < 1e-2, "states {apart} apart");
-        assert!(a.duals.shape.is_some() && b.duals.shape.is_none());
-        // The screened solve's duals start no solve: it runs as from the guess alone.
-        let (states, controls) = guess(&screened);
-        let cold = solve(&screened, &states, &controls, &settings(), None).unwrap();
-        let warm = solve(&screened, &states, &controls, &settings(), Some(WarmStart { duals: &b.duals, shift: 0 })).unwrap();
-        assert_eq!((cold.iterations, cold.cost), (warm.iterations, warm.cost));
-        let wrong = Problem { node_rows: Some(vec![true; 3]), ..full };
+        // The far obstacle left out altogether, the near one keyed as in the full problem.
+        let near = problem((16.0, 0.0), &[(8.0, 0.3)], 3.0);
+        let alone = Problem { obstacle_keys: Some(vec![0]), ..near };
+        let (a, b, c) = (solve_from_guess(&full), solve_from_guess(&screened), solve_from_guess(&alone));
+        for other in [&b, &c] {
+            assert!((a.cost - other.cost).abs() <= 1e-4 * (1.0 + a.cost), "cost {} against {}", a.cost, other.cost);
+            let apart = a.states.iter().zip(&other.states).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert!(apart < 1e-2, "states {apart} apart");
+            // From the smaller solve's solution, the full one warm-started by its duals (the rows
+            // that join start on the central path) takes fewer iterations than from it cold.
+            let options = Options { mu_init: 1e-4, ..settings() };
+            let warm = solve(&full, &other.states, &other.controls, &options, Some(WarmStart { duals: &other.duals, shift: 0 })).unwrap();
+            let cold = solve(&full, &other.states, &other.controls, &settings(), None).unwrap();
+            assert!(solved(warm.status) && solved(cold.status));
+            assert!(warm.iterations < cold.iterations, "warm {} against cold {}", warm.iterations, cold.iterations);
+            assert!((warm.cost - a.cost).abs() <= 1e-4 * (1.0 + a.cost));
+        }
+        let (states, controls) = guess(&full);
+        let wrong = Problem { node_rows: Some(vec![true; 3]), ..full.clone() };
         assert!(solve(&wrong, &states, &controls, &settings(), None).is_err());
+        let unordered = Problem { obstacle_keys: Some(vec![1, 0]), ..full };
+        assert!(solve(&unordered, &states, &controls, &settings(), None).is_err());
     }
 
     #[test]

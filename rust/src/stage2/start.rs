@@ -2,17 +2,20 @@
 //! solution's slacks and multipliers shifted in time (warm), which a solve returns for that.
 
 use super::convergence::KktError;
-use super::layout::{Dependence, Evaluation, Layout};
+use super::layout::{Dependence, Evaluation, Layout, RowKey};
 use super::problem::Problem;
 use super::{Iterate, Options, Vec3, Vec5, NX};
 
 /// The solver's own variables at a solution besides the states and controls: each element's
-/// elastic slack, each row's multiplier, the multipliers of the dynamics and of the terminal
-/// rows, and the barrier parameter. A later solve of the same shape, shifted in time,
-/// starts from them ([`WarmStart`]); a solve that screens pairs out ([`Problem::node_rows`]) starts none.
+/// elastic slack, each row's multiplier with the row's key and where each stage's rows start,
+/// the multipliers of the dynamics and of the terminal rows, and the barrier parameter. A later
+/// solve with the same elements and discs, shifted in time or not, starts from them
+/// ([`WarmStart`]): each of its rows from the multiplier of the row with its key, if any.
 #[derive(Clone, Debug)]
 pub struct Duals {
-    pub(super) shape: Option<[usize; 4]>,
+    pub(super) shape: [usize; 2],
+    pub(super) keys: Vec<RowKey>,
+    pub(super) starts: Vec<usize>,
     pub(super) slacks: Vec<f64>,
     pub(super) lambda: Vec<f64>,
     pub(super) nu: Vec<Vec5>,
@@ -28,9 +31,9 @@ pub struct WarmStart<'a> {
 }
 
 /// Copies a previous solution's duals, `warm.shift` elements on, into the iterate: stage k takes
-/// stage k + shift's rows kind by kind (the last element's past the end of the old horizon, the
-/// last node its own). Returns the barrier parameter the previous solve ended with and which rows
-/// took a multiplier.
+/// the multipliers of stage k + shift's rows (the last element's past the end of the old horizon,
+/// the last node its own) by their keys, both stages' rows in increasing order of them. Returns
+/// the barrier parameter the previous solve ended with and which rows took a multiplier.
 // k indexes the stages of the rows, the slacks and the dynamics multipliers alike.
 #[allow(clippy::needless_range_loop)]
 fn copy_duals(
@@ -45,15 +48,15 @@ fn copy_duals(
     let mut copied = vec![false; layout.rows.len()];
     for k in 1..=n {
         let source = if k == n { n } else { (k + warm.shift).min(n - 1) };
-        let (new_kinds, old_kinds) = (Layout::kinds(problem, k), Layout::kinds(problem, source));
-        let (mut at, mut from) = (layout.start[k], layout.start[source]);
-        for (&count, &old_count) in new_kinds.iter().zip(&old_kinds) {
-            if count == old_count {
-                iterate.lambda[at..at + count].copy_from_slice(&old.lambda[from..from + count]);
-                copied[at..at + count].fill(true);
+        let (mut from, end) = (old.starts[source], old.starts[source + 1]);
+        for r in layout.stage(k) {
+            while from < end && old.keys[from] < layout.keys[r] {
+                from += 1;
             }
-            at += count;
-            from += old_count;
+            if from < end && old.keys[from] == layout.keys[r] {
+                iterate.lambda[r] = old.lambda[from];
+                copied[r] = true;
+            }
         }
         if k < n {
             iterate.u[k][2] = old.slacks[source].max(0.0);
@@ -86,7 +89,7 @@ impl Start {
         warm: Option<WarmStart<'_>>,
     ) -> Self {
         let n = problem.elements;
-        let warm = warm.filter(|warm| warm.duals.shape.is_some() && warm.duals.shape == layout.shape(problem));
+        let warm = warm.filter(|warm| warm.duals.shape == Layout::shape(problem));
         // A warm start comes from a solution whose bounds hold to rounding: it stays where it is.
         let inside = if warm.is_some() { options.warm_bound_push } else { options.bound_push };
         let push = |value: f64, bound: f64| value.clamp(-inside * bound, inside * bound);
