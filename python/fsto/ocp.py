@@ -118,15 +118,15 @@ class OcpSettings:
       ``fallback_iterations`` (>= 1, default 1000) iterations, while none converged: IPOPT's
       adaptive barrier crosses the slow valleys the others stall in. A plan tries them in an
       attempt of their own after its retries (:mod:`fsto.planner.strategy`).
-    - ``screen_from`` (obstacles, >= 1, or None for never; default 20) and ``screen_margin`` (m,
-      > 0, default 5): with that many obstacles the Riccati solver keeps, at each node, the rows
-      of only the disc-obstacle pairs that come within twice ``screen_margin`` of what their rows
-      require of the warm start's discs at the nodes within ``SCREEN_WINDOW_S`` (5 s) of it. A
-      pair whose row the solution then breaks or comes within half the margin of joins, and the
-      solve resumes (from the solution if it breaks none of the joining rows, else from the warm
-      start), up to ``SCREEN_ROUNDS`` times, then runs with every row; a resumed solve that ends
-      inside a static piece whose rows it has runs once more from the warm start. A solution is
-      one of the whole problem; the verifier checks every obstacle anyway. With more than
+    - ``screen_from`` (disc-obstacle pairs, >= 1, or None for never; default 20) and
+      ``screen_margin`` (m, > 0, default 5): with that many pairs (obstacles times footprint
+      discs) the Riccati solver keeps, at each node, the rows of only the pairs that come within
+      twice ``screen_margin`` of what their rows require of the warm start's discs at the nodes
+      within ``SCREEN_WINDOW_S`` (5 s) of it. A pair whose row the solution then breaks or comes
+      within half the margin of joins, and the solve resumes (from the solution and its
+      multipliers if it breaks none of the joining rows, else from the warm start), up to
+      ``SCREEN_ROUNDS`` times, then runs with every row. A solution is one of the whole problem;
+      the verifier checks every obstacle anyway. With more than
       ``CASADI_OBSTACLE_SLOTS`` (32) obstacles the fallbacks hold rows for that many, the nearest
       to the warm start (one solver per count, not per scene), and a solution that breaks a
       left-out obstacle's rows has not converged.
@@ -462,7 +462,7 @@ def obstacle_slots(scenario: Scenario, settings: OcpSettings) -> int:
     all of them for the Riccati solver, which screens them itself per solve, and without
     screening; else at most :data:`CASADI_OBSTACLE_SLOTS`."""
     count = len(scenario.obstacles)
-    if settings.solver == "riccati" or settings.screen_from is None or count < settings.screen_from:
+    if settings.solver == "riccati" or settings.screen_from is None or count * scenario.vehicle.discs < settings.screen_from:
         return count
     return min(count, CASADI_OBSTACLE_SLOTS)
 
@@ -821,7 +821,8 @@ class TrajectoryProblem:
     ) -> OcpSolution:
         n_obs = len(scenario.obstacles)
         # A warm start's duals are those of every obstacle's rows: such a solve keeps them all.
-        screened = settings.screen_from is not None and n_obs >= settings.screen_from and guess.duals is None
+        pairs = n_obs * scenario.vehicle.discs
+        screened = settings.screen_from is not None and pairs >= settings.screen_from and guess.duals is None
         # Which disc-obstacle pairs have rows at which node (nodes, discs, obstacles), and which
         # obstacles keep their terminal-safety rows.
         rows = np.ones((self.shape.elements + 1, scenario.vehicle.discs, n_obs), dtype=bool)

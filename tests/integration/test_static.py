@@ -96,7 +96,8 @@ def test_a_solve_through_a_piece_that_joins_runs_again_from_the_guess() -> None:
 def test_a_solve_that_pieces_join_clear_of_its_solution_resumes_from_its_multipliers(monkeypatch: pytest.MonkeyPatch) -> None:
     # Stage 2 first keeps the 5 pieces near the rough path; its solution comes within the margin
     # of a sixth, clear of it. The next solve starts from that solution and its duals, matched row
-    # by row, the sixth piece's rows on the central path; from the solution alone it takes longer.
+    # by row, the sixth piece's rows on the central path, and stays at that solution; from the
+    # solution alone it takes longer and ends at a costlier one.
     solves: list[tuple[tuple[object, ...], OcpSolution]] = []
     once = TrajectoryProblem._riccati_once
 
@@ -114,7 +115,7 @@ def test_a_solve_that_pieces_join_clear_of_its_solution_resumes_from_its_multipl
     cold = once(*args[:5], None, *args[6:])  # type: ignore[arg-type]
     assert warm.converged and cold.converged
     assert warm.iterations < cold.iterations, (warm.iterations, cold.iterations)
-    assert warm.cost == pytest.approx(cold.cost, rel=1e-3, abs=1e-6)
+    assert warm.cost == pytest.approx(first.cost, rel=1e-6) and warm.cost < cold.cost
 
 
 def test_the_warehouse_is_seeded_and_its_starts_and_goals_are_clear() -> None:
