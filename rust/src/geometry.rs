@@ -79,38 +79,39 @@ impl ConvexPolygon {
     }
 
     /// The nearest feature to `p`. Outside, the nearest point lies on the edge whose segment is
-    /// nearest; inside, the distance to the boundary is that to the nearest edge line.
+    /// nearest; inside, the distance to the boundary is that to the nearest edge line. Only the
+    /// edges whose line `p` is past are measured: the nearest point of the boundary lies on one
+    /// of them (at a vertex, `p` lies in the cone of the two edges' normals there, so past one).
     pub fn nearest(&self, p: [f64; 2]) -> Nearest {
         let count = self.vertices.len();
         let (mut line, mut line_edge) = (f64::NEG_INFINITY, 0);
-        for (i, (v, n)) in self.vertices.iter().zip(&self.normals).enumerate() {
-            let h = n[0] * (p[0] - v[0]) + n[1] * (p[1] - v[1]);
+        let mut best = (f64::INFINITY, Nearest::Vertex(self.vertices[0]));
+        for (i, (a, n)) in self.vertices.iter().zip(&self.normals).enumerate() {
+            let r = [p[0] - a[0], p[1] - a[1]];
+            let h = n[0] * r[0] + n[1] * r[1];
             if h > line {
                 (line, line_edge) = (h, i);
             }
-        }
-        if line <= 0.0 {
-            return Nearest::Inside { normal: self.normals[line_edge], distance: line };
-        }
-        let mut best = (f64::INFINITY, Nearest::Vertex(self.vertices[0]));
-        for i in 0..count {
-            let (a, b) = (self.vertices[i], self.vertices[(i + 1) % count]);
+            if h <= 0.0 {
+                continue;
+            }
+            let b = self.vertices[if i + 1 == count { 0 } else { i + 1 }];
             let e = [b[0] - a[0], b[1] - a[1]];
-            let r = [p[0] - a[0], p[1] - a[1]];
             let share = (r[0] * e[0] + r[1] * e[1]) / (e[0] * e[0] + e[1] * e[1]);
             let (squared, feature) = if share <= 0.0 {
-                (r[0] * r[0] + r[1] * r[1], Nearest::Vertex(a))
+                (r[0] * r[0] + r[1] * r[1], Nearest::Vertex(*a))
             } else if share >= 1.0 {
                 let s = [p[0] - b[0], p[1] - b[1]];
                 (s[0] * s[0] + s[1] * s[1], Nearest::Vertex(b))
             } else {
-                let n = self.normals[i];
-                let h = n[0] * r[0] + n[1] * r[1];
-                (h * h, Nearest::Edge { normal: n, distance: h })
+                (h * h, Nearest::Edge { normal: *n, distance: h })
             };
             if squared < best.0 {
                 best = (squared, feature);
             }
+        }
+        if line <= 0.0 {
+            return Nearest::Inside { normal: self.normals[line_edge], distance: line };
         }
         best.1
     }
@@ -215,7 +216,42 @@ mod tests {
             .all(|i| cross([v[(i + 1) % v.len()][0] - v[i][0], v[(i + 1) % v.len()][1] - v[i][1]], [p[0] - v[i][0], p[1] - v[i][1]]) >= 0.0)
     }
 
+    /// The nearest feature over every edge's segment, the first of the nearest in edge order:
+    /// what [`ConvexPolygon::nearest`] finds from the edges `p` is past alone (up to exact ties
+    /// of two features at one point, which random points do not meet).
+    fn nearest_over_every_edge(polygon: &ConvexPolygon, p: [f64; 2]) -> Nearest {
+        let (v, normals) = (&polygon.vertices, &polygon.normals);
+        let line = (0..v.len()).map(|i| (normals[i][0] * (p[0] - v[i][0]) + normals[i][1] * (p[1] - v[i][1]), i));
+        let (distance, edge) = line.fold((f64::NEG_INFINITY, 0), |best, (h, i)| if h > best.0 { (h, i) } else { best });
+        if distance <= 0.0 {
+            return Nearest::Inside { normal: normals[edge], distance };
+        }
+        let mut best = (f64::INFINITY, Nearest::Vertex(v[0]));
+        for i in 0..v.len() {
+            let (a, b) = (v[i], v[(i + 1) % v.len()]);
+            let (e, r) = ([b[0] - a[0], b[1] - a[1]], [p[0] - a[0], p[1] - a[1]]);
+            let share = (r[0] * e[0] + r[1] * e[1]) / (e[0] * e[0] + e[1] * e[1]);
+            let (squared, feature) = if share <= 0.0 {
+                (r[0] * r[0] + r[1] * r[1], Nearest::Vertex(a))
+            } else if share >= 1.0 {
+                ((p[0] - b[0]).powi(2) + (p[1] - b[1]).powi(2), Nearest::Vertex(b))
+            } else {
+                let h = normals[i][0] * r[0] + normals[i][1] * r[1];
+                (h * h, Nearest::Edge { normal: normals[i], distance: h })
+            };
+            if squared < best.0 {
+                best = (squared, feature);
+            }
+        }
+        best.1
+    }
+
     proptest! {
+        #[test]
+        fn the_nearest_feature_is_that_over_every_edge(polygon in polygon(), x in -10.0..10.0f64, y in -10.0..10.0f64) {
+            prop_assert_eq!(polygon.nearest([x, y]), nearest_over_every_edge(&polygon, [x, y]));
+        }
+
         #[test]
         fn the_distance_is_the_sampled_boundary_distance_signed(polygon in polygon(), x in -10.0..10.0f64, y in -10.0..10.0f64) {
             let p = [x, y];
