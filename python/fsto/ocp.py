@@ -820,7 +820,7 @@ class TrajectoryProblem:
         terminal_distances: FloatArray,
     ) -> OcpSolution:
         n_obs = len(scenario.obstacles)
-        # A warm start's duals are those of every obstacle's rows: such a solve keeps them all.
+        # A replan's duals come from a solve that kept every obstacle's rows (see the end), as it does.
         pairs = n_obs * scenario.vehicle.discs
         screened = settings.screen_from is not None and pairs >= settings.screen_from and guess.duals is None
         # Which disc-obstacle pairs have rows at which node (nodes, discs, obstacles), and which
@@ -887,8 +887,7 @@ class TrajectoryProblem:
             solution,
             iterations=iterations,
             time_s=elapsed,
-            # Duals of a subset of the rows cannot start a later solve of them all (the solver returns
-            # none); a later solve with other pieces has other rows, which its shape check sees.
+            # Only where every obstacle's rows were kept: a replan from these duals keeps them all.
             duals=solution.duals if rows.all() and terminal_kept.all() else None,
         )
 
