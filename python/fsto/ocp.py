@@ -406,13 +406,6 @@ def polygon_distances(scenario: Scenario, times: FloatArray, settings: OcpSettin
     return distances
 
 
-def near_polygons(scenario: Scenario, states: FloatArray, distances: FloatArray, margin: float) -> npt.NDArray[np.bool_]:
-    """Which static pieces (:meth:`fsto.StaticGeometry.pieces`) come within ``margin`` of what their
-    rows require (``distances``, discs x nodes) of the footprint discs of ``states`` at some node."""
-    near: npt.NDArray[np.bool_] = piece_gaps(scenario, states, distances, margin) < margin
-    return near
-
-
 def piece_gaps(scenario: Scenario, states: FloatArray, distances: FloatArray, limit: float) -> FloatArray:
     """Per static piece, the least over nodes and discs of its distance from the disc centres of
     ``states`` less what the rows require (``distances``, discs x nodes); infinite for the pieces
@@ -833,7 +826,7 @@ class TrajectoryProblem:
             terminal_kept = terminal_gaps(scenario, guess.states, terminal_positions, terminal_distances) < settings.screen_margin
         # Static pieces are always screened: most of a warehouse is far from any one plan.
         walls = polygon_distances(scenario, node_times(scenario, self.shape.elements), settings)
-        kept_pieces = near_polygons(scenario, guess.states, walls, settings.screen_margin)
+        kept_pieces = piece_gaps(scenario, guess.states, walls, settings.screen_margin) < settings.screen_margin
         states, controls, duals = guess.states, guess.controls, guess.duals
         iterations, elapsed = 0, 0.0
 
