@@ -1,5 +1,6 @@
 """fsto's compiled core, in Rust: Stage 1 (the x-y-t grid, its swept-circle occupancy and the 3D
-A*) and Stage 2 (the optimal control problem and its Riccati interior-point solver)."""
+A*), Stage 2 (the optimal control problem and its Riccati interior-point solver) and the motion of
+held controls that the verifier checks Stage 2 against."""
 
 from collections.abc import Sequence
 from typing import ClassVar, Literal, final
@@ -22,8 +23,11 @@ __all__ = [
     "Stage2Solution",
     "StaticLayer",
     "__version__",
+    "element_ends",
     "rasterize",
     "rasterize_static",
+    "replay",
+    "sample_times",
     "search",
 ]
 
@@ -136,6 +140,11 @@ class SearchResult:
 @final
 class SolverDuals: ...
 
+def replay(
+    t: npt.ArrayLike, start: npt.ArrayLike, controls: npt.ArrayLike, wheelbase: float, times: npt.ArrayLike
+) -> npt.NDArray[np.float64]: ...
+def element_ends(t: npt.ArrayLike, states: npt.ArrayLike, controls: npt.ArrayLike, wheelbase: float) -> npt.NDArray[np.float64]: ...
+def sample_times(t: npt.ArrayLike, step: float, extra: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]: ...
 def rasterize(
     grid: Grid,
     times: npt.ArrayLike,

@@ -1,4 +1,4 @@
-"""An independent check of a trajectory against a scenario, with numpy alone.
+"""An independent check of a trajectory against a scenario, with numpy and the core's motion.
 
 It shares no code with the optimal control problem. The motion it checks is the one the vehicle
 makes: the kinematic bicycle integrated from the scenario's start with the returned controls held

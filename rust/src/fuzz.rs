@@ -4,6 +4,7 @@
 
 use proptest::prelude::*;
 
+use crate::motion::{sample_times, Motion};
 use crate::{rasterize, search, Cone, Ego, Grid, Mode, MoveSet, Obstacles, SearchParams, Status};
 
 /// Mostly an ordinary value from `usual`, sometimes a hostile one.
@@ -126,6 +127,30 @@ proptest! {
                     prop_assert!(steps.contains(&step) || (step == (0, 0) && pair[1][2] <= start_layer));
                 }
             }
+        }
+    }
+
+    /// The motion's entry points on hostile numbers and shapes: `Ok` or `Err`, and an `Ok` replay
+    /// has a finite state per time asked.
+    #[test]
+    fn the_motion_never_panics(
+        t in prop_oneof![3 => prop::collection::vec(0.01..5.0f64, 1..6).prop_map(|steps| {
+            steps.iter().scan(0.0, |end, h| { *end += h; Some(*end) }).fold(vec![0.0], |mut t, end| { t.push(end); t })
+        }), 1 => prop::collection::vec(number(), 0..6)],
+        start in prop::array::uniform5(mostly(-1.0..1.0)),
+        controls in prop::collection::vec(prop::array::uniform2(mostly(-1.0..1.0)), 0..6),
+        extra in prop::collection::vec(number(), 0..4),
+        step in mostly(0.001..3.0),
+        wheelbase in mostly(0.5..3.0),
+    ) {
+        let _ = sample_times(&t, step, Some(&extra));
+        if let Ok(motion) = Motion::new(wheelbase) {
+            if let Ok(states) = motion.replay(&t, start, &controls, &t) {
+                prop_assert_eq!(states.len(), t.len());
+                prop_assert!(states.iter().flatten().all(|value| value.is_finite()) || start.iter().chain(controls.iter().flatten()).any(|v| v.abs() > 1e100), "{states:?}");
+            }
+            let nodes = vec![start; t.len()];
+            let _ = motion.element_ends(&t, &nodes, &controls);
         }
     }
 }

@@ -1,11 +1,13 @@
 //! fsto's core: Stage 1 ([`stage1`], the occupancy of an x-y-t grid and the 3D A* over it) and
 //! Stage 2 ([`stage2`], the optimal control problem and its interior-point solver) of first
-//! search, then optimize; [`geometry`], the convex polygons of static geometry both stages use.
+//! search, then optimize; [`geometry`], the convex polygons of static geometry both stages use;
+//! [`motion`], the motion of held controls that the verifier checks Stage 2's nodes against.
 //!
 //! The modules here know nothing of Python; `bindings` (behind the `python` feature) wraps them.
 
 pub mod error;
 pub mod geometry;
+pub mod motion;
 pub mod stage1;
 pub mod stage2;
 

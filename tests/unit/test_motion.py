@@ -12,9 +12,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import fsto
+import reference_motion
 from brute_force import exact_motion
 from fsto import OcpSettings, Planner, PlannerSettings, Vehicle
 from fsto.discretization import element_map, rollout, substeps_for
+from fsto.motion import element_ends, replay, sample_times
 from fsto.scenarios import paper_example, table2_case
 
 PLANS = {seed: fsto.plan(table2_case(10, seed)) for seed in (3, 11)}
@@ -123,3 +125,57 @@ def test_sample_gives_the_motion_at_any_time(times: list[float]) -> None:
     assert np.hypot(*(at_nodes[:, :2] - trajectory.states[:, :2]).T).max() < 1e-3
     with pytest.raises(fsto.InvalidInputError, match="within"):
         trajectory.sample([41.0])
+
+
+@st.composite
+def held_controls(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Node times of uneven elements, a start, controls that keep the paper's vehicle within its
+    bounds, and shares of the horizon to sample at besides."""
+    steps = np.array(draw(st.lists(st.floats(0.05, 3.0), min_size=1, max_size=10)))
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    start = np.array([draw(st.floats(-20, 20)), draw(st.floats(-20, 20)), draw(st.floats(-3.2, 3.2)), draw(st.floats(-1, 1)), 0.0])
+    start[4] = draw(st.floats(-0.35, 0.35))
+    v, phi, controls = start[3], start[4], []
+    for h in steps:
+        a = float(np.clip(draw(st.floats(-1.0, 1.0)), (-1 - v) / h, (1 - v) / h))
+        omega = float(np.clip(draw(st.floats(-0.3, 0.3)), (-0.35 - phi) / h, (0.35 - phi) / h))
+        controls.append((a, omega))
+        v, phi = v + a * h, phi + omega * h
+    return t, start, np.array(controls), np.array(draw(st.lists(st.floats(0.0, 1.0), min_size=3, max_size=12)))
+
+
+@given(case=held_controls(), step=st.floats(0.005, 2.0))
+def test_the_core_motion_is_its_numpy_reference(case: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], step: float) -> None:
+    """rust/src/motion.rs against tests/reference_motion.py: the same sample times, and the same
+    motion and element ends to rounding."""
+    t, start, controls, shares = case
+    wheelbase = Vehicle().wheelbase
+    extra = t[0] + shares * (t[-1] - t[0])
+    times = sample_times(t, step, extra)
+    np.testing.assert_allclose(times, reference_motion.sample_times(t, step, extra), rtol=0, atol=1e-12)
+    motion = replay(t, start, controls, wheelbase, times)
+    np.testing.assert_allclose(motion, reference_motion.replay(t, start, controls, wheelbase, times), rtol=0, atol=1e-9)
+    # Every node's state from the replay; each element from its own node ends where the next begins.
+    nodes = motion[np.searchsorted(times, t)]
+    ends = element_ends(t, nodes, controls, wheelbase)
+    np.testing.assert_allclose(ends, reference_motion.element_ends(t, nodes, controls, wheelbase), rtol=0, atol=1e-9)
+    assert np.abs(ends - nodes[1:]).max() < 1e-8
+
+
+def test_motion_input_the_core_cannot_integrate_is_an_input_error() -> None:
+    t, start, controls = np.array([0.0, 1.0, 2.0]), np.zeros(5), np.zeros((2, 2))
+    wheelbase = Vehicle().wheelbase
+    for bad, match in [
+        ((t, start, controls[:1], wheelbase, t), "controls"),
+        ((t, start[:4], controls, wheelbase, t), "start"),
+        ((t, start, controls, 0.0, t), "wheelbase"),
+        ((t, start, controls, wheelbase, np.array([0.0, 2.0])), "times"),
+        ((t, start, np.full((2, 2), np.nan), wheelbase, t), "controls"),
+        ((np.array([0.0, 1.0, 1.0]), start, controls, wheelbase, t), "t"),
+    ]:
+        with pytest.raises(fsto.InvalidInputError, match=match):
+            replay(*bad)
+    with pytest.raises(fsto.InvalidInputError, match="states"):
+        element_ends(t, np.zeros((2, 5)), controls, wheelbase)
+    with pytest.raises(fsto.InvalidInputError, match="step"):
+        sample_times(t, 0.0)

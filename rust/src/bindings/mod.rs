@@ -12,6 +12,7 @@ use pyo3::types::PyType;
 
 use crate::error::Error;
 
+mod motion;
 mod stage1;
 mod stage2;
 pub(super) fn raise(py: Python<'_>, class: &str, message: String) -> PyErr {
@@ -92,6 +93,7 @@ pub(super) fn time_limit(py: Python<'_>, field: &'static str, seconds: Option<f6
 #[pyo3(name = "_core")]
 fn core_module(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    motion::register(module)?;
     stage1::register(module)?;
     stage2::register(module)?;
     Ok(())
