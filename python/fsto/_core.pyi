@@ -22,6 +22,7 @@ __all__ = [
     "Stage2Problem",
     "Stage2Solution",
     "StaticLayer",
+    "StaticPieces",
     "__version__",
     "element_ends",
     "rasterize",
@@ -190,6 +191,14 @@ def search(
     start_moves: Sequence[bool] | None = None,
     time_limit_s: float | None = None,
 ) -> SearchResult: ...
+
+@final
+class StaticPieces:
+    """A scene's convex pieces, their vertices one piece after another, as Stage 2 measures them."""
+
+    def __new__(cls, vertices: npt.ArrayLike, counts: list[int]) -> StaticPieces: ...
+    def __len__(self) -> int: ...
+    def least_gaps(self, x: npt.ArrayLike, y: npt.ArrayLike, required: npt.ArrayLike, limit: float) -> npt.NDArray[np.float64]: ...
 
 @final
 class SolverStatus:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from fsto import _core
 from fsto.errors import shown
 from fsto.model import FloatArray, ScenarioError, _array, _finite, _positive, arrays_equal
 
@@ -309,6 +310,15 @@ class StaticGeometry:
         circles = np.column_stack([centre, radius])
         circles.setflags(write=False)
         return circles
+
+    @cached_property
+    def _core_pieces(self) -> _core.StaticPieces:
+        vertices, counts = self.flat_vertices()
+        return _core.StaticPieces(vertices, counts)
+
+    def core_pieces(self) -> _core.StaticPieces:
+        """Every piece as the core measures it for Stage 2 (:func:`fsto.ocp.piece_gaps`), built once."""
+        return self._core_pieces
 
     def circles(self) -> FloatArray:
         """A circle holding each piece, (pieces, 3): the centre of its vertices' box and the

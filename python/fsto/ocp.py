@@ -31,7 +31,6 @@ import numpy.typing as npt
 from fsto._core import SolverDuals, Stage2Options, Stage2Problem
 from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
 from fsto.errors import LARGEST, SMALLEST, InvalidInputError, SolverError, is_count, is_number, require, shown
-from fsto.geometry import polygon_distance
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration
 
@@ -409,19 +408,14 @@ def polygon_distances(scenario: Scenario, times: FloatArray, settings: OcpSettin
 def piece_gaps(scenario: Scenario, states: FloatArray, distances: FloatArray, limit: float) -> FloatArray:
     """Per static piece, the least over nodes and discs of its distance from the disc centres of
     ``states`` less what the rows require (``distances``, discs x nodes); infinite for the pieces
-    whose bounding circle keeps them ``limit`` farther than that at every node, left unmeasured."""
-    gaps = np.full(len(scenario.static), math.inf)
-    if not len(gaps):
-        return gaps
-    circles = scenario.static.circles()
-    vertices, normals = scenario.static.padded()
-    for j, offset in enumerate(scenario.vehicle.footprint()[0]):
-        cx, cy = states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])
-        bound = np.hypot(cx[:, None] - circles[None, :, 0], cy[:, None] - circles[None, :, 1]) - circles[None, :, 2]
-        candidates = np.flatnonzero((bound - distances[j][:, None] < limit).any(axis=0))
-        if len(candidates):
-            gap = polygon_distance(cx[:, None], cy[:, None], vertices[candidates], normals[candidates]) - distances[j][:, None]
-            gaps[candidates] = np.minimum(gaps[candidates], gap.min(axis=0))
+    whose bounding circle keeps them ``limit`` farther than that at every node, left unmeasured.
+    The core measures them as Stage 2's rows do (``rust/src/geometry.rs``)."""
+    if not scenario.static:
+        return np.full(0, math.inf)
+    offsets = scenario.vehicle.footprint()[0][:, None]
+    x = states[:, 0] + offsets * np.cos(states[:, 2])
+    y = states[:, 1] + offsets * np.sin(states[:, 2])
+    gaps: FloatArray = scenario.static.core_pieces().least_gaps(x, y, distances, limit)
     return gaps
 
 

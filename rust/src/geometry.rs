@@ -1,5 +1,6 @@
 //! Convex polygons, the static geometry both stages keep clear of: the nearest feature of a point
-//! (Stage 2's rows) and a polygon's span on a row of the grid when grown by a radius (Stage 1).
+//! (Stage 2's rows), a polygon's span on a row of the grid when grown by a radius (Stage 1), and
+//! the least gaps of a motion from a scene's pieces, by which Stage 2 chooses its rows.
 
 use crate::error::{Error, Result};
 
@@ -152,6 +153,59 @@ impl ConvexPolygon {
     }
 }
 
+/// A scene's convex pieces, each with a circle that holds it (about the centre of its vertices'
+/// box, through its farthest vertex): a point's distance from the circle bounds its distance from
+/// the piece from below, and spares measuring pieces that are far.
+#[derive(Debug, Clone)]
+pub struct Pieces {
+    polygons: Vec<ConvexPolygon>,
+    circles: Vec<([f64; 2], f64)>,
+}
+
+impl Pieces {
+    pub fn new(polygons: Vec<ConvexPolygon>) -> Self {
+        let circles = polygons
+            .iter()
+            .map(|polygon| {
+                let v = polygon.vertices();
+                let (low, high) = v.iter().fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(low, high), p| {
+                    ([low[0].min(p[0]), low[1].min(p[1])], [high[0].max(p[0]), high[1].max(p[1])])
+                });
+                let centre = [(low[0] + high[0]) / 2.0, (low[1] + high[1]) / 2.0];
+                (centre, v.iter().map(|p| (p[0] - centre[0]).hypot(p[1] - centre[1])).fold(0.0, f64::max))
+            })
+            .collect();
+        Pieces { polygons, circles }
+    }
+
+    pub fn len(&self) -> usize {
+        self.polygons.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.polygons.is_empty()
+    }
+
+    /// Per piece, the least over the `points` of its signed distance less the point's `required`
+    /// distance; infinite for the pieces whose circle keeps them `limit` farther than that from
+    /// every point, which are left unmeasured.
+    pub fn least_gaps(&self, points: &[[f64; 2]], required: &[f64], limit: f64) -> Vec<f64> {
+        debug_assert_eq!(points.len(), required.len());
+        self.polygons
+            .iter()
+            .zip(&self.circles)
+            .map(|(polygon, (centre, radius))| {
+                let near = points.iter().zip(required).any(|(p, d)| (p[0] - centre[0]).hypot(p[1] - centre[1]) - radius - d < limit);
+                if near {
+                    points.iter().zip(required).map(|(p, d)| polygon.distance(*p) - d).fold(f64::INFINITY, f64::min)
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect()
+    }
+}
+
 fn cross(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[1] - a[1] * b[0]
 }
@@ -285,5 +339,28 @@ mod tests {
         let clockwise = ConvexPolygon::new(vec![[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]]).unwrap();
         assert_eq!(clockwise.distance([0.5, 0.5]), -0.5);
         assert_eq!(clockwise.distance([3.0, 0.5]), 2.0);
+    }
+
+    proptest! {
+        /// The least gaps are those of measuring every piece at every point, where they are below
+        /// the limit; above it a piece may be left unmeasured, never below.
+        #[test]
+        fn least_gaps_measure_every_piece_that_comes_within_the_limit(
+            polygons in proptest::collection::vec(polygon(), 1..5),
+            points in proptest::collection::vec((-12.0..12.0f64, -12.0..12.0f64, 0.0..2.0f64), 1..8),
+            limit in prop_oneof![Just(f64::INFINITY), 0.0..4.0f64],
+        ) {
+            let pieces = Pieces::new(polygons.clone());
+            let (centres, required): (Vec<[f64; 2]>, Vec<f64>) = points.iter().map(|&(x, y, d)| ([x, y], d)).unzip();
+            let gaps = pieces.least_gaps(&centres, &required, limit);
+            for (polygon, gap) in polygons.iter().zip(&gaps) {
+                let every = centres.iter().zip(&required).map(|(p, d)| polygon.distance(*p) - d).fold(f64::INFINITY, f64::min);
+                if every < limit {
+                    prop_assert_eq!(*gap, every);
+                } else {
+                    prop_assert!(*gap == every || *gap == f64::INFINITY, "{gap} against {every}");
+                }
+            }
+        }
     }
 }

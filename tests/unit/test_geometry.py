@@ -11,7 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fsto import OccupancyMap, Polygon, ScenarioError, StaticGeometry
+from fsto import InvalidInputError, OccupancyMap, Polygon, ScenarioError, StaticGeometry
+from fsto._core import StaticPieces
 from fsto.map_file import save_map
 
 
@@ -190,3 +191,40 @@ def test_the_least_distance_is_the_least_over_every_piece(
     every = geometry.distance(points[..., 0], points[..., 1])
     assert least.shape == points.shape[:2]
     np.testing.assert_array_equal(least, every.min(axis=-1))
+
+
+@given(
+    st.lists(convex_polygons(), min_size=1, max_size=8),
+    st.integers(1, 3),
+    st.integers(1, 12),
+    st.sampled_from([math.inf, 0.0, 1.0, 5.0]),
+    st.integers(0, 2**32 - 1),
+)
+def test_the_cores_least_gaps_are_the_least_over_every_disc_node_and_piece(
+    shapes: list[np.ndarray], discs: int, nodes: int, limit: float, seed: int
+) -> None:
+    """Stage 2's measure of the pieces (rust/src/geometry.rs) against numpy's signed distances:
+    every gap below the limit is the least of every disc centre's distance less its requirement;
+    a piece may be left unmeasured (infinite) only where that least is not below the limit."""
+    rng = np.random.default_rng(seed)
+    geometry = StaticGeometry(tuple(Polygon(vertices + rng.uniform(-15, 15, size=2)) for vertices in shapes))
+    x, y = rng.uniform(-25, 25, size=(discs, nodes)), rng.uniform(-25, 25, size=(discs, nodes))
+    required = rng.uniform(0.0, 3.0, size=(discs, nodes))
+    gaps = geometry.core_pieces().least_gaps(x, y, required, limit)
+    every = (geometry.distance(x, y) - required[..., None]).min(axis=(0, 1))
+    assert gaps.shape == (len(geometry),)
+    below = every < limit
+    np.testing.assert_allclose(gaps[below], every[below], rtol=0, atol=1e-12)
+    assert ((gaps[~below] == np.inf) | np.isclose(gaps[~below], every[~below], rtol=0, atol=1e-12)).all()
+
+
+def test_the_cores_pieces_refuse_what_is_not_a_set_of_convex_polygons() -> None:
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert len(StaticPieces(square, [4])) == 1
+    with pytest.raises(InvalidInputError, match="vertices"):
+        StaticPieces(square, [3])
+    with pytest.raises(InvalidInputError, match="convex"):
+        StaticPieces(np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 0.2], [1.0, 1.0]]), [4])
+    pieces = StaticPieces(square, [4])
+    with pytest.raises(InvalidInputError, match="shape"):
+        pieces.least_gaps(np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((1, 3)), 1.0)

@@ -11,6 +11,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyType;
 
 use crate::error::Error;
+use crate::geometry::ConvexPolygon;
 
 mod motion;
 mod stage1;
@@ -75,6 +76,33 @@ fn fixed_stride_copy<D: Dimension>(view: ArrayView<'_, f64, D>) -> Vec<f64> {
     let mut copy = Array::zeros(view.raw_dim());
     copy.assign(&view);
     copy.into_raw_vec_and_offset().0
+}
+
+/// Convex polygons from their vertices one polygon after another (`field`, (sum(counts), 2)) and
+/// each one's count.
+pub(super) fn convex_polygons(
+    py: Python<'_>,
+    field: &'static str,
+    vertices: Option<&PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
+    counts: &[usize],
+) -> PyResult<Vec<ConvexPolygon>> {
+    let total = counts.iter().sum::<usize>();
+    let (flat, shape) = match vertices {
+        Some(array) => owned(py, field, array, 2)?,
+        None => (Vec::new(), vec![0, 2]),
+    };
+    if shape[1] != 2 || shape[0] != total {
+        return Err(core_error(py, Error::invalid(field, format!("must have shape (sum(counts), 2) = ({total}, 2), got {shape:?}"))));
+    }
+    let mut first = 0;
+    counts
+        .iter()
+        .map(|&count| {
+            let points = flat[2 * first..2 * (first + count)].chunks_exact(2).map(|v| [v[0], v[1]]).collect();
+            first += count;
+            ConvexPolygon::new(points).map_err(|err| core_error(py, err))
+        })
+        .collect()
 }
 
 /// A time limit of `seconds` (finite, >= 0) as a `Duration`; none where it exceeds what one holds

@@ -4,9 +4,8 @@ use numpy::ndarray::{Array2, Array3};
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use super::{core_error, detached, owned, time_limit};
+use super::{convex_polygons, core_error, detached, owned, time_limit};
 use crate::error::Error;
-use crate::geometry::ConvexPolygon;
 use crate::stage1::grid::{Axis, Cone, Grid, Occupancy, DEFAULT_MAX_MEMORY_BYTES};
 use crate::stage1::raster::{self, Ego, Mode, Obstacles};
 use crate::stage1::search::{MoveSet, SearchParams, Status};
@@ -264,25 +263,11 @@ fn rasterize_static(
     mode: &str,
 ) -> PyResult<PyStaticLayer> {
     let mode = parse_mode(py, mode)?;
-    let (flat, shape) = owned(py, "vertices", &vertices, 2)?;
-    if shape[1] != 2 || counts.iter().sum::<usize>() != shape[0] {
-        return Err(core_error(
-            py,
-            Error::invalid("vertices", format!("must have shape (sum(counts), 2) = ({}, 2), got {shape:?}", counts.iter().sum::<usize>())),
-        ));
-    }
+    let polygons = convex_polygons(py, "vertices", Some(&vertices), &counts)?;
     let grid = grid.inner;
     let reach = moves.inner.reach(&grid);
-    detached(py, move || {
-        let mut polygons = Vec::with_capacity(counts.len());
-        let mut first = 0;
-        for &count in &counts {
-            polygons.push(ConvexPolygon::new(flat[2 * first..2 * (first + count)].chunks_exact(2).map(|v| [v[0], v[1]]).collect())?);
-            first += count;
-        }
-        StaticLayer::new(&grid, &polygons, Ego::new(ego_radius, ego_offset)?, reach, mode)
-    })
-    .map(|inner| PyStaticLayer { inner })
+    detached(py, move || StaticLayer::new(&grid, &polygons, Ego::new(ego_radius, ego_offset)?, reach, mode))
+        .map(|inner| PyStaticLayer { inner })
 }
 
 /// Rasterizes obstacle circles, sampled at shared times and linear between samples, into a grid,

@@ -9,9 +9,9 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::{core_error, detached, owned, raise, time_limit};
+use super::{convex_polygons, core_error, detached, owned, raise, time_limit};
 use crate::error::Error;
-use crate::geometry::ConvexPolygon;
+use crate::geometry::Pieces;
 use crate::stage2::{self, Duals, MapRows, Options, Problem, Scheme, Status, WarmStart, NX};
 
 /// The Riccati solver's slacks and multipliers at a solution, for a later solve to start from.
@@ -179,20 +179,7 @@ impl PyStage2Problem {
         obstacle_keys: Option<Vec<usize>>,
         polygon_keys: Option<Vec<usize>>,
     ) -> PyResult<Self> {
-        let vertices = match &polygon_vertices {
-            Some(array) => owned(py, "polygon_vertices", array, 2)?.0,
-            None => Vec::new(),
-        };
-        if vertices.len() != 2 * polygon_counts.iter().sum::<usize>() {
-            return Err(core_error(py, Error::invalid("polygon_vertices", "must have shape (sum(polygon_counts), 2)")));
-        }
-        let mut polygons = Vec::with_capacity(polygon_counts.len());
-        let mut first = 0;
-        for &count in &polygon_counts {
-            let points = vertices[2 * first..2 * (first + count)].chunks_exact(2).map(|v| [v[0], v[1]]).collect();
-            polygons.push(ConvexPolygon::new(points).map_err(|err| core_error(py, err))?);
-            first += count;
-        }
+        let polygons = convex_polygons(py, "polygon_vertices", polygon_vertices.as_ref(), &polygon_counts)?;
         let polygon_distances = match &polygon_distances {
             Some(array) => owned(py, "polygon_distances", array, 2)?.0,
             None => Vec::new(),
@@ -307,11 +294,69 @@ pub struct PyStage2Solution {
     duals: Py<PySolverDuals>,
 }
 
+/// A scene's static pieces, convex polygons given by their vertices one piece after another
+/// ((sum(counts), 2)) and each one's count: what Stage 2's choice of piece rows measures.
+#[pyclass(name = "StaticPieces", module = "fsto._core", frozen)]
+pub struct PyStaticPieces {
+    inner: Pieces,
+}
+
+#[pymethods]
+impl PyStaticPieces {
+    #[new]
+    fn new(py: Python<'_>, vertices: PyArrayLikeDyn<'_, f64, AllowTypeChange>, counts: Vec<usize>) -> PyResult<Self> {
+        Ok(PyStaticPieces { inner: Pieces::new(convex_polygons(py, "vertices", Some(&vertices), &counts)?) })
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    /// Per piece, the least over the discs and nodes of its signed distance from the disc centres
+    /// `x`, `y` (discs, nodes) less the distance `required` there (discs, nodes); infinite for the
+    /// pieces that no disc's centre comes within `limit` of that by the piece's bounding circle.
+    fn least_gaps<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+        y: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+        required: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+        limit: f64,
+    ) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+        let (x, shape) = owned(py, "x", &x, 2)?;
+        let (y, y_shape) = owned(py, "y", &y, 2)?;
+        let (required, required_shape) = owned(py, "required", &required, 2)?;
+        if y_shape != shape || required_shape != shape {
+            return Err(core_error(
+                py,
+                Error::invalid("x", format!("x, y and required must share one shape, got {shape:?}, {y_shape:?} and {required_shape:?}")),
+            ));
+        }
+        if limit.is_nan() {
+            return Err(core_error(py, Error::invalid("limit", "must not be NaN")));
+        }
+        let pieces = &self.inner;
+        let nodes = shape[1].max(1);
+        let gaps = detached(py, move || {
+            let mut least = vec![f64::INFINITY; pieces.len()];
+            for ((x, y), required) in x.chunks(nodes).zip(y.chunks(nodes)).zip(required.chunks(nodes)) {
+                let centres: Vec<[f64; 2]> = x.iter().zip(y).map(|(&x, &y)| [x, y]).collect();
+                for (least, gap) in least.iter_mut().zip(pieces.least_gaps(&centres, required, limit)) {
+                    *least = least.min(gap);
+                }
+            }
+            Ok(least)
+        })?;
+        Ok(numpy::PyArray1::from_vec(py, gaps))
+    }
+}
+
 pub(super) fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PySolverDuals>()?;
     module.add_class::<PySolverStatus>()?;
     module.add_class::<PyStage2Options>()?;
     module.add_class::<PyStage2Problem>()?;
     module.add_class::<PyStage2Solution>()?;
+    module.add_class::<PyStaticPieces>()?;
     Ok(())
 }
