@@ -105,18 +105,36 @@ class Polygon:
 def polygon_distance(x: FloatArray, y: FloatArray, vertices: FloatArray, normals: FloatArray) -> FloatArray:
     """Signed distances of the points ``x``, ``y`` from convex polygons of ``vertices`` and edge
     ``normals`` (..., m, 2), the points' shape and the polygons' leading shape broadcast against
-    each other. Outside, the distance to the nearest edge; inside, the largest of the edges'
-    signed line distances, which for a convex polygon is minus the distance to its boundary."""
-    px, py = np.asarray(x)[..., None], np.asarray(y)[..., None]
+    each other (:func:`frame_distance` of their :func:`edge_frames`)."""
+    return frame_distance(x, y, edge_frames(vertices, normals))
+
+
+def edge_frames(vertices: FloatArray, normals: FloatArray) -> FloatArray:
+    """What :func:`frame_distance` measures convex polygons of ``vertices`` and edge ``normals``
+    (..., m, 2) by, channel first, (7, ..., m): each edge's start vertex (x, y), its vector (x, y),
+    the inverse of its squared length (0 for an edge of no length, as padding makes) and its
+    outward normal (x, y)."""
     ax, ay = vertices[..., 0], vertices[..., 1]
     ex, ey = np.roll(ax, -1, axis=-1) - ax, np.roll(ay, -1, axis=-1) - ay
     length = ex * ex + ey * ey
-    rx, ry = px - ax, py - ay
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = np.clip((rx * ex + ry * ey) / length, 0.0, 1.0)
-    share = np.where(length > 0.0, share, 0.0)
-    outside = np.sqrt(np.min((rx - share * ex) ** 2 + (ry - share * ey) ** 2, axis=-1))
-    lines = np.max(rx * normals[..., 0] + ry * normals[..., 1], axis=-1)
+    inverse = np.divide(1.0, length, out=np.zeros_like(length), where=length > 0.0)
+    frames: FloatArray = np.stack([ax, ay, ex, ey, inverse, normals[..., 0], normals[..., 1]])
+    return frames
+
+
+def frame_distance(x: FloatArray, y: FloatArray, frames: FloatArray) -> FloatArray:
+    """Signed distances of the points ``x``, ``y`` from convex polygons given by their
+    :func:`edge_frames` (7, ..., m), the points' shape and the polygons' leading shape broadcast
+    against each other. Outside, the distance to the nearest edge; inside, the largest of the
+    edges' signed line distances, which for a convex polygon is minus the distance to its
+    boundary."""
+    px, py = np.asarray(x)[..., None], np.asarray(y)[..., None]
+    rx, ry = px - frames[0], py - frames[1]
+    ex, ey = frames[2], frames[3]
+    share = np.minimum(np.maximum((rx * ex + ry * ey) * frames[4], 0.0), 1.0)
+    dx, dy = rx - share * ex, ry - share * ey
+    outside = np.sqrt(np.min(dx * dx + dy * dy, axis=-1))
+    lines = np.max(rx * frames[5] + ry * frames[6], axis=-1)
     distance: FloatArray = np.where(lines > 0.0, outside, lines)
     return distance
 
@@ -296,6 +314,18 @@ class StaticGeometry:
         :func:`polygon_distance` takes."""
         vertices, normals, _ = self._arrays
         return vertices, normals
+
+    @cached_property
+    def _frames(self) -> FloatArray:
+        vertices, normals, _ = self._arrays
+        frames = edge_frames(vertices, normals)
+        frames.setflags(write=False)
+        return frames
+
+    def edge_frames(self) -> FloatArray:
+        """Every piece's :func:`edge_frames` (7, pieces, m), computed once: what the verifier
+        measures the pieces by (:func:`frame_distance`)."""
+        return self._frames
 
     def vertices_of(self, index: int) -> FloatArray:
         """The vertices of piece ``index``, counter-clockwise."""

@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fsto.errors import is_count, is_number, require, shown
-from fsto.geometry import polygon_distance
+from fsto.geometry import frame_distance
 from fsto.model import FloatArray, Scenario
 from fsto.motion import disc_acceleration, element_ends, replay, sample_times
 
@@ -533,7 +533,7 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
     geometry = scenario.static
     pieces = len(geometry)
     circles = geometry.circles()
-    vertices, normals = geometry.padded()
+    frames = geometry.edge_frames()
     intervals = len(states) - 1
     first = np.arange(0, intervals, SCREEN_BLOCK)
     block_samples = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK + 1)[None, :], intervals)
@@ -558,7 +558,7 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
             done = end
             # The piece itself from the block's middle, a tighter bound; pairs are then evaluated in
             # its order, the nearest few first, so that the least found prunes the rest.
-            seen = polygon_distance(gx[middle[block]], gy[middle[block]], vertices[piece], normals[piece]) - reach[block]
+            seen = frame_distance(gx[middle[block]], gy[middle[block]], frames[:, piece]) - reach[block]
             rank = np.argsort(seen, kind="stable")
             for chunk in (rank[:STATIC_FIRST], rank[STATIC_FIRST:]):
                 chunk = chunk[seen[chunk] < least]
@@ -566,7 +566,7 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
                     continue
                 pairs, owners = block[chunk], piece[chunk]
                 samples = block_samples[pairs]
-                distance = polygon_distance(gx[samples], gy[samples], vertices[owners][:, None], normals[owners][:, None])
+                distance = frame_distance(gx[samples], gy[samples], frames[:, owners, None])
                 chord = np.hypot(np.diff(gx[samples], axis=1), np.diff(gy[samples], axis=1))
                 certified = _chord_bound(distance[:, :-1], distance[:, 1:], chord) - bow[block_intervals[pairs]] - radius
                 position = int(np.argmin(certified))
