@@ -4,6 +4,10 @@
 //! corrections) solved by one backward and one forward sweep and a 2 x 2 system. An inertia
 //! correction (a multiple of the identity) makes the control blocks definite.
 
+use std::ops::AddAssign;
+
+use nalgebra::SMatrix;
+
 use super::bicycle::Linearized;
 use super::layout::{Dependence, Evaluation, Layout, Residuals, GENERAL_SUPPORT};
 use super::problem::Problem;
@@ -28,6 +32,62 @@ impl Dynamics {
     }
 }
 
+/// An element map's state Jacobian, the identity but for its block of rows x, y, theta and
+/// columns theta, v, phi (how the pose moves with the heading, the speed and the steering): the
+/// products the recursion takes of it touch that block only.
+#[derive(Clone, Copy)]
+struct StateJacobianBlock {
+    /// `A - I` on rows 0..3 and columns 2..5.
+    block: Mat3,
+}
+
+impl StateJacobianBlock {
+    fn of(a: &Mat5) -> Self {
+        let mut block: Mat3 = a.fixed_view::<3, 3>(0, 2).into();
+        block[(2, 0)] -= 1.0;
+        debug_assert!((a - Mat5::identity()).iter().enumerate().all(|(at, v)| {
+            let (row, column) = (at % NX, at / NX);
+            (row < 3 && column >= 2) || *v == 0.0
+        }));
+        StateJacobianBlock { block }
+    }
+
+    /// `A x`.
+    fn apply(&self, x: &Vec5) -> Vec5 {
+        let mut out = *x;
+        let moved = self.block * x.fixed_rows::<3>(2);
+        out.fixed_rows_mut::<3>(0).add_assign(&moved);
+        out
+    }
+
+    /// `A' x`.
+    fn apply_transpose(&self, x: &Vec5) -> Vec5 {
+        let mut out = *x;
+        let moved = self.block.transpose() * x.fixed_rows::<3>(0);
+        out.fixed_rows_mut::<3>(2).add_assign(&moved);
+        out
+    }
+
+    /// `M A` for a matrix `m` of five columns.
+    fn right_of<const R: usize>(&self, m: &SMatrix<f64, R, NX>) -> SMatrix<f64, R, NX> {
+        let mut out = *m;
+        let moved = m.fixed_columns::<3>(0) * self.block;
+        out.fixed_columns_mut::<3>(2).add_assign(&moved);
+        out
+    }
+
+    /// `A' P A` for a symmetric `p`: `P + E' P + P E + E' P E` with `E = A - I`.
+    fn congruence(&self, p: &Mat5) -> Mat5 {
+        let pe: SMatrix<f64, NX, 3> = p.fixed_columns::<3>(0) * self.block;
+        let mut out = *p;
+        out.fixed_columns_mut::<3>(2).add_assign(&pe);
+        out.fixed_rows_mut::<3>(2).add_assign(&pe.transpose());
+        let inner = self.block.transpose() * pe.fixed_rows::<3>(0);
+        out.fixed_view_mut::<3, 3>(2, 2).add_assign(&inner);
+        out
+    }
+}
+
 /// Each stage's condensed Hessian over `[X_k, U_k]` and the cost's gradient.
 pub(super) struct Condensed {
     pub(super) hessians: Vec<Mat8>,
@@ -36,7 +96,7 @@ pub(super) struct Condensed {
 
 /// One stage of the Riccati factorization, k = 1 .. N-1: what solving for any right-hand side needs.
 struct Factor {
-    a: Mat5,
+    a: StateJacobianBlock,
     b: Mat53,
     gain: Mat35,
     /// The Cholesky factor of the control block `R + B' P B`.
@@ -205,18 +265,19 @@ impl Linearization<'_> {
         let mut factors: Vec<Factor> = Vec::with_capacity(n);
         for k in (1..n).rev() {
             let (a, b) = self.dynamics.jacobians(k);
+            let a = StateJacobianBlock::of(&a);
             let w = damped(k);
             let q: Mat5 = w.fixed_view::<NX, NX>(0, 0).into();
             let s: Mat35 = w.fixed_view::<NU, NX>(NX, 0).into();
             let r: Mat3 = w.fixed_view::<NU, NU>(NX, NX).into();
             let pb = value_hessian * b;
             let r_bar = r + b.transpose() * pb;
-            let s_bar = s + pb.transpose() * a;
+            let s_bar = s + a.right_of(&pb.transpose());
             let control = r_bar.cholesky()?;
             let gain = -control.solve(&s_bar);
             let unit_feedforward = value_units.map(|unit| -control.solve(&(b.transpose() * unit)));
-            let units = [0, 1].map(|i| a.transpose() * value_units[i] + s_bar.transpose() * unit_feedforward[i]);
-            let hessian = q + a.transpose() * value_hessian * a + s_bar.transpose() * gain;
+            let units = [0, 1].map(|i| a.apply_transpose(&value_units[i]) + s_bar.transpose() * unit_feedforward[i]);
+            let hessian = q + a.congruence(&value_hessian) + s_bar.transpose() * gain;
             factors.push(Factor { a, b, gain, control, s_bar, next_hessian: value_hessian, next_units: value_units, unit_feedforward });
             value_hessian = (hessian + hessian.transpose()) * 0.5;
             value_units = units;
@@ -228,7 +289,7 @@ impl Linearization<'_> {
             for k in 1..n {
                 let f = &factors[k - 1];
                 du[k] = f.gain * dx[k] + f.unit_feedforward[i];
-                dx[k + 1] = f.a * dx[k] + f.b * du[k];
+                dx[k + 1] = f.a.apply(&dx[k]) + f.b * du[k];
             }
             (dx, du)
         };
@@ -270,14 +331,14 @@ impl Linearization<'_> {
             let shifted = value_gradient - f.next_hessian * residuals.defects[k];
             feedforward[k] = -f.control.solve(&(q_k.fixed_rows::<NU>(NX) + f.b.transpose() * shifted));
             next_gradient[k] = value_gradient;
-            value_gradient = q_k.fixed_rows::<NX>(0) + f.a.transpose() * shifted + f.s_bar.transpose() * feedforward[k];
+            value_gradient = q_k.fixed_rows::<NX>(0) + f.a.apply_transpose(&shifted) + f.s_bar.transpose() * feedforward[k];
         }
         let mut dx = vec![Vec5::zeros(); n + 1];
         let mut du = vec![Vec3::zeros(); n];
         for k in 1..n {
             let f = &factorization.factors[k - 1];
             du[k] = f.gain * dx[k] + feedforward[k];
-            dx[k + 1] = f.a * dx[k] + f.b * du[k] - residuals.defects[k];
+            dx[k + 1] = f.a.apply(&dx[k]) + f.b * du[k] - residuals.defects[k];
         }
         let rhs = nalgebra::Vector2::new(-residuals.terminal[0] - dx[n][3], -residuals.terminal[1] - dx[n][4]);
         let eta = factorization.terminal.solve(&rhs)?;
@@ -317,6 +378,33 @@ mod tests {
     use crate::stage2::problem::tests::problem;
     use crate::stage2::start::Start;
     use proptest::prelude::*;
+
+    proptest! {
+        /// The block's products are the dense products with the full Jacobian.
+        #[test]
+        fn the_jacobian_block_multiplies_as_the_dense_jacobian(
+            entries in proptest::collection::vec(-3.0..3.0f64, 9), p in proptest::collection::vec(-3.0..3.0f64, 25),
+            x in proptest::collection::vec(-3.0..3.0f64, 5),
+        ) {
+            let mut a = Mat5::identity();
+            for (at, value) in entries.iter().enumerate() {
+                let (row, column) = (at / 3, 2 + at % 3);
+                if (row, column) != (2, 2) {
+                    a[(row, column)] = *value;
+                }
+            }
+            let p = Mat5::from_column_slice(&p);
+            let p = p + p.transpose();
+            let x = Vec5::from_column_slice(&x);
+            let m = SMatrix::<f64, 3, NX>::from_fn(|i, j| p[(i, j)] - x[j]);
+            let block = StateJacobianBlock::of(&a);
+            let close = |ours: &[f64], dense: &[f64]| ours.iter().zip(dense).all(|(o, d)| (o - d).abs() <= 1e-12 * (1.0 + d.abs()));
+            prop_assert!(close(block.apply(&x).as_slice(), (a * x).as_slice()));
+            prop_assert!(close(block.apply_transpose(&x).as_slice(), (a.transpose() * x).as_slice()));
+            prop_assert!(close(block.right_of(&m).as_slice(), (m * a).as_slice()));
+            prop_assert!(close(block.congruence(&p).as_slice(), (a.transpose() * p * a).as_slice()));
+        }
+    }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(24))]
