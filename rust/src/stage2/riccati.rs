@@ -13,6 +13,10 @@ use super::layout::{Dependence, Evaluation, Layout, Residuals, GENERAL_SUPPORT};
 use super::problem::Problem;
 use super::{Iterate, Mat3, Mat35, Mat5, Mat53, Mat8, Options, Vec3, Vec5, Vec8, NU, NX, NZ};
 
+/// The pairs `(a, b)`, `a <= b`, of [`GENERAL_SUPPORT`]'s entries: the upper triangle of the
+/// general rows' block of a stage's Hessian.
+const SUPPORT_PAIRS: [(usize, usize); 10] = [(0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3)];
+
 /// The element maps' derivatives at stages 1 .. N-1 of one iterate.
 pub(super) struct Dynamics {
     pub(super) stages: Vec<Linearized>,
@@ -211,24 +215,22 @@ impl Linearization<'_> {
                 nonlinear += self.dynamics.at(k).curvature(&self.nu[k]);
             }
             // The general rows, which come first, summed over their support in a block of its own.
-            let mut support = [[0.0; 4]; 4];
-            for (a, &i) in GENERAL_SUPPORT.iter().enumerate() {
-                for (b, &j) in GENERAL_SUPPORT.iter().enumerate() {
-                    support[a][b] = w[(i, j)];
-                }
+            // The block is symmetric: its upper triangle, row by row, is summed and mirrored.
+            let mut support = [0.0; SUPPORT_PAIRS.len()];
+            for (entry, &(a, b)) in support.iter_mut().zip(&SUPPORT_PAIRS) {
+                *entry = w[(GENERAL_SUPPORT[a], GENERAL_SUPPORT[b])];
             }
             for (r, grad) in stage.clone().zip(&rows.gradient[layout.general(k)]) {
                 let sigma = iterate.lambda[r] / iterate.t[r];
-                for (entries, gi) in support.iter_mut().zip(grad) {
-                    for (entry, gj) in entries.iter_mut().zip(grad) {
-                        *entry += sigma * gi * gj;
-                    }
+                let weighted = grad.map(|g| sigma * g);
+                for (entry, &(a, b)) in support.iter_mut().zip(&SUPPORT_PAIRS) {
+                    *entry += weighted[a] * grad[b];
                 }
             }
-            for (a, &i) in GENERAL_SUPPORT.iter().enumerate() {
-                for (b, &j) in GENERAL_SUPPORT.iter().enumerate() {
-                    w[(i, j)] = support[a][b];
-                }
+            for (entry, &(a, b)) in support.iter().zip(&SUPPORT_PAIRS) {
+                let (i, j) = (GENERAL_SUPPORT[a], GENERAL_SUPPORT[b]);
+                w[(i, j)] = *entry;
+                w[(j, i)] = *entry;
             }
             for r in layout.bounds(k) {
                 if let Dependence::Bound { index, .. } = layout.rows[r] {
@@ -259,17 +261,26 @@ impl Linearization<'_> {
     /// not positive definite or the terminal rows do not move with their multipliers.
     fn factorize(&self, condensed: &Condensed) -> Option<Factorization> {
         let n = self.problem.elements;
-        let damped = |k: usize| condensed.hessians[k] + Mat8::identity() * self.damping;
-        let mut value_hessian: Mat5 = damped(n).fixed_view::<NX, NX>(0, 0).into();
+        // A stage's state block of the condensed Hessian, the inertia correction on its diagonal.
+        let state_block = |k: usize| {
+            let mut q: Mat5 = condensed.hessians[k].fixed_view::<NX, NX>(0, 0).into();
+            for i in 0..NX {
+                q[(i, i)] += self.damping;
+            }
+            q
+        };
+        let mut value_hessian = state_block(n);
         let mut value_units = [Vec5::ith(3, 1.0), Vec5::ith(4, 1.0)];
         let mut factors: Vec<Factor> = Vec::with_capacity(n);
         for k in (1..n).rev() {
             let (a, b) = self.dynamics.jacobians(k);
             let a = StateJacobianBlock::of(&a);
-            let w = damped(k);
-            let q: Mat5 = w.fixed_view::<NX, NX>(0, 0).into();
-            let s: Mat35 = w.fixed_view::<NU, NX>(NX, 0).into();
-            let r: Mat3 = w.fixed_view::<NU, NU>(NX, NX).into();
+            let q = state_block(k);
+            let s: Mat35 = condensed.hessians[k].fixed_view::<NU, NX>(NX, 0).into();
+            let mut r: Mat3 = condensed.hessians[k].fixed_view::<NU, NU>(NX, NX).into();
+            for i in 0..NU {
+                r[(i, i)] += self.damping;
+            }
             let pb = value_hessian * b;
             let r_bar = r + b.transpose() * pb;
             let s_bar = s + a.right_of(&pb.transpose());
