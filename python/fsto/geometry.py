@@ -369,8 +369,7 @@ class StaticGeometry:
 
     def distance(self, x: npt.ArrayLike, y: npt.ArrayLike) -> FloatArray:
         """Signed distance of each point from each piece, shape ``x.shape + (pieces,)``."""
-        vertices, normals = self.padded()
-        return polygon_distance(np.asarray(x, dtype=np.float64)[..., None], np.asarray(y, dtype=np.float64)[..., None], vertices, normals)
+        return frame_distance(np.asarray(x, dtype=np.float64)[..., None], np.asarray(y, dtype=np.float64)[..., None], self._frames)
 
     def least_distance(self, x: npt.ArrayLike, y: npt.ArrayLike) -> FloatArray:
         """Signed distance of each point from the nearest piece, shape ``x.shape``: the least of
@@ -383,8 +382,8 @@ class StaticGeometry:
         centre = np.array([(x.min() + x.max()) / 2.0, (y.min() + y.max()) / 2.0])
         spread = float(np.hypot(x - centre[0], y - centre[1]).max())
         circles = self.circles()
-        vertices, normals = self.padded()
-        farthest = float(polygon_distance(centre[0], centre[1], vertices, normals).min()) + spread
+        frames = self._frames
+        farthest = float(frame_distance(centre[0], centre[1], frames).min()) + spread
         near = np.hypot(circles[:, 0] - centre[0], circles[:, 1] - centre[1]) - circles[:, 2] - spread <= farthest
-        least: FloatArray = polygon_distance(x[..., None], y[..., None], vertices[near], normals[near]).min(axis=-1)
+        least: FloatArray = frame_distance(x[..., None], y[..., None], frames[:, near]).min(axis=-1)
         return least

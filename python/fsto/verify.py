@@ -513,7 +513,7 @@ class _Least:
         self.disc = (math.inf, 0, 0)
 
 
-# Pairs of block and piece evaluated first in a batch of the static clearance's screening.
+# Triples of disc, block and piece evaluated first in a batch of the static clearance's screening.
 STATIC_FIRST = 4
 
 
@@ -526,9 +526,9 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
     gives from the ends' signed distances and the chord's length; the true centre is within the
     bow of the chord. Blocks of ``SCREEN_BLOCK`` intervals are screened first: a block's samples lie
     within a circle about its middle sample, so the piece's bounding circle, and then the piece
-    itself, seen from the middle bound every figure of the block from below. Pairs of block and piece are
-    evaluated sample by sample in the order of their bounds until no bound left is below the least
-    figure found: the result is that of evaluating every sample."""
+    itself, seen from the middle bound every figure of the block from below. Triples of disc, block
+    and piece are evaluated sample by sample in the order of their bounds until no bound left is
+    below the least figure found: the result is that of evaluating every sample."""
     offsets, radius = scenario.vehicle.footprint()
     geometry = scenario.static
     pieces = len(geometry)
@@ -539,39 +539,41 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
     block_samples = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK + 1)[None, :], intervals)
     block_intervals = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK)[None, :], intervals - 1)
     middle = block_samples[:, SCREEN_BLOCK // 2]
-    least, nearest = math.inf, 0
-    for offset, bow in zip(offsets, bows):
-        gx, gy = _disc_centre(states, offset)
-        # Every sample of a block lies within `spread` of its middle, so every figure of the block,
-        # the chord bound included (at least the nearer end's distance less half the chord, both
-        # within `spread`), is at least the middle's distance less twice that, the bow and the radius.
-        spread = np.hypot(gx[block_samples] - gx[middle][:, None], gy[block_samples] - gy[middle][:, None]).max(axis=1)
-        reach = 2.0 * spread + np.maximum.reduceat(bow, first) + radius
-        apart = np.hypot(gx[middle][:, None] - circles[None, :, 0], gy[middle][:, None] - circles[None, :, 1])
-        screen = (apart - circles[None, :, 2] - reach[:, None]).ravel()  # (blocks x pieces)
-        order = np.argsort(screen, kind="stable")
-        bounds = screen[order]
-        done = 0
-        while done < len(order) and bounds[done] < least:
-            end = min(done + max(pieces, 4 * len(first)), int(np.searchsorted(bounds, least, side="left")))
-            block, piece = np.divmod(order[done:end], pieces)
-            done = end
-            # The piece itself from the block's middle, a tighter bound; pairs are then evaluated in
-            # its order, the nearest few first, so that the least found prunes the rest.
-            seen = frame_distance(gx[middle[block]], gy[middle[block]], frames[:, piece]) - reach[block]
-            rank = np.argsort(seen, kind="stable")
-            for chunk in (rank[:STATIC_FIRST], rank[STATIC_FIRST:]):
-                chunk = chunk[seen[chunk] < least]
-                if not len(chunk):
-                    continue
-                pairs, owners = block[chunk], piece[chunk]
-                samples = block_samples[pairs]
-                distance = frame_distance(gx[samples], gy[samples], frames[:, owners, None])
-                chord = np.hypot(np.diff(gx[samples], axis=1), np.diff(gy[samples], axis=1))
-                certified = _chord_bound(distance[:, :-1], distance[:, 1:], chord) - bow[block_intervals[pairs]] - radius
-                position = int(np.argmin(certified))
-                if certified.flat[position] < least:
-                    least, nearest = float(certified.flat[position]), int(owners[position // SCREEN_BLOCK])
+    # Every disc at once: its centres (discs, samples).
+    gx = states[None, :, 0] + offsets[:, None] * np.cos(states[None, :, 2])
+    gy = states[None, :, 1] + offsets[:, None] * np.sin(states[None, :, 2])
+    # Every sample of a block lies within `spread` of its middle, so every figure of the block,
+    # the chord bound included (at least the nearer end's distance less half the chord, both
+    # within `spread`), is at least the middle's distance less twice that, the bow and the radius.
+    spread = np.hypot(gx[:, block_samples] - gx[:, middle, None], gy[:, block_samples] - gy[:, middle, None]).max(axis=2)
+    reach = 2.0 * spread + np.maximum.reduceat(bows, first, axis=1) + radius  # (discs, blocks)
+    apart = np.hypot(gx[:, middle, None] - circles[None, None, :, 0], gy[:, middle, None] - circles[None, None, :, 1])
+    screen = (apart - circles[None, None, :, 2] - reach[..., None]).ravel()  # (discs x blocks x pieces)
+    order = np.argsort(screen, kind="stable")
+    bounds = screen[order]
+    least, nearest, done = math.inf, 0, 0
+    batch = len(offsets) * max(pieces, 4 * len(first))
+    while done < len(order) and bounds[done] < least:
+        end = min(done + batch, int(np.searchsorted(bounds, least, side="left")))
+        disc, block, piece = np.unravel_index(order[done:end], (len(offsets), len(first), pieces))
+        done = end
+        # The piece itself from the block's middle, a tighter bound; triples are then evaluated in
+        # its order, the nearest few first, so that the least found prunes the rest.
+        seen = frame_distance(gx[disc, middle[block]], gy[disc, middle[block]], frames[:, piece]) - reach[disc, block]
+        rank = np.argsort(seen, kind="stable")
+        for chunk in (rank[:STATIC_FIRST], rank[STATIC_FIRST:]):
+            chunk = chunk[seen[chunk] < least]
+            if not len(chunk):
+                continue
+            discs, pairs, owners = disc[chunk, None], block[chunk], piece[chunk]
+            samples = block_samples[pairs]
+            x, y = gx[discs, samples], gy[discs, samples]
+            distance = frame_distance(x, y, frames[:, owners, None])
+            chord = np.hypot(np.diff(x, axis=1), np.diff(y, axis=1))
+            certified = _chord_bound(distance[:, :-1], distance[:, 1:], chord) - bows[discs, block_intervals[pairs]] - radius
+            position = int(np.argmin(certified))
+            if certified.flat[position] < least:
+                least, nearest = float(certified.flat[position]), int(owners[position // SCREEN_BLOCK])
     return least, nearest
 
 
