@@ -408,13 +408,25 @@ def footprint_clearance(
     radii = np.array([obstacle.radius for obstacle in obstacles]) + radius
     steps = np.diff(times)
     intervals = len(steps)
-    if breakpoints_sampled:
-        obstacle_bows = scenario.obstacle_acceleration_bounds()[:, None] * (steps**2 / 8.0)[None, :]
-    else:
-        obstacle_bows = scenario.obstacle_chord_errors(times[:-1], times[1:])
     speeds = scenario.obstacle_speed_bounds()
-    # How far each offset can move over an interval: the disc's and the obstacle's travel.
-    obstacle_travel = speeds[:, None] * steps[None, :]
+    squares = steps**2 / 8.0
+    accelerations = scenario.obstacle_acceleration_bounds() if breakpoints_sampled else None
+    chord_errors = None if breakpoints_sampled else scenario.obstacle_chord_errors(times[:-1], times[1:])
+
+    def obstacle_bows(rows: npt.NDArray[np.intp], spans: npt.NDArray[np.intp]) -> FloatArray:
+        """How far obstacles ``rows`` stray from their chords over intervals ``spans`` (broadcast)."""
+        if accelerations is None:
+            assert chord_errors is not None
+            errors: FloatArray = chord_errors[rows, spans]
+            return errors
+        bows: FloatArray = accelerations[rows] * squares[spans]
+        return bows
+
+    def obstacle_travel(rows: npt.NDArray[np.intp], spans: npt.NDArray[np.intp]) -> FloatArray:
+        """How far obstacles ``rows`` can move over intervals ``spans`` (broadcast)."""
+        travel: FloatArray = speeds[rows] * steps[spans]
+        return travel
+
     least = _Least()
     screened = len(radii) * len(times) > SCREEN_FROM
     if screened:
@@ -425,14 +437,22 @@ def footprint_clearance(
         block_intervals = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK)[None, :], intervals - 1)
         middle = block_samples[:, SCREEN_BLOCK // 2]
         reach = np.abs(times[block_samples] - times[middle][:, None]).max(axis=1)
-        obstacle_reach = speeds[:, None] * reach[None, :] + np.maximum.reduceat(obstacle_bows, first, axis=1)
+        # A block's largest bow: with acceleration bounds, the obstacle's bound times the block's
+        # longest interval (the product rounds monotonically in the interval).
+        if accelerations is not None:
+            block_bows = accelerations[:, None] * np.maximum.reduceat(squares, first)[None, :]
+        else:
+            assert chord_errors is not None
+            block_bows = np.maximum.reduceat(chord_errors, first, axis=1)
+        obstacle_reach = speeds[:, None] * reach[None, :] + block_bows
     for offset, bow in zip(offsets, bows):
         gx, gy = _disc_centre(states, offset)
         if not screened:
             # One block of every sample, for every obstacle.
+            every = np.arange(len(radii))[:, None], np.arange(intervals)[None, :]
             least.add(
                 np.arange(len(radii)), np.arange(len(times))[None, :], gx[None, :], gy[None, :], positions,
-                bow[None, :], obstacle_bows, obstacle_travel, radii[:, None],
+                bow[None, :], obstacle_bows(*every), obstacle_travel(*every), radii[:, None],
             )  # fmt: skip
             least.end_disc(times)
             continue
@@ -451,7 +471,7 @@ def footprint_clearance(
             samples, spans, rows = block_samples[block], block_intervals[block], obstacle[:, None]
             least.add(
                 obstacle, samples, gx[samples], gy[samples], positions[rows, samples],
-                bow[spans], obstacle_bows[rows, spans], obstacle_travel[rows, spans], radii[rows],
+                bow[spans], obstacle_bows(rows, spans), obstacle_travel(rows, spans), radii[rows],
             )  # fmt: skip
             done = end
         least.end_disc(times)
