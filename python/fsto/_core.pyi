@@ -25,6 +25,7 @@ __all__ = [
     "StaticPieces",
     "__version__",
     "element_ends",
+    "node_gaps",
     "rasterize",
     "rasterize_static",
     "replay",
@@ -191,6 +192,9 @@ def search(
     start_moves: Sequence[bool] | None = None,
     time_limit_s: float | None = None,
 ) -> SearchResult: ...
+def node_gaps(
+    x: npt.ArrayLike, y: npt.ArrayLike, positions: npt.ArrayLike, required: npt.ArrayLike, window: int = 0
+) -> npt.NDArray[np.float64]: ...
 
 @final
 class StaticPieces:

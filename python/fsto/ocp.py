@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fsto._core import SolverDuals, Stage2Options, Stage2Problem
+from fsto._core import node_gaps as _core_node_gaps
 from fsto.discretization import SCHEMES, Scheme, element_map, substeps_for
 from fsto.errors import LARGEST, SMALLEST, InvalidInputError, SolverError, is_count, is_number, require, shown
 from fsto.model import FloatArray, Scenario
@@ -1001,19 +1002,13 @@ def node_gaps(scenario: Scenario, states: FloatArray, positions: FloatArray, dis
     centre of ``states`` from the obstacle less what its row requires (``distances``, discs x
     obstacles x nodes): shape (nodes, discs, obstacles). With ``window``, the least over the disc
     centres of the nodes up to that many before and after each node: a plan that keeps to the
-    path of ``states`` but runs ahead or behind it by as many elements comes no nearer."""
-    offsets = scenario.vehicle.footprint()[0]
-    cx = states[:, 0] + offsets[:, None] * np.cos(states[:, 2])
-    cy = states[:, 1] + offsets[:, None] * np.sin(states[:, 2])
-    nodes = len(states)
-    gaps = np.full((len(offsets), len(positions), nodes), math.inf)
-    for shift in range(-min(window, nodes - 1), min(window, nodes - 1) + 1):
-        # Disc centres of node k + shift against the obstacles at node k.
-        at, to = slice(max(0, -shift), nodes - max(0, shift)), slice(max(0, shift), nodes - max(0, -shift))
-        gap = np.hypot(cx[:, None, to] - positions[None, :, at, 0], cy[:, None, to] - positions[None, :, at, 1]) - distances[..., at]
-        np.minimum(gaps[..., at], gap, out=gaps[..., at])
-    result: FloatArray = gaps.transpose(2, 0, 1)
-    return result
+    path of ``states`` but runs ahead or behind it by as many elements comes no nearer. The core
+    measures them (``rust/src/stage2/screening.rs``)."""
+    offsets = scenario.vehicle.footprint()[0][:, None]
+    x = states[:, 0] + offsets * np.cos(states[:, 2])
+    y = states[:, 1] + offsets * np.sin(states[:, 2])
+    gaps: FloatArray = _core_node_gaps(x, y, positions, distances, window)
+    return gaps
 
 
 def terminal_gaps(scenario: Scenario, states: FloatArray, terminal_positions: FloatArray, terminal_distances: FloatArray) -> FloatArray:

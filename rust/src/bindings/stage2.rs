@@ -3,8 +3,8 @@
 
 use std::time::Instant;
 
-use numpy::ndarray::Array2;
-use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLikeDyn, PyReadonlyArrayDyn};
+use numpy::ndarray::{Array2, Array3};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArray3, PyArrayLikeDyn, PyReadonlyArrayDyn};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -351,6 +351,43 @@ impl PyStaticPieces {
     }
 }
 
+/// Per node, disc and obstacle (nodes, discs, obstacles): the distance of the disc centres `x`,
+/// `y` (discs, nodes) from the obstacles at `positions` (obstacles, nodes, 2) less what the rows
+/// require (`required`, discs x obstacles x nodes), the least over the disc's centres at the
+/// nodes up to `window` before and after.
+#[pyfunction]
+#[pyo3(signature = (x, y, positions, required, window = 0))]
+fn node_gaps<'py>(
+    py: Python<'py>,
+    x: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    y: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    positions: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    required: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    window: usize,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let (x, shape) = owned(py, "x", &x, 2)?;
+    let (y, y_shape) = owned(py, "y", &y, 2)?;
+    let (positions, position_shape) = owned(py, "positions", &positions, 3)?;
+    let (required, required_shape) = owned(py, "required", &required, 3)?;
+    let (discs, nodes) = (shape[0], shape[1]);
+    let obstacles = position_shape[0];
+    if y_shape != shape || position_shape[1..] != [nodes, 2] || required_shape != [discs, obstacles, nodes] {
+        return Err(core_error(
+            py,
+            Error::invalid(
+                "positions",
+                format!("x and y (discs, nodes), positions (obstacles, nodes, 2) and required (discs, obstacles, nodes) do not fit: {shape:?}, {y_shape:?}, {position_shape:?}, {required_shape:?}"),
+            ),
+        ));
+    }
+    let centres: Vec<[f64; 2]> = x.iter().zip(&y).map(|(&x, &y)| [x, y]).collect();
+    let positions: Vec<[f64; 2]> = positions.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+    let gaps = detached(py, move || stage2::screening::node_gaps([discs, obstacles, nodes], &centres, &positions, &required, window))?;
+    Array3::from_shape_vec((nodes, discs, obstacles), gaps)
+        .map(|array| array.into_pyarray(py))
+        .map_err(|err| raise(py, "FstoError", err.to_string()))
+}
+
 pub(super) fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PySolverDuals>()?;
     module.add_class::<PySolverStatus>()?;
@@ -358,5 +395,6 @@ pub(super) fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyStage2Problem>()?;
     module.add_class::<PyStage2Solution>()?;
     module.add_class::<PyStaticPieces>()?;
+    module.add_function(wrap_pyfunction!(node_gaps, module)?)?;
     Ok(())
 }

@@ -19,7 +19,8 @@
 //! iterate and its evaluation); `riccati` (the Newton step); `line_search` (filter and fraction to
 //! the boundary); `convergence` (the KKT error and the barrier update); `start` (cold and warm
 //! starts, and the duals kept for the latter);
-//! [`Options`] (every tunable); `solver` (the iteration and its return flag, [`Status`]).
+//! [`Options`] (every tunable); `solver` (the iteration and its return flag, [`Status`]);
+//! `screening` (the gaps by which a caller chooses the obstacle rows).
 
 use nalgebra::{SMatrix, SVector};
 
@@ -31,6 +32,7 @@ mod line_search;
 mod options;
 mod problem;
 mod riccati;
+pub mod screening;
 mod solver;
 mod start;
 
