@@ -92,6 +92,51 @@ impl StateJacobianBlock {
     }
 }
 
+/// An element map's Jacobian over `[a, omega, slack]`: how x, y and theta move with the controls
+/// (its 3 x 2 block), v and phi with their rates over the element's `step`, nothing with the
+/// slack; the products the recursion takes of it touch those entries only.
+#[derive(Clone, Copy)]
+struct ControlJacobianBlock {
+    block: SMatrix<f64, 3, 2>,
+    step: f64,
+}
+
+impl ControlJacobianBlock {
+    fn of(b: &Mat53) -> Self {
+        let step = b[(3, 0)];
+        debug_assert!(b[(4, 1)] == step && b[(3, 1)] == 0.0 && b[(4, 0)] == 0.0 && b.column(2).iter().all(|v| *v == 0.0));
+        ControlJacobianBlock { block: b.fixed_view::<3, 2>(0, 0).into(), step }
+    }
+
+    /// `B u`.
+    fn apply(&self, u: &Vec3) -> Vec5 {
+        let pose = self.block * u.fixed_rows::<2>(0);
+        Vec5::new(pose[0], pose[1], pose[2], self.step * u[0], self.step * u[1])
+    }
+
+    /// `B' x`.
+    fn apply_transpose(&self, x: &Vec5) -> Vec3 {
+        let controls = self.block.transpose() * x.fixed_rows::<3>(0) + x.fixed_rows::<2>(3) * self.step;
+        Vec3::new(controls[0], controls[1], 0.0)
+    }
+
+    /// `P B` for a matrix `p` of five rows and columns.
+    fn right_of(&self, p: &Mat5) -> Mat53 {
+        let mut out = Mat53::zeros();
+        let controls = p.fixed_columns::<3>(0) * self.block + p.fixed_columns::<2>(3) * self.step;
+        out.fixed_columns_mut::<2>(0).copy_from(&controls);
+        out
+    }
+
+    /// `B' M` for a matrix `m` of five rows and three columns.
+    fn left_of(&self, m: &Mat53) -> Mat3 {
+        let mut out = Mat3::zeros();
+        let controls = self.block.transpose() * m.fixed_rows::<3>(0) + m.fixed_rows::<2>(3) * self.step;
+        out.fixed_rows_mut::<2>(0).copy_from(&controls);
+        out
+    }
+}
+
 /// Each stage's condensed Hessian over `[X_k, U_k]` and the cost's gradient.
 pub(super) struct Condensed {
     pub(super) hessians: Vec<Mat8>,
@@ -101,7 +146,7 @@ pub(super) struct Condensed {
 /// One stage of the Riccati factorization, k = 1 .. N-1: what solving for any right-hand side needs.
 struct Factor {
     a: StateJacobianBlock,
-    b: Mat53,
+    b: ControlJacobianBlock,
     gain: Mat35,
     /// The Cholesky factor of the control block `R + B' P B`.
     control: nalgebra::Cholesky<f64, nalgebra::Const<NU>>,
@@ -274,19 +319,19 @@ impl Linearization<'_> {
         let mut factors: Vec<Factor> = Vec::with_capacity(n);
         for k in (1..n).rev() {
             let (a, b) = self.dynamics.jacobians(k);
-            let a = StateJacobianBlock::of(&a);
+            let (a, b) = (StateJacobianBlock::of(&a), ControlJacobianBlock::of(&b));
             let q = state_block(k);
             let s: Mat35 = condensed.hessians[k].fixed_view::<NU, NX>(NX, 0).into();
             let mut r: Mat3 = condensed.hessians[k].fixed_view::<NU, NU>(NX, NX).into();
             for i in 0..NU {
                 r[(i, i)] += self.damping;
             }
-            let pb = value_hessian * b;
-            let r_bar = r + b.transpose() * pb;
+            let pb = b.right_of(&value_hessian);
+            let r_bar = r + b.left_of(&pb);
             let s_bar = s + a.right_of(&pb.transpose());
             let control = r_bar.cholesky()?;
             let gain = -control.solve(&s_bar);
-            let unit_feedforward = value_units.map(|unit| -control.solve(&(b.transpose() * unit)));
+            let unit_feedforward = value_units.map(|unit| -control.solve(&b.apply_transpose(&unit)));
             let units = [0, 1].map(|i| a.apply_transpose(&value_units[i]) + s_bar.transpose() * unit_feedforward[i]);
             let hessian = q + a.congruence(&value_hessian) + s_bar.transpose() * gain;
             factors.push(Factor { a, b, gain, control, s_bar, next_hessian: value_hessian, next_units: value_units, unit_feedforward });
@@ -300,7 +345,7 @@ impl Linearization<'_> {
             for k in 1..n {
                 let f = &factors[k - 1];
                 du[k] = f.gain * dx[k] + f.unit_feedforward[i];
-                dx[k + 1] = f.a.apply(&dx[k]) + f.b * du[k];
+                dx[k + 1] = f.a.apply(&dx[k]) + f.b.apply(&du[k]);
             }
             (dx, du)
         };
@@ -340,7 +385,7 @@ impl Linearization<'_> {
             let q_k = gradient(k);
             // X_k+1 = f + A dx + B du - defect.
             let shifted = value_gradient - f.next_hessian * residuals.defects[k];
-            feedforward[k] = -f.control.solve(&(q_k.fixed_rows::<NU>(NX) + f.b.transpose() * shifted));
+            feedforward[k] = -f.control.solve(&(q_k.fixed_rows::<NU>(NX) + f.b.apply_transpose(&shifted)));
             next_gradient[k] = value_gradient;
             value_gradient = q_k.fixed_rows::<NX>(0) + f.a.apply_transpose(&shifted) + f.s_bar.transpose() * feedforward[k];
         }
@@ -349,7 +394,7 @@ impl Linearization<'_> {
         for k in 1..n {
             let f = &factorization.factors[k - 1];
             du[k] = f.gain * dx[k] + feedforward[k];
-            dx[k + 1] = f.a.apply(&dx[k]) + f.b * du[k] - residuals.defects[k];
+            dx[k + 1] = f.a.apply(&dx[k]) + f.b.apply(&du[k]) - residuals.defects[k];
         }
         let rhs = nalgebra::Vector2::new(-residuals.terminal[0] - dx[n][3], -residuals.terminal[1] - dx[n][4]);
         let eta = factorization.terminal.solve(&rhs)?;
@@ -391,9 +436,9 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
-        /// The block's products are the dense products with the full Jacobian.
+        /// The blocks' products are the dense products with the full Jacobians.
         #[test]
-        fn the_jacobian_block_multiplies_as_the_dense_jacobian(
+        fn the_jacobian_blocks_multiply_as_the_dense_jacobians(
             entries in proptest::collection::vec(-3.0..3.0f64, 9), p in proptest::collection::vec(-3.0..3.0f64, 25),
             x in proptest::collection::vec(-3.0..3.0f64, 5),
         ) {
@@ -414,6 +459,18 @@ mod tests {
             prop_assert!(close(block.apply_transpose(&x).as_slice(), (a.transpose() * x).as_slice()));
             prop_assert!(close(block.right_of(&m).as_slice(), (m * a).as_slice()));
             prop_assert!(close(block.congruence(&p).as_slice(), (a.transpose() * p * a).as_slice()));
+            let mut b = Mat53::zeros();
+            for (at, value) in entries.iter().take(6).enumerate() {
+                b[(at / 2, at % 2)] = *value;
+            }
+            (b[(3, 0)], b[(4, 1)]) = (0.5, 0.5);
+            let controls = ControlJacobianBlock::of(&b);
+            let u = Vec3::new(x[0], x[1], x[2]);
+            let m = Mat53::from_fn(|i, j| p[(i, j)] + x[i]);
+            prop_assert!(close(controls.apply(&u).as_slice(), (b * u).as_slice()));
+            prop_assert!(close(controls.apply_transpose(&x).as_slice(), (b.transpose() * x).as_slice()));
+            prop_assert!(close(controls.right_of(&p).as_slice(), (p * b).as_slice()));
+            prop_assert!(close(controls.left_of(&m).as_slice(), (b.transpose() * m).as_slice()));
         }
     }
 
