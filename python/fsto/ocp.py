@@ -413,11 +413,14 @@ def piece_gaps(scenario: Scenario, states: FloatArray, distances: FloatArray, li
     The core measures them as Stage 2's rows do (``rust/src/geometry.rs``)."""
     if not scenario.static:
         return np.full(0, math.inf)
-    offsets = scenario.vehicle.footprint()[0][:, None]
-    x = states[:, 0] + offsets * np.cos(states[:, 2])
-    y = states[:, 1] + offsets * np.sin(states[:, 2])
-    gaps: FloatArray = scenario.static.core_pieces().least_gaps(x, y, distances, limit)
+    gaps: FloatArray = scenario.static.core_pieces().least_gaps(*disc_centres(scenario, states), distances, limit)
     return gaps
+
+
+def disc_centres(scenario: Scenario, states: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The footprint discs' centres at ``states`` (nodes, 5): x and y, (discs, nodes) each."""
+    offsets = scenario.vehicle.footprint()[0][:, None]
+    return states[:, 0] + offsets * np.cos(states[:, 2]), states[:, 1] + offsets * np.sin(states[:, 2])
 
 
 # The CasADi formulations hold rows for this many static pieces, the nearest to the warm start
@@ -1004,10 +1007,7 @@ def node_gaps(scenario: Scenario, states: FloatArray, positions: FloatArray, dis
     centres of the nodes up to that many before and after each node: a plan that keeps to the
     path of ``states`` but runs ahead or behind it by as many elements comes no nearer. The core
     measures them (``rust/src/stage2/screening.rs``)."""
-    offsets = scenario.vehicle.footprint()[0][:, None]
-    x = states[:, 0] + offsets * np.cos(states[:, 2])
-    y = states[:, 1] + offsets * np.sin(states[:, 2])
-    gaps: FloatArray = _core_node_gaps(x, y, positions, distances, window)
+    gaps: FloatArray = _core_node_gaps(*disc_centres(scenario, states), positions, distances, window)
     return gaps
 
 

@@ -560,8 +560,7 @@ def static_clearance(scenario: Scenario, states: FloatArray, bows: FloatArray) -
     block_intervals = np.minimum(first[:, None] + np.arange(SCREEN_BLOCK)[None, :], intervals - 1)
     middle = block_samples[:, SCREEN_BLOCK // 2]
     # Every disc at once: its centres (discs, samples).
-    gx = states[None, :, 0] + offsets[:, None] * np.cos(states[None, :, 2])
-    gy = states[None, :, 1] + offsets[:, None] * np.sin(states[None, :, 2])
+    gx, gy = _disc_centre(states, offsets[:, None])
     # Every sample of a block lies within `spread` of its middle, so every figure of the block,
     # the chord bound included (at least the nearer end's distance less half the chord, both
     # within `spread`), is at least the middle's distance less twice that, the bow and the radius.
@@ -633,5 +632,5 @@ def _segment_distance(x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatA
     return distance
 
 
-def _disc_centre(states: FloatArray, offset: float) -> tuple[FloatArray, FloatArray]:
+def _disc_centre(states: FloatArray, offset: float | FloatArray) -> tuple[FloatArray, FloatArray]:
     return states[:, 0] + offset * np.cos(states[:, 2]), states[:, 1] + offset * np.sin(states[:, 2])

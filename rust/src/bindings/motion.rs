@@ -8,9 +8,10 @@ use super::{core_error, detached, owned, raise};
 use crate::error::Error;
 use crate::motion::{self, Motion};
 
-/// Rows of `C` numbers from a flat buffer whose shape `owned` returned.
-fn rows<const C: usize>(py: Python<'_>, field: &'static str, values: &[f64], shape: &[usize]) -> PyResult<Vec<[f64; C]>> {
-    if shape.get(1) != Some(&C) {
+/// Rows of `C` numbers from an array of shape (n, C), copied.
+fn rows<const C: usize>(py: Python<'_>, field: &'static str, array: &PyArrayLikeDyn<'_, f64, AllowTypeChange>) -> PyResult<Vec<[f64; C]>> {
+    let (values, shape) = owned(py, field, array, 2)?;
+    if shape[1] != C {
         return Err(core_error(py, Error::invalid(field, format!("must have shape (n, {C}), got {shape:?}"))));
     }
     Ok(values.chunks_exact(C).map(|row| std::array::from_fn(|i| row[i])).collect())
@@ -40,8 +41,7 @@ fn replay(
     let Ok(start) = <[f64; 5]>::try_from(start.as_slice()) else {
         return Err(core_error(py, Error::invalid("start", format!("must be the 5 numbers x, y, theta, v, phi, got {}", start.len()))));
     };
-    let (controls, shape) = owned(py, "controls", &controls, 2)?;
-    let controls = rows::<2>(py, "controls", &controls, &shape)?;
+    let controls = rows::<2>(py, "controls", &controls)?;
     let (times, _) = owned(py, "times", &times, 1)?;
     let states = detached(py, move || Motion::new(wheelbase)?.replay(&t, start, &controls, &times))?;
     states_array(py, states)
@@ -58,10 +58,8 @@ fn element_ends(
     wheelbase: f64,
 ) -> PyResult<Py<PyArray2<f64>>> {
     let (t, _) = owned(py, "t", &t, 1)?;
-    let (states, shape) = owned(py, "states", &states, 2)?;
-    let states = rows::<5>(py, "states", &states, &shape)?;
-    let (controls, shape) = owned(py, "controls", &controls, 2)?;
-    let controls = rows::<2>(py, "controls", &controls, &shape)?;
+    let states = rows::<5>(py, "states", &states)?;
+    let controls = rows::<2>(py, "controls", &controls)?;
     let ends = detached(py, move || Motion::new(wheelbase)?.element_ends(&t, &states, &controls))?;
     states_array(py, ends)
 }
