@@ -1,6 +1,6 @@
-//! Thin PyO3 wrappers of the core, one module per stage: inputs are copied into owned buffers,
-//! the work runs with the GIL released, and every error (panics included) becomes an
-//! `fsto.errors` exception.
+//! Thin PyO3 wrappers of the core, one module per stage and one for the motion: inputs are copied
+//! into owned buffers, the work runs with the GIL released, and every error (panics included)
+//! becomes an `fsto.errors` exception.
 
 use std::panic::{self, AssertUnwindSafe};
 use std::time::Duration;
