@@ -193,6 +193,16 @@ def test_the_least_distance_is_the_least_over_every_piece(
     np.testing.assert_array_equal(least, every.min(axis=-1))
 
 
+def test_a_piece_the_cores_least_gaps_measure_is_measured_at_every_disc() -> None:
+    # A long thin piece: the first disc passes its bounding circle within the limit but stays 5.1 m
+    # from it, the second stays 1.5 m from its end, outside the circle's limit. A gap measured at
+    # the first disc alone would be 5.1, neither the least nor infinite.
+    geometry = StaticGeometry((Polygon(np.array([[-5.0, -0.1], [5.0, -0.1], [5.0, 0.1], [-5.0, 0.1]])),))
+    x, y, required = np.array([[0.0], [6.5]]), np.array([[5.2], [0.0]]), np.zeros((2, 1))
+    assert geometry.core_pieces().least_gaps(x, y, required, 0.5).tolist() == [1.5]
+    assert geometry.core_pieces().least_gaps(x, y, required, 0.05).tolist() == [math.inf]
+
+
 @given(
     st.lists(convex_polygons(), min_size=1, max_size=8),
     st.integers(1, 3),

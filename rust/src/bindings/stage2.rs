@@ -336,16 +336,11 @@ impl PyStaticPieces {
             return Err(core_error(py, Error::invalid("limit", "must not be NaN")));
         }
         let pieces = &self.inner;
-        let nodes = shape[1].max(1);
+        // Every disc's centres at once: a piece is measured at all of them or at none, so that a
+        // finite gap is always the least over every disc.
         let gaps = detached(py, move || {
-            let mut least = vec![f64::INFINITY; pieces.len()];
-            for ((x, y), required) in x.chunks(nodes).zip(y.chunks(nodes)).zip(required.chunks(nodes)) {
-                let centres: Vec<[f64; 2]> = x.iter().zip(y).map(|(&x, &y)| [x, y]).collect();
-                for (least, gap) in least.iter_mut().zip(pieces.least_gaps(&centres, required, limit)) {
-                    *least = least.min(gap);
-                }
-            }
-            Ok(least)
+            let centres: Vec<[f64; 2]> = x.iter().zip(&y).map(|(&x, &y)| [x, y]).collect();
+            Ok(pieces.least_gaps(&centres, &required, limit))
         })?;
         Ok(numpy::PyArray1::from_vec(py, gaps))
     }
