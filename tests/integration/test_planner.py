@@ -439,6 +439,17 @@ def test_the_hold_follows_the_retries_whose_failure_it_needs() -> None:
     assert labels.index("moves omni") < labels.index("hold")
 
 
+def test_the_retries_order_depends_on_how_long_the_elements_are() -> None:
+    # The big scene's 1.5 s elements: the first attempt fails verification, and the finer
+    # elements, now the first retry, verify (after four waits and the moves retry, which all
+    # failed, in the order of Table II's elements).
+    coarse = Planner().plan(big_scene_case(10, 93))
+    assert coarse.status is PlanStatus.SUCCESS and coarse.stage1.retries == 1 and coarse.stage2.elements == 160, coarse.summary()
+    # Table II's 0.5 s elements: the waits come first, and the second verifies.
+    fine = Planner().plan(table2_case(10, 145))
+    assert fine.status is PlanStatus.SUCCESS and fine.stage1.retries == 2 and fine.stage2.elements == 80, fine.summary()
+
+
 def test_a_start_stage1_calls_blocked_is_planned_from_a_hold_where_that_verifies() -> None:
     # An obstacle closes in on the start from t = 1 s, so Stage 1 finds no clear move out of it;
     # holding until it has passed at t = 6 s, Stage 2 lets it pass.

@@ -66,3 +66,16 @@ def test_the_fallback_solvers_have_one_attempt_of_their_own_after_the_retries_on
     # Without fallbacks there is no such attempt.
     bare = PlannerSettings(ocp=replace(settings.ocp, fallback=()))
     assert "fallback solvers" not in [attempt.label for attempt in bare.strategy(static=False)]
+
+
+def test_on_coarse_elements_the_finer_elements_are_the_first_retry_and_the_rest_keeps_its_order() -> None:
+    settings = PlannerSettings()
+    fine = [attempt.label for attempt in settings.strategy()]
+    coarse = [attempt.label for attempt in settings.strategy(coarse=True)]
+    assert fine.index("160 elements") > fine.index("moves omni") > fine.index("wait 2 s") > fine.index("search") == 0
+    assert coarse[:3] == ["search", "160 elements", "wait 2 s"]
+    assert [label for label in coarse if label != "160 elements"] == [label for label in fine if label != "160 elements"]
+    # The attempt itself is the same, only earlier; without element retries there is nothing to move.
+    assert settings.strategy(coarse=True)[1] == settings.strategy()[fine.index("160 elements")]
+    bare = PlannerSettings(retry_elements=())
+    assert bare.strategy(coarse=True) == bare.strategy()

@@ -4,6 +4,7 @@ solves) and the verifier, within an optional time budget."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 import time
@@ -19,7 +20,7 @@ from fsto.guess import guess_from_path, straight_line_guess
 from fsto.model import FloatArray, Scenario, Vehicle
 from fsto.ocp import Guess, OcpSettings, OcpSolution, ProblemShape, TrajectoryProblem, node_times, required_distances, terminal_requirements
 from fsto.planner.pool import SolverPool
-from fsto.planner.strategy import Attempt, PlannerSettings, Rough, When
+from fsto.planner.strategy import COARSE_ELEMENT_S, Attempt, PlannerSettings, Rough, When
 from fsto.planner.watchdog import stall_limit, watched_solve
 from fsto.reach import first_conflict
 from fsto.result import GoalReport, Path, PlanResult, PlanStatus, Stage1Report, Stage1Status, Stage2Report, Stage2Status, Trajectory
@@ -60,9 +61,9 @@ class Planner:
         self._settings = settings or PlannerSettings()
         self._pool = SolverPool()
         # The frozen settings' attempts, without and with a warm start, on scenes without and with
-        # static geometry: a plan only reads them.
+        # static geometry, on elements up to and longer than COARSE_ELEMENT_S: a plan only reads them.
         self._strategies = {
-            (warm, static): self._settings.strategy(warm=warm, static=static) for warm in (False, True) for static in (False, True)
+            key: self._settings.strategy(warm=key[0], static=key[1], coarse=key[2]) for key in itertools.product((False, True), repeat=3)
         }
         self._max_elements = max(ocp.elements for ocp in self._settings.solve_settings())
         # Planners of these settings on more elements, for horizons whose elements would be longer
@@ -198,7 +199,8 @@ class Planner:
                 )
         clock = _Clock()
         run = _Run(self, scenario, clock, None if budget_s is None else clock.wall + budget_s, warm_start)
-        result = run.execute(self._strategies[warm_start is not None, bool(scenario.static)])
+        coarse = scenario.horizon / self._settings.ocp.elements > COARSE_ELEMENT_S
+        result = run.execute(self._strategies[warm_start is not None, bool(scenario.static), coarse])
         if result.trajectory is None:
             return result
         tolerance = self.settings.goal_tolerance

@@ -21,7 +21,10 @@ list, in order, with the reason for each:
    never turn back or step aside in place, so they may find no way past obstacles that come at the
    vehicle, and a warm start that cannot may lead Stage 2 into an obstacle it cannot leave.
 5. ``N elements`` for each of ``retry_elements`` (plans without a budget only: their solvers have
-   no iteration caps for deadlines): shorter elements need less room between the nodes.
+   no iteration caps for deadlines): shorter elements need less room between the nodes. On a
+   scene whose elements are longer than ``COARSE_ELEMENT_S`` this comes right after step 2: there
+   the vehicle covers more than its own size between two nodes, the room the rows keep between
+   them is what fails most plans, and neither a wait nor another move set gives it back.
 6. ``hold`` and ``hold on N elements`` (``retry_hold``; also from a start Stage 1 calls blocked):
    the rough path holds at the start through the first obstacle that reaches the vehicle there,
    and Stage 2 may back off or edge aside, which no grid path expresses at a start on the map's
@@ -56,6 +59,12 @@ from fsto.ocp import MAX_ELEMENTS, OcpSettings
 from fsto.rough import MOVE_SETS, Moves, SearchSettings
 
 Init = Literal["search", "straight"]
+
+# Elements longer than this (s) make the finer elements the first retry (step 5 of the list): on
+# the big scene's 1.5 s elements they verified 4 of the 5 plans whose first attempt failed, every
+# wait and move set before them none; on Table II's 0.5 s elements, where waits and the hold
+# verify such plans, moved first they only added a failed attempt (docs/benchmarks.md).
+COARSE_ELEMENT_S = 1.0
 
 
 class When(str, Enum):
@@ -207,9 +216,10 @@ class PlannerSettings:
         """Every discretization and solver a plan may run Stage 2 with."""
         return [*self.ocp.attempts(), *(solve for ocp in self.element_retries() for solve in ocp.attempts())]
 
-    def strategy(self, warm: bool = False, static: bool = False) -> tuple[Attempt, ...]:
+    def strategy(self, warm: bool = False, static: bool = False, coarse: bool = False) -> tuple[Attempt, ...]:
         """The attempts a plan makes, in order (see the module); ``warm``: a warm start is given;
-        ``static``: the scene has static geometry, searched with ``static_moves``."""
+        ``static``: the scene has static geometry, searched with ``static_moves``; ``coarse``: its
+        elements are longer than ``COARSE_ELEMENT_S``, and the finer elements are the first retry."""
         chain = self.ocp.attempts()
         attempts = [Attempt("warm start", When.WARM, Rough.GIVEN, chain[:1])] if warm else []
         if self.init == "straight":
@@ -225,14 +235,18 @@ class PlannerSettings:
         searches = (search, replace(search, mode="point")) if search.mode == "swept" and search.point_fallback else (search,)
         attempts.append(Attempt("search", When.FIRST, Rough.SEARCH, first, searches))
         failed = When.STAGE2_FAILED
+        finer = self.element_retries()
+        refined = [Attempt(f"{ocp.elements} elements", failed, Rough.SEARCH, ocp.attempts(), searches, unbudgeted=True) for ocp in finer]
+        if coarse:
+            attempts += refined
         attempts += [Attempt(f"wait {seconds:g} s", failed, Rough.SEARCH, first, searches, wait_s=seconds) for seconds in self.retry_waits]
         attempts += [
             Attempt(f"moves {moves}", When.STAGE2_FAILED_OR_NO_PATH, Rough.SEARCH, first, tuple(replace(s, moves=moves) for s in searches))
             for moves in dict.fromkeys(retry_moves)
             if moves != search.moves
         ]
-        finer = self.element_retries()
-        attempts += [Attempt(f"{ocp.elements} elements", failed, Rough.SEARCH, ocp.attempts(), searches, unbudgeted=True) for ocp in finer]
+        if not coarse:
+            attempts += refined
         if self.retry_hold:
             held = tuple(replace(s, check_wait=False) for s in searches)
             blocked = When.STAGE2_FAILED_OR_BLOCKED
