@@ -280,13 +280,13 @@ def _sampled(
     failures: list[str] = []
     element = np.clip(np.searchsorted(t, times[:-1], side="right") - 1, 0, len(t) - 2)
     held, steps = controls[element], np.diff(times)
-    bows = disc_bows(scenario, motion, held, steps)
+    # The footprint discs' bows, and G's for the map.
+    every = disc_bows(scenario, motion, held, steps, np.append(vehicle.footprint()[0], vehicle.centre_offset))
+    bows, centre_bow = every[:-1], every[-1]
     bounds = scenario.map
     gx, gy = _disc_centre(motion, vehicle.centre_offset)
-    centre_bow = disc_bows(scenario, motion, held, steps, np.array([vehicle.centre_offset]))[0]
-    map_violation = max(
-        0.0, max(_beyond(edge, centre_bow) for edge in (bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max))
-    )
+    edges = np.stack([bounds.x_min - gx, gx - bounds.x_max, bounds.y_min - gy, gy - bounds.y_max])
+    map_violation = max(0.0, _beyond(edges, centre_bow))
     if require_in_map and map_violation > tolerances.bounds:
         failures.append("map")
     clearance: tuple[float | None, float | None, int | None, float | None] = (None, None, None, None)
@@ -611,10 +611,11 @@ def _chord_bound(start: FloatArray, end: FloatArray, chord: FloatArray) -> Float
 
 
 def _beyond(outside: FloatArray, bows: FloatArray) -> float:
-    """The most a motion can get past an edge between samples: ``outside`` is how far past it the
-    samples are (negative inside), and between two samples the motion strays from its chord by at
-    most ``4 bow u (1 - u)`` at the share ``u`` of the interval (``bow``, the bound at its middle)."""
-    start, change = outside[:-1], np.diff(outside)
+    """The most a motion can get past edges between samples: ``outside`` is how far past each edge
+    the samples are (edges, samples; negative inside), and between two samples the motion strays
+    from its chord by at most ``4 bow u (1 - u)`` at the share ``u`` of the interval (``bows``, the
+    bound at its middle)."""
+    start, change = outside[..., :-1], np.diff(outside, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         share = np.clip(0.5 + change / (8.0 * bows), 0.0, 1.0)
     share = np.where(bows > 0.0, share, (change > 0).astype(np.float64))
