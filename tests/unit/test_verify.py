@@ -205,7 +205,9 @@ def motion_case(draw: st.DrawFn) -> tuple[Scenario, FloatArray, FloatArray, Floa
     goal = State(0.0, 0.0, v=float(np.clip(v, -vehicle.v_max, vehicle.v_max)), phi=float(np.clip(phi, -vehicle.phi_max, vehicle.phi_max)))
     scenario = Scenario(MapBounds(-30.0, 30.0, -30.0, 30.0), horizon, start, goal, obstacles, vehicle)
     t = np.linspace(0.0, horizon, elements + 1)
-    states = rollout(np.array([start.x, start.y, start.theta, v0, phi0]), control_array, h, vehicle.wheelbase, "rk4", 64)
+    # 256 RK4 substeps: on 2 s elements that reverse at full steering 64 miss the motion by 1e-9 m,
+    # which the test's own 1e-9 check of the nodes would then count against the verifier.
+    states = rollout(np.array([start.x, start.y, start.theta, v0, phi0]), control_array, h, vehicle.wheelbase, "rk4", 256)
     return scenario, t, states, control_array
 
 
