@@ -161,6 +161,14 @@ class Vehicle:
         return offsets, math.hypot(piece / 2.0, self.width / 2.0)
 
 
+def lengths(vectors: FloatArray) -> FloatArray:
+    """The length of each planar vector (..., 2): ``np.linalg.norm`` over the last axis, to the
+    bit (one product each and their sum), in a third of its time on the small arrays a plan has."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    length: FloatArray = np.sqrt(x * x + y * y)
+    return length
+
+
 def arrays_equal(a: object, b: object, names: tuple[str, ...]) -> bool:
     """Equality of frozen objects holding numpy arrays, field by field (dataclass ``==`` would
     compare arrays element-wise)."""
@@ -406,8 +414,8 @@ def _bezier_bounds(points: FloatArray, duration: float) -> tuple[FloatArray, Flo
     (control points (curves, count, 2)): the hodograph and the second derivative are Béziers of the
     scaled differences, whose convex hulls bound them."""
     degree = points.shape[1] - 1
-    speeds: FloatArray = degree * np.linalg.norm(np.diff(points, axis=1), axis=2).max(axis=1) / duration
-    second = np.linalg.norm(np.diff(points, n=2, axis=1), axis=2).max(axis=1) if degree >= 2 else np.zeros(len(points))
+    speeds: FloatArray = degree * lengths(np.diff(points, axis=1)).max(axis=1) / duration
+    second = lengths(np.diff(points, n=2, axis=1)).max(axis=1) if degree >= 2 else np.zeros(len(points))
     accelerations: FloatArray = degree * (degree - 1) * second / duration**2
     return speeds, accelerations
 
@@ -558,6 +566,16 @@ class Scenario:
         from fsto.scenario_file import save
 
         save(self, path, overwrite=overwrite)
+
+    def obstacle_radii(self) -> FloatArray:
+        """Each obstacle's radius, (obstacles,), read-only."""
+        return self._radii
+
+    @cached_property
+    def _radii(self) -> FloatArray:
+        radii = np.array([obstacle.radius for obstacle in self.obstacles], dtype=np.float64)
+        radii.setflags(write=False)
+        return radii
 
     def obstacle_speed_bounds(self) -> FloatArray:
         """Each obstacle's bound on its speed (its trajectory's ``speed_bound()``), (obstacles,)."""

@@ -357,7 +357,7 @@ def required_distances(scenario: Scenario, times: FloatArray, settings: OcpSetti
     """
     offsets, radius = scenario.vehicle.footprint()
     if not settings.continuous_safety:
-        radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
+        radii = radius + scenario.obstacle_radii()[None, :, None]
         return np.broadcast_to(radii + settings.safety_margin, (len(offsets), len(scenario.obstacles), len(times))).copy()
     h = float(times[1] - times[0])
     ego_step, ego_bow = _disc_motion_bounds(scenario, h, offsets)
@@ -508,7 +508,7 @@ def _keep_apart(
     (obstacles, samples, 2). A sample bounds both the interval before it and the one after it,
     so it keeps the larger of their figures."""
     _, radius = scenario.vehicle.footprint()
-    radii = radius + np.array([o.radius for o in scenario.obstacles])[None, :, None]
+    radii = radius + scenario.obstacle_radii()[None, :, None]
     bows = scenario.obstacle_chord_errors(times[:-1], times[1:])[None]
     travel = np.diff(positions, axis=1)
     delta = ego_step[:, None, None] + np.hypot(travel[..., 0], travel[..., 1])[None]

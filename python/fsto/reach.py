@@ -76,7 +76,7 @@ def first_conflict(
     reach = point_reach(scenario, s, offsets)
     angle = np.array([math.cos(start.theta), math.sin(start.theta)])
     origins = np.array([start.x, start.y])[None, :] + offsets[:, None] * angle[None, :]
-    required = radius + np.array([o.radius for o in scenario.obstacles])
+    required = radius + scenario.obstacle_radii()
     # (where, instants, obstacle places, how far each disc can get by then)
     checks = [("", times, positions, reach)]
     if terminal_positions is not None and terminal_positions.shape[1]:

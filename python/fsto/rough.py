@@ -32,7 +32,7 @@ from fsto._core import (
     search,
 )
 from fsto.errors import StartBlockedError, is_count, is_number, require, shown
-from fsto.model import FloatArray, Scenario, State
+from fsto.model import FloatArray, Scenario, State, lengths
 
 # Stage 1's move sets: the paper's forward moves along +x, the eight neighbours and waiting, and
 # the forward moves turned towards the goal.
@@ -237,13 +237,12 @@ def clearance_profile(
     if not scenario.obstacles:
         return np.full(centres.shape[:2], math.inf)
     step = float(np.diff(times).max())
-    ego_speed = np.linalg.norm(np.diff(centres, axis=1), axis=2).max(axis=1) / step
-    obstacles = scenario.obstacles
+    ego_speed = lengths(np.diff(centres, axis=1)).max(axis=1) / step
     if positions is None:
         positions = scenario.obstacle_positions(times)
     speeds = scenario.obstacle_speed_bounds()
-    radii = np.array([o.radius for o in obstacles]) + scenario.vehicle.radius + inflation
-    gaps = np.linalg.norm(centres[:, None] - positions[None], axis=3)
+    radii = scenario.obstacle_radii() + scenario.vehicle.radius + inflation
+    gaps = lengths(centres[:, None] - positions[None])
     bounds: FloatArray = (gaps - ((speeds[None] + ego_speed[:, None]) * step / 2.0 + radii[None])[..., None]).min(axis=1)
     return bounds
 

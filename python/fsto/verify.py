@@ -213,7 +213,7 @@ def verify(
     if sampled.positions is not None:
         offsets, radius = vehicle.footprint()
         at = sampled.positions[:, at_nodes]
-        obstacle_radii = np.array([o.radius for o in scenario.obstacles])[:, None]
+        obstacle_radii = scenario.obstacle_radii()[:, None]
         node_clearance = min(
             float((np.hypot(gx_ - at[..., 0], gy_ - at[..., 1]) - radius - obstacle_radii).min())
             for gx_, gy_ in (_disc_centre(states, offset) for offset in offsets)
@@ -404,8 +404,7 @@ def footprint_clearance(
     least sampled clearance found: the figures are those of evaluating every sample. Small
     problems (``SCREEN_FROM``) skip the screening."""
     offsets, radius = scenario.vehicle.footprint()
-    obstacles = scenario.obstacles
-    radii = np.array([obstacle.radius for obstacle in obstacles]) + radius
+    radii = scenario.obstacle_radii() + radius
     steps = np.diff(times)
     intervals = len(steps)
     speeds = scenario.obstacle_speed_bounds()

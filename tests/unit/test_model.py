@@ -13,7 +13,20 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import fsto.scenario_file as scenario_file
-from fsto.model import Bezier, ConstantVelocity, MapBounds, Obstacle, Samples, Scenario, ScenarioError, Shifted, State, Vehicle, Waypoints
+from fsto.model import (
+    Bezier,
+    ConstantVelocity,
+    MapBounds,
+    Obstacle,
+    Samples,
+    Scenario,
+    ScenarioError,
+    Shifted,
+    State,
+    Vehicle,
+    Waypoints,
+    lengths,
+)
 from fsto.scenarios import paper_example, table2_case
 
 SCHEMA = json.loads((Path(scenario_file.__file__).parent / "scenario.schema.json").read_text())
@@ -315,3 +328,10 @@ def test_the_scenario_bounds_every_obstacle_as_its_trajectory_does(obstacles: li
     for samples in (np.sort(times), np.linspace(0.0, 10.0, len(times))):
         errors = scenario.obstacle_chord_errors(samples[:-1], samples[1:])
         np.testing.assert_array_equal(errors, np.array([o.trajectory.chord_errors(samples[:-1], samples[1:]) for o in obstacles]))
+
+
+@given(st.integers(0, 3), st.integers(1, 6), st.floats(1e-3, 1e6), st.integers(0, 2**32 - 1))
+def test_lengths_are_np_linalg_norm_to_the_bit(rows: int, columns: int, scale: float, seed: int) -> None:
+    vectors = np.random.default_rng(seed).normal(scale=scale, size=(rows, columns, 2))
+    for shaped in (vectors, vectors[:, ::-1], vectors.transpose(1, 0, 2)):
+        assert np.array_equal(lengths(shaped), np.linalg.norm(shaped, axis=-1))
