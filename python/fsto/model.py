@@ -163,7 +163,7 @@ class Vehicle:
 
 def lengths(vectors: FloatArray) -> FloatArray:
     """The length of each planar vector (..., 2): ``np.linalg.norm`` over the last axis, to the
-    bit (one product each and their sum), in a third of its time on the small arrays a plan has."""
+    bit (one product each and their sum), without its overhead per call on a plan's small arrays."""
     x, y = vectors[..., 0], vectors[..., 1]
     length: FloatArray = np.sqrt(x * x + y * y)
     return length

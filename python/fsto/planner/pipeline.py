@@ -63,7 +63,8 @@ class Planner:
         # The frozen settings' attempts, without and with a warm start, on scenes without and with
         # static geometry, on elements up to and longer than COARSE_ELEMENT_S: a plan only reads them.
         self._strategies = {
-            key: self._settings.strategy(warm=key[0], static=key[1], coarse=key[2]) for key in itertools.product((False, True), repeat=3)
+            (warm, static, coarse): self._settings.strategy(warm=warm, static=static, coarse=coarse)
+            for warm, static, coarse in itertools.product((False, True), repeat=3)
         }
         self._max_elements = max(ocp.elements for ocp in self._settings.solve_settings())
         # Planners of these settings on more elements, for horizons whose elements would be longer

@@ -61,9 +61,9 @@ from fsto.rough import MOVE_SETS, Moves, SearchSettings
 Init = Literal["search", "straight"]
 
 # Elements longer than this (s) make the finer elements the first retry (step 5 of the list): on
-# the big scene's 1.5 s elements they verified 4 of the 5 plans whose first attempt failed, every
-# wait and move set before them none; on Table II's 0.5 s elements, where waits and the hold
-# verify such plans, moved first they only added a failed attempt (docs/benchmarks.md).
+# such elements the room the rows keep between the nodes is what fails a first attempt, where on
+# shorter ones a wait or the hold verifies the plan and finer elements first would only add a
+# failed attempt (docs/benchmarks.md, growth, gives the measurements).
 COARSE_ELEMENT_S = 1.0
 
 
