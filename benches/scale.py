@@ -4,10 +4,10 @@
 
 Each sweep varies one size of the big scene (:func:`fsto.scenarios.big_scene_case`: 100 m x
 40 m, 120 s, N_obs = 10, NE = 80) and keeps the others. Every point plans the same seeds after
-:meth:`fsto.Planner.prepare` built its solvers, so no build is timed; it reports the plan's wall
-time (median, p90), Stage 1's and Stage 2's medians, the median of the rest of ``plan()`` (the
-warm start, the reach proof, the verifier, the bookkeeping), Stage 2's median iterations and the
-verified share. The map sweep scales both sides and the horizon with the width (1.2 s per metre, as
+:meth:`fsto.Planner.prepare` built its solvers and one untimed plan warmed it up, so that no
+build and no first call is timed; it reports the plan's wall time (median, p90), Stage 1's and
+Stage 2's medians, the median of the rest of ``plan()`` (the warm start, the reach proof, the
+verifier, the bookkeeping), Stage 2's median iterations and the verified share. The map sweep scales both sides and the horizon with the width (1.2 s per metre, as
 in the big scene), so that the vehicle can cross the map at every size.
 """
 
@@ -44,8 +44,12 @@ def point(sweep: str, value: int, seeds: int) -> dict[str, Any]:
         width, horizon = float(value), 1.2 * value
     settings = PlannerSettings(ocp=replace(OcpSettings(), elements=elements))
     # The planner of the sweep's discretization (more elements on the long horizons).
-    planner = Planner(settings).planner_for(big_scene_case(n, 0, width=width, height=0.4 * width, horizon=horizon))
+    first = big_scene_case(n, 0, width=width, height=0.4 * width, horizon=horizon)
+    planner = Planner(settings).planner_for(first)
     planner.prepare([n])
+    # One untimed plan first: the process's and the planner's first plan pays for warming up
+    # (allocations, caches) what no later plan does.
+    planner.plan(first)
     rows = []
     for seed in range(seeds):
         scenario = big_scene_case(n, seed, width=width, height=0.4 * width, horizon=horizon)
