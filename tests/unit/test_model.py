@@ -12,21 +12,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import fsto.model as model
 import fsto.scenario_file as scenario_file
-from fsto.model import (
-    Bezier,
-    ConstantVelocity,
-    MapBounds,
-    Obstacle,
-    Samples,
-    Scenario,
-    ScenarioError,
-    Shifted,
-    State,
-    Vehicle,
-    Waypoints,
-    lengths,
-)
+from fsto.model import Bezier, ConstantVelocity, MapBounds, Obstacle, Samples, Scenario, ScenarioError, Shifted, State, Vehicle, Waypoints
 from fsto.scenarios import paper_example, table2_case
 
 SCHEMA = json.loads((Path(scenario_file.__file__).parent / "scenario.schema.json").read_text())
@@ -334,4 +322,4 @@ def test_the_scenario_bounds_every_obstacle_as_its_trajectory_does(obstacles: li
 def test_lengths_are_np_linalg_norm_to_the_bit(rows: int, columns: int, scale: float, seed: int) -> None:
     vectors = np.random.default_rng(seed).normal(scale=scale, size=(rows, columns, 2))
     for shaped in (vectors, vectors[:, ::-1], vectors.transpose(1, 0, 2)):
-        assert np.array_equal(lengths(shaped), np.linalg.norm(shaped, axis=-1))
+        assert np.array_equal(model.lengths(shaped), np.linalg.norm(shaped, axis=-1))
