@@ -7,8 +7,9 @@ Each sweep varies one size of the big scene (:func:`fsto.scenarios.big_scene_cas
 :meth:`fsto.Planner.prepare` built its solvers and one untimed plan warmed it up, so that no
 build and no first call is timed; it reports the plan's wall time (median, p90), Stage 1's and
 Stage 2's medians, the median of the rest of ``plan()`` (the warm start, the reach proof, the
-verifier, the bookkeeping), Stage 2's median iterations and the verified share. The map sweep scales both sides and the horizon with the width (1.2 s per metre, as
-in the big scene), so that the vehicle can cross the map at every size.
+verifier, the bookkeeping), Stage 2's median iterations and the verified share. The map sweep
+scales both sides and the horizon with the width (1.2 s per metre, as in the big scene), so that
+the vehicle can cross the map at every size.
 """
 
 from __future__ import annotations
